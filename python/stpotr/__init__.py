@@ -1,0 +1,24 @@
+"""stpotr: predict where a person will be and how their body will move over the next 2 seconds.
+
+The public names are imported lazily so that ``stpotr.data`` (pure Python) works without
+loading the Rust extension.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+__version__ = "0.1.0"
+
+if TYPE_CHECKING:
+    from .predictor import Prediction, Predictor, predict
+
+__all__ = ["Prediction", "Predictor", "predict", "__version__"]
+
+
+def __getattr__(name: str) -> Any:
+    if name in ("Prediction", "Predictor", "predict"):
+        from . import predictor
+
+        return getattr(predictor, name)
+    raise AttributeError(f"module 'stpotr' has no attribute {name!r}")
