@@ -1,0 +1,47 @@
+"""Write a model to the `.safetensors` file the Rust core loads.
+
+Tensors: every parameter and BatchNorm running statistic of `STPOTR.state_dict()`, float32, under
+its PyTorch name. Metadata (all strings): `format` = "stpotr", `format_version`, `config` (the
+Config JSON), `stats` (normalisation statistics JSON), `training` (what data and command made it).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from safetensors import safe_open
+from safetensors.torch import load_file, save_file
+
+from training.frame import Stats
+from training.model import STPOTR, Config, export_state
+
+FORMAT_VERSION = "1"
+
+
+def save(model: STPOTR, stats: Stats, path: str | Path, training: dict[str, Any] | None = None) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    metadata = {
+        "format": "stpotr",
+        "format_version": FORMAT_VERSION,
+        "config": model.cfg.to_json(),
+        # repr-exact floats: the Rust core parses these as f64.
+        "stats": json.dumps(stats.to_dict()),
+        "training": json.dumps(training or {}, sort_keys=True),
+    }
+    save_file(export_state(model), str(path), metadata=metadata)
+    return path
+
+
+def load(path: str | Path) -> tuple[STPOTR, Stats, dict[str, str]]:
+    """The inverse of `save`, for evaluation and tests."""
+    with safe_open(str(path), framework="pt") as f:
+        metadata = f.metadata()
+    model = STPOTR(Config.from_json(metadata["config"]))
+    result = model.load_state_dict(load_file(str(path)), strict=False)
+    bad = [k for k in result.missing_keys if not k.endswith("num_batches_tracked")] + result.unexpected_keys
+    if bad:
+        raise ValueError(f"{path}: tensors do not match the config: {bad}")
+    return model.eval(), Stats.from_dict(json.loads(metadata["stats"])), metadata
