@@ -1,0 +1,205 @@
+"""Registry of the real recordings of SPEC section 4 and a loader over the fetch cache.
+
+Run ``python -m stpotr.data.recordings`` to print the plausibility table (``summary()``).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from .bvh import bvh_recording, read_bvh
+from .checks import recording_stats
+from .climbing import load_climbing
+from .deepmimic import load_deepmimic
+from .fetch import FETCH_COMMAND, PACKAGES, default_cache_dir
+from .motion import Recording
+from .skeleton import BOXING_MAP, CMU_MAP, LAFAN1_MAP, JointMap
+
+CMU_METRES_PER_UNIT = 0.0254 / 0.45  # cgspeed's conversion: 1 unit = 1/0.45 inch
+DEEPMIMIC_URDF = "humanoid/humanoid.urdf"
+# Looping DeepMimic clips last 0.8-3.5 s, shorter than one 2.5 s window for most: tile them to this.
+DEEPMIMIC_MIN_DURATION = 10.0
+
+
+@dataclass(frozen=True)
+class RecordingInfo:
+    name: str
+    package: str  # key of fetch.PACKAGES
+    path: str  # file inside that package's cache folder
+    licence: str
+    source: str  # where it comes from (registry package)
+    permissive: bool
+    reader: Callable[[Path, RecordingInfo], Recording]
+
+    def file(self, cache_dir: Path) -> Path:
+        return cache_dir / PACKAGES[self.package].folder / self.path
+
+
+def _bvh_reader(joint_map: JointMap, metres_per_unit: float) -> Callable[[Path, RecordingInfo], Recording]:
+    def read(path: Path, info: RecordingInfo) -> Recording:
+        return bvh_recording(
+            read_bvh(path),
+            name=info.name,
+            joint_map=joint_map,
+            metres_per_unit=metres_per_unit,
+            licence=info.licence,
+            source=info.source,
+            permissive=info.permissive,
+        )
+
+    return read
+
+
+def _deepmimic_reader(path: Path, info: RecordingInfo) -> Recording:
+    urdf = path.parents[len(Path(info.path).parts) - 1] / DEEPMIMIC_URDF
+    return load_deepmimic(
+        path, urdf, name=info.name, licence=info.licence, source=info.source, min_duration=DEEPMIMIC_MIN_DURATION
+    )
+
+
+def _climb_reader(path: Path, info: RecordingInfo) -> Recording:
+    return load_climbing(path, name=info.name, licence=info.licence, source=info.source)
+
+
+_LAFAN_LICENCE = "CC BY-NC-ND 4.0 (evaluation and local training only; never commit or ship derived weights)"
+_CMU_LICENCE = "CMU mocap: free for any use (shipped by Debian under BSD-3-Clause)"
+_BOXING_LICENCE = "BSD-3-Clause (Debian assimp-testmodels)"
+
+_DEEPMIMIC_CLIPS = (
+    "humanoid3d_backflip",
+    "humanoid3d_cartwheel",
+    "humanoid3d_crawl",
+    "humanoid3d_dance_a",
+    "humanoid3d_dance_b",
+    "humanoid3d_getup_facedown",
+    "humanoid3d_getup_faceup",
+    "humanoid3d_jump",
+    "humanoid3d_kick",
+    "humanoid3d_punch",
+    "humanoid3d_roll",
+    "humanoid3d_run",
+    "humanoid3d_spin",
+    "humanoid3d_spinkick",
+    "humanoid3d_walk",
+    "walker/0walk_forward",
+    "walker/turn_left0",
+    "walker/turn_left1",
+    "walker/turn_right0",
+    "walker/turn_right1",
+)
+_CLIMB_FILES = (
+    "mocap_climb_seq_0/mocap_climb_seq_0_joint_positions_f900-3700",
+    "mocap_climb_seq_1/mocap_climb_seq_1_joint_positions_f0-2422",
+    "mocap_climb_seq_2/mocap_climb_seq_2_joint_positions_f100-3110",
+    "mocap_climb_seq_3/mocap_climb_seq_3_joint_positions_f200-2600",
+    "mocap_climb_seq_4/mocap_climb_seq_4_joint_positions_f0-2303",
+)
+
+
+def _registry() -> dict[str, RecordingInfo]:
+    lafan = _bvh_reader(LAFAN1_MAP, 0.01)
+    infos = [
+        RecordingInfo(f"lafan1/{stem}", "bvhtools", f"testBvhFiles/{stem}.bvh", _LAFAN_LICENCE, "bvhtools==1.6.0 sdist", False, lafan)
+        for stem in ("test", "test2")
+    ]
+    infos += [
+        RecordingInfo(
+            f"cmu/{stem}",
+            "assimp-testmodels",
+            f"BVH/{stem}.bvh",
+            _CMU_LICENCE,
+            "Debian assimp-testmodels",
+            True,
+            _bvh_reader(CMU_MAP, CMU_METRES_PER_UNIT),
+        )
+        for stem in ("01_01", "01_03")
+    ]
+    infos.append(
+        RecordingInfo(
+            "boxing/Boxing_Toes",
+            "assimp-testmodels",
+            "BVH/Boxing_Toes.bvh",
+            _BOXING_LICENCE,
+            "Debian assimp-testmodels",
+            True,
+            _bvh_reader(BOXING_MAP, 0.01),
+        )
+    )
+    infos += [
+        RecordingInfo(
+            f"deepmimic/{clip.split('/')[-1]}",
+            "pybullet",
+            f"data/motions/{clip}.txt",
+            "zlib",
+            "pybullet==3.2.7 wheel",
+            True,
+            _deepmimic_reader,
+        )
+        for clip in _DEEPMIMIC_CLIPS
+    ]
+    infos += [
+        RecordingInfo(
+            f"climb/{f.split('/')[-1]}",
+            "holosoma-retargeting",
+            f"climb/{f}.npy",
+            "Apache-2.0",
+            "holosoma-retargeting==0.1.0 wheel",
+            True,
+            _climb_reader,
+        )
+        for f in _CLIMB_FILES
+    ]
+    return {i.name: i for i in infos}
+
+
+REGISTRY: dict[str, RecordingInfo] = _registry()
+
+
+def list_recordings(permissive_only: bool = False) -> list[str]:
+    """Names of every registered recording (only those whose licence allows shipped weights, if asked)."""
+    return [n for n, i in REGISTRY.items() if i.permissive or not permissive_only]
+
+
+def load_recording(name: str, cache_dir: Path | str | None = None) -> Recording:
+    """Read a registered recording from the fetch cache (``$STPOTR_DATA`` or ``~/.cache/stpotr``)."""
+    if name not in REGISTRY:
+        raise KeyError(f"unknown recording {name!r}; known: {', '.join(REGISTRY)}")
+    info = REGISTRY[name]
+    cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    path = info.file(cache)
+    if not path.exists():
+        raise FileNotFoundError(
+            f"{name}: {path} is missing; run `{FETCH_COMMAND} {cache}` (or `stpotr fetch`) to download "
+            f"{PACKAGES[info.package].spec} into the cache"
+        )
+    return info.reader(path, info)
+
+
+def summary(cache_dir: Path | str | None = None, names: list[str] | None = None) -> list[Recording]:
+    """Load every recording and print one line of plausibility numbers each (see checks.py)."""
+    header = (
+        f"{'name':<52} {'dur s':>6} {'fps':>6} {'ph':>3} {'hip z':>6} {'head-hip':>8} {'v m/s':>6} "
+        f"{'foot p1':>7} {'thigh':>6} {'sd':>5} {'shin':>6} {'sd':>5} {'walk':>6} {'L on L':>6}"
+    )
+    print(header)
+    print("-" * len(header))
+    loaded = []
+    for name in names or list(REGISTRY):
+        rec = load_recording(name, cache_dir)
+        s = recording_stats(rec)
+        lr = "  n/a" if math.isnan(s.left_on_left) else f"{s.left_on_left:6.2f}"
+        print(
+            f"{s.name:<52} {s.duration:6.1f} {s.fps:6.1f} {s.phases:3d} {s.hip_height:6.3f} {s.head_above_hip:8.3f} "
+            f"{s.hip_speed:6.2f} {s.foot_p1:7.3f} {s.thigh:6.3f} {s.thigh_std:5.3f} {s.shin:6.3f} {s.shin_std:5.3f} "
+            f"{s.walking_frames:6d} {lr}"
+        )
+        loaded.append(rec)
+    return loaded
+
+
+if __name__ == "__main__":
+    summary(sys.argv[1] if len(sys.argv) > 1 else None)

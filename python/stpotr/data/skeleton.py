@@ -1,0 +1,192 @@
+"""The canonical 17-joint skeleton (Human3.6M order) and the maps from each source skeleton to it.
+
+Coordinates everywhere in this package: metres, right-handed, z up, floor at z = 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+JOINT_NAMES: tuple[str, ...] = (
+    "Hip",
+    "RHip",
+    "RKnee",
+    "RFoot",
+    "LHip",
+    "LKnee",
+    "LFoot",
+    "Spine",
+    "Thorax",
+    "Neck",
+    "Head",
+    "LShoulder",
+    "LElbow",
+    "LWrist",
+    "RShoulder",
+    "RElbow",
+    "RWrist",
+)
+NUM_JOINTS = len(JOINT_NAMES)
+PARENTS: tuple[int, ...] = (-1, 0, 1, 2, 0, 4, 5, 0, 7, 8, 9, 8, 11, 12, 8, 14, 15)
+MIRROR_PAIRS: tuple[tuple[int, int], ...] = ((1, 4), (2, 5), (3, 6), (11, 14), (12, 15), (13, 16))
+FOOT_JOINTS: tuple[int, int] = (3, 6)
+HIP, RHIP, LHIP, HEAD = 0, 1, 4, 10
+
+
+def _mirror_permutation() -> np.ndarray:
+    perm = np.arange(NUM_JOINTS)
+    for a, b in MIRROR_PAIRS:
+        perm[a], perm[b] = b, a
+    return perm
+
+
+MIRROR_PERMUTATION: np.ndarray = _mirror_permutation()
+
+
+def mirror(joints: np.ndarray) -> np.ndarray:
+    """Mirror a pose array (..., 17, 3) in the x-z plane: swap left/right joints and negate y.
+
+    A reflection needs both steps: negating y alone would leave a "left" hip on the right.
+    """
+    joints = np.asarray(joints)
+    if joints.shape[-2:] != (NUM_JOINTS, 3):
+        raise ValueError(f"mirror expects (..., {NUM_JOINTS}, 3), got {joints.shape}")
+    out = joints[..., MIRROR_PERMUTATION, :].copy()
+    out[..., 1] = -out[..., 1]
+    return out
+
+
+def y_up_to_z_up(points: np.ndarray) -> np.ndarray:
+    """Rotate y-up coordinates to z-up: x' = x, y' = -z, z' = y (a rotation, never a reflection)."""
+    p = np.asarray(points, dtype=np.float64)
+    return np.stack([p[..., 0], -p[..., 2], p[..., 1]], axis=-1)
+
+
+def shift_to_floor(joints: np.ndarray, percentile: float = 1.0) -> np.ndarray:
+    """Shift z so that the given percentile of the foot joints' heights is 0.
+
+    Used for sources without a defined floor; a percentile rather than the minimum so that one
+    glitched frame does not lift the whole take.
+    """
+    feet = joints[:, list(FOOT_JOINTS), 2]
+    out = np.array(joints, dtype=np.float64, copy=True)
+    out[..., 2] -= float(np.percentile(feet, percentile))
+    return out
+
+
+@dataclass(frozen=True)
+class JointMap:
+    """Which source joint gives each of the 17 canonical joints (by name, in canonical order)."""
+
+    source: str
+    names: tuple[str, ...]
+    # canonical joint -> why a nearest joint stands in for it (documentation, shown in reports)
+    nearest: dict[str, str] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if len(self.names) != NUM_JOINTS:
+            raise ValueError(f"{self.source}: joint map needs {NUM_JOINTS} names, got {len(self.names)}")
+
+    def indices(self, source_names: list[str] | tuple[str, ...]) -> list[int]:
+        """Indices of the mapped joints in a source's joint list; ValueError naming any missing one."""
+        lookup = {n: i for i, n in enumerate(source_names)}
+        missing = [n for n in self.names if n not in lookup]
+        if missing:
+            raise ValueError(
+                f"{self.source} joint map: the skeleton lacks joint(s) {missing}; it has {list(source_names)}"
+            )
+        return [lookup[n] for n in self.names]
+
+
+def _limb_names(
+    hip: str, up: str, knee: str, foot: str, spine: str, thorax: str, neck: str, head: str, arm: str, fore: str, hand: str
+) -> tuple[str, ...]:
+    # Fills the canonical order from per-side name patterns ("{s}" = Left/Right or similar).
+    r, left = "Right", "Left"
+    return (
+        hip,
+        up.format(s=r),
+        knee.format(s=r),
+        foot.format(s=r),
+        up.format(s=left),
+        knee.format(s=left),
+        foot.format(s=left),
+        spine,
+        thorax,
+        neck,
+        head,
+        arm.format(s=left),
+        fore.format(s=left),
+        hand.format(s=left),
+        arm.format(s=r),
+        fore.format(s=r),
+        hand.format(s=r),
+    )
+
+
+# LAFAN1 (22 joints): every canonical joint exists by name (SPEC section 4), no stand-ins.
+LAFAN1_MAP = JointMap(
+    "lafan1",
+    _limb_names("Hips", "{s}UpLeg", "{s}Leg", "{s}Foot", "Spine", "Spine2", "Neck", "Head", "{s}Arm", "{s}ForeArm", "{s}Hand"),
+)
+
+# CMU cgspeed (31 joints): Hips, LowerBack (at the hips), Spine, Spine1, Neck (at Spine1), Neck1, Head.
+# There is no Spine2: the topmost spine joint Spine1 (at shoulder height) stands in for Thorax.
+CMU_MAP = JointMap(
+    "cmu",
+    _limb_names("Hips", "{s}UpLeg", "{s}Leg", "{s}Foot", "Spine", "Spine1", "Neck1", "Head", "{s}Arm", "{s}ForeArm", "{s}Hand"),
+    nearest={
+        "Thorax": "Spine1 (no Spine2 in CMU)",
+        "Neck": "Neck1 (CMU's Neck sits on Spine1 with a zero offset)",
+    },
+)
+
+# Boxing_Toes (21 joints): Hips, Ab, Chest, Neck, Head; {Side}Hip/Knee/Ankle; {Side}Collar/Shoulder/Elbow/Wrist.
+# Its Shoulder is the upper-arm joint (Collar is the clavicle), so it maps to LAFAN1's Arm.
+BOXING_MAP = JointMap(
+    "boxing",
+    _limb_names("Hips", "{s}Hip", "{s}Knee", "{s}Ankle", "Ab", "Chest", "Neck", "Head", "{s}Shoulder", "{s}Elbow", "{s}Wrist"),
+    nearest={"Spine": "Ab (8 cm above the hips)", "Thorax": "Chest (31 cm above the hips)"},
+)
+
+# DeepMimic humanoid: the names are the points deepmimic.py computes from the URDF. It has a single
+# chest link and a single neck link and no head joint, so Thorax, Neck and Head are points fixed in
+# those links (see deepmimic.py); Spine is the chest joint itself.
+DEEPMIMIC_MAP = JointMap(
+    "deepmimic",
+    (
+        "root",
+        "right_hip",
+        "right_knee",
+        "right_ankle",
+        "left_hip",
+        "left_knee",
+        "left_ankle",
+        "chest",
+        "thorax",
+        "neck",
+        "head",
+        "left_shoulder",
+        "left_elbow",
+        "left_wrist",
+        "right_shoulder",
+        "right_elbow",
+        "right_wrist",
+    ),
+    nearest={
+        "Spine": "chest joint (base of the single chest link)",
+        "Thorax": "midpoint of chest joint and neck joint, fixed in the chest link",
+        "Neck": "neck joint (base of the single neck link)",
+        "Head": "centre of the head sphere of the neck link",
+    },
+)
+
+# Climbing takes (53 joints, MOCAP_DEMO_JOINTS of holosoma_retargeting): Hips, Spine, Spine1, Neck, Head,
+# arms and legs by LAFAN1-style names. No Spine2: Spine1 (the upper spine) stands in for Thorax.
+CLIMB_MAP = JointMap(
+    "climb",
+    _limb_names("Hips", "{s}UpLeg", "{s}Leg", "{s}Foot", "Spine", "Spine1", "Neck", "Head", "{s}Arm", "{s}ForeArm", "{s}Hand"),
+    nearest={"Thorax": "Spine1 (no Spine2 in this skeleton)"},
+)

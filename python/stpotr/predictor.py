@@ -1,0 +1,117 @@
+"""The user-facing predictor: world-frame history in, world-frame prediction out."""
+
+from __future__ import annotations
+
+import json
+import os
+import threading
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from . import _core
+
+N_JOINTS = 17
+FRAME_RATE = 10.0  # Hz: the rate of the history and of the prediction
+DEFAULT_WEIGHTS = "small.safetensors"
+
+
+def default_weights_path() -> Path:
+    """The model that ships inside the wheel."""
+    return Path(str(resources.files("stpotr") / "weights" / DEFAULT_WEIGHTS))
+
+
+@dataclass(frozen=True, slots=True)
+class Prediction:
+    """A prediction in the world frame (right-handed, z up, metres).
+
+    joints: (..., N, 17, 3) every joint; trajectory: (..., N, 3) the hip;
+    pose: (..., N, 16, 3) the other joints relative to the hip of the same frame;
+    times: (N,) seconds after the last observed frame (0.1 ... 2.0).
+    """
+
+    joints: npt.NDArray[np.float64]
+    trajectory: npt.NDArray[np.float64]
+    pose: npt.NDArray[np.float64]
+    times: npt.NDArray[np.float64]
+
+
+class Predictor:
+    """A loaded model. Thread-safe; `predict` releases the GIL while Rust computes."""
+
+    def __init__(self, model: _core.Model, path: Path | None) -> None:
+        self._model = model
+        self.path = path
+        self.n_in: int = model.n_in
+        self.n_out: int = model.n_out
+        self._times = np.arange(1, self.n_out + 1, dtype=np.float64) / FRAME_RATE
+        self._times.setflags(write=False)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str] | None = None, *, threads: int = 1) -> Predictor:
+        """Load a weights file; `None` loads the bundled default model."""
+        if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+            raise ValueError(f"threads must be an int >= 1, got {threads!r}")
+        resolved = default_weights_path() if path is None else Path(path)
+        return cls(_core.Model.load(str(resolved), threads=threads), resolved)
+
+    @property
+    def threads(self) -> int:
+        return self._model.threads
+
+    @property
+    def metadata(self) -> dict[str, str]:
+        """The weights file's metadata (format, config, stats, training) as strings."""
+        return self._model.metadata
+
+    @property
+    def config(self) -> dict[str, Any]:
+        return dict(json.loads(self._model.metadata["config"]))
+
+    def predict(self, history: npt.ArrayLike) -> Prediction:
+        """Predict the next 2 s from a world-frame history.
+
+        history: (5, 17, 3) or (B, 5, 17, 3) joints in metres, z up, 10 Hz, float32 or float64.
+        """
+        x = np.asarray(history)
+        if x.dtype != np.float64 and x.dtype != np.float32:
+            raise TypeError(f"history must be float32 or float64, got dtype {x.dtype}")
+        single = x.ndim == 3
+        if x.shape[-3:] != (self.n_in, N_JOINTS, 3) or x.ndim not in (3, 4) or x.size == 0:
+            raise ValueError(
+                f"history must have shape ({self.n_in}, {N_JOINTS}, 3) or (B, {self.n_in}, {N_JOINTS}, 3), "
+                f"got {x.shape}"
+            )
+        batch = x[None] if single else x
+        joints = self._model.predict(np.ascontiguousarray(batch, dtype=np.float64))
+        if single:
+            joints = joints[0]
+        trajectory = joints[..., 0, :]
+        pose = joints[..., 1:, :] - joints[..., :1, :]
+        return Prediction(joints, trajectory, pose, self._times)
+
+    def __repr__(self) -> str:
+        return f"Predictor(path={str(self.path)!r}, threads={self.threads})"
+
+
+_default: Predictor | None = None
+_default_lock = threading.Lock()
+
+
+def default_predictor() -> Predictor:
+    """The bundled model, loaded once on first use."""
+    global _default
+    if _default is None:  # the lock only matters for the first call
+        with _default_lock:
+            if _default is None:
+                _default = Predictor.load()
+    return _default
+
+
+def predict(history: npt.ArrayLike) -> Prediction:
+    """Predict with the bundled default model (loaded lazily on the first call)."""
+    return default_predictor().predict(history)

@@ -1,0 +1,172 @@
+//! The model config: the same schema as `training/model.py::Config`, parsed from the weights
+//! file's `config` metadata. Every field is required and unknown fields are rejected, so a file
+//! written by a different model version fails loudly instead of loading with wrong defaults.
+
+use serde::{Deserialize, Serialize};
+
+use crate::Error;
+
+/// Where Shared Attention sends information (SPEC section 2, Table-2 ablations).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SharedAttention {
+    /// Trajectory memory attends to the projected pose memory (the paper's model).
+    PoseToTraj,
+    /// Pose memory attends to the projected trajectory memory.
+    TrajToPose,
+    None,
+}
+
+/// Where the LayerNorms sit in the encoder and decoder layers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Norm {
+    Pre,
+    Post,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    pub name: String,
+    pub n_in: usize,
+    pub n_out: usize,
+    pub n_joints: usize,
+    pub d_pose: usize,
+    pub d_traj: usize,
+    pub ffn_pose: usize,
+    pub ffn_traj: usize,
+    pub gcn_pose: usize,
+    pub gcn_traj: usize,
+    pub heads_pose: usize,
+    pub heads_traj: usize,
+    pub enc_layers: usize,
+    pub dec_layers: usize,
+    /// Training only: inference runs in eval mode, where dropout is the identity.
+    pub dropout: f64,
+    pub shared_attention: SharedAttention,
+    pub end_attention: bool,
+    pub norm: Norm,
+    pub canonical_frame: bool,
+    pub pe_alpha: f64,
+    pub pe_beta: f64,
+    pub ln_eps: f64,
+    pub bn_eps: f64,
+}
+
+/// Upper bounds that keep a hostile config from asking for absurd allocations (the positional
+/// tables depend on `n_in`/`n_out` alone, no tensor shape bounds them) or overflowing shape
+/// arithmetic. Far above any real model.
+const MAX_FRAMES: usize = 4096;
+const MAX_WIDTH: usize = 1 << 16;
+const MAX_LAYERS: usize = 256;
+
+impl Config {
+    /// Parses and validates the JSON that `Config.to_json` writes.
+    pub fn from_json(text: &str) -> Result<Config, Error> {
+        let cfg: Config = serde_json::from_str(text).map_err(|e| Error::Config(e.to_string()))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    pub fn to_json(&self) -> String {
+        // A struct of plain numbers, strings and enums always serialises.
+        serde_json::to_string(self).unwrap_or_default()
+    }
+
+    /// The number of pose joints (every joint but the hip).
+    pub fn n_pose(&self) -> usize {
+        self.n_joints - 1
+    }
+
+    pub fn validate(&self) -> Result<(), Error> {
+        let bad = |msg: String| Err(Error::Config(msg));
+        if self.n_joints != 17 {
+            return bad(format!("n_joints is {}, expected 17", self.n_joints));
+        }
+        for (name, v, max) in [
+            ("n_in", self.n_in, MAX_FRAMES),
+            ("n_out", self.n_out, MAX_FRAMES),
+            ("d_pose", self.d_pose, MAX_WIDTH),
+            ("d_traj", self.d_traj, MAX_WIDTH),
+            ("ffn_pose", self.ffn_pose, MAX_WIDTH),
+            ("ffn_traj", self.ffn_traj, MAX_WIDTH),
+            ("gcn_pose", self.gcn_pose, MAX_WIDTH),
+            ("gcn_traj", self.gcn_traj, MAX_WIDTH),
+            ("heads_pose", self.heads_pose, MAX_WIDTH),
+            ("heads_traj", self.heads_traj, MAX_WIDTH),
+            ("enc_layers", self.enc_layers, MAX_LAYERS),
+            ("dec_layers", self.dec_layers, MAX_LAYERS),
+        ] {
+            if v == 0 || v > max {
+                return bad(format!("{name} is {v}, expected 1..={max}"));
+            }
+        }
+        if self.d_pose % self.heads_pose != 0 {
+            return bad(format!(
+                "d_pose {} is not divisible by heads_pose {}",
+                self.d_pose, self.heads_pose
+            ));
+        }
+        if self.d_traj % self.heads_traj != 0 {
+            return bad(format!(
+                "d_traj {} is not divisible by heads_traj {}",
+                self.d_traj, self.heads_traj
+            ));
+        }
+        for (name, v) in [
+            ("pe_alpha", self.pe_alpha),
+            ("pe_beta", self.pe_beta),
+            ("ln_eps", self.ln_eps),
+            ("bn_eps", self.bn_eps),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(format!("{name} is {v}, expected a finite positive number"));
+            }
+        }
+        if !(0.0..1.0).contains(&self.dropout) {
+            return bad(format!("dropout is {}, expected 0 <= dropout < 1", self.dropout));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SMALL: &str = r#"{"bn_eps": 1e-05, "canonical_frame": true, "d_pose": 128, "d_traj": 32,
+        "dec_layers": 2, "dropout": 0.1, "enc_layers": 2, "end_attention": true, "ffn_pose": 256,
+        "ffn_traj": 128, "gcn_pose": 64, "gcn_traj": 32, "heads_pose": 4, "heads_traj": 4,
+        "ln_eps": 1e-05, "n_in": 5, "n_joints": 17, "n_out": 20, "name": "small", "norm": "pre",
+        "pe_alpha": 10.0, "pe_beta": 500.0, "shared_attention": "pose_to_traj"}"#;
+
+    #[test]
+    fn parses_python_json_and_round_trips() {
+        let cfg = Config::from_json(SMALL).unwrap();
+        assert_eq!(cfg.d_pose, 128);
+        assert_eq!(cfg.shared_attention, SharedAttention::PoseToTraj);
+        assert_eq!(cfg.norm, Norm::Pre);
+        assert_eq!(cfg.n_pose(), 16);
+        assert_eq!(Config::from_json(&cfg.to_json()).unwrap(), cfg);
+    }
+
+    #[test]
+    fn rejects_unknown_missing_and_invalid() {
+        let unknown = SMALL.replace("\"name\"", "\"colour\": 1, \"name\"");
+        assert!(Config::from_json(&unknown).unwrap_err().to_string().contains("colour"));
+        let missing = SMALL.replace("\"d_traj\": 32,", "");
+        assert!(Config::from_json(&missing).unwrap_err().to_string().contains("d_traj"));
+        let heads = SMALL.replace("\"heads_pose\": 4", "\"heads_pose\": 3");
+        assert!(Config::from_json(&heads).unwrap_err().to_string().contains("heads_pose"));
+        let joints = SMALL.replace("\"n_joints\": 17", "\"n_joints\": 18");
+        assert!(Config::from_json(&joints).unwrap_err().to_string().contains("n_joints"));
+        let zero = SMALL.replace("\"enc_layers\": 2", "\"enc_layers\": 0");
+        assert!(Config::from_json(&zero).unwrap_err().to_string().contains("enc_layers"));
+        let mode = SMALL.replace("pose_to_traj", "both");
+        assert!(Config::from_json(&mode).unwrap_err().to_string().contains("both"));
+        let norm = SMALL.replace("\"pre\"", "\"middle\"");
+        assert!(Config::from_json(&norm).unwrap_err().to_string().contains("middle"));
+        assert!(Config::from_json("not json").is_err());
+    }
+}

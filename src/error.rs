@@ -1,0 +1,84 @@
+//! The crate's one error type: every message names what is wrong (path, tensor, shape, index).
+
+use std::path::PathBuf;
+
+#[derive(thiserror::Error, Debug)]
+pub enum Error {
+    #[error("cannot read weights file {path}: {source}", path = .path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+
+    #[error("not a valid safetensors file: {0}")]
+    SafeTensors(String),
+
+    #[error("weights metadata has no `{0}` entry")]
+    MissingMetadata(String),
+
+    #[error("weights metadata `{key}` is {found:?}, expected {expected:?}")]
+    BadMetadata {
+        key: String,
+        expected: String,
+        found: String,
+    },
+
+    #[error("invalid model config: {0}")]
+    Config(String),
+
+    #[error("invalid normalisation stats: {0}")]
+    Stats(String),
+
+    #[error("tensor `{name}` is missing from the weights file (expected shape {expected:?})")]
+    MissingTensor { name: String, expected: Vec<usize> },
+
+    #[error("tensor `{name}` (shape {shape:?}) is in the weights file but not expected by the config")]
+    UnexpectedTensor { name: String, shape: Vec<usize> },
+
+    #[error("tensor `{name}` has dtype {found}, expected F32")]
+    TensorDtype { name: String, found: String },
+
+    #[error("tensor `{name}` has shape {found:?}, expected {expected:?}")]
+    TensorShape {
+        name: String,
+        expected: Vec<usize>,
+        found: Vec<usize>,
+    },
+
+    #[error("tensor `{name}` contains a NaN or infinite value at flat index {index}")]
+    NonFiniteTensor { name: String, index: usize },
+
+    #[error("batch must be at least 1")]
+    EmptyBatch,
+
+    #[error("threads must be at least 1")]
+    ZeroThreads,
+
+    #[error(
+        "history has {found} values, expected {expected} (batch {batch} x {frames} frames x 17 joints x 3)"
+    )]
+    HistoryLength {
+        found: usize,
+        expected: usize,
+        batch: usize,
+        frames: usize,
+    },
+
+    #[error(
+        "output buffer has {found} values, expected {expected} (batch {batch} x {frames} frames x 17 joints x 3)"
+    )]
+    OutputLength {
+        found: usize,
+        expected: usize,
+        batch: usize,
+        frames: usize,
+    },
+
+    #[error("history contains NaN or infinite values at batch {batch}, frame {frame}, joint {joint}")]
+    NonFiniteHistory {
+        batch: usize,
+        frame: usize,
+        joint: usize,
+    },
+}

@@ -1,0 +1,262 @@
+//! World frame <-> normalised model frame, in f64, step for step as `training/frame.py` (the
+//! specification): the same operations in the same order, so results agree to the last bit or
+//! nearly so.
+//!
+//! Joint arrays are row-major `[frame][joint][xyz]`, 17 joints, z up, metres.
+
+use serde::Deserialize;
+
+use crate::Error;
+
+pub const N_JOINTS: usize = 17;
+pub const N_POSE: usize = (N_JOINTS - 1) * 3;
+const RHIP: usize = 1;
+const LHIP: usize = 4;
+/// A heading vector shorter than this (metres, summed over the observed frames) means the hips
+/// give no direction: the rotation is the identity.
+pub const MIN_HEADING: f64 = 1e-9;
+
+/// Training-split z-score statistics of the model-frame pose (48) and trajectory (3).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Stats {
+    pub pose_mean: Vec<f64>,
+    pub pose_std: Vec<f64>,
+    pub traj_mean: Vec<f64>,
+    pub traj_std: Vec<f64>,
+}
+
+impl Stats {
+    /// Parses the weights file's `stats` JSON and checks lengths, finiteness and std > 0.
+    pub fn from_json(text: &str) -> Result<Stats, Error> {
+        let stats: Stats = serde_json::from_str(text).map_err(|e| Error::Stats(e.to_string()))?;
+        for (name, v, n, positive) in [
+            ("pose_mean", &stats.pose_mean, N_POSE, false),
+            ("pose_std", &stats.pose_std, N_POSE, true),
+            ("traj_mean", &stats.traj_mean, 3, false),
+            ("traj_std", &stats.traj_std, 3, true),
+        ] {
+            if v.len() != n {
+                return Err(Error::Stats(format!("{name} has {} values, expected {n}", v.len())));
+            }
+            if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+                return Err(Error::Stats(format!("{name}[{i}] is not finite")));
+            }
+            if positive {
+                if let Some(i) = v.iter().position(|&x| x <= 0.0) {
+                    return Err(Error::Stats(format!("{name}[{i}] is {}, expected > 0", v[i])));
+                }
+            }
+        }
+        Ok(stats)
+    }
+
+    pub fn identity() -> Stats {
+        Stats {
+            pose_mean: vec![0.0; N_POSE],
+            pose_std: vec![1.0; N_POSE],
+            traj_mean: vec![0.0; 3],
+            traj_std: vec![1.0; 3],
+        }
+    }
+}
+
+/// The canonical frame of one sample: translate by `-origin`, then rotate by the heading.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Frame {
+    pub origin: [f64; 3],
+    pub cos: f64,
+    pub sin: f64,
+}
+
+impl Frame {
+    /// The frame of one history (`frames * 17 * 3` values): origin = the last observed hip; with
+    /// `canonical`, the heading (sum of left hip - right hip, turned -90 degrees) maps to +x.
+    pub fn from_history(history: &[f64], canonical: bool) -> Frame {
+        let frames = history.len() / (N_JOINTS * 3);
+        let joint = |t: usize, j: usize, c: usize| history[(t * N_JOINTS + j) * 3 + c];
+        let last = frames.saturating_sub(1);
+        let origin = [joint(last, 0, 0), joint(last, 0, 1), joint(last, 0, 2)];
+        let (mut cos, mut sin) = (1.0, 0.0);
+        if canonical {
+            let (mut rx, mut ry) = (0.0f64, 0.0f64);
+            for t in 0..frames {
+                rx += joint(t, LHIP, 0) - joint(t, RHIP, 0);
+                ry += joint(t, LHIP, 1) - joint(t, RHIP, 1);
+            }
+            let (fx, fy) = (ry, -rx);
+            let norm = (fx * fx + fy * fy).sqrt();
+            if norm >= MIN_HEADING {
+                cos = fx / norm;
+                sin = fy / norm;
+            }
+        }
+        Frame { origin, cos, sin }
+    }
+
+    /// World joints (`frames * 17 * 3`) -> un-normalised model frame: pose (`frames * 48`, joints
+    /// 1..17 minus the hip) and trajectory (`frames * 3`, the hip).
+    pub fn to_model(&self, joints: &[f64], pose: &mut [f64], traj: &mut [f64]) {
+        let (c, s) = (self.cos, self.sin);
+        let frames = joints.len() / (N_JOINTS * 3);
+        for t in 0..frames {
+            let mut q = [[0.0f64; 3]; N_JOINTS];
+            for (j, qj) in q.iter_mut().enumerate() {
+                let p = &joints[(t * N_JOINTS + j) * 3..][..3];
+                let x = p[0] - self.origin[0];
+                let y = p[1] - self.origin[1];
+                let z = p[2] - self.origin[2];
+                *qj = [c * x + s * y, -s * x + c * y, z];
+            }
+            traj[t * 3..][..3].copy_from_slice(&q[0]);
+            for j in 1..N_JOINTS {
+                for k in 0..3 {
+                    pose[t * N_POSE + (j - 1) * 3 + k] = q[j][k] - q[0][k];
+                }
+            }
+        }
+    }
+
+    /// Un-normalised model-frame pose (`frames * 48`) and trajectory (`frames * 3`) -> world joints.
+    pub fn to_world(&self, pose: &[f64], traj: &[f64], joints: &mut [f64]) {
+        let (c, s) = (self.cos, self.sin);
+        let frames = traj.len() / 3;
+        for t in 0..frames {
+            let hip = &traj[t * 3..][..3];
+            for j in 0..N_JOINTS {
+                let q: [f64; 3] = if j == 0 {
+                    [hip[0], hip[1], hip[2]]
+                } else {
+                    let p = &pose[t * N_POSE + (j - 1) * 3..][..3];
+                    [p[0] + hip[0], p[1] + hip[1], p[2] + hip[2]]
+                };
+                let w = &mut joints[(t * N_JOINTS + j) * 3..][..3];
+                w[0] = (c * q[0] - s * q[1]) + self.origin[0];
+                w[1] = (s * q[0] + c * q[1]) + self.origin[1];
+                w[2] = q[2] + self.origin[2];
+            }
+        }
+    }
+}
+
+/// z-score in place: `(x - mean) / std` per dimension (`values` holds whole rows of `mean.len()`).
+pub fn normalise(values: &mut [f64], mean: &[f64], std: &[f64]) {
+    for row in values.chunks_exact_mut(mean.len()) {
+        for ((x, m), s) in row.iter_mut().zip(mean).zip(std) {
+            *x = (*x - m) / s;
+        }
+    }
+}
+
+/// The inverse of [`normalise`]: `x * std + mean`.
+pub fn denormalise(values: &mut [f64], mean: &[f64], std: &[f64]) {
+    for row in values.chunks_exact_mut(mean.len()) {
+        for ((x, m), s) in row.iter_mut().zip(mean).zip(std) {
+            *x = *x * s + m;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A small deterministic generator so the tests need no crate.
+    fn noise(seed: &mut u64) -> f64 {
+        *seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((*seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    }
+
+    fn history(seed: u64, frames: usize) -> Vec<f64> {
+        let mut s = seed;
+        (0..frames * N_JOINTS * 3).map(|_| noise(&mut s) * 2.0).collect()
+    }
+
+    #[test]
+    fn round_trip_is_identity() {
+        for (seed, canonical) in [(1, true), (2, false), (3, true)] {
+            let h = history(seed, 5);
+            let f = Frame::from_history(&h, canonical);
+            let mut pose = vec![0.0; 5 * N_POSE];
+            let mut traj = vec![0.0; 5 * 3];
+            f.to_model(&h, &mut pose, &mut traj);
+            let stats = Stats {
+                pose_mean: (0..48).map(|i| i as f64 * 0.01).collect(),
+                pose_std: (0..48).map(|i| 0.1 + i as f64 * 0.01).collect(),
+                traj_mean: vec![0.1, -0.2, 0.3],
+                traj_std: vec![0.5, 0.4, 0.3],
+            };
+            normalise(&mut pose, &stats.pose_mean, &stats.pose_std);
+            normalise(&mut traj, &stats.traj_mean, &stats.traj_std);
+            denormalise(&mut pose, &stats.pose_mean, &stats.pose_std);
+            denormalise(&mut traj, &stats.traj_mean, &stats.traj_std);
+            let mut back = vec![0.0; h.len()];
+            f.to_world(&pose, &traj, &mut back);
+            for (a, b) in h.iter().zip(&back) {
+                assert!((a - b).abs() < 1e-12, "{a} vs {b}");
+            }
+        }
+    }
+
+    #[test]
+    fn last_hip_is_origin() {
+        let h = history(7, 5);
+        let f = Frame::from_history(&h, true);
+        let mut pose = vec![0.0; 5 * N_POSE];
+        let mut traj = vec![0.0; 15];
+        f.to_model(&h, &mut pose, &mut traj);
+        assert_eq!(&traj[12..15], &[0.0, 0.0, 0.0]);
+    }
+
+    /// A person whose left hip is at -x of the right hip faces +y: the rotation is 90 degrees.
+    #[test]
+    fn facing_plus_y_rotates_90_degrees() {
+        let mut h = vec![0.0; 5 * N_JOINTS * 3];
+        for t in 0..5 {
+            h[(t * N_JOINTS + RHIP) * 3] = 0.1;
+            h[(t * N_JOINTS + LHIP) * 3] = -0.1;
+        }
+        let f = Frame::from_history(&h, true);
+        assert!((f.cos - 0.0).abs() < 1e-15 && (f.sin - 1.0).abs() < 1e-15, "{f:?}");
+        // A step forward along +y becomes a step along +x in the model frame.
+        let mut joints = h.clone();
+        joints[1] = 1.0;
+        let mut pose = vec![0.0; 5 * N_POSE];
+        let mut traj = vec![0.0; 15];
+        f.to_model(&joints, &mut pose, &mut traj);
+        assert!((traj[0] - 1.0).abs() < 1e-15 && traj[1].abs() < 1e-15);
+    }
+
+    #[test]
+    fn degenerate_heading_is_identity() {
+        let mut h = history(9, 5);
+        for t in 0..5 {
+            for k in 0..3 {
+                let r = h[(t * N_JOINTS + RHIP) * 3 + k];
+                h[(t * N_JOINTS + LHIP) * 3 + k] = r + if k < 2 { 1e-11 } else { 0.3 };
+            }
+        }
+        let f = Frame::from_history(&h, true);
+        assert_eq!((f.cos, f.sin), (1.0, 0.0));
+        let off = Frame::from_history(&history(4, 5), false);
+        assert_eq!((off.cos, off.sin), (1.0, 0.0));
+    }
+
+    #[test]
+    fn stats_are_checked() {
+        let ok = serde_json::json!({
+            "pose_mean": vec![0.0; 48], "pose_std": vec![1.0; 48],
+            "traj_mean": vec![0.0; 3], "traj_std": vec![1.0; 3],
+        });
+        assert_eq!(Stats::from_json(&ok.to_string()).unwrap(), Stats::identity());
+        let mut short = ok.clone();
+        short["traj_std"] = serde_json::json!([1.0, 1.0]);
+        assert!(Stats::from_json(&short.to_string()).unwrap_err().to_string().contains("traj_std"));
+        let mut zero = ok.clone();
+        zero["pose_std"][7] = serde_json::json!(0.0);
+        assert!(Stats::from_json(&zero.to_string()).unwrap_err().to_string().contains("pose_std[7]"));
+        assert!(Stats::from_json("{}").is_err());
+    }
+}

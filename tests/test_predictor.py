@@ -1,0 +1,212 @@
+"""The Python API: results, determinism (bitwise), equivariance, and bad input."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import stpotr
+from stpotr import _core
+from training.reference import random_history
+
+
+@pytest.fixture(scope="module")
+def bundled() -> stpotr.Predictor:
+    return stpotr.Predictor.load()
+
+
+def test_bundled_model_loads_and_predicts(bundled: stpotr.Predictor, history: np.ndarray) -> None:
+    meta = bundled.metadata
+    assert meta["format"] == "stpotr"
+    assert bundled.config["name"] == "small"
+    p = bundled.predict(history[0])
+    assert p.joints.shape == (20, 17, 3) and p.joints.dtype == np.float64
+    assert p.trajectory.shape == (20, 3) and p.pose.shape == (20, 16, 3)
+    np.testing.assert_array_equal(p.trajectory, p.joints[:, 0])
+    np.testing.assert_array_equal(p.pose, p.joints[:, 1:] - p.joints[:, :1])
+    np.testing.assert_allclose(p.times, np.arange(1, 21) / 10)
+    batch = bundled.predict(history)
+    assert batch.joints.shape == (6, 20, 17, 3)
+
+
+def test_module_level_predict_uses_the_default(history: np.ndarray, bundled: stpotr.Predictor) -> None:
+    a = stpotr.predict(history[0]).joints
+    b = bundled.predict(history[0]).joints
+    assert a.tobytes() == b.tobytes()
+
+
+def test_float32_input_is_accepted(bundled: stpotr.Predictor, history: np.ndarray) -> None:
+    h32 = history.astype(np.float32)
+    a = bundled.predict(h32).joints
+    b = bundled.predict(h32.astype(np.float64)).joints
+    assert a.tobytes() == b.tobytes()
+
+
+def test_deterministic_across_calls_threads_and_batch_position(random_small: Path) -> None:
+    history = random_history(9, 5)
+    one = stpotr.Predictor.load(random_small, threads=1)
+    ref = one.predict(history).joints
+    assert one.predict(history).joints.tobytes() == ref.tobytes()
+    for threads in (2, 3, 8):
+        assert stpotr.Predictor.load(random_small, threads=threads).predict(history).joints.tobytes() == ref.tobytes()
+    for i in range(len(history)):
+        alone = one.predict(history[i]).joints
+        assert alone.tobytes() == ref[i].tobytes(), f"sample {i} differs alone vs in a batch"
+    shuffled = one.predict(history[::-1].copy()).joints
+    assert shuffled[::-1].tobytes() == ref.tobytes()
+
+
+def rot_z(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    angle=st.floats(-np.pi, np.pi),
+    shift=st.tuples(*[st.floats(-50.0, 50.0)] * 2, st.floats(-1.0, 1.0)),
+    seed=st.integers(0, 1000),
+)
+def test_prediction_is_equivariant(angle: float, shift: tuple[float, float, float], seed: int) -> None:
+    predictor = stpotr.Predictor.load()
+    history = random_history(2, seed)
+    r, t = rot_z(angle), np.array(shift)
+    base = predictor.predict(history).joints
+    moved = predictor.predict(history @ r.T + t).joints
+    err = np.abs(moved - (base @ r.T + t)).max()
+    assert err < 1e-4, f"equivariance error {err:.2e} m"
+
+
+BAD_SHAPES = [(17, 3), (4, 17, 3), (5, 16, 3), (5, 17, 2), (2, 6, 17, 3), (1, 1, 5, 17, 3), (0, 5, 17, 3)]
+
+
+@pytest.mark.parametrize("shape", BAD_SHAPES)
+def test_wrong_shape_is_rejected(bundled: stpotr.Predictor, shape: tuple[int, ...]) -> None:
+    with pytest.raises(ValueError, match="shape"):
+        bundled.predict(np.zeros(shape))
+
+
+@pytest.mark.parametrize("dtype", [np.int64, np.int32, np.complex128, np.float16, object, bool])
+def test_wrong_dtype_is_rejected(bundled: stpotr.Predictor, dtype: type) -> None:
+    with pytest.raises(TypeError, match="dtype"):
+        bundled.predict(np.zeros((5, 17, 3), dtype=dtype))
+
+
+def test_non_array_input_is_rejected(bundled: stpotr.Predictor) -> None:
+    with pytest.raises((TypeError, ValueError)):
+        bundled.predict("not an array")  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("value", [np.nan, np.inf, -np.inf])
+def test_non_finite_history_is_rejected(bundled: stpotr.Predictor, history: np.ndarray, value: float) -> None:
+    bad = history.copy()
+    bad[3, 2, 7, 1] = value
+    with pytest.raises(ValueError, match=r"(?i)nan|infinite|finite") as info:
+        bundled.predict(bad)
+    assert "batch 3" in str(info.value) and "frame 2" in str(info.value) and "joint 7" in str(info.value)
+
+
+def test_non_contiguous_input_is_handled(bundled: stpotr.Predictor, history: np.ndarray) -> None:
+    strided = np.asfortranarray(history)
+    assert bundled.predict(strided).joints.tobytes() == bundled.predict(history).joints.tobytes()
+
+
+def test_missing_file(tmp_path: Path) -> None:
+    with pytest.raises(FileNotFoundError, match="nope.safetensors"):
+        stpotr.Predictor.load(tmp_path / "nope.safetensors")
+
+
+def test_directory_instead_of_file(tmp_path: Path) -> None:
+    with pytest.raises(OSError):
+        stpotr.Predictor.load(tmp_path)
+
+
+@pytest.mark.parametrize("keep", [0, 7, 100, 0.5, 0.999])
+def test_truncated_file(tmp_path: Path, random_small: Path, keep: float) -> None:
+    data = random_small.read_bytes()
+    n = int(len(data) * keep) if isinstance(keep, float) else keep
+    bad = tmp_path / "truncated.safetensors"
+    bad.write_bytes(data[:n])
+    with pytest.raises(_core.WeightsError):
+        stpotr.Predictor.load(bad)
+
+
+def test_garbage_and_hostile_headers(tmp_path: Path) -> None:
+    cases = {
+        "garbage": b"\x00\x01 definitely not safetensors" * 10,
+        "huge_header_len": (2**62).to_bytes(8, "little") + b"{}",
+        "header_not_json": (5).to_bytes(8, "little") + b"{nope",
+        "huge_shape": _header({"t": {"dtype": "F32", "shape": [2**40, 2**40], "data_offsets": [0, 4]}}) + b"\0" * 4,
+    }
+    for name, data in cases.items():
+        path = tmp_path / f"{name}.safetensors"
+        path.write_bytes(data)
+        with pytest.raises(_core.WeightsError):
+            stpotr.Predictor.load(path)
+
+
+def _header(obj: dict[str, object]) -> bytes:
+    import json
+
+    text = json.dumps(obj).encode()
+    return len(text).to_bytes(8, "little") + text
+
+
+def test_mismatched_tensor_is_named(tmp_path: Path) -> None:
+    import torch
+    from safetensors.torch import load_file, save_file
+    from safetensors import safe_open
+
+    from training import export
+    from training.model import SMALL
+    from training.reference import random_model, random_stats
+
+    path = export.save(random_model(SMALL, 1), random_stats(1), tmp_path / "ok.safetensors")
+    with safe_open(str(path), framework="pt") as f:
+        meta = f.metadata()
+    tensors = load_file(str(path))
+    name = "traj.decoder.1.ffn.up.weight"
+
+    reshaped = dict(tensors)
+    reshaped[name] = torch.zeros(3, 3)
+    save_file(reshaped, str(tmp_path / "reshaped.safetensors"), metadata=meta)
+    with pytest.raises(_core.WeightsError, match=name.replace(".", r"\.")):
+        stpotr.Predictor.load(tmp_path / "reshaped.safetensors")
+
+    missing = {k: v for k, v in tensors.items() if k != name}
+    save_file(missing, str(tmp_path / "missing.safetensors"), metadata=meta)
+    with pytest.raises(_core.WeightsError, match=name.replace(".", r"\.")):
+        stpotr.Predictor.load(tmp_path / "missing.safetensors")
+
+    half = dict(tensors)
+    half[name] = tensors[name].half()
+    save_file(half, str(tmp_path / "f16.safetensors"), metadata=meta)
+    with pytest.raises(_core.WeightsError, match=name.replace(".", r"\.")):
+        stpotr.Predictor.load(tmp_path / "f16.safetensors")
+
+    nan = dict(tensors)
+    nan[name] = tensors[name].clone()
+    nan[name][0, 0] = float("nan")
+    save_file(nan, str(tmp_path / "nan.safetensors"), metadata=meta)
+    with pytest.raises(_core.WeightsError, match=name.replace(".", r"\.")):
+        stpotr.Predictor.load(tmp_path / "nan.safetensors")
+
+    save_file(tensors, str(tmp_path / "nometa.safetensors"))
+    with pytest.raises(_core.WeightsError, match="metadata|format"):
+        stpotr.Predictor.load(tmp_path / "nometa.safetensors")
+
+
+@pytest.mark.parametrize("threads", [0, -1, 1.5, True])
+def test_bad_thread_count(threads: object) -> None:
+    with pytest.raises(ValueError, match="threads"):
+        stpotr.Predictor.load(threads=threads)  # type: ignore[arg-type]
+
+
+def test_from_bytes_matches_load(random_small: Path, history: np.ndarray) -> None:
+    a = _core.Model.from_bytes(random_small.read_bytes()).predict(history)
+    b = _core.Model.load(str(random_small)).predict(history)
+    assert a.tobytes() == b.tobytes()

@@ -1,0 +1,20 @@
+"""The `_core.pyi` stubs match the compiled extension, and the package type-checks."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+
+def test_stubtest() -> None:
+    result = subprocess.run(
+        [sys.executable, "-m", "mypy.stubtest", "stpotr._core"], capture_output=True, text=True
+    )
+    assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_package_ships_py_typed() -> None:
+    from importlib import resources
+
+    assert (resources.files("stpotr") / "py.typed").is_file()
+    assert (resources.files("stpotr") / "_core.pyi").is_file()

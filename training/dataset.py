@@ -1,0 +1,107 @@
+"""Training data: real recordings split by recording and by time segment, then windowed.
+
+Splits are made on the source frames *before* resampling and windowing (SPEC section 4): the
+phase offsets of one recording and overlapping windows are near-duplicates, so a split by window
+index would leak. Test recordings are held out whole; validation is the last part (in time) of
+each training recording.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from stpotr import data as sd
+
+N_IN, N_OUT = 5, 20
+VAL_FRACTION = 0.15
+
+# Held out whole from training and validation; evaluated in the closing note and `stpotr eval`.
+PERMISSIVE_TEST = ("climb/mocap_climb_seq_0",)
+LAFAN1 = ("lafan1/test", "lafan1/test2")
+
+
+@dataclass
+class Data:
+    train_x: np.ndarray
+    train_y: np.ndarray
+    val_x: np.ndarray
+    val_y: np.ndarray
+    train_names: list[str] = field(default_factory=list)
+    val_names: list[str] = field(default_factory=list)
+    test_names: list[str] = field(default_factory=list)
+
+
+def windows_of(joints: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
+    """Every 10 Hz phase of a recording part, cut into (5 in, 20 out) windows with stride 1."""
+    seqs = [s for s in sd.resample_phases(joints, fps, 10.0) if len(s) >= N_IN + N_OUT]
+    if not seqs:
+        return np.zeros((0, N_IN, 17, 3)), np.zeros((0, N_OUT, 17, 3))
+    return sd.make_windows(seqs, N_IN, N_OUT, stride=1)
+
+
+def build(train: list[str], test: list[str], mirror: bool = True) -> Data:
+    parts: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {"train": [], "val": []}
+    for name in train:
+        rec = sd.load_recording(name)
+        cut = int(round(len(rec.joints) * (1 - VAL_FRACTION)))
+        segments = {"train": rec.joints[:cut], "val": rec.joints[cut:]}
+        for split, joints in segments.items():
+            parts[split].append(windows_of(joints, rec.fps))
+            if mirror and split == "train":
+                parts[split].append(windows_of(sd.mirror(joints), rec.fps))
+
+    def cat(split: str, i: int) -> np.ndarray:
+        return np.concatenate([p[i] for p in parts[split]], axis=0)
+
+    return Data(cat("train", 0), cat("train", 1), cat("val", 0), cat("val", 1), train, train, test)
+
+
+def permissive() -> Data:
+    names = [r.name for r in sd.list_recordings(permissive_only=True) if r.name not in PERMISSIVE_TEST]
+    return build(names, list(PERMISSIVE_TEST))
+
+
+DATASETS = {"permissive": permissive}
+
+
+def load(name: str) -> Data:
+    return DATASETS[name]()
+
+
+def synthetic_walk(rng: np.random.Generator, seconds: float, fps: float = 30.0) -> np.ndarray:
+    """A crude procedural walker (T, 17, 3): for tests, never for shipped weights."""
+    t = np.arange(int(seconds * fps)) / fps
+    speed = 0.8 + 0.4 * np.sin(2 * np.pi * t / rng.uniform(4, 9) + rng.uniform(0, 6))
+    yaw = np.cumsum(0.4 * np.sin(2 * np.pi * t / rng.uniform(3, 7) + rng.uniform(0, 6))) / fps
+    pos = np.cumsum(np.stack([speed * np.cos(yaw), speed * np.sin(yaw)], -1), axis=0) / fps
+    phase = 2 * np.pi * 1.8 * t
+    body = np.array(
+        [
+            [0, 0, 0.9], [0, -0.1, 0.9], [0, -0.1, 0.5], [0, -0.1, 0.08], [0, 0.1, 0.9], [0, 0.1, 0.5],
+            [0, 0.1, 0.08], [0, 0, 1.1], [0, 0, 1.35], [0.05, 0, 1.5], [0.05, 0, 1.62], [0, 0.18, 1.38],
+            [0, 0.2, 1.1], [0.05, 0.2, 0.85], [0, -0.18, 1.38], [0, -0.2, 1.1], [0.05, -0.2, 0.85],
+        ]
+    )
+    local = np.repeat(body[None], len(t), axis=0)
+    swing = 0.25 * np.sin(phase)
+    local[:, [2, 3], 0] += swing[:, None] * np.array([0.5, 1.0])
+    local[:, [5, 6], 0] -= swing[:, None] * np.array([0.5, 1.0])
+    local[:, [12, 13], 0] -= swing[:, None] * 0.5
+    local[:, [15, 16], 0] += swing[:, None] * 0.5
+    local[:, :, 2] += 0.02 * np.cos(2 * phase)[:, None]
+    c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+    out = np.stack([c * local[..., 0] - s * local[..., 1], s * local[..., 0] + c * local[..., 1], local[..., 2]], -1)
+    out[..., :2] += pos[:, None, :]
+    return out
+
+
+def synthetic(seed: int) -> Data:
+    """Synthetic walkers split like real data: for the training tests (fast, no download)."""
+    rng = np.random.default_rng(seed)
+    train = [windows_of(synthetic_walk(rng, 20.0), 30.0) for _ in range(3)]
+    val = [windows_of(synthetic_walk(rng, 8.0), 30.0)]
+    tx, ty = (np.concatenate([w[i] for w in train]) for i in (0, 1))
+    vx, vy = (np.concatenate([w[i] for w in val]) for i in (0, 1))
+    return Data(tx, ty, vx, vy, ["synthetic/train"], ["synthetic/val"], [])

@@ -1,0 +1,187 @@
+"""Train STPOTR and export the best checkpoint (chosen on the validation split) to safetensors.
+
+    python -m training.train --config small --out python/stpotr/weights/small.safetensors
+
+AdamW, a linear warm-up stepped every optimisation step (the released code stepped it once per
+50 epochs: SPEC defect 3), cosine decay, gradient-norm clipping, deep supervision (the loss is
+the mean over every decoder layer's output), seeded, resumable from `<run>/last.pt`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import shlex
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from training import dataset, export, frame
+from training.model import ABLATIONS, CONFIGS, STPOTR, Config
+
+
+@dataclass
+class Batch:
+    pose: torch.Tensor  # (B, M, 48) normalised
+    traj: torch.Tensor  # (B, M, 3)
+    pose_y: torch.Tensor  # (B, N, 48)
+    traj_y: torch.Tensor  # (B, N, 3)
+
+
+def to_model_frame(x: np.ndarray, y: np.ndarray, stats: frame.Stats, canonical: bool) -> Batch:
+    """World windows -> normalised model-frame tensors, with the transform taken from the history only."""
+    origin, cs = frame.transform(x, canonical)
+    px, tx = frame.normalise(*frame.to_model(x, origin, cs), stats)
+    py, ty = frame.normalise(*frame.to_model(y, origin, cs), stats)
+    f = lambda a: torch.from_numpy(a).float()  # noqa: E731
+    return Batch(f(px), f(tx), f(py), f(ty))
+
+
+def loss_fn(model: STPOTR, b: Batch) -> torch.Tensor:
+    pose_out, traj_out = model(b.pose, b.traj)
+    layers = [
+        torch.mean((p - b.pose_y) ** 2) + torch.mean((t - b.traj_y) ** 2)
+        for p, t in zip(pose_out, traj_out, strict=True)
+    ]
+    return torch.stack(layers).mean()
+
+
+@torch.no_grad()
+def validate(model: STPOTR, b: Batch, stats: frame.Stats) -> float:
+    """Pose ADE (48-norm) + trajectory ADE in metres on the validation split (model frame)."""
+    model.eval()
+    pose_out, traj_out = model(b.pose, b.traj)
+    model.train()
+    ps = torch.from_numpy(stats.pose_std).float()
+    ts = torch.from_numpy(stats.traj_std).float()
+    pose_err = ((pose_out[-1] - b.pose_y) * ps).norm(dim=-1).mean()
+    traj_err = ((traj_out[-1] - b.traj_y) * ts).norm(dim=-1).mean()
+    return float(pose_err + traj_err)
+
+
+def lr_at(step: int, base: float, warmup: int, total: int) -> float:
+    if step < warmup:
+        return base * (step + 1) / warmup
+    progress = (step - warmup) / max(1, total - warmup)
+    return base * (0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * progress)))
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--config", default="small", choices=sorted(CONFIGS))
+    ap.add_argument("--ablation", default="full", choices=sorted(ABLATIONS))
+    ap.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE", help="override config fields")
+    ap.add_argument("--out", type=Path, required=True, help="the exported .safetensors file")
+    ap.add_argument("--run-dir", type=Path, default=None, help="checkpoints (default runs/<out stem>)")
+    ap.add_argument("--steps", type=int, default=6000)
+    ap.add_argument("--batch", type=int, default=64)
+    ap.add_argument("--lr", type=float, default=5e-4)
+    ap.add_argument("--weight-decay", type=float, default=1e-4)
+    ap.add_argument("--warmup", type=int, default=500)
+    ap.add_argument("--clip", type=float, default=1.0)
+    ap.add_argument("--eval-every", type=int, default=250)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--data", default="permissive", choices=sorted(dataset.DATASETS))
+    ap.add_argument("--synthetic", action="store_true", help="train on synthetic walkers (tests only)")
+    ap.add_argument("--resume", action="store_true", help="continue from <run-dir>/last.pt")
+    ap.add_argument("--stop-after", type=int, default=None, help="checkpoint and stop after N steps (tests)")
+    args = ap.parse_args(argv)
+
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(args.seed)
+    cfg = CONFIGS[args.config].replace(**ABLATIONS[args.ablation])
+    overrides = {}
+    for item in args.set:
+        key, _, value = item.partition("=")
+        current = getattr(cfg, key)
+        overrides[key] = type(current)(value) if not isinstance(current, bool) else value == "true"
+    cfg = cfg.replace(**overrides, name=cfg.name if args.ablation == "full" else f"{cfg.name}-{args.ablation}")
+
+    data = dataset.synthetic(args.seed) if args.synthetic else dataset.load(args.data)
+    stats = frame.compute_stats(data.train_x, data.train_y, cfg.canonical_frame)
+    val = to_model_frame(data.val_x, data.val_y, stats, cfg.canonical_frame)
+    print(
+        f"train windows {len(data.train_x)}, val windows {len(data.val_x)}; "
+        f"train {data.train_names}; val {data.val_names}",
+        file=sys.stderr,
+    )
+
+    model = STPOTR(cfg)
+    opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=args.weight_decay)
+    run_dir = args.run_dir or Path("runs") / args.out.stem
+    run_dir.mkdir(parents=True, exist_ok=True)
+    step, best, best_step = 0, float("inf"), -1
+    if args.resume and (run_dir / "last.pt").exists():
+        ck = torch.load(run_dir / "last.pt", weights_only=False)
+        model.load_state_dict(ck["model"])
+        opt.load_state_dict(ck["opt"])
+        step, best, best_step = ck["step"], ck["best"], ck["best_step"]
+        torch.set_rng_state(ck["torch_rng"])
+        print(f"resumed at step {step}", file=sys.stderr)
+
+    n = len(data.train_x)
+    model.train()
+    bar = tqdm(total=args.steps, initial=step, desc=f"train {cfg.name}", unit="step", file=sys.stderr)
+    t0 = time.time()
+    stop_at = args.steps if args.stop_after is None else min(args.steps, step + args.stop_after)
+    while step < stop_at:
+        # The batch of step s depends on (seed, s) alone, so a resumed run sees the same data.
+        rng = np.random.default_rng([args.seed, step])
+        idx = rng.integers(0, n, args.batch)
+        b = to_model_frame(data.train_x[idx], data.train_y[idx], stats, cfg.canonical_frame)
+        for g in opt.param_groups:
+            g["lr"] = lr_at(step, args.lr, args.warmup, args.steps)
+        loss = loss_fn(model, b)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), args.clip)
+        opt.step()
+        step += 1
+        bar.update(1)
+        if step % args.eval_every == 0 or step == stop_at:
+            v = validate(model, val, stats)
+            if v < best:
+                best, best_step = v, step
+                torch.save(model.state_dict(), run_dir / "best.pt")
+            torch.save(
+                {
+                    "model": model.state_dict(),
+                    "opt": opt.state_dict(),
+                    "step": step,
+                    "best": best,
+                    "best_step": best_step,
+                    "torch_rng": torch.get_rng_state(),
+                },
+                run_dir / "last.pt",
+            )
+            bar.set_postfix(loss=f"{loss.item():.4f}", val=f"{v:.4f}", best=f"{best:.4f}@{best_step}")
+    bar.close()
+    if step < args.steps:
+        print(f"stopped at step {step}; continue with --resume", file=sys.stderr)
+        return
+
+    model.load_state_dict(torch.load(run_dir / "best.pt"))
+    info = {
+        "command": "python -m training.train " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:])),
+        "data": args.data if not args.synthetic else "synthetic",
+        "train_recordings": data.train_names,
+        "val_recordings": data.val_names,
+        "test_recordings": data.test_names,
+        "steps": args.steps,
+        "best_step": best_step,
+        "val_metric_m": best,
+        "seed": args.seed,
+        "train_seconds": round(time.time() - t0, 1),
+    }
+    export.save(model, stats, args.out, info)
+    print(f"best val {best:.4f} m at step {best_step}; wrote {args.out}", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()
