@@ -44,7 +44,10 @@ class Bvh:
 
     @property
     def fps(self) -> float:
-        return 1.0 / self.frame_time
+        """1 / Frame Time, snapped to a whole rate within 0.05% (files round it: 0.033333, .0083333)."""
+        fps = 1.0 / self.frame_time
+        whole = round(fps)
+        return float(whole) if whole > 0 and abs(fps - whole) < 5e-4 * whole else fps
 
     @property
     def num_frames(self) -> int:
@@ -138,11 +141,16 @@ def parse_bvh(text: str, source: str = "<string>") -> Bvh:
         raise tok.error(f"Frame Time must be positive, found {frame_time}")
     n_channels = sum(len(j.channels) for j in joints)
     values = tok.items[tok.pos :]
-    if len(values) != n_frames * n_channels:
+    if n_channels == 0:
+        raise ValueError(f"BVH {source}: no joint has any channel")
+    if len(values) < n_frames * n_channels or len(values) % n_channels:
         raise ValueError(
             f"BVH {source}: MOTION has {len(values)} values, expected {n_frames} frames x "
             f"{n_channels} channels = {n_frames * n_channels}"
         )
+    # Whole extra rows beyond the declared count are dropped: Boxing_Toes.bvh declares 3069 frames
+    # and holds 3070, and "Frames:" is what the file states.
+    values = values[: n_frames * n_channels]
     try:
         motion = np.array(values, dtype=np.float64).reshape(n_frames, n_channels)
     except ValueError:
@@ -213,18 +221,22 @@ def bvh_recording(
     source: str,
     permissive: bool = True,
     y_up: bool = True,
+    shift_floor: bool = False,
 ) -> Recording:
-    """Map a parsed BVH to the 17 canonical joints, in metres, z-up, feet on the floor.
+    """Map a parsed BVH to the 17 canonical joints, in metres, z-up.
 
-    BVH takes carry no floor definition, so z is shifted to the feet (skeleton.shift_to_floor).
+    ``shift_floor`` moves z so that the feet's 1st height percentile is 0 (skeleton.shift_to_floor),
+    for takes without a floor. The takes of SPEC section 4 all have one at y = 0 (toes' 1st
+    percentile within -2..+6 cm of it, ankles 5-10 cm above), so they keep it, like DeepMimic's
+    and the climbing takes' floors; shifting would put the ankles, not the soles, on the floor.
     """
-    positions = forward_kinematics(bvh)[:, joint_map.indices(bvh.names)] * metres_per_unit
+    positions = joint_map.extract(forward_kinematics(bvh), bvh.names) * metres_per_unit
     if y_up:
         positions = y_up_to_z_up(positions)
     return Recording(
         name=name,
         fps=bvh.fps,
-        joints=shift_to_floor(positions),
+        joints=shift_to_floor(positions) if shift_floor else positions,
         licence=licence,
         source=source,
         permissive=permissive,

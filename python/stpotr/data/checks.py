@@ -29,10 +29,12 @@ class RecordingStats:
     shin_std: float
     walking_frames: int  # frames whose horizontal hip speed exceeds WALKING_SPEED
     left_on_left: float  # fraction of walking frames with the left hip on the left; nan if none
+    knee_left_on_left: float  # the same with the facing taken from the bent knees (walking backwards-proof)
 
 
 def _bone(joints: np.ndarray, a: int, b: int) -> np.ndarray:
-    return np.linalg.norm(joints[:, a] - joints[:, b], axis=-1)
+    out: np.ndarray = np.linalg.norm(joints[:, a] - joints[:, b], axis=-1)
+    return out
 
 
 def recording_stats(rec: Recording) -> RecordingStats:
@@ -48,6 +50,12 @@ def recording_stats(rec: Recording) -> RecordingStats:
     side = j[:, LHIP, :2] - j[:, RHIP, :2]
     cross = vel[:, 0] * side[:, 1] - vel[:, 1] * side[:, 0]
     walking = speed > WALKING_SPEED
+    # Knees bend forward: the knee's offset from the hip-ankle midpoint points where the body faces.
+    knee_fwd = sum(
+        j[:, kn, :2] - 0.5 * (j[:, hp, :2] + j[:, an, :2]) for hp, kn, an in ((1, 2, 3), (4, 5, 6))
+    )
+    bent = np.linalg.norm(knee_fwd, axis=-1) > 0.05
+    knee_cross = knee_fwd[:, 0] * side[:, 1] - knee_fwd[:, 1] * side[:, 0]
     thighs = np.stack([_bone(j, RHIP, 2), _bone(j, LHIP, 5)])
     shins = np.stack([_bone(j, 2, 3), _bone(j, 5, 6)])
     return RecordingStats(
@@ -65,4 +73,5 @@ def recording_stats(rec: Recording) -> RecordingStats:
         shin_std=float(shins.std(axis=1).max()),
         walking_frames=int(walking.sum()),
         left_on_left=float((cross[walking] > 0).mean()) if walking.any() else float("nan"),
+        knee_left_on_left=float((knee_cross[bent] > 0).mean()) if bent.any() else float("nan"),
     )

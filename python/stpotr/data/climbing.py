@@ -52,7 +52,7 @@ def load_climbing(
         raise ValueError(f"climbing {path}: expected (T, {len(CLIMB_JOINT_NAMES)}, 3), got {data.shape}")
     if not np.isfinite(data).all():
         raise ValueError(f"climbing {path}: contains NaN or infinite values")
-    joints = data[:, CLIMB_MAP.indices(CLIMB_JOINT_NAMES)].astype(np.float64)
+    joints = CLIMB_MAP.extract(data, CLIMB_JOINT_NAMES)
     return Recording(
         name=name or f"climb/{path.stem}",
         fps=fps,

@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from .motion import Recording
-from .skeleton import DEEPMIMIC_MAP, LHIP, RHIP, y_up_to_z_up
+from .skeleton import DEEPMIMIC_MAP, y_up_to_z_up
 
 URDF_SCALE = 0.25  # pybullet loads humanoid.urdf with globalScaling=0.25 (SPEC section 4)
 
@@ -128,7 +128,8 @@ def axis_angle_matrices(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     k = np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis)
     kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
     a = np.asarray(angle, dtype=np.float64)[:, None, None]
-    return np.eye(3) + np.sin(a) * kx + (1 - np.cos(a)) * (kx @ kx)
+    out: np.ndarray = np.eye(3) + np.sin(a) * kx + (1 - np.cos(a)) * (kx @ kx)
+    return out
 
 
 def deepmimic_fk(frames: np.ndarray, humanoid: Humanoid) -> dict[str, np.ndarray]:
@@ -173,16 +174,16 @@ def _uniform(times: np.ndarray, values: np.ndarray, fps: float) -> np.ndarray:
 
 
 def _yaw_transform(first: np.ndarray, last: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Rotation about z and translation taking pose ``first`` (17, 3) onto ``last`` (heading from the hip line)."""
+    """Rotation about z and ground translation that best map pose ``first`` (17, 3) onto ``last``.
 
-    def heading(p: np.ndarray) -> float:
-        d = p[LHIP] - p[RHIP]
-        return float(np.arctan2(d[1], d[0]))
-
-    a = heading(last) - heading(first)
+    Least squares over all joints (2-D Kabsch): the hip line alone sways by several degrees in a gait cycle.
+    """
+    ca, cb = first[:, :2].mean(axis=0), last[:, :2].mean(axis=0)
+    pa, pb = first[:, :2] - ca, last[:, :2] - cb
+    a = np.arctan2(float((pa[:, 0] * pb[:, 1] - pa[:, 1] * pb[:, 0]).sum()), float((pa * pb).sum()))
     r = np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]])
-    shift = last[0] - r @ first[0]
-    shift[2] = 0.0
+    shift = np.zeros(3)
+    shift[:2] = cb - r[:2, :2] @ ca
     return r, shift
 
 
@@ -192,7 +193,9 @@ def tile_loop(joints: np.ndarray, min_frames: int) -> np.ndarray:
     The last frame of a "wrap" clip is the first frame of the next cycle, so each new cycle is the
     clip moved by the yaw and ground translation that the clip itself makes from first to last
     frame (the same idea as DeepMimic's cycle offset, with the heading change too so turning clips
-    keep turning). Repeats add no new motion: split such a clip by recording, never by time segment.
+    keep turning). The shipped loops close only approximately: the seam adds up to 2-8 cm
+    (run: 19 cm, about one frame's motion) to one frame step per cycle. Repeats add no new motion:
+    split such a clip by recording, never by time segment.
     """
     if joints.shape[0] >= min_frames or joints.shape[0] < 2:
         return joints
@@ -238,13 +241,16 @@ def load_deepmimic(
         raise ValueError(f"DeepMimic {path}: 'Frames' rows are not all numbers of equal length") from None
     if frames.ndim != 2 or frames.shape[1] != ROW_LENGTH:
         raise ValueError(
-            f"DeepMimic {path}: each frame must have {ROW_LENGTH} numbers (humanoid layout), got shape {frames.shape}"
+            f"DeepMimic {path}: each frame must have {ROW_LENGTH} numbers (humanoid layout), "
+            f"got shape {frames.shape}"
         )
     if frames.shape[0] < 2:
         raise ValueError(f"DeepMimic {path}: needs at least 2 frames, got {frames.shape[0]}")
     durations = frames[:-1, 0]  # the last row's duration leads nowhere
     if np.any(durations <= 0):
-        raise ValueError(f"DeepMimic {path}: frame durations must be positive (row {int(np.argmin(durations))})")
+        raise ValueError(
+            f"DeepMimic {path}: frame durations must be positive (row {int(np.argmin(durations))})"
+        )
     times = np.concatenate([[0.0], np.cumsum(durations)])
     fps = 1.0 / float(np.median(durations))
     points = deepmimic_fk(frames, read_humanoid_urdf(urdf))

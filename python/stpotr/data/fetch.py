@@ -87,7 +87,9 @@ def _run(cmd: list[str]) -> subprocess.CompletedProcess[str]:
 
 
 def _pip_download(package: Package, tmp: Path) -> Path:
-    binary = ["--no-binary", package.spec.split("==")[0]] if package.kind == "sdist" else ["--only-binary=:all:"]
+    binary = (
+        ["--no-binary", package.spec.split("==")[0]] if package.kind == "sdist" else ["--only-binary=:all:"]
+    )
     cmd = [sys.executable, "-m", "pip", "download", "--no-deps", *binary, package.spec, "-d", str(tmp)]
     result = _run(cmd)
     if result.returncode != 0:
@@ -106,7 +108,9 @@ def _apt_download(package: Package, tmp: Path) -> Path:
         # A fresh machine may have no package lists yet: refresh them once and retry.
         update = _run(["apt-get", "update"])
         if update.returncode != 0:
-            raise RuntimeError(f"`apt-get download` failed and `apt-get update` failed too:\n{update.stderr.strip()}")
+            raise RuntimeError(
+                f"`apt-get download` failed and `apt-get update` failed too:\n{update.stderr.strip()}"
+            )
         result = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True, check=False)
         if result.returncode != 0:
             raise RuntimeError(f"`{' '.join(cmd)}` failed:\n{result.stderr.strip()}")

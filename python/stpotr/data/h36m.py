@@ -29,7 +29,9 @@ def load_h36m(path: str | Path, subjects: tuple[str, ...] | list[str] | None = N
     """
     path = Path(path)
     if not path.exists():
-        raise FileNotFoundError(f"{path} not found: Human3.6M is licence-gated, obtain data_3d_h36m.npz yourself")
+        raise FileNotFoundError(
+            f"{path} not found: Human3.6M is licence-gated, obtain data_3d_h36m.npz yourself"
+        )
     with np.load(path, allow_pickle=True) as npz:
         if "positions_3d" not in npz.files:
             raise ValueError(f"{path}: no 'positions_3d' key (has {npz.files})")

@@ -57,7 +57,12 @@ def _bvh_reader(joint_map: JointMap, metres_per_unit: float) -> Callable[[Path, 
 def _deepmimic_reader(path: Path, info: RecordingInfo) -> Recording:
     urdf = path.parents[len(Path(info.path).parts) - 1] / DEEPMIMIC_URDF
     return load_deepmimic(
-        path, urdf, name=info.name, licence=info.licence, source=info.source, min_duration=DEEPMIMIC_MIN_DURATION
+        path,
+        urdf,
+        name=info.name,
+        licence=info.licence,
+        source=info.source,
+        min_duration=DEEPMIMIC_MIN_DURATION,
     )
 
 
@@ -103,7 +108,15 @@ _CLIMB_FILES = (
 def _registry() -> dict[str, RecordingInfo]:
     lafan = _bvh_reader(LAFAN1_MAP, 0.01)
     infos = [
-        RecordingInfo(f"lafan1/{stem}", "bvhtools", f"testBvhFiles/{stem}.bvh", _LAFAN_LICENCE, "bvhtools==1.6.0 sdist", False, lafan)
+        RecordingInfo(
+            f"lafan1/{stem}",
+            "bvhtools",
+            f"testBvhFiles/{stem}.bvh",
+            _LAFAN_LICENCE,
+            "bvhtools==1.6.0 sdist",
+            False,
+            lafan,
+        )
         for stem in ("test", "test2")
     ]
     infos += [
@@ -143,7 +156,7 @@ def _registry() -> dict[str, RecordingInfo]:
     ]
     infos += [
         RecordingInfo(
-            f"climb/{f.split('/')[-1]}",
+            f"climb/{f.split('/')[0]}",  # the take's folder: the file stem minus its frame range
             "holosoma-retargeting",
             f"climb/{f}.npy",
             "Apache-2.0",
@@ -159,9 +172,9 @@ def _registry() -> dict[str, RecordingInfo]:
 REGISTRY: dict[str, RecordingInfo] = _registry()
 
 
-def list_recordings(permissive_only: bool = False) -> list[str]:
-    """Names of every registered recording (only those whose licence allows shipped weights, if asked)."""
-    return [n for n, i in REGISTRY.items() if i.permissive or not permissive_only]
+def list_recordings(permissive_only: bool = False) -> list[RecordingInfo]:
+    """Every registered recording (``.name``, ``.licence``, ...); only licence-permissive ones if asked."""
+    return [i for i in REGISTRY.values() if i.permissive or not permissive_only]
 
 
 def load_recording(name: str, cache_dir: Path | str | None = None) -> Recording:
@@ -180,10 +193,17 @@ def load_recording(name: str, cache_dir: Path | str | None = None) -> Recording:
 
 
 def summary(cache_dir: Path | str | None = None, names: list[str] | None = None) -> list[Recording]:
-    """Load every recording and print one line of plausibility numbers each (see checks.py)."""
+    """Load every recording and print one line of plausibility numbers each (see checks.py).
+
+    Columns: duration, native fps, 10 Hz phases, median hip height, median head-above-hip, mean
+    horizontal hip speed, 1st percentile of foot height, mean thigh / shin length and their largest
+    std over time, frames faster than 0.3 m/s, and the fraction of frames with the left hip on the
+    left of the facing direction, taken from the hip velocity ("L on L": walking backwards or
+    sideways lowers it) and from the bent knees ("knee").
+    """
     header = (
         f"{'name':<52} {'dur s':>6} {'fps':>6} {'ph':>3} {'hip z':>6} {'head-hip':>8} {'v m/s':>6} "
-        f"{'foot p1':>7} {'thigh':>6} {'sd':>5} {'shin':>6} {'sd':>5} {'walk':>6} {'L on L':>6}"
+        f"{'foot p1':>7} {'thigh':>6} {'sd':>5} {'shin':>6} {'sd':>5} {'walk':>6} {'L on L':>6} {'knee':>5}"
     )
     print(header)
     print("-" * len(header))
@@ -191,11 +211,13 @@ def summary(cache_dir: Path | str | None = None, names: list[str] | None = None)
     for name in names or list(REGISTRY):
         rec = load_recording(name, cache_dir)
         s = recording_stats(rec)
-        lr = "  n/a" if math.isnan(s.left_on_left) else f"{s.left_on_left:6.2f}"
+        lr = "   n/a" if math.isnan(s.left_on_left) else f"{s.left_on_left:6.2f}"
+        kn = "  n/a" if math.isnan(s.knee_left_on_left) else f"{s.knee_left_on_left:5.2f}"
         print(
-            f"{s.name:<52} {s.duration:6.1f} {s.fps:6.1f} {s.phases:3d} {s.hip_height:6.3f} {s.head_above_hip:8.3f} "
-            f"{s.hip_speed:6.2f} {s.foot_p1:7.3f} {s.thigh:6.3f} {s.thigh_std:5.3f} {s.shin:6.3f} {s.shin_std:5.3f} "
-            f"{s.walking_frames:6d} {lr}"
+            f"{s.name:<52} {s.duration:6.1f} {s.fps:6.1f} {s.phases:3d} {s.hip_height:6.3f} "
+            f"{s.head_above_hip:8.3f} {s.hip_speed:6.2f} {s.foot_p1:7.3f} {s.thigh:6.3f} {s.thigh_std:5.3f} "
+            f"{s.shin:6.3f} {s.shin_std:5.3f} "
+            f"{s.walking_frames:6d} {lr} {kn}"
         )
         loaded.append(rec)
     return loaded

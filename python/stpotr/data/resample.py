@@ -21,10 +21,14 @@ def phase_count(fps: float, target_fps: float = TARGET_FPS) -> int:
     ratio = fps / target_fps
     if ratio < 1.0 - 1e-9:
         raise ValueError(f"cannot resample {fps} fps up to {target_fps} fps")
-    nearest = round(ratio)
-    if abs(ratio - nearest) < 1e-6:
-        return int(nearest)
+    if _is_integer(ratio):
+        return round(ratio)
     return math.ceil(ratio)
+
+
+def _is_integer(ratio: float) -> bool:
+    # Rates derived from rounded frame times (1 / 0.033333) miss a whole ratio by ~1e-5.
+    return abs(ratio - round(ratio)) < 1e-4 * max(1.0, ratio)
 
 
 def resample_phases(joints: np.ndarray, fps: float, target_fps: float = TARGET_FPS) -> list[np.ndarray]:
@@ -37,9 +41,8 @@ def resample_phases(joints: np.ndarray, fps: float, target_fps: float = TARGET_F
     """
     joints = np.asarray(joints, dtype=np.float64)
     n_phases = phase_count(fps, target_fps)
-    ratio = fps / target_fps
-    if abs(ratio - round(ratio)) < 1e-6:
-        return [joints[p :: n_phases] for p in range(n_phases)]
+    if _is_integer(fps / target_fps):
+        return [joints[p::n_phases] for p in range(n_phases)]
     duration = (joints.shape[0] - 1) / fps
     out = []
     for p in range(n_phases):

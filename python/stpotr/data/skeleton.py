@@ -89,19 +89,35 @@ class JointMap:
         if len(self.names) != NUM_JOINTS:
             raise ValueError(f"{self.source}: joint map needs {NUM_JOINTS} names, got {len(self.names)}")
 
-    def indices(self, source_names: list[str] | tuple[str, ...]) -> list[int]:
-        """Indices of the mapped joints in a source's joint list; ValueError naming any missing one."""
+    def indices(self, source_names: list[str] | tuple[str, ...]) -> list[list[int]]:
+        """Source indices per canonical joint ("A+B" averages A and B); ValueError naming any missing."""
         lookup = {n: i for i, n in enumerate(source_names)}
-        missing = [n for n in self.names if n not in lookup]
+        parts = [entry.split("+") for entry in self.names]
+        missing = [n for p in parts for n in p if n not in lookup]
         if missing:
             raise ValueError(
                 f"{self.source} joint map: the skeleton lacks joint(s) {missing}; it has {list(source_names)}"
             )
-        return [lookup[n] for n in self.names]
+        return [[lookup[n] for n in p] for p in parts]
+
+    def extract(self, positions: np.ndarray, source_names: list[str] | tuple[str, ...]) -> np.ndarray:
+        """The 17 canonical joints (T, 17, 3) from source positions (T, J, 3)."""
+        positions = np.asarray(positions, dtype=np.float64)
+        return np.stack([positions[:, idx].mean(axis=1) for idx in self.indices(source_names)], axis=1)
 
 
 def _limb_names(
-    hip: str, up: str, knee: str, foot: str, spine: str, thorax: str, neck: str, head: str, arm: str, fore: str, hand: str
+    hip: str,
+    up: str,
+    knee: str,
+    foot: str,
+    spine: str,
+    thorax: str,
+    neck: str,
+    head: str,
+    arm: str,
+    fore: str,
+    hand: str,
 ) -> tuple[str, ...]:
     # Fills the canonical order from per-side name patterns ("{s}" = Left/Right or similar).
     r, left = "Right", "Left"
@@ -129,25 +145,65 @@ def _limb_names(
 # LAFAN1 (22 joints): every canonical joint exists by name (SPEC section 4), no stand-ins.
 LAFAN1_MAP = JointMap(
     "lafan1",
-    _limb_names("Hips", "{s}UpLeg", "{s}Leg", "{s}Foot", "Spine", "Spine2", "Neck", "Head", "{s}Arm", "{s}ForeArm", "{s}Hand"),
+    _limb_names(
+        "Hips",
+        "{s}UpLeg",
+        "{s}Leg",
+        "{s}Foot",
+        "Spine",
+        "Spine2",
+        "Neck",
+        "Head",
+        "{s}Arm",
+        "{s}ForeArm",
+        "{s}Hand",
+    ),
 )
 
 # CMU cgspeed (31 joints): Hips, LowerBack (at the hips), Spine, Spine1, Neck (at Spine1), Neck1, Head.
+# Its Hips root sits 10 cm above the hip joints (LHipJoint -> LeftUpLeg goes 1.79 units down), unlike
+# every other source here, so Hip is the midpoint of the two UpLegs (pelvis centre at hip-joint level).
 # There is no Spine2: the topmost spine joint Spine1 (at shoulder height) stands in for Thorax.
 CMU_MAP = JointMap(
     "cmu",
-    _limb_names("Hips", "{s}UpLeg", "{s}Leg", "{s}Foot", "Spine", "Spine1", "Neck1", "Head", "{s}Arm", "{s}ForeArm", "{s}Hand"),
+    _limb_names(
+        "LeftUpLeg+RightUpLeg",
+        "{s}UpLeg",
+        "{s}Leg",
+        "{s}Foot",
+        "Spine",
+        "Spine1",
+        "Neck1",
+        "Head",
+        "{s}Arm",
+        "{s}ForeArm",
+        "{s}Hand",
+    ),
     nearest={
+        "Hip": "midpoint of LeftUpLeg and RightUpLeg (the Hips root is 10 cm higher)",
         "Thorax": "Spine1 (no Spine2 in CMU)",
         "Neck": "Neck1 (CMU's Neck sits on Spine1 with a zero offset)",
     },
 )
 
-# Boxing_Toes (21 joints): Hips, Ab, Chest, Neck, Head; {Side}Hip/Knee/Ankle; {Side}Collar/Shoulder/Elbow/Wrist.
+# Boxing_Toes (21 joints): Hips, Ab, Chest, Neck, Head; {Side}Hip/Knee/Ankle/Toes;
+# {Side}Collar/Shoulder/Elbow/Wrist.
 # Its Shoulder is the upper-arm joint (Collar is the clavicle), so it maps to LAFAN1's Arm.
 BOXING_MAP = JointMap(
     "boxing",
-    _limb_names("Hips", "{s}Hip", "{s}Knee", "{s}Ankle", "Ab", "Chest", "Neck", "Head", "{s}Shoulder", "{s}Elbow", "{s}Wrist"),
+    _limb_names(
+        "Hips",
+        "{s}Hip",
+        "{s}Knee",
+        "{s}Ankle",
+        "Ab",
+        "Chest",
+        "Neck",
+        "Head",
+        "{s}Shoulder",
+        "{s}Elbow",
+        "{s}Wrist",
+    ),
     nearest={"Spine": "Ab (8 cm above the hips)", "Thorax": "Chest (31 cm above the hips)"},
 )
 
@@ -187,6 +243,18 @@ DEEPMIMIC_MAP = JointMap(
 # arms and legs by LAFAN1-style names. No Spine2: Spine1 (the upper spine) stands in for Thorax.
 CLIMB_MAP = JointMap(
     "climb",
-    _limb_names("Hips", "{s}UpLeg", "{s}Leg", "{s}Foot", "Spine", "Spine1", "Neck", "Head", "{s}Arm", "{s}ForeArm", "{s}Hand"),
+    _limb_names(
+        "Hips",
+        "{s}UpLeg",
+        "{s}Leg",
+        "{s}Foot",
+        "Spine",
+        "Spine1",
+        "Neck",
+        "Head",
+        "{s}Arm",
+        "{s}ForeArm",
+        "{s}Hand",
+    ),
     nearest={"Thorax": "Spine1 (no Spine2 in this skeleton)"},
 )
