@@ -79,6 +79,12 @@ impl PyModel {
         self.inner.config().n_out
     }
 
+    /// The config as the Rust core parsed it, serialised back to JSON (round-trip tests).
+    #[getter]
+    fn config_json(&self) -> String {
+        self.inner.config().to_json()
+    }
+
     /// The raw metadata strings of the weights file (format, config, stats, training).
     #[getter]
     fn metadata(&self) -> BTreeMap<String, String> {
@@ -94,7 +100,12 @@ impl PyModel {
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
         let cfg = self.inner.config();
         let shape = history.shape();
-        if shape.len() != 4 || shape[1] != cfg.n_in || shape[2] != 17 || shape[3] != 3 || shape[0] == 0 {
+        if shape.len() != 4
+            || shape[1] != cfg.n_in
+            || shape[2] != 17
+            || shape[3] != 3
+            || shape[0] == 0
+        {
             return Err(PyValueError::new_err(format!(
                 "history must have shape (B, {}, 17, 3) with B >= 1, got {:?}",
                 cfg.n_in, shape

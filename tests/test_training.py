@@ -61,6 +61,7 @@ def test_config_round_trips_through_rust(random_small: Path) -> None:
 
     predictor = stpotr.Predictor.load(random_small)
     assert json.loads(predictor.metadata["config"]) == dataclasses.asdict(SMALL)
+    assert json.loads(predictor._model.config_json) == dataclasses.asdict(SMALL)
     for config in CONFIGS.values():
         for changes in ABLATIONS.values():
             cfg = config.replace(**changes)

@@ -43,9 +43,15 @@ def windows_of(joints: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
 
 def build(train: list[str], test: list[str], mirror: bool = True) -> Data:
     parts: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {"train": [], "val": []}
+    val_names = []
     for name in train:
         rec = sd.load_recording(name)
-        cut = int(round(len(rec.joints) * (1 - VAL_FRACTION)))
+        # DeepMimic loops are tiled copies of a 1-4 s clip: a time split would put the same motion
+        # in both parts, so those clips go to training whole.
+        tiled = name.startswith("deepmimic/")
+        cut = len(rec.joints) if tiled else int(round(len(rec.joints) * (1 - VAL_FRACTION)))
+        if not tiled:
+            val_names.append(name)
         segments = {"train": rec.joints[:cut], "val": rec.joints[cut:]}
         for split, joints in segments.items():
             parts[split].append(windows_of(joints, rec.fps))
@@ -55,7 +61,7 @@ def build(train: list[str], test: list[str], mirror: bool = True) -> Data:
     def cat(split: str, i: int) -> np.ndarray:
         return np.concatenate([p[i] for p in parts[split]], axis=0)
 
-    return Data(cat("train", 0), cat("train", 1), cat("val", 0), cat("val", 1), train, train, test)
+    return Data(cat("train", 0), cat("train", 1), cat("val", 0), cat("val", 1), train, val_names, test)
 
 
 def permissive() -> Data:

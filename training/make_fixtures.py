@@ -1,0 +1,80 @@
+"""Write the Rust parity fixtures to tests/fixtures/: tiny random-weight models, one per ablation.
+
+For each variant NAME: `NAME.safetensors` (the weights file, via `training.export.save`) and
+`NAME.io.safetensors` (float64 `history` (3, 5, 17, 3) and the PyTorch reference `output`
+(3, 20, 17, 3) of `training.reference.predict_world`). Deterministic: rerunning rewrites the same
+files (the weights files' header may list the metadata in another order). `--paper DIR` also
+writes random models of the shipped sizes, `small` and `paper`, with their io files to DIR
+(150 MB: keep it out of the repo) for the env-gated Rust check (STPOTR_REFERENCE_DIR=DIR).
+
+    python -m training.make_fixtures [--paper /tmp/stpotr-paper]
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+from safetensors.numpy import save_file
+
+from training.export import save
+from training.model import PAPER, SMALL, Config
+from training.reference import predict_world, random_history, random_model, random_stats
+
+FIXTURES = Path(__file__).resolve().parent.parent / "tests" / "fixtures"
+
+TINY = Config(
+    name="tiny",
+    d_pose=8,
+    d_traj=4,
+    ffn_pose=16,
+    ffn_traj=8,
+    gcn_pose=4,
+    gcn_traj=4,
+    heads_pose=2,
+    heads_traj=2,
+    enc_layers=2,
+    dec_layers=2,
+)
+# The ablations test one switch each; one layer per stack keeps their files small (the full
+# variant covers the layer loop).
+ONE_LAYER = {"enc_layers": 1, "dec_layers": 1}
+
+VARIANTS: dict[str, dict[str, object]] = {
+    "full": {},
+    "no_shared_attention": {"shared_attention": "none", **ONE_LAYER},
+    "traj_to_pose": {"shared_attention": "traj_to_pose", **ONE_LAYER},
+    "no_end_attention": {"end_attention": False, **ONE_LAYER},
+    "post_norm": {"norm": "post", "enc_layers": 2, "dec_layers": 2},
+    "no_canonical_frame": {"canonical_frame": False, **ONE_LAYER},
+}
+
+
+def write(cfg: Config, seed: int, directory: Path, name: str, batch: int = 3) -> None:
+    model = random_model(cfg, seed)
+    stats = random_stats(seed)
+    save(model, stats, directory / f"{name}.safetensors", training={"fixture": name, "seed": seed})
+    history = random_history(batch, seed)
+    output = predict_world(model, stats, history)
+    save_file(
+        {"history": np.ascontiguousarray(history), "output": np.ascontiguousarray(output)},
+        str(directory / f"{name}.io.safetensors"),
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--paper", type=Path, help="also write small and paper models to this directory")
+    args = parser.parse_args()
+    FIXTURES.mkdir(parents=True, exist_ok=True)
+    for seed, (name, changes) in enumerate(VARIANTS.items()):
+        write(TINY.replace(name=name, **changes), seed, FIXTURES, name)
+    if args.paper is not None:
+        args.paper.mkdir(parents=True, exist_ok=True)
+        write(SMALL, 100, args.paper, "small")
+        write(PAPER, 101, args.paper, "paper")
+
+
+if __name__ == "__main__":
+    main()
