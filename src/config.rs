@@ -69,9 +69,14 @@ impl Config {
         Ok(cfg)
     }
 
+    /// JSON with the keys sorted, like `Config.to_json` (number formatting may differ, e.g.
+    /// `1e-5` for Python's `1e-05`: compare parsed values, not strings).
     pub fn to_json(&self) -> String {
-        // A struct of plain numbers, strings and enums always serialises.
-        serde_json::to_string(self).unwrap_or_default()
+        // Through a `Value`, whose map keeps keys sorted. A struct of plain numbers, strings and
+        // enums always serialises.
+        serde_json::to_value(self)
+            .map(|v| v.to_string())
+            .unwrap_or_default()
     }
 
     /// The number of pose joints (every joint but the hip).
@@ -125,7 +130,10 @@ impl Config {
             }
         }
         if !(0.0..1.0).contains(&self.dropout) {
-            return bad(format!("dropout is {}, expected 0 <= dropout < 1", self.dropout));
+            return bad(format!(
+                "dropout is {}, expected 0 <= dropout < 1",
+                self.dropout
+            ));
         }
         Ok(())
     }
@@ -149,24 +157,50 @@ mod tests {
         assert_eq!(cfg.norm, Norm::Pre);
         assert_eq!(cfg.n_pose(), 16);
         assert_eq!(Config::from_json(&cfg.to_json()).unwrap(), cfg);
+        let json = cfg.to_json();
+        assert!(
+            json.starts_with(r#"{"bn_eps":"#)
+                && json.ends_with(r#""shared_attention":"pose_to_traj"}"#)
+        );
     }
 
     #[test]
     fn rejects_unknown_missing_and_invalid() {
         let unknown = SMALL.replace("\"name\"", "\"colour\": 1, \"name\"");
-        assert!(Config::from_json(&unknown).unwrap_err().to_string().contains("colour"));
+        assert!(Config::from_json(&unknown)
+            .unwrap_err()
+            .to_string()
+            .contains("colour"));
         let missing = SMALL.replace("\"d_traj\": 32,", "");
-        assert!(Config::from_json(&missing).unwrap_err().to_string().contains("d_traj"));
+        assert!(Config::from_json(&missing)
+            .unwrap_err()
+            .to_string()
+            .contains("d_traj"));
         let heads = SMALL.replace("\"heads_pose\": 4", "\"heads_pose\": 3");
-        assert!(Config::from_json(&heads).unwrap_err().to_string().contains("heads_pose"));
+        assert!(Config::from_json(&heads)
+            .unwrap_err()
+            .to_string()
+            .contains("heads_pose"));
         let joints = SMALL.replace("\"n_joints\": 17", "\"n_joints\": 18");
-        assert!(Config::from_json(&joints).unwrap_err().to_string().contains("n_joints"));
+        assert!(Config::from_json(&joints)
+            .unwrap_err()
+            .to_string()
+            .contains("n_joints"));
         let zero = SMALL.replace("\"enc_layers\": 2", "\"enc_layers\": 0");
-        assert!(Config::from_json(&zero).unwrap_err().to_string().contains("enc_layers"));
+        assert!(Config::from_json(&zero)
+            .unwrap_err()
+            .to_string()
+            .contains("enc_layers"));
         let mode = SMALL.replace("pose_to_traj", "both");
-        assert!(Config::from_json(&mode).unwrap_err().to_string().contains("both"));
+        assert!(Config::from_json(&mode)
+            .unwrap_err()
+            .to_string()
+            .contains("both"));
         let norm = SMALL.replace("\"pre\"", "\"middle\"");
-        assert!(Config::from_json(&norm).unwrap_err().to_string().contains("middle"));
+        assert!(Config::from_json(&norm)
+            .unwrap_err()
+            .to_string()
+            .contains("middle"));
         assert!(Config::from_json("not json").is_err());
     }
 }

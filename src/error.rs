@@ -33,7 +33,9 @@ pub enum Error {
     #[error("tensor `{name}` is missing from the weights file (expected shape {expected:?})")]
     MissingTensor { name: String, expected: Vec<usize> },
 
-    #[error("tensor `{name}` (shape {shape:?}) is in the weights file but not expected by the config")]
+    #[error(
+        "tensor `{name}` (shape {shape:?}) is in the weights file but not expected by the config"
+    )]
     UnexpectedTensor { name: String, shape: Vec<usize> },
 
     #[error("tensor `{name}` has dtype {found}, expected F32")]
@@ -49,6 +51,14 @@ pub enum Error {
     #[error("tensor `{name}` contains a NaN or infinite value at flat index {index}")]
     NonFiniteTensor { name: String, index: usize },
 
+    /// A bad argument to `predict` / `predict_into` (the weights are fine).
+    #[error(transparent)]
+    Input(#[from] InputError),
+}
+
+/// What is wrong with the arguments of a prediction.
+#[derive(thiserror::Error, Debug, Clone, PartialEq, Eq)]
+pub enum InputError {
     #[error("batch must be at least 1")]
     EmptyBatch,
 
@@ -75,7 +85,9 @@ pub enum Error {
         frames: usize,
     },
 
-    #[error("history contains NaN or infinite values at batch {batch}, frame {frame}, joint {joint}")]
+    #[error(
+        "history contains NaN or infinite values at batch {batch}, frame {frame}, joint {joint}"
+    )]
     NonFiniteHistory {
         batch: usize,
         frame: usize,

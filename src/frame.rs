@@ -37,14 +37,20 @@ impl Stats {
             ("traj_std", &stats.traj_std, 3, true),
         ] {
             if v.len() != n {
-                return Err(Error::Stats(format!("{name} has {} values, expected {n}", v.len())));
+                return Err(Error::Stats(format!(
+                    "{name} has {} values, expected {n}",
+                    v.len()
+                )));
             }
             if let Some(i) = v.iter().position(|x| !x.is_finite()) {
                 return Err(Error::Stats(format!("{name}[{i}] is not finite")));
             }
             if positive {
                 if let Some(i) = v.iter().position(|&x| x <= 0.0) {
-                    return Err(Error::Stats(format!("{name}[{i}] is {}, expected > 0", v[i])));
+                    return Err(Error::Stats(format!(
+                        "{name}[{i}] is {}, expected > 0",
+                        v[i]
+                    )));
                 }
             }
         }
@@ -72,10 +78,18 @@ pub struct Frame {
 impl Frame {
     /// The frame of one history (`frames * 17 * 3` values): origin = the last observed hip; with
     /// `canonical`, the heading (sum of left hip - right hip, turned -90 degrees) maps to +x.
+    /// An empty history gives the identity frame.
     pub fn from_history(history: &[f64], canonical: bool) -> Frame {
         let frames = history.len() / (N_JOINTS * 3);
+        if frames == 0 {
+            return Frame {
+                origin: [0.0; 3],
+                cos: 1.0,
+                sin: 0.0,
+            };
+        }
         let joint = |t: usize, j: usize, c: usize| history[(t * N_JOINTS + j) * 3 + c];
-        let last = frames.saturating_sub(1);
+        let last = frames - 1;
         let origin = [joint(last, 0, 0), joint(last, 0, 1), joint(last, 0, 2)];
         let (mut cos, mut sin) = (1.0, 0.0);
         if canonical {
@@ -96,6 +110,8 @@ impl Frame {
 
     /// World joints (`frames * 17 * 3`) -> un-normalised model frame: pose (`frames * 48`, joints
     /// 1..17 minus the hip) and trajectory (`frames * 3`, the hip).
+    ///
+    /// Panics if `pose` or `traj` is shorter than that.
     pub fn to_model(&self, joints: &[f64], pose: &mut [f64], traj: &mut [f64]) {
         let (c, s) = (self.cos, self.sin);
         let frames = joints.len() / (N_JOINTS * 3);
@@ -117,7 +133,10 @@ impl Frame {
         }
     }
 
-    /// Un-normalised model-frame pose (`frames * 48`) and trajectory (`frames * 3`) -> world joints.
+    /// Un-normalised model-frame pose (`frames * 48`) and trajectory (`frames * 3`) -> world joints
+    /// (`frames * 17 * 3`).
+    ///
+    /// Panics if `pose` or `joints` is shorter than that.
     pub fn to_world(&self, pose: &[f64], traj: &[f64], joints: &mut [f64]) {
         let (c, s) = (self.cos, self.sin);
         let frames = traj.len() / 3;
@@ -171,7 +190,9 @@ mod tests {
 
     fn history(seed: u64, frames: usize) -> Vec<f64> {
         let mut s = seed;
-        (0..frames * N_JOINTS * 3).map(|_| noise(&mut s) * 2.0).collect()
+        (0..frames * N_JOINTS * 3)
+            .map(|_| noise(&mut s) * 2.0)
+            .collect()
     }
 
     #[test]
@@ -219,7 +240,10 @@ mod tests {
             h[(t * N_JOINTS + LHIP) * 3] = -0.1;
         }
         let f = Frame::from_history(&h, true);
-        assert!((f.cos - 0.0).abs() < 1e-15 && (f.sin - 1.0).abs() < 1e-15, "{f:?}");
+        assert!(
+            (f.cos - 0.0).abs() < 1e-15 && (f.sin - 1.0).abs() < 1e-15,
+            "{f:?}"
+        );
         // A step forward along +y becomes a step along +x in the model frame.
         let mut joints = h.clone();
         joints[1] = 1.0;
@@ -250,13 +274,22 @@ mod tests {
             "pose_mean": vec![0.0; 48], "pose_std": vec![1.0; 48],
             "traj_mean": vec![0.0; 3], "traj_std": vec![1.0; 3],
         });
-        assert_eq!(Stats::from_json(&ok.to_string()).unwrap(), Stats::identity());
+        assert_eq!(
+            Stats::from_json(&ok.to_string()).unwrap(),
+            Stats::identity()
+        );
         let mut short = ok.clone();
         short["traj_std"] = serde_json::json!([1.0, 1.0]);
-        assert!(Stats::from_json(&short.to_string()).unwrap_err().to_string().contains("traj_std"));
+        assert!(Stats::from_json(&short.to_string())
+            .unwrap_err()
+            .to_string()
+            .contains("traj_std"));
         let mut zero = ok.clone();
         zero["pose_std"][7] = serde_json::json!(0.0);
-        assert!(Stats::from_json(&zero.to_string()).unwrap_err().to_string().contains("pose_std[7]"));
+        assert!(Stats::from_json(&zero.to_string())
+            .unwrap_err()
+            .to_string()
+            .contains("pose_std[7]"));
         assert!(Stats::from_json("{}").is_err());
     }
 }

@@ -50,7 +50,10 @@ impl<'a> WeightsFile<'a> {
         let config = Config::from_json(get("config")?)?;
         let stats = Stats::from_json(get("stats")?)?;
         let tensors = Tensors {
-            views: st.iter().map(|(name, view)| (name.to_string(), view)).collect(),
+            views: st
+                .iter()
+                .map(|(name, view)| (name.to_string(), view))
+                .collect(),
         };
         Ok(WeightsFile {
             metadata,
@@ -69,10 +72,13 @@ pub struct Tensors<'a> {
 impl Tensors<'_> {
     /// The f32 values of tensor `name`, which must have exactly `shape` and be finite.
     pub fn take(&mut self, name: &str, shape: &[usize]) -> Result<Vec<f32>, Error> {
-        let view = self.views.remove(name).ok_or_else(|| Error::MissingTensor {
-            name: name.to_string(),
-            expected: shape.to_vec(),
-        })?;
+        let view = self
+            .views
+            .remove(name)
+            .ok_or_else(|| Error::MissingTensor {
+                name: name.to_string(),
+                expected: shape.to_vec(),
+            })?;
         if view.dtype() != Dtype::F32 {
             return Err(Error::TensorDtype {
                 name: name.to_string(),

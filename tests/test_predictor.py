@@ -6,11 +6,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import stpotr
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-import stpotr
 from stpotr import _core
+
 from training.reference import random_history
 
 
@@ -52,7 +52,10 @@ def test_deterministic_across_calls_threads_and_batch_position(random_small: Pat
     ref = one.predict(history).joints
     assert one.predict(history).joints.tobytes() == ref.tobytes()
     for threads in (2, 3, 8):
-        assert stpotr.Predictor.load(random_small, threads=threads).predict(history).joints.tobytes() == ref.tobytes()
+        assert (
+            stpotr.Predictor.load(random_small, threads=threads).predict(history).joints.tobytes()
+            == ref.tobytes()
+        )
     for i in range(len(history)):
         alone = one.predict(history[i]).joints
         assert alone.tobytes() == ref[i].tobytes(), f"sample {i} differs alone vs in a batch"
@@ -140,7 +143,8 @@ def test_garbage_and_hostile_headers(tmp_path: Path) -> None:
         "garbage": b"\x00\x01 definitely not safetensors" * 10,
         "huge_header_len": (2**62).to_bytes(8, "little") + b"{}",
         "header_not_json": (5).to_bytes(8, "little") + b"{nope",
-        "huge_shape": _header({"t": {"dtype": "F32", "shape": [2**40, 2**40], "data_offsets": [0, 4]}}) + b"\0" * 4,
+        "huge_shape": _header({"t": {"dtype": "F32", "shape": [2**40, 2**40], "data_offsets": [0, 4]}})
+        + b"\0" * 4,
     }
     for name, data in cases.items():
         path = tmp_path / f"{name}.safetensors"
@@ -158,8 +162,8 @@ def _header(obj: dict[str, object]) -> bytes:
 
 def test_mismatched_tensor_is_named(tmp_path: Path) -> None:
     import torch
-    from safetensors.torch import load_file, save_file
     from safetensors import safe_open
+    from safetensors.torch import load_file, save_file
 
     from training import export
     from training.model import SMALL

@@ -7,21 +7,51 @@ import json
 from pathlib import Path
 
 import numpy as np
+import stpotr
 from safetensors.numpy import load_file
 
-import stpotr
 from training import train
 from training.model import ABLATIONS, CONFIGS
 from training.train import lr_at
 
-TINY = ["d_pose=32", "d_traj=16", "ffn_pose=64", "ffn_traj=32", "gcn_pose=16", "gcn_traj=8", "heads_pose=2",
-        "heads_traj=2", "enc_layers=1", "dec_layers=2"]
+TINY = [
+    "d_pose=32",
+    "d_traj=16",
+    "ffn_pose=64",
+    "ffn_traj=32",
+    "gcn_pose=16",
+    "gcn_traj=8",
+    "heads_pose=2",
+    "heads_traj=2",
+    "enc_layers=1",
+    "dec_layers=2",
+]
 
 
 def run(tmp: Path, name: str, *extra: str) -> Path:
     out = tmp / f"{name}.safetensors"
-    train.main(["--synthetic", "--out", str(out), "--run-dir", str(tmp / name), "--steps", "30", "--batch", "16",
-                "--warmup", "10", "--eval-every", "10", "--threads", "1", "--set", *TINY, *extra])
+    train.main(
+        [
+            "--synthetic",
+            "--out",
+            str(out),
+            "--run-dir",
+            str(tmp / name),
+            "--steps",
+            "30",
+            "--batch",
+            "16",
+            "--warmup",
+            "10",
+            "--eval-every",
+            "10",
+            "--threads",
+            "1",
+            "--set",
+            *TINY,
+            *extra,
+        ]
+    )
     return out
 
 
@@ -38,8 +68,25 @@ def test_short_run_learns_and_exports(tmp_path: Path) -> None:
 def test_resume_is_exact(tmp_path: Path) -> None:
     straight = load_file(str(run(tmp_path, "straight")))
     out = tmp_path / "resumed.safetensors"
-    common = ["--synthetic", "--out", str(out), "--run-dir", str(tmp_path / "resumed"), "--steps", "30",
-              "--batch", "16", "--warmup", "10", "--eval-every", "10", "--threads", "1", "--set", *TINY]
+    common = [
+        "--synthetic",
+        "--out",
+        str(out),
+        "--run-dir",
+        str(tmp_path / "resumed"),
+        "--steps",
+        "30",
+        "--batch",
+        "16",
+        "--warmup",
+        "10",
+        "--eval-every",
+        "10",
+        "--threads",
+        "1",
+        "--set",
+        *TINY,
+    ]
     train.main([*common, "--stop-after", "20"])
     assert not out.exists()
     train.main([*common, "--resume"])

@@ -1,0 +1,134 @@
+//! phi, the input embedding of each branch (`Embedding` in `training/model.py`): graph
+//! convolutions with a learned dense adjacency, BatchNorm (eval: running statistics) and tanh,
+//! then the nodes flattened and projected to the model width.
+
+use crate::kernels::{add_assign, matmul, Linear, Matrix};
+use crate::weights::Tensors;
+use crate::Error;
+
+/// `out = A (H W)`: adjacency `(n, n)`, weight `(d_in, d_out)`, no bias.
+#[derive(Debug, Clone)]
+pub struct GraphConv {
+    n: usize,
+    d_out: usize,
+    adjacency: Vec<f32>,
+    weight: Matrix,
+}
+
+impl GraphConv {
+    pub fn load(
+        t: &mut Tensors,
+        prefix: &str,
+        n: usize,
+        d_in: usize,
+        d_out: usize,
+    ) -> Result<Self, Error> {
+        let adjacency = t.take(&format!("{prefix}.adjacency"), &[n, n])?;
+        let weight = t.take(&format!("{prefix}.weight"), &[d_in, d_out])?;
+        Ok(GraphConv {
+            n,
+            d_out,
+            adjacency,
+            weight: Matrix::pack(&weight, d_in, d_out),
+        })
+    }
+
+    /// `x (frames * n, d_in)` -> `(frames * n, d_out)`, each frame's nodes mixed by A.
+    pub fn forward(&self, x: &[f32], frames: usize) -> Vec<f32> {
+        let (n, d) = (self.n, self.d_out);
+        let mut hw = vec![0.0; frames * n * d];
+        self.weight
+            .accumulate(&x[..frames * n * self.weight.k], &mut hw);
+        let mut out = vec![0.0; frames * n * d];
+        for (hw_f, out_f) in hw.chunks_exact(n * d).zip(out.chunks_exact_mut(n * d)) {
+            matmul(&self.adjacency, hw_f, n, n, d, out_f);
+        }
+        out
+    }
+}
+
+/// GraphConv, BatchNorm over the flattened (node, feature) vector, tanh (dropout: identity).
+#[derive(Debug, Clone)]
+pub struct GraphBlock {
+    gc: GraphConv,
+    /// BatchNorm folded at load: `y = x * scale + shift`, per (node, feature).
+    scale: Vec<f32>,
+    shift: Vec<f32>,
+}
+
+impl GraphBlock {
+    pub fn load(
+        t: &mut Tensors,
+        prefix: &str,
+        n: usize,
+        d_in: usize,
+        d_out: usize,
+        bn_eps: f64,
+    ) -> Result<Self, Error> {
+        let gc = GraphConv::load(t, &format!("{prefix}.gc"), n, d_in, d_out)?;
+        let shape = [n * d_out];
+        let weight = t.take(&format!("{prefix}.bn.weight"), &shape)?;
+        let bias = t.take(&format!("{prefix}.bn.bias"), &shape)?;
+        let mean = t.take(&format!("{prefix}.bn.running_mean"), &shape)?;
+        let var = t.take(&format!("{prefix}.bn.running_var"), &shape)?;
+        let mut scale = Vec::with_capacity(n * d_out);
+        let mut shift = Vec::with_capacity(n * d_out);
+        for i in 0..n * d_out {
+            let s = weight[i] as f64 / (var[i] as f64 + bn_eps).sqrt();
+            scale.push(s as f32);
+            shift.push((bias[i] as f64 - mean[i] as f64 * s) as f32);
+        }
+        Ok(GraphBlock { gc, scale, shift })
+    }
+
+    pub fn forward(&self, x: &[f32], frames: usize) -> Vec<f32> {
+        let mut y = self.gc.forward(x, frames);
+        for row in y.chunks_exact_mut(self.scale.len()) {
+            for ((v, &s), &b) in row.iter_mut().zip(&self.scale).zip(&self.shift) {
+                *v = (*v * s + b).tanh();
+            }
+        }
+        y
+    }
+}
+
+/// phi: GC(3 -> H), a residual block of two GC(H -> H), GC(H -> D), flatten, Linear(n D -> D).
+#[derive(Debug, Clone)]
+pub struct Embedding {
+    n: usize,
+    inp: GraphBlock,
+    res1: GraphBlock,
+    res2: GraphBlock,
+    out: GraphConv,
+    proj: Linear,
+}
+
+impl Embedding {
+    pub fn load(
+        t: &mut Tensors,
+        prefix: &str,
+        n: usize,
+        hidden: usize,
+        d: usize,
+        bn_eps: f64,
+    ) -> Result<Self, Error> {
+        Ok(Embedding {
+            n,
+            inp: GraphBlock::load(t, &format!("{prefix}.inp"), n, 3, hidden, bn_eps)?,
+            res1: GraphBlock::load(t, &format!("{prefix}.res1"), n, hidden, hidden, bn_eps)?,
+            res2: GraphBlock::load(t, &format!("{prefix}.res2"), n, hidden, hidden, bn_eps)?,
+            out: GraphConv::load(t, &format!("{prefix}.out"), n, hidden, d)?,
+            proj: Linear::load(t, &format!("{prefix}.proj"), n * d, d)?,
+        })
+    }
+
+    /// `x (frames, n * 3)` -> `(frames, D)`.
+    pub fn forward(&self, x: &[f32], frames: usize) -> Vec<f32> {
+        let mut h = self.inp.forward(x, frames);
+        let r = self.res2.forward(&self.res1.forward(&h, frames), frames);
+        add_assign(&mut h, &r);
+        let g = self.out.forward(&h, frames);
+        debug_assert_eq!(g.len(), frames * self.n * self.proj.d_out);
+        self.proj.apply(&g, frames)
+    }
+}
