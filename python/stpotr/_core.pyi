@@ -1,13 +1,17 @@
 """Type stubs for the Rust extension `stpotr._core` (checked with mypy.stubtest)."""
 
+from typing import final
+
 import numpy as np
 import numpy.typing as npt
 
+__all__ = ["Model", "WeightsError", "__version__"]
 __version__: str
 
 class WeightsError(ValueError):
     """The weights file is not a valid stpotr model (truncated, corrupt, or not matching its config)."""
 
+@final
 class Model:
     """A loaded model: immutable, shareable between threads."""
 
