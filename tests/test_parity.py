@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import stpotr
 
+import stpotr
 from training import export
 from training.model import ABLATIONS, CONFIGS
 from training.reference import predict_world, random_history, random_model, random_stats

@@ -6,11 +6,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import stpotr
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from stpotr import _core
 
+import stpotr
+from stpotr import _core
 from training.reference import random_history
 
 

@@ -7,9 +7,9 @@ import json
 from pathlib import Path
 
 import numpy as np
-import stpotr
 from safetensors.numpy import load_file
 
+import stpotr
 from training import train
 from training.model import ABLATIONS, CONFIGS
 from training.train import lr_at

@@ -85,9 +85,23 @@ def synthetic_walk(rng: np.random.Generator, seconds: float, fps: float = 30.0) 
     phase = 2 * np.pi * 1.8 * t
     body = np.array(
         [
-            [0, 0, 0.9], [0, -0.1, 0.9], [0, -0.1, 0.5], [0, -0.1, 0.08], [0, 0.1, 0.9], [0, 0.1, 0.5],
-            [0, 0.1, 0.08], [0, 0, 1.1], [0, 0, 1.35], [0.05, 0, 1.5], [0.05, 0, 1.62], [0, 0.18, 1.38],
-            [0, 0.2, 1.1], [0.05, 0.2, 0.85], [0, -0.18, 1.38], [0, -0.2, 1.1], [0.05, -0.2, 0.85],
+            [0, 0, 0.9],
+            [0, -0.1, 0.9],
+            [0, -0.1, 0.5],
+            [0, -0.1, 0.08],
+            [0, 0.1, 0.9],
+            [0, 0.1, 0.5],
+            [0, 0.1, 0.08],
+            [0, 0, 1.1],
+            [0, 0, 1.35],
+            [0.05, 0, 1.5],
+            [0.05, 0, 1.62],
+            [0, 0.18, 1.38],
+            [0, 0.2, 1.1],
+            [0.05, 0.2, 0.85],
+            [0, -0.18, 1.38],
+            [0, -0.2, 1.1],
+            [0.05, -0.2, 0.85],
         ]
     )
     local = np.repeat(body[None], len(t), axis=0)
@@ -98,7 +112,9 @@ def synthetic_walk(rng: np.random.Generator, seconds: float, fps: float = 30.0) 
     local[:, [15, 16], 0] += swing[:, None] * 0.5
     local[:, :, 2] += 0.02 * np.cos(2 * phase)[:, None]
     c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
-    out = np.stack([c * local[..., 0] - s * local[..., 1], s * local[..., 0] + c * local[..., 1], local[..., 2]], -1)
+    out = np.stack(
+        [c * local[..., 0] - s * local[..., 1], s * local[..., 0] + c * local[..., 1], local[..., 2]], -1
+    )
     out[..., :2] += pos[:, None, :]
     return out
 

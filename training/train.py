@@ -22,7 +22,7 @@ import torch
 from tqdm import tqdm
 
 from training import dataset, export, frame
-from training.model import ABLATIONS, CONFIGS, STPOTR, Config
+from training.model import ABLATIONS, CONFIGS, STPOTR
 
 
 @dataclass
@@ -101,7 +101,9 @@ def main(argv: list[str] | None = None) -> None:
         key, _, value = item.partition("=")
         current = getattr(cfg, key)
         overrides[key] = type(current)(value) if not isinstance(current, bool) else value == "true"
-    cfg = cfg.replace(**overrides, name=cfg.name if args.ablation == "full" else f"{cfg.name}-{args.ablation}")
+    cfg = cfg.replace(
+        **overrides, name=cfg.name if args.ablation == "full" else f"{cfg.name}-{args.ablation}"
+    )
 
     data = dataset.synthetic(args.seed) if args.synthetic else dataset.load(args.data)
     stats = frame.compute_stats(data.train_x, data.train_y, cfg.canonical_frame)

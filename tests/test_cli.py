@@ -1,0 +1,42 @@
+"""`stpotr eval` end to end on a synthetic recording (CI has no downloaded data)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import stpotr.data
+from stpotr import cli, metrics
+from stpotr.data import Recording
+from training.dataset import synthetic_walk
+
+
+def test_eval_scores_model_and_baselines(
+    tmp_path: Path, random_small: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    joints = synthetic_walk(np.random.default_rng(3), 6.0)
+    rec = Recording("synthetic/walk", 30.0, joints, "none", "test", True)
+    monkeypatch.setattr(stpotr.data, "load_recording", lambda name: rec)
+    out = tmp_path / "eval.json"
+    args = ["eval", "--weights", str(random_small), "--recording", "synthetic/walk", "--json", str(out)]
+    assert cli.main(args) == 0
+    printed = capsys.readouterr().out
+    assert "synthetic/walk" in printed and "zero velocity" in printed
+    results = json.loads(out.read_text())["synthetic/walk"]
+    assert set(results) == {"stpotr", "zero velocity", "constant velocity", "_windows"}
+    # 6 s at 30 fps -> 3 phases of 60 frames -> 36 windows each.
+    assert results["_windows"]["count"] == 3 * (60 - 25 + 1)
+    x, y = stpotr.data.make_windows(stpotr.data.resample_phases(joints, 30.0, 10.0), 5, 20, stride=1)
+    expected = metrics.summarise(metrics.zero_velocity(x), y)
+    assert results["zero velocity"]["trajectory_ade"] == pytest.approx(expected["trajectory_ade"])
+    assert all(np.isfinite(v) for v in results["stpotr"].values())
+
+
+def test_eval_without_recording_or_test_split_fails_clearly(
+    random_small: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert cli.main(["eval", "--weights", str(random_small)]) == 2
+    assert "--recording" in capsys.readouterr().err
