@@ -107,13 +107,13 @@ impl Config {
                 return bad(format!("{name} is {v}, expected 1..={max}"));
             }
         }
-        if self.d_pose % self.heads_pose != 0 {
+        if !self.d_pose.is_multiple_of(self.heads_pose) {
             return bad(format!(
                 "d_pose {} is not divisible by heads_pose {}",
                 self.d_pose, self.heads_pose
             ));
         }
-        if self.d_traj % self.heads_traj != 0 {
+        if !self.d_traj.is_multiple_of(self.heads_traj) {
             return bad(format!(
                 "d_traj {} is not divisible by heads_traj {}",
                 self.d_traj, self.heads_traj

@@ -6,6 +6,7 @@
 
 pub mod config;
 pub mod error;
+pub mod follow;
 pub mod frame;
 pub mod kernels;
 pub mod model;
@@ -41,19 +42,52 @@ impl Model {
     pub const N_OUT: usize = 20;
     pub const N_JOINTS: usize = N_JOINTS;
 
-    /// Reads and checks a weights file.
+    /// Reads and checks a weights file. The file is memory-mapped and each tensor's pages are
+    /// dropped once it is repacked, so the peak memory of loading stays near the model's size
+    /// (the file must not be truncated by another process while it loads).
     pub fn load(path: impl AsRef<Path>) -> Result<Model, Error> {
         let path = path.as_ref();
-        let bytes = std::fs::read(path).map_err(|source| Error::Io {
+        let io = |source| Error::Io {
             path: path.to_path_buf(),
             source,
-        })?;
-        Model::from_bytes(&bytes)
+        };
+        let file = std::fs::File::open(path).map_err(io)?;
+        // SAFETY: the map is read-only and private to this call; the bytes are only read, and
+        // copied out before the map is dropped. (Another process truncating the file during the
+        // load would fault, as documented.)
+        let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
+        let base = map.as_ptr() as usize;
+        let release = |data: &[u8]| {
+            #[cfg(unix)]
+            {
+                const PAGE: usize = 4096;
+                let start = (data.as_ptr() as usize - base) & !(PAGE - 1);
+                let end = data.as_ptr() as usize - base + data.len();
+                // SAFETY: MADV_DONTNEED on a read-only shared file mapping only drops pages: a
+                // later read faults them back in from the file, unchanged. A failure (e.g. a
+                // larger page size) only leaves the pages resident.
+                let _ = unsafe {
+                    map.unchecked_advise_range(
+                        memmap2::UncheckedAdvice::DontNeed,
+                        start,
+                        end - start,
+                    )
+                };
+            }
+            #[cfg(not(unix))]
+            let _ = (data, base);
+        };
+        Model::from_parsed(&map, Some(&release))
     }
 
     /// Parses and checks the bytes of a weights file: any malformed input is an `Err`.
     pub fn from_bytes(bytes: &[u8]) -> Result<Model, Error> {
-        let file = WeightsFile::parse(bytes)?;
+        Model::from_parsed(bytes, None)
+    }
+
+    fn from_parsed(bytes: &[u8], release: Option<weights::Release<'_>>) -> Result<Model, Error> {
+        let mut file = WeightsFile::parse(bytes)?;
+        file.tensors.release = release;
         let net = Network::load(file.tensors, &file.config)?;
         Ok(Model {
             config: file.config,
@@ -114,12 +148,11 @@ impl Model {
         let (sample_in, sample_out) = (self.sample_in(), self.sample_out());
         let threads = threads.min(batch);
         if threads == 1 {
-            for (h, o) in history
-                .chunks_exact(sample_in)
-                .zip(out.chunks_exact_mut(sample_out))
-            {
-                self.predict_one(h, o);
-            }
+            WORKSPACE.with(|ws| match ws.try_borrow_mut() {
+                Ok(mut ws) => self.predict_chunks(history, out, &mut ws),
+                // Only reachable if a prediction re-entered this thread's workspace.
+                Err(_) => self.predict_chunks(history, out, &mut Workspace::default()),
+            });
             return Ok(());
         }
         let per_thread = batch.div_ceil(threads);
@@ -132,12 +165,7 @@ impl Model {
                     // thread; each thread returns its samples' results.
                     let work = move || {
                         let mut o = vec![0.0; hs.len() / sample_in * sample_out];
-                        for (h, oi) in hs
-                            .chunks_exact(sample_in)
-                            .zip(o.chunks_exact_mut(sample_out))
-                        {
-                            self.predict_one(h, oi);
-                        }
+                        self.predict_chunks(hs, &mut o, &mut Workspace::default());
                         o
                     };
                     let handle = std::thread::Builder::new().spawn_scoped(scope, work);
@@ -213,26 +241,99 @@ impl Model {
         Ok(())
     }
 
-    /// One sample, world in, world out, like `training/reference.py::predict_world`: the frame
-    /// and normalisation in f64, the network in f32.
-    fn predict_one(&self, history: &[f64], out: &mut [f64]) {
-        let (n_in, n_out, s) = (self.config.n_in, self.config.n_out, &self.stats);
-        let frame = Frame::from_history(history, self.config.canonical_frame);
-        let mut pose = vec![0.0f64; n_in * N_POSE];
-        let mut traj = vec![0.0f64; n_in * 3];
-        frame.to_model(history, &mut pose, &mut traj);
-        frame::normalise(&mut pose, &s.pose_mean, &s.pose_std);
-        frame::normalise(&mut traj, &s.traj_mean, &s.traj_std);
-        let pose32: Vec<f32> = pose.iter().map(|&v| v as f32).collect();
-        let traj32: Vec<f32> = traj.iter().map(|&v| v as f32).collect();
-        let mut pose_out32 = vec![0.0f32; n_out * N_POSE];
-        let mut traj_out32 = vec![0.0f32; n_out * 3];
-        self.net
-            .forward(&pose32, &traj32, &mut pose_out32, &mut traj_out32);
-        let mut pose_out: Vec<f64> = pose_out32.iter().map(|&v| v as f64).collect();
-        let mut traj_out: Vec<f64> = traj_out32.iter().map(|&v| v as f64).collect();
-        frame::denormalise(&mut pose_out, &s.pose_mean, &s.pose_std);
-        frame::denormalise(&mut traj_out, &s.traj_mean, &s.traj_std);
-        frame.to_world(&pose_out, &traj_out, out);
+    /// Samples in groups of up to [`CHUNK`], world in, world out, like
+    /// `training/reference.py::predict_world`: the frame and normalisation in f64 per sample, the
+    /// network in f32 over the group (every product row-wise, so a sample's result does not
+    /// depend on the group it is in).
+    fn predict_chunks(&self, history: &[f64], out: &mut [f64], ws: &mut Workspace) {
+        let (sample_in, sample_out) = (self.sample_in(), self.sample_out());
+        for (hs, os) in history
+            .chunks(CHUNK * sample_in)
+            .zip(out.chunks_mut(CHUNK * sample_out))
+        {
+            self.predict_group(hs, os, ws);
+        }
     }
+
+    fn predict_group(&self, history: &[f64], out: &mut [f64], ws: &mut Workspace) {
+        let (n_in, n_out, s) = (self.config.n_in, self.config.n_out, &self.stats);
+        let (sample_in, sample_out) = (self.sample_in(), self.sample_out());
+        let b = history.len() / sample_in;
+        let Workspace {
+            scratch,
+            frames,
+            pose,
+            traj,
+            pose32,
+            traj32,
+            pose_out32,
+            traj_out32,
+        } = ws;
+        frames.clear();
+        pose.resize(n_in.max(n_out) * N_POSE, 0.0);
+        traj.resize(n_in.max(n_out) * 3, 0.0);
+        pose32.resize(b * n_in * N_POSE, 0.0);
+        traj32.resize(b * n_in * 3, 0.0);
+        for ((h, p32), t32) in history
+            .chunks_exact(sample_in)
+            .zip(pose32.chunks_exact_mut(n_in * N_POSE))
+            .zip(traj32.chunks_exact_mut(n_in * 3))
+        {
+            let frame = Frame::from_history(h, self.config.canonical_frame);
+            let (pose, traj) = (&mut pose[..n_in * N_POSE], &mut traj[..n_in * 3]);
+            frame.to_model(h, pose, traj);
+            frame::normalise(pose, &s.pose_mean, &s.pose_std);
+            frame::normalise(traj, &s.traj_mean, &s.traj_std);
+            for (d, &v) in p32.iter_mut().zip(pose.iter()) {
+                *d = v as f32;
+            }
+            for (d, &v) in t32.iter_mut().zip(traj.iter()) {
+                *d = v as f32;
+            }
+            frames.push(frame);
+        }
+        pose_out32.resize(b * n_out * N_POSE, 0.0);
+        traj_out32.resize(b * n_out * 3, 0.0);
+        self.net
+            .forward(pose32, traj32, pose_out32, traj_out32, scratch);
+        for (((frame, o), p32), t32) in frames
+            .iter()
+            .zip(out.chunks_exact_mut(sample_out))
+            .zip(pose_out32.chunks_exact(n_out * N_POSE))
+            .zip(traj_out32.chunks_exact(n_out * 3))
+        {
+            let (pose, traj) = (&mut pose[..n_out * N_POSE], &mut traj[..n_out * 3]);
+            for (d, &v) in pose.iter_mut().zip(p32) {
+                *d = v as f64;
+            }
+            for (d, &v) in traj.iter_mut().zip(t32) {
+                *d = v as f64;
+            }
+            frame::denormalise(pose, &s.pose_mean, &s.pose_std);
+            frame::denormalise(traj, &s.traj_mean, &s.traj_std);
+            frame.to_world(pose, traj, o);
+        }
+    }
+}
+
+/// Samples per forward pass: enough rows that every weight is used by at least 80 of them, few
+/// enough that the activations stay in cache.
+const CHUNK: usize = 16;
+
+/// Per-thread buffers of [`Model::predict_into`], reused from call to call (no allocation once
+/// warm).
+#[derive(Debug, Default)]
+struct Workspace {
+    scratch: model::Scratch,
+    frames: Vec<Frame>,
+    pose: Vec<f64>,
+    traj: Vec<f64>,
+    pose32: Vec<f32>,
+    traj32: Vec<f32>,
+    pose_out32: Vec<f32>,
+    traj_out32: Vec<f32>,
+}
+
+thread_local! {
+    static WORKSPACE: std::cell::RefCell<Workspace> = std::cell::RefCell::default();
 }

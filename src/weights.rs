@@ -54,6 +54,7 @@ impl<'a> WeightsFile<'a> {
                 .iter()
                 .map(|(name, view)| (name.to_string(), view))
                 .collect(),
+            release: None,
         };
         Ok(WeightsFile {
             metadata,
@@ -64,9 +65,15 @@ impl<'a> WeightsFile<'a> {
     }
 }
 
+/// See [`Tensors::release`].
+pub type Release<'a> = &'a dyn Fn(&[u8]);
+
 /// The file's tensors, handed out once each after their dtype, shape and values are checked.
 pub struct Tensors<'a> {
     views: HashMap<String, safetensors::tensor::TensorView<'a>>,
+    /// Called with each tensor's bytes once they are copied out (lets a memory-mapped file drop
+    /// its pages as the model is built, so loading peaks near the model's own size).
+    pub release: Option<Release<'a>>,
 }
 
 impl Tensors<'_> {
@@ -98,6 +105,9 @@ impl Tensors<'_> {
             .chunks_exact(4)
             .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
             .collect();
+        if let Some(release) = self.release {
+            release(view.data());
+        }
         if let Some(index) = values.iter().position(|v| !v.is_finite()) {
             return Err(Error::NonFiniteTensor {
                 name: name.to_string(),

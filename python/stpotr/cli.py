@@ -1,11 +1,14 @@
-"""The `stpotr` command: `stpotr fetch` downloads the real recordings, `stpotr eval` scores a model."""
+"""The `stpotr` command: `stpotr fetch` downloads the real recordings, `stpotr eval` scores a model,
+`stpotr demo` runs the closed-loop robot follow-ahead simulation."""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -77,6 +80,112 @@ def cmd_fetch(args: argparse.Namespace) -> int:
     return 0
 
 
+def _demo_studies(args: argparse.Namespace, predictor: Predictor) -> list[tuple[str, Any, str]]:
+    """(file stem, study, what it shows) for the main table and the two variants."""
+    from . import sim
+
+    if args.lafan:
+        recording, playback = "lafan1/test2", 1.0
+    else:
+        recording, playback = args.recording, args.playback
+    scenarios = sim.real_scenarios(recording, seconds=args.seconds, playback=playback)
+    base = sim.SimConfig(noise=args.noise, seed=args.seed)
+    runs = [
+        (
+            "follow",
+            base,
+            f"follow-ahead, goal 1.5 m ahead of the predicted human (the paper's setting), "
+            f"pose-estimator noise {args.noise} m",
+        ),
+        (
+            "follow_noise_free",
+            dataclasses.replace(base, noise=0.0),
+            "follow-ahead as above, but observing the motion capture without any noise",
+        ),
+        (
+            "follow_beside",
+            dataclasses.replace(base, mode="beside-left"),
+            "follow-beside: goal 1.5 m to the human's left; bearing scored from +90 degrees",
+        ),
+        (
+            "follow_speed",
+            dataclasses.replace(base, distance=0.9, speed_gain=1.0, min_distance=1.0, max_distance=2.5),
+            "speed-dependent distance: d = clamp(0.9 m + 1.0 s * predicted speed, 1.0, 2.5)",
+        ),
+    ]
+    if args.quick:
+        runs = runs[:1]
+    out = []
+    for stem, cfg, what in runs:
+        study = sim.run_study(scenarios, cfg=cfg, predictor=predictor, label=f"{stem}: {what}")
+        out.append((stem, study, what))
+    return out
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from . import sim, viz
+
+    predictor = Predictor.load(args.weights, threads=args.threads)
+    studies = _demo_studies(args, predictor)
+    out_dir = Path(args.out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    have = viz.available()
+    first = studies[0][1]
+    scenario_sources = sorted({s.source for s in first.scenarios.values()})
+    md = [
+        "# Follow-ahead in closed loop (`stpotr demo`)",
+        "",
+        f"Model: `{predictor.path}`. Human: {'; '.join(scenario_sources)}. Pose-estimator noise: "
+        f"{args.noise} m (Gaussian, per coordinate, the same draw for every method; the second table "
+        f"has none). Robot: {first.config.limits}. Planner: {first.config.planner}.",
+        "Reward: LBGP's per-step reward (SPEC section 5); a collision (d < 0.3 m) ends the episode "
+        "with a further -0.5. (C) marks a collision.",
+        "",
+        "How: the human walk is bent along each path shape by re-rotating every frame about its hip "
+        "(the body motion stays real; see `stpotr/sim.py`). The robot starts 1.75 m from the human "
+        "(left, right, in front, behind), facing the human's way, and acts at 10 Hz on the last 5 "
+        "observed frames. Methods: `stpotr` (the model's 2 s prediction), `no-prediction` (goal ahead "
+        "of the current heading, the human assumed to stand still: LBGP's naive baseline), "
+        "`constant-velocity` (every joint keeps its last velocity), `oracle` (the true future). All "
+        "use the same goal rule (the last predicted frame) and planner (hard clearance "
+        f"{first.config.planner.min_clearance} m from the human predicted for the same step).",
+        "",
+    ]
+    payload: dict[str, Any] = {"model": str(predictor.path), "noise": args.noise, "studies": {}}
+    for stem, study, _ in studies:
+        table = sim.markdown_table(study)
+        print(table)
+        print()
+        md += [
+            table,
+            "",
+            "<details><summary>per episode</summary>",
+            "",
+            sim.episode_details(study),
+            "",
+            "</details>",
+            "",
+        ]
+        payload["studies"][stem] = sim.study_json(study)
+        if have["png"] and not args.no_png:
+            png = viz.plot_study(study, out_dir / f"{stem}_topview.png")
+            md += [f"![{stem}]({png.name})", ""]
+            print(f"wrote {png}")
+    (out_dir / "follow.md").write_text("\n".join(md) + "\n")
+    (out_dir / "follow.json").write_text(json.dumps(payload, indent=1, default=str) + "\n")
+    print(f"wrote {out_dir / 'follow.md'} and {out_dir / 'follow.json'}")
+    if not have["png"]:
+        print(f"no PNGs: matplotlib is not installed ({viz.HINT})")
+    if args.rrd and have["rrd"]:
+        rrd = viz.write_rrd(first, args.rrd)
+        print(f"wrote {rrd} (open with: rerun {rrd})")
+    elif args.rrd:
+        print(f"no .rrd: rerun-sdk is not installed ({viz.HINT})")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="stpotr", description="Human trajectory and pose prediction.")
     sub = ap.add_subparsers(dest="command", required=True)
@@ -90,6 +199,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     e.add_argument("--threads", type=int, default=1)
     e.add_argument("--json", default=None, help="also write the numbers to this JSON file")
     e.set_defaults(func=cmd_eval)
+    d = sub.add_parser("demo", help="closed-loop robot follow-ahead simulation on real motion capture")
+    d.add_argument("--weights", default=None, help="a .safetensors file (default: the bundled model)")
+    d.add_argument("--threads", type=int, default=1)
+    d.add_argument("--recording", default="deepmimic/0walk_forward", help="the real walk to steer")
+    d.add_argument("--playback", type=float, default=0.6, help="playback speed of the walk (0.6: 0.6 m/s)")
+    d.add_argument("--lafan", action="store_true", help="steer LAFAN1 (test2, 1x) instead (CC BY-NC-ND)")
+    d.add_argument("--seconds", type=float, default=18.0, help="length of each human path")
+    d.add_argument(
+        "--noise", type=float, default=0.01, help="pose-estimator noise, m (Gaussian per coordinate)"
+    )
+    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--out", default="docs/results", help="folder for follow.md, follow.json and the PNGs")
+    d.add_argument("--rrd", default="runs/follow.rrd", help="rerun recording path ('' for none)")
+    d.add_argument("--no-png", action="store_true")
+    d.add_argument("--quick", action="store_true", help="only the main follow-ahead table")
+    d.set_defaults(func=cmd_demo)
     args = ap.parse_args(argv)
     return int(args.func(args))
 

@@ -1,7 +1,9 @@
 //! Plain multi-head attention (`Attention` in `training/model.py`): q, k, v and output
-//! projections with bias, softmax over the keys, no mask.
+//! projections with bias, softmax over the keys, no mask. Batched: the projections run over the
+//! rows of every sample at once, the attention itself sample by sample.
 
-use crate::kernels::{axpy, dot, softmax, Linear};
+use crate::kernels::{gemm_packed, pack_into, softmax, with_avx2, Linear};
+use crate::model::Scratch;
 use crate::weights::Tensors;
 use crate::Error;
 
@@ -32,30 +34,86 @@ impl Attention {
         })
     }
 
-    /// `query (tq, d)`, `kv (tk, d_kv)` -> `(tq, d)`.
-    pub fn forward(&self, query: &[f32], tq: usize, kv: &[f32], tk: usize) -> Vec<f32> {
+    /// `query (b * tq, d)`, `kv (b * tk, d_kv)` -> `out (b * tq, d)`: sample `s`'s queries attend
+    /// to sample `s`'s keys only.
+    pub fn forward(
+        &self,
+        query: &[f32],
+        tq: usize,
+        kv: &[f32],
+        tk: usize,
+        out: &mut [f32],
+        ws: &mut Scratch,
+    ) {
         let d = self.q.d_out;
-        let dh = d / self.heads;
-        let scale = (dh as f64).sqrt() as f32;
-        let q = self.q.apply(query, tq);
-        let k = self.k.apply(kv, tk);
-        let v = self.v.apply(kv, tk);
-        let mut y = vec![0.0f32; tq * d];
-        let mut w = vec![0.0f32; tk];
-        for h in 0..self.heads {
-            let cols = h * dh..(h + 1) * dh;
-            for i in 0..tq {
-                let qi = &q[i * d..][cols.clone()];
-                for (j, wj) in w.iter_mut().enumerate() {
-                    *wj = dot(qi, &k[j * d..][cols.clone()]) / scale;
-                }
-                softmax(&mut w);
-                let yi = &mut y[i * d..][cols.clone()];
-                for (j, &wj) in w.iter().enumerate() {
-                    axpy(wj, &v[j * d..][cols.clone()], yi);
-                }
-            }
+        let b = query.len() / (tq * self.q.d_in);
+        let mut q = ws.get(b * tq * d);
+        let mut k = ws.get(b * tk * d);
+        let mut v = ws.get(b * tk * d);
+        self.q.forward(query, b * tq, &mut q);
+        self.k.forward(kv, b * tk, &mut k);
+        self.v.forward(kv, b * tk, &mut v);
+        let mut y = ws.get(b * tq * d);
+        let mut scores = ws.get(tq * tk);
+        for s in 0..b {
+            attend(
+                self.heads,
+                d,
+                &q[s * tq * d..(s + 1) * tq * d],
+                &k[s * tk * d..(s + 1) * tk * d],
+                &v[s * tk * d..(s + 1) * tk * d],
+                &mut y[s * tq * d..(s + 1) * tq * d],
+                &mut scores,
+                &mut ws.packed,
+            );
         }
-        self.o.apply(&y, tq)
+        self.o.forward(&y, b * tq, out);
+        for buf in [q, k, v, y, scores] {
+            ws.put(buf);
+        }
+    }
+}
+
+/// One sample: `y (tq, d) = softmax(q k^T / sqrt(dh)) v` per head, `tk = k.len() / d` keys.
+/// Both products go through [`gemm_packed`] (each score and each output an ascending fused
+/// multiply-add chain from 0), the head's keys and values packed into `packed` first.
+#[allow(clippy::too_many_arguments)]
+fn attend(
+    heads: usize,
+    d: usize,
+    q: &[f32],
+    k: &[f32],
+    v: &[f32],
+    y: &mut [f32],
+    scores: &mut [f32],
+    packed: &mut Vec<f32>,
+) {
+    let (tq, tk) = (q.len() / d, k.len() / d);
+    let dh = d / heads;
+    let scale = (dh as f64).sqrt() as f32;
+    for h in 0..heads {
+        let c0 = h * dh;
+        // scores (tq, tk) = q_h (tq, dh) k_h^T (dh, tk)
+        pack_into(dh, tk, |c, j| k[j * d + c0 + c], packed);
+        gemm_packed(packed, dh, tk, &q[c0..], d, tq, scores, tk);
+        scale_softmax(scores, tk, scale);
+        // y_h (tq, dh) = scores (tq, tk) v_h (tk, dh)
+        pack_into(tk, dh, |j, c| v[j * d + c0 + c], packed);
+        gemm_packed(packed, tk, dh, scores, tk, tq, &mut y[c0..], d);
+    }
+}
+
+with_avx2!(
+    /// Each row of `tk` scores divided by `scale`, then softmax.
+    fn scale_softmax / scale_softmax_avx2(scores: &mut [f32], tk: usize, scale: f32) => scale_softmax_impl
+);
+
+#[inline(always)]
+fn scale_softmax_impl(scores: &mut [f32], tk: usize, scale: f32) {
+    for row in scores.chunks_exact_mut(tk) {
+        for s in row.iter_mut() {
+            *s /= scale;
+        }
+        softmax(row);
     }
 }

@@ -2,7 +2,8 @@
 //! convolutions with a learned dense adjacency, BatchNorm (eval: running statistics) and tanh,
 //! then the nodes flattened and projected to the model width.
 
-use crate::kernels::{add_assign, matmul, Linear, Matrix};
+use crate::kernels::{add_assign, matmul, scale_shift_tanh, Act, Linear, Matrix};
+use crate::model::Scratch;
 use crate::weights::Tensors;
 use crate::Error;
 
@@ -33,17 +34,16 @@ impl GraphConv {
         })
     }
 
-    /// `x (frames * n, d_in)` -> `(frames * n, d_out)`, each frame's nodes mixed by A.
-    pub fn forward(&self, x: &[f32], frames: usize) -> Vec<f32> {
+    /// `x (frames * n, d_in)` -> `out (frames * n, d_out)`, each frame's nodes mixed by A.
+    pub fn forward(&self, x: &[f32], frames: usize, out: &mut [f32], ws: &mut Scratch) {
         let (n, d) = (self.n, self.d_out);
-        let mut hw = vec![0.0; frames * n * d];
+        let mut hw = ws.get(frames * n * d);
         self.weight
-            .accumulate(&x[..frames * n * self.weight.k], &mut hw);
-        let mut out = vec![0.0; frames * n * d];
+            .gemm(&x[..frames * n * self.weight.k], None, Act::None, &mut hw);
         for (hw_f, out_f) in hw.chunks_exact(n * d).zip(out.chunks_exact_mut(n * d)) {
             matmul(&self.adjacency, hw_f, n, n, d, out_f);
         }
-        out
+        ws.put(hw);
     }
 }
 
@@ -81,14 +81,15 @@ impl GraphBlock {
         Ok(GraphBlock { gc, scale, shift })
     }
 
-    pub fn forward(&self, x: &[f32], frames: usize) -> Vec<f32> {
-        let mut y = self.gc.forward(x, frames);
-        for row in y.chunks_exact_mut(self.scale.len()) {
-            for ((v, &s), &b) in row.iter_mut().zip(&self.scale).zip(&self.shift) {
-                *v = (*v * s + b).tanh();
-            }
-        }
-        y
+    /// Output features per node.
+    pub fn width(&self) -> usize {
+        self.gc.d_out
+    }
+
+    /// `x (frames * n, d_in)` -> `y (frames * n, d_out)`.
+    pub fn forward(&self, x: &[f32], frames: usize, y: &mut [f32], ws: &mut Scratch) {
+        self.gc.forward(x, frames, y, ws);
+        scale_shift_tanh(y, &self.scale, &self.shift);
     }
 }
 
@@ -122,13 +123,21 @@ impl Embedding {
         })
     }
 
-    /// `x (frames, n * 3)` -> `(frames, D)`.
-    pub fn forward(&self, x: &[f32], frames: usize) -> Vec<f32> {
-        let mut h = self.inp.forward(x, frames);
-        let r = self.res2.forward(&self.res1.forward(&h, frames), frames);
-        add_assign(&mut h, &r);
-        let g = self.out.forward(&h, frames);
-        debug_assert_eq!(g.len(), frames * self.n * self.proj.d_out);
-        self.proj.apply(&g, frames)
+    /// `x (frames, n * 3)` -> `out (frames, D)` (`frames` over every sample of the batch).
+    pub fn forward(&self, x: &[f32], frames: usize, out: &mut [f32], ws: &mut Scratch) {
+        let hidden = self.res1.width();
+        let mut h = ws.get(frames * self.n * hidden);
+        let mut r1 = ws.get(frames * self.n * hidden);
+        let mut r2 = ws.get(frames * self.n * hidden);
+        self.inp.forward(x, frames, &mut h, ws);
+        self.res1.forward(&h, frames, &mut r1, ws);
+        self.res2.forward(&r1, frames, &mut r2, ws);
+        add_assign(&mut h, &r2);
+        let mut g = ws.get(frames * self.n * self.proj.d_out);
+        self.out.forward(&h, frames, &mut g, ws);
+        self.proj.forward(&g, frames, out);
+        for buf in [h, r1, r2, g] {
+            ws.put(buf);
+        }
     }
 }

@@ -1,7 +1,8 @@
 //! Encoder and decoder layers (pre- or post-norm), their feed-forward block and LayerNorm loading.
 
-use crate::kernels::{add_assign, LayerNorm, Linear};
+use crate::kernels::{add_assign, Act, LayerNorm, Linear};
 use crate::model::attention::Attention;
+use crate::model::Scratch;
 use crate::weights::Tensors;
 use crate::Error;
 
@@ -42,12 +43,13 @@ impl FeedForward {
         })
     }
 
-    pub fn forward(&self, x: &[f32], rows: usize) -> Vec<f32> {
-        let mut h = self.up.apply(x, rows);
-        for v in h.iter_mut() {
-            *v = v.max(0.0);
-        }
-        self.down.apply(&h, rows)
+    /// `x (rows, d)` -> `out (rows, d)`, ReLU fused into the first product.
+    pub fn forward(&self, x: &[f32], out: &mut [f32], ws: &mut Scratch) {
+        let rows = x.len() / self.up.d_in;
+        let mut h = ws.get(rows * self.up.d_out);
+        self.up.forward_act(x, Act::Relu, &mut h);
+        self.down.forward(&h, rows, out);
+        ws.put(h);
     }
 }
 
@@ -81,22 +83,27 @@ impl EncoderLayer {
         })
     }
 
-    /// `x (rows, d)`, updated in place.
-    pub fn forward(&self, x: &mut [f32], rows: usize) {
+    /// `x (b * rows, d)`, updated in place (`rows` per sample).
+    pub fn forward(&self, x: &mut [f32], rows: usize, ws: &mut Scratch) {
+        let mut h = ws.get(x.len());
+        let mut a = ws.get(x.len());
         if self.pre_norm {
-            let h = self.norm1.apply(x);
-            add_assign(x, &self.self_attn.forward(&h, rows, &h, rows));
-            let h = self.norm2.apply(x);
-            add_assign(x, &self.ffn.forward(&h, rows));
-        } else {
-            let a = self.self_attn.forward(x, rows, x, rows);
+            self.norm1.forward(x, &mut h);
+            self.self_attn.forward(&h, rows, &h, rows, &mut a, ws);
             add_assign(x, &a);
-            let h = self.norm1.apply(x);
-            x.copy_from_slice(&h);
-            add_assign(x, &self.ffn.forward(&h, rows));
-            let h = self.norm2.apply(x);
-            x.copy_from_slice(&h);
+            self.norm2.forward(x, &mut h);
+            self.ffn.forward(&h, &mut a, ws);
+            add_assign(x, &a);
+        } else {
+            self.self_attn.forward(x, rows, x, rows, &mut a, ws);
+            add_assign(x, &a);
+            self.norm1.forward(x, &mut h);
+            self.ffn.forward(&h, &mut a, ws);
+            add_assign(&mut h, &a);
+            self.norm2.forward(&h, x);
         }
+        ws.put(h);
+        ws.put(a);
     }
 }
 
@@ -124,26 +131,43 @@ impl DecoderLayer {
         })
     }
 
-    /// `x (rows, d)` updated in place, attending to `memory (mem_rows, d)`.
-    pub fn forward(&self, x: &mut [f32], rows: usize, memory: &[f32], mem_rows: usize) {
+    /// `x (b * rows, d)` updated in place, each sample attending to its `mem_rows` rows of
+    /// `memory (b * mem_rows, d)`.
+    pub fn forward(
+        &self,
+        x: &mut [f32],
+        rows: usize,
+        memory: &[f32],
+        mem_rows: usize,
+        ws: &mut Scratch,
+    ) {
+        let mut h = ws.get(x.len());
+        let mut a = ws.get(x.len());
         if self.pre_norm {
-            let h = self.norm1.apply(x);
-            add_assign(x, &self.self_attn.forward(&h, rows, &h, rows));
-            let h = self.norm2.apply(x);
-            add_assign(x, &self.cross_attn.forward(&h, rows, memory, mem_rows));
-            let h = self.norm3.apply(x);
-            add_assign(x, &self.ffn.forward(&h, rows));
-        } else {
-            let a = self.self_attn.forward(x, rows, x, rows);
+            self.norm1.forward(x, &mut h);
+            self.self_attn.forward(&h, rows, &h, rows, &mut a, ws);
             add_assign(x, &a);
-            let h = self.norm1.apply(x);
-            x.copy_from_slice(&h);
-            add_assign(x, &self.cross_attn.forward(&h, rows, memory, mem_rows));
-            let h = self.norm2.apply(x);
-            x.copy_from_slice(&h);
-            add_assign(x, &self.ffn.forward(&h, rows));
-            let h = self.norm3.apply(x);
+            self.norm2.forward(x, &mut h);
+            self.cross_attn
+                .forward(&h, rows, memory, mem_rows, &mut a, ws);
+            add_assign(x, &a);
+            self.norm3.forward(x, &mut h);
+            self.ffn.forward(&h, &mut a, ws);
+            add_assign(x, &a);
+        } else {
+            self.self_attn.forward(x, rows, x, rows, &mut a, ws);
+            add_assign(x, &a);
+            self.norm1.forward(x, &mut h);
+            self.cross_attn
+                .forward(&h, rows, memory, mem_rows, &mut a, ws);
+            add_assign(&mut h, &a);
+            self.norm2.forward(&h, x);
+            self.ffn.forward(x, &mut a, ws);
+            add_assign(x, &a);
+            self.norm3.forward(x, &mut h);
             x.copy_from_slice(&h);
         }
+        ws.put(h);
+        ws.put(a);
     }
 }

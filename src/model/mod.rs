@@ -14,6 +14,52 @@ use attention::Attention;
 use embed::Embedding;
 use layers::{load_layer_norm, DecoderLayer, EncoderLayer, LayerShape};
 
+/// A pool of f32 buffers reused from call to call. A buffer's storage only ever grows, so once a
+/// forward pass has run at a given batch size, later ones allocate and clear nothing.
+#[derive(Debug, Default)]
+pub struct Scratch {
+    free: Vec<Vec<f32>>,
+    /// Keys or values of one attention head, packed for `kernels::gemm_packed`.
+    pub packed: Vec<f32>,
+}
+
+/// A buffer from [`Scratch`]: the first `len` values of its storage.
+#[derive(Debug)]
+pub struct Buf {
+    v: Vec<f32>,
+    len: usize,
+}
+
+impl std::ops::Deref for Buf {
+    type Target = [f32];
+    fn deref(&self) -> &[f32] {
+        &self.v[..self.len]
+    }
+}
+
+impl std::ops::DerefMut for Buf {
+    fn deref_mut(&mut self) -> &mut [f32] {
+        &mut self.v[..self.len]
+    }
+}
+
+impl Scratch {
+    /// A buffer of `len` values, **not** cleared: whatever an earlier user left (zeros where the
+    /// storage grew). Every caller overwrites its whole buffer.
+    pub fn get(&mut self, len: usize) -> Buf {
+        let mut v = self.free.pop().unwrap_or_default();
+        if v.len() < len {
+            v.resize(len, 0.0);
+        }
+        Buf { v, len }
+    }
+
+    /// Returns a buffer to the pool.
+    pub fn put(&mut self, b: Buf) {
+        self.free.push(b.v);
+    }
+}
+
 /// Fixed sinusoids, computed in f64 and rounded to f32 like `positional_encoding`:
 /// angle = alpha p / beta^(2 floor(i/2) / dim); sin on even channels, cos on odd.
 pub fn positional_encoding(length: usize, dim: usize, alpha: f64, beta: f64) -> Vec<f32> {
@@ -106,49 +152,96 @@ impl Branch {
         })
     }
 
-    /// `x (n_in, nodes * 3)` -> (memory `(n_in, d)`, query: the last frame's embedding `(d,)`).
-    fn encode(&self, x: &[f32]) -> (Vec<f32>, Vec<f32>) {
-        let e = self.embed.forward(x, self.n_in);
-        let query = e[(self.n_in - 1) * self.d..].to_vec();
-        let mut h = e;
-        add_assign(&mut h, &self.pe_enc);
+    /// `x (b * n_in, nodes * 3)` -> (memory `(b * n_in, d)`, query: each sample's last frame's
+    /// embedding `(b, d)`), both from `ws` (to be put back).
+    fn encode(&self, x: &[f32], b: usize, ws: &mut Scratch) -> (Buf, Buf) {
+        let (d, n_in) = (self.d, self.n_in);
+        let mut h = ws.get(b * n_in * d);
+        self.embed.forward(x, b * n_in, &mut h, ws);
+        let mut query = ws.get(b * d);
+        for (q, e) in query.chunks_exact_mut(d).zip(h.chunks_exact(n_in * d)) {
+            q.copy_from_slice(&e[(n_in - 1) * d..]);
+        }
+        for sample in h.chunks_exact_mut(n_in * d) {
+            add_assign(sample, &self.pe_enc);
+        }
         for layer in &self.encoder {
-            layer.forward(&mut h, self.n_in);
+            layer.forward(&mut h, n_in, ws);
         }
         if let Some(norm) = &self.enc_norm {
-            h = norm.apply(&h);
+            let mut n = ws.get(h.len());
+            norm.forward(&h, &mut n);
+            ws.put(std::mem::replace(&mut h, n));
         }
         (h, query)
     }
 
-    /// The last decoder layer's prediction `(n_out, out)`: psi(output) + the last observed frame.
-    fn decode(&self, memory: &[f32], query: &[f32], last: &[f32], out: &mut [f32]) {
+    /// The last decoder layer's prediction `out (b * n_out, width)`: psi(output) + each
+    /// sample's last observed frame (`last(s)`, `width` values).
+    fn decode<'a>(
+        &self,
+        memory: &[f32],
+        query: &[f32],
+        last: impl Fn(usize) -> &'a [f32],
+        out: &mut [f32],
+        ws: &mut Scratch,
+    ) {
         let (d, n_in, n_out) = (self.d, self.n_in, self.n_out);
-        let mut h = self.pe_dec.clone();
-        for row in h.chunks_exact_mut(d) {
-            add_assign(row, query);
+        let b = query.len() / d;
+        let mut h = ws.get(b * n_out * d);
+        for (sample, q) in h.chunks_exact_mut(n_out * d).zip(query.chunks_exact(d)) {
+            for (row, pe) in sample.chunks_exact_mut(d).zip(self.pe_dec.chunks_exact(d)) {
+                row.copy_from_slice(pe);
+                add_assign(row, q);
+            }
         }
         for layer in &self.decoder {
-            layer.forward(&mut h, n_out, memory, n_in);
+            layer.forward(&mut h, n_out, memory, n_in, ws);
         }
         let mut y = match &self.dec_norm {
-            Some(norm) => norm.apply(&h),
+            Some(norm) => {
+                let mut y = ws.get(h.len());
+                norm.forward(&h, &mut y);
+                ws.put(h);
+                y
+            }
             None => h,
         };
         if let Some((end_norm, end_attn)) = &self.end {
-            // Self-attention over [memory; y], keeping the last n_out rows: only those rows need
-            // queries, every row is a key and value.
-            let mut z = Vec::with_capacity((n_in + n_out) * d);
-            z.extend_from_slice(memory);
-            z.extend_from_slice(&y);
-            let z = end_norm.apply(&z);
-            let a = end_attn.forward(&z[n_in * d..], n_out, &z, n_in + n_out);
+            // Self-attention over [memory; y] per sample, keeping the last n_out rows: only those
+            // rows need queries, every row is a key and value. LayerNorm is row-wise, so the
+            // query rows are copied out of the normalised [memory; y].
+            let rows = n_in + n_out;
+            let mut z = ws.get(b * rows * d);
+            for (s, zs) in z.chunks_exact_mut(rows * d).enumerate() {
+                zs[..n_in * d].copy_from_slice(&memory[s * n_in * d..(s + 1) * n_in * d]);
+                zs[n_in * d..].copy_from_slice(&y[s * n_out * d..(s + 1) * n_out * d]);
+            }
+            let mut zn = ws.get(z.len());
+            end_norm.forward(&z, &mut zn);
+            let mut qn = ws.get(y.len());
+            for (q, zs) in qn
+                .chunks_exact_mut(n_out * d)
+                .zip(zn.chunks_exact(rows * d))
+            {
+                q.copy_from_slice(&zs[n_in * d..]);
+            }
+            let mut a = ws.get(y.len());
+            end_attn.forward(&qn, n_out, &zn, rows, &mut a, ws);
             add_assign(&mut y, &a);
+            for buf in [z, zn, qn, a] {
+                ws.put(buf);
+            }
         }
-        self.head.forward(&y, n_out, out);
-        for row in out.chunks_exact_mut(last.len()) {
-            add_assign(row, last);
+        self.head.forward(&y, b * n_out, out);
+        let width = self.head.d_out;
+        for (s, sample) in out.chunks_exact_mut(n_out * width).enumerate().take(b) {
+            let last = last(s);
+            for row in sample.chunks_exact_mut(width) {
+                add_assign(row, last);
+            }
         }
+        ws.put(y);
     }
 }
 
@@ -235,31 +328,44 @@ impl Network {
         })
     }
 
-    /// One sample. Inputs: normalised pose `(n_in, 48)` and trajectory `(n_in, 3)`; outputs:
-    /// normalised predictions `(n_out, 48)` and `(n_out, 3)`.
-    pub fn forward(&self, pose: &[f32], traj: &[f32], pose_out: &mut [f32], traj_out: &mut [f32]) {
+    /// `b` samples. Inputs: normalised pose `(b, n_in, 48)` and trajectory `(b, n_in, 3)`;
+    /// outputs: normalised predictions `(b, n_out, 48)` and `(b, n_out, 3)`. Every sample's
+    /// result is the same, to the bit, whatever `b` is and wherever the sample sits in the batch.
+    pub fn forward(
+        &self,
+        pose: &[f32],
+        traj: &[f32],
+        pose_out: &mut [f32],
+        traj_out: &mut [f32],
+        ws: &mut Scratch,
+    ) {
         let n_in = self.n_in;
-        let (mut pose_mem, pose_q) = self.pose.encode(pose);
-        let (mut traj_mem, traj_q) = self.traj.encode(traj);
+        let b = traj.len() / (n_in * 3);
+        let (mut pose_mem, pose_q) = self.pose.encode(pose, b, ws);
+        let (mut traj_mem, traj_q) = self.traj.encode(traj, b, ws);
         if let Some(s) = &self.shared {
-            match s.mode {
-                SharedAttention::PoseToTraj => {
-                    let p = s.proj.apply(&pose_mem, n_in);
-                    let a = s.attn.forward(&traj_mem, n_in, &p, n_in);
-                    add_assign(&mut traj_mem, &a);
-                }
-                SharedAttention::TrajToPose => {
-                    let p = s.proj.apply(&traj_mem, n_in);
-                    let a = s.attn.forward(&pose_mem, n_in, &p, n_in);
-                    add_assign(&mut pose_mem, &a);
-                }
-                SharedAttention::None => {}
-            }
+            let (src, dst) = match s.mode {
+                SharedAttention::PoseToTraj => (&pose_mem, &mut traj_mem),
+                SharedAttention::TrajToPose => (&traj_mem, &mut pose_mem),
+                SharedAttention::None => unreachable!("no Shared block without Shared Attention"),
+            };
+            let mut p = ws.get(b * n_in * s.proj.d_out);
+            s.proj.forward(src, b * n_in, &mut p);
+            let mut a = ws.get(dst.len());
+            s.attn.forward(dst, n_in, &p, n_in, &mut a, ws);
+            add_assign(dst, &a);
+            ws.put(p);
+            ws.put(a);
         }
-        let last_pose = &pose[(n_in - 1) * N_POSE..][..N_POSE];
-        let last_traj = &traj[(n_in - 1) * 3..][..3];
-        self.pose.decode(&pose_mem, &pose_q, last_pose, pose_out);
-        self.traj.decode(&traj_mem, &traj_q, last_traj, traj_out);
+        let last_pose = |s: usize| &pose[(s * n_in + n_in - 1) * N_POSE..][..N_POSE];
+        let last_traj = |s: usize| &traj[(s * n_in + n_in - 1) * 3..][..3];
+        self.pose
+            .decode(&pose_mem, &pose_q, last_pose, pose_out, ws);
+        self.traj
+            .decode(&traj_mem, &traj_q, last_traj, traj_out, ws);
+        for buf in [pose_mem, pose_q, traj_mem, traj_q] {
+            ws.put(buf);
+        }
     }
 
     pub fn n_out(&self) -> usize {

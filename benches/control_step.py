@@ -1,0 +1,88 @@
+"""Latency of one full control step from Python: predict + goal + plan (a benchmark, not a test).
+
+    python benches/control_step.py [--weights PATH] [--steps 2000]
+
+Feeds a real walk (the demo's straight scenario when the recordings are fetched, else the synthetic
+walker of training/dataset.py) one 5-frame window at a time, as the robot would at 10 Hz, and
+prints p50 / p99 / max of the whole step and of each part, with the machine it ran on.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+
+import numpy as np
+
+from stpotr import Predictor, follow, sim
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    system = f"{platform.system()} {platform.release()}"
+    return f"{cpu}, {os.cpu_count()} logical CPUs, {system}, Python {platform.python_version()}"
+
+
+def walk() -> tuple[np.ndarray, str]:
+    try:
+        return sim.real_scenarios()[0].joints, "deepmimic/0walk_forward steered straight (0.6x)"
+    except Exception:  # no fetched data: the synthetic walker
+        from training.dataset import synthetic_walk
+
+        j = synthetic_walk(np.random.default_rng(0), 30.0)
+        return sim.synthetic_scenario(j).joints, "synthetic walker"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--weights", default=None, help="default: the bundled model")
+    ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--warmup", type=int, default=50)
+    args = ap.parse_args()
+    predictor = Predictor.load(args.weights)
+    planner = follow.Planner()
+    joints, source = walk()
+    windows = [joints[t - 4 : t + 1] for t in sim.control_steps(len(joints))]
+    start = follow.RobotState(float(joints[4, 0, 0]) + 1.5, float(joints[4, 0, 1]), 0.0)
+    state, cmd = start, follow.Command()
+    parts: dict[str, list[float]] = {"predict": [], "goal": [], "plan": [], "total": []}
+    prev_heading: float | None = None
+    for i in range(args.warmup + args.steps):
+        hist = windows[i % len(windows)]
+        t0 = time.perf_counter_ns()
+        pred = predictor.predict(hist).joints
+        t1 = time.perf_counter_ns()
+        goal = follow.goal_pose(pred, previous_heading=prev_heading)
+        t2 = time.perf_counter_ns()
+        plan = planner.plan(state, pred, goal, previous=cmd)
+        t3 = time.perf_counter_ns()
+        prev_heading = goal.theta
+        state, cmd = planner.drive.step(state, cmd, plan.command)
+        if i % len(windows) == len(windows) - 1:  # the walk restarts: put the robot back
+            state, cmd = start, follow.Command()
+        if i >= args.warmup:
+            for k, v in zip(parts, (t1 - t0, t2 - t1, t3 - t2, t3 - t0), strict=True):
+                parts[k].append(v / 1e6)
+    cfg = predictor.config
+    print(f"machine: {machine()}")
+    print(f"model: {predictor.path} ({cfg.get('name', '?')}), threads={predictor.threads}; input: {source}")
+    print(f"planner: {planner.config}")
+    print(f"{args.steps} control steps after {args.warmup} warm-up, milliseconds:")
+    print(f"{'part':>8} {'p50':>8} {'p99':>8} {'max':>8}")
+    for k, v in parts.items():
+        a = np.asarray(v)
+        print(f"{k:>8} {np.percentile(a, 50):8.3f} {np.percentile(a, 99):8.3f} {a.max():8.3f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,88 @@
+//! Latency harness: times single `predict` calls (batch 1, 1 thread, and a few other cases) and
+//! prints p50, p99 and max.
+//!
+//!     cargo bench --bench latency [-- small|paper ...] [--iters N] [--batch1] [--json]
+//!
+//! `--batch1` runs only batch 1, 1 thread; `--json` adds one `JSON {...}` line per case (read by
+//! `benches/peers.py`).
+//!
+//! Weights: see `benches/common.rs` ($STPOTR_BENCH_DIR, default /tmp/stpotr-paper).
+
+mod common;
+
+use std::hint::black_box;
+use std::time::Instant;
+
+fn percentile(sorted: &[f64], q: f64) -> f64 {
+    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| a != "--bench")
+        .collect();
+    let mut iters = None;
+    let json = args.iter().any(|a| a == "--json");
+    let batch1 = args.iter().any(|a| a == "--batch1");
+    let mut names = Vec::new();
+    let mut it = args.iter();
+    while let Some(a) = it.next() {
+        if a == "--iters" {
+            iters = it.next().and_then(|v| v.parse::<usize>().ok());
+        } else if !a.starts_with('-') {
+            names.push(a.clone());
+        }
+    }
+    if names.is_empty() {
+        names = vec!["small".into(), "paper".into()];
+    }
+    println!("kernels: {}", stpotr::kernels::isa().name());
+    println!(
+        "{:<6} {:>5} {:>7} {:>6} {:>10} {:>10} {:>10} {:>12}",
+        "model", "batch", "threads", "iters", "p50 ms", "p99 ms", "max ms", "samples/s"
+    );
+    for name in &names {
+        let (model, pool) = common::model(name, 64);
+        let sample = model.n_in() * 17 * 3;
+        let all: &[(usize, usize)] = &[(1, 1), (1, 2), (8, 1), (32, 1), (32, 2)];
+        let cases = if batch1 { &all[..1] } else { all };
+        for &(batch, threads) in cases {
+            let per_call = if name == "paper" { 25e-3 } else { 0.6e-3 } * batch as f64;
+            let n = iters.unwrap_or(((2.0 / per_call) as usize).clamp(20, 5000));
+            let mut out = vec![0.0; batch * model.n_out() * 17 * 3];
+            let n_pool = pool.len() / sample;
+            let mut times = Vec::with_capacity(n);
+            for i in 0..n + 5 {
+                let start = (i * batch) % (n_pool - batch + 1);
+                let h = &pool[start * sample..(start + batch) * sample];
+                let t = Instant::now();
+                model
+                    .predict_into(black_box(h), batch, threads, &mut out)
+                    .unwrap();
+                black_box(&out);
+                if i >= 5 {
+                    times.push(t.elapsed().as_secs_f64() * 1e3);
+                }
+            }
+            times.sort_by(f64::total_cmp);
+            let p50 = percentile(&times, 0.5);
+            println!(
+                "{name:<6} {batch:>5} {threads:>7} {n:>6} {p50:>10.4} {:>10.4} {:>10.4} {:>12.0}",
+                percentile(&times, 0.99),
+                times[times.len() - 1],
+                batch as f64 / (p50 * 1e-3)
+            );
+            if json {
+                println!(
+                    "JSON {{\"model\": \"{name}\", \"batch\": {batch}, \"threads\": {threads}, \
+                     \"iters\": {n}, \"p50_ms\": {p50}, \"p99_ms\": {}, \"max_ms\": {}, \
+                     \"kernels\": \"{}\"}}",
+                    percentile(&times, 0.99),
+                    times[times.len() - 1],
+                    stpotr::kernels::isa().name()
+                );
+            }
+        }
+    }
+}

@@ -1,0 +1,564 @@
+"""Closed-loop follow-ahead simulation at 10 Hz (issue 4), scored with LBGP's reward (SPEC section 5).
+
+The human is real 17-joint motion capture. ``walking_base`` takes a real walk: by default DeepMimic's
+``walker/0walk_forward`` clip (zlib; the only continuous walking among the permissive recordings:
+CMU 01_01/01_03 are jumps and climbing, the climbing takes crawl over boxes), tiled with its own
+cycle offset and played at 0.6x (see ``walking_base``); LAFAN1 only when asked for. ``steer``
+then bends that walk along a straight, S-shaped or U-shaped path: every frame is re-rotated about
+its hip by the difference between the wanted heading and the take's own (smoothed) facing direction,
+and the hip path is rebuilt from the take's own per-frame steps turned by that angle. The body
+motion stays real; only the global path is bent. Then everything is resampled to 10 Hz.
+
+Each control step: observe the last 5 frames (optionally with Gaussian pose-estimator noise), predict
+20 frames (by the method), place the goal, plan, move the robot. The human does not react to the
+robot (as in LBGP), so the predictions of an episode are computed in one batch up front: the same
+numbers as calling the predictor every step (the Rust core is bit-deterministic in a batch).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any, TypeVar
+
+import numpy as np
+import numpy.typing as npt
+
+from . import follow
+
+N_IN, N_OUT = 5, 20
+RATE = 10.0  # Hz
+DT = 1.0 / RATE
+METHODS = ("stpotr", "no-prediction", "constant-velocity", "oracle")
+SHAPES = ("straight", "s-shape", "u-shape")
+STARTS = ("left", "right", "front", "behind")
+# Bearing of each start in the human's frame at the first control step (degrees, 0 = ahead).
+START_BEARING = {"front": 0.0, "left": 90.0, "behind": 180.0, "right": -90.0}
+COLLISION_DISTANCE = 0.3  # m, SPEC section 5
+END_DISTANCE = 5.0  # m: the episode ends when the robot is farther than this
+COLLISION_PENALTY = -0.5
+
+Array = npt.NDArray[np.float64]
+T = TypeVar("T")
+
+
+# ---------------------------------------------------------------------------------------------
+# The reward
+
+
+def lbgp_reward(d: float, theta_deg: float) -> float:
+    """LBGP's per-step reward, exactly as SPEC section 5 writes it (d in m, theta in degrees)."""
+    r = 0.0
+    if d < 0.3:
+        r -= 1.0
+    if d < 0.5:
+        r = -1.3
+    elif abs(d - 1.5) < 0.5:
+        r += 0.5 * (0.5 - abs(d - 1.5))
+    elif d >= 2.0:
+        r -= 0.25 * (d - 2.0)
+    elif d < 1.0:
+        r -= 1.0 - d
+    if abs(theta_deg) < 25:
+        r += 0.5 * (25 - abs(theta_deg)) / 25
+    else:
+        r -= 0.25 * abs(theta_deg) / 180
+    if abs(d - 1.5) < 0.5 and abs(theta_deg) < 25:
+        r += 0.25
+    return float(min(1.0, max(-1.0, r)))
+
+
+def in_zone(d: float, theta_deg: float) -> bool:
+    """LBGP's bonus zone: 1-2 m away and within 25 degrees of the wanted bearing."""
+    return abs(d - 1.5) < 0.5 and abs(theta_deg) < 25
+
+
+def wrap_deg(a: float) -> float:
+    return (a + 180.0) % 360.0 - 180.0
+
+
+# ---------------------------------------------------------------------------------------------
+# Human paths from real motion capture
+
+
+def _body_heading(joints: Array, fps: float, window_s: float = 0.5) -> Array:
+    """Unwrapped facing direction (the hip line turned forward), averaged over +-window_s so the
+    gait's hip swing cancels; defined when standing too, unlike the travel direction."""
+    across = joints[:, 4, :2] - joints[:, 1, :2]
+    h = np.unwrap(np.arctan2(-across[:, 0], across[:, 1]))
+    w = max(1, round(window_s * fps))
+    padded = np.concatenate([np.full(w, h[0]), h, np.full(w, h[-1])])
+    kernel = np.ones(2 * w + 1) / (2 * w + 1)
+    return np.convolve(padded, kernel, mode="valid")
+
+
+def _rotate_about_hip(frame: Array, angle: float, new_hip_xy: Array) -> Array:
+    c, s = math.cos(angle), math.sin(angle)
+    rel = frame[:, :2] - frame[0, :2]
+    out = frame.copy()
+    out[:, 0] = new_hip_xy[0] + c * rel[:, 0] - s * rel[:, 1]
+    out[:, 1] = new_hip_xy[1] + s * rel[:, 0] + c * rel[:, 1]
+    return out
+
+
+def wanted_heading(shape: str, t: Array) -> Array:
+    """The path's heading (rad) over time (s), relative to its start."""
+    if shape == "straight":
+        return np.zeros_like(t)
+    if shape == "s-shape":
+        # Straight for 2 s, then one full sine period of +-55 degrees over 10 s: left, then right.
+        u = np.clip((t - 2.0) / 10.0, 0.0, 1.0)
+        return np.radians(55.0) * np.sin(2 * np.pi * u)
+    if shape == "u-shape":
+        # Straight for 3 s, a smooth 180-degree left turn over 6 s, then straight back.
+        u = np.clip((t - 3.0) / 6.0, 0.0, 1.0)
+        return np.pi * u * u * (3 - 2 * u)
+    raise ValueError(f"shape must be one of {SHAPES}, got {shape!r}")
+
+
+def steer(joints: Array, fps: float, shape: str) -> Array:
+    """Bend a walk along ``shape``: each frame re-rotated about its hip, the hip path rebuilt from the
+    walk's own steps turned by the same angle (see the module docstring)."""
+    hip = joints[:, 0]
+    own = _body_heading(joints, fps)
+    t = np.arange(len(joints)) / fps
+    # The take's mean heading over its first second is the path's start direction.
+    start = float(np.mean(own[: max(1, round(fps))]))
+    delta = start + wanted_heading(shape, t) - own
+    out = np.empty_like(joints)
+    pos = hip[0, :2].copy()
+    for i in range(len(joints)):
+        if i > 0:
+            step = hip[i, :2] - hip[i - 1, :2]
+            c, s = math.cos(delta[i - 1]), math.sin(delta[i - 1])
+            pos = pos + np.array([c * step[0] - s * step[1], s * step[0] + c * step[1]])
+        out[i] = _rotate_about_hip(joints[i], float(delta[i]), pos)
+    return out
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A human path at 10 Hz: ``joints`` (T, 17, 3), world frame."""
+
+    name: str
+    joints: Array
+    source: str
+
+
+def walking_base(
+    recording: str = "deepmimic/0walk_forward", seconds: float = 18.0, playback: float = 0.6
+) -> tuple[Array, float, str]:
+    """A real walk of at least ``seconds`` (sim time) and its effective frame rate.
+
+    Looping clips (DeepMimic) are tiled with their own cycle offset. ``playback`` < 1 plays the
+    take slower: the permissive walking (DeepMimic's walker) goes 1 m/s, faster than a TurtleBot2's
+    0.8 m/s, so by default it is played at 0.6x (0.6 m/s, LBGP's human speed): real poses, slower
+    cadence.
+    """
+    from . import data
+
+    if not (0.1 <= playback <= 10.0):
+        raise ValueError(f"playback must be between 0.1 and 10, got {playback}")
+    rec = data.load_recording(recording)
+    fps = rec.fps * playback
+    need = int(math.ceil(seconds * fps)) + 1
+    joints = rec.joints
+    if recording.startswith("deepmimic/"):
+        joints = data.tile_loop(joints, need)
+    if len(joints) < need:
+        raise ValueError(
+            f"{recording} lasts {len(joints) / fps:.1f} s at playback {playback}, need {seconds} s"
+        )
+    return joints[:need], fps, f"{recording} ({rec.licence}) at {playback:g}x playback"
+
+
+def scenario_from_walk(walk: Array, fps: float, shape: str, source: str) -> Scenario:
+    from .data import resample_phases
+
+    bent = steer(walk, fps, shape)
+    joints = resample_phases(bent, fps, RATE)[0] if fps != RATE else bent
+    return Scenario(shape, np.ascontiguousarray(joints, dtype=np.float64), f"{source}, steered {shape}")
+
+
+def real_scenarios(
+    recording: str = "deepmimic/0walk_forward", seconds: float = 18.0, playback: float = 0.6
+) -> list[Scenario]:
+    """Straight, S and U paths steered from a real recording's walking (needs ``stpotr fetch``)."""
+    walk, fps, source = walking_base(recording, seconds, playback)
+    return [scenario_from_walk(walk, fps, shape, source) for shape in SHAPES]
+
+
+# ---------------------------------------------------------------------------------------------
+# Methods: what the robot believes the human will do
+
+
+def observations(joints: Array, noise: float, seed: int) -> Array:
+    """What the pose estimator reports: the truth plus Gaussian noise (m, per coordinate)."""
+    if noise < 0 or not math.isfinite(noise):
+        raise ValueError(f"noise must be a finite number >= 0, got {noise}")
+    if noise == 0:
+        return joints
+    rng = np.random.default_rng(seed)
+    return joints + rng.normal(0.0, noise, joints.shape)
+
+
+def control_steps(n_frames: int) -> range:
+    """Frame indices t at which the robot acts: 5 frames seen, 20 true future frames left."""
+    return range(N_IN - 1, n_frames - N_OUT)
+
+
+def predictions(
+    method: str, truth: Array, observed: Array, predictor: Any | None, batch: int = 256
+) -> Array | None:
+    """(steps, 20, 17, 3) predicted joints for every control step; None for no-prediction."""
+    steps = control_steps(len(truth))
+    if method == "no-prediction":
+        return None
+    if method == "oracle":
+        return np.stack([truth[t + 1 : t + 1 + N_OUT] for t in steps])
+    hist = np.stack([observed[t - N_IN + 1 : t + 1] for t in steps])
+    if method == "constant-velocity":
+        from .metrics import constant_velocity
+
+        return np.asarray(constant_velocity(hist, N_OUT), dtype=np.float64)
+    if method == "stpotr":
+        if predictor is None:
+            raise ValueError("method 'stpotr' needs a predictor")
+        return np.concatenate(
+            [predictor.predict(hist[i : i + batch]).joints for i in range(0, len(hist), batch)]
+        )
+    raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+
+
+# ---------------------------------------------------------------------------------------------
+# Episodes
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Goal placement, robot, planner and scenario settings shared by every method."""
+
+    distance: float = 1.5
+    mode: follow.Mode | float = "ahead"
+    speed_gain: float = 0.0
+    min_distance: float = 0.5
+    max_distance: float = 4.0
+    goal_frame: int = -1  # which predicted frame the goal sits on (-1: the last, 2 s ahead)
+    start_distance: float = 1.75
+    noise: float = 0.0
+    seed: int = 0
+    limits: follow.RobotLimits = field(default_factory=follow.RobotLimits)
+    planner: follow.PlannerConfig = field(default_factory=follow.PlannerConfig)
+
+    def bearing_offset_deg(self) -> float:
+        """The bearing the goal mode wants: the reward measures theta from it."""
+        m = self.mode
+        if isinstance(m, str):
+            return {"ahead": 0.0, "beside-left": 90.0, "beside-right": -90.0}[m]
+        return math.degrees(float(m))
+
+
+@dataclass
+class Episode:
+    scenario: str
+    start: str
+    method: str
+    rewards: list[float] = field(default_factory=list)
+    distance: list[float] = field(default_factory=list)
+    bearing: list[float] = field(default_factory=list)  # deg, from the wanted bearing
+    robot: list[tuple[float, float, float]] = field(default_factory=list)
+    human: list[tuple[float, float, float]] = field(default_factory=list)  # x, y, heading
+    goals: list[tuple[float, float, float]] = field(default_factory=list)
+    commands: list[tuple[float, float]] = field(default_factory=list)
+    infeasible_steps: int = 0
+    collided: bool = False
+    ended: str = "path end"
+    first_frame: int = 0
+
+    @property
+    def total(self) -> float:
+        return float(sum(self.rewards)) + (COLLISION_PENALTY if self.collided else 0.0)
+
+    def summary(self) -> dict[str, float]:
+        d, b = np.asarray(self.distance), np.abs(np.asarray(self.bearing))
+        zone = [in_zone(x, y) for x, y in zip(self.distance, self.bearing, strict=True)]
+        return {
+            "reward": self.total,
+            "steps": float(len(self.rewards)),
+            "distance_mean": float(d.mean()) if len(d) else math.nan,
+            "distance_std": float(d.std()) if len(d) else math.nan,
+            "bearing_abs_mean": float(b.mean()) if len(b) else math.nan,
+            "bearing_abs_std": float(b.std()) if len(b) else math.nan,
+            "time_in_zone": float(np.mean(zone)) if zone else 0.0,
+            "min_distance": float(d.min()) if len(d) else math.nan,
+            "collisions": float(self.collided),
+            "infeasible_steps": float(self.infeasible_steps),
+        }
+
+
+def true_headings(truth: Array) -> Array:
+    """The human's heading at every frame (hip line, with the fallbacks of ``follow.heading``)."""
+    out = np.empty(len(truth))
+    prev: float | None = None
+    for i in range(len(truth)):
+        prev = follow.heading(truth[max(0, i - 1) : i + 1], -1, prev)
+        out[i] = prev
+    return out
+
+
+def start_state(human_xy: Array, heading: float, start: str, distance: float) -> follow.RobotState:
+    """The robot ``distance`` from the human at the start's bearing, facing the human's way."""
+    if start not in START_BEARING:
+        raise ValueError(f"start must be one of {STARTS}, got {start!r}")
+    a = heading + math.radians(START_BEARING[start])
+    return follow.RobotState(
+        float(human_xy[0] + distance * math.cos(a)), float(human_xy[1] + distance * math.sin(a)), heading
+    )
+
+
+def run_episode(
+    scenario: Scenario,
+    start: str,
+    method: str,
+    cfg: SimConfig,
+    predicted: Array | None,
+    observed: Array,
+    planner: follow.Planner | None = None,
+    headings: Array | None = None,
+) -> Episode:
+    """One episode: ``predicted`` from :func:`predictions` (None for no-prediction)."""
+    truth = scenario.joints
+    planner = planner or follow.Planner(cfg.limits, cfg.planner, DT)
+    headings = true_headings(truth) if headings is None else headings
+    steps = control_steps(len(truth))
+    ep = Episode(scenario.name, start, method, first_frame=steps.start)
+    t0 = steps.start
+    state = start_state(truth[t0, 0, :2], float(headings[t0]), start, cfg.start_distance)
+    cmd = follow.Command()
+    prev_heading: float | None = None
+    offset = cfg.bearing_offset_deg()
+    goal_kw: dict[str, Any] = dict(
+        distance=cfg.distance,
+        mode=cfg.mode,
+        speed_gain=cfg.speed_gain,
+        min_distance=cfg.min_distance,
+        max_distance=cfg.max_distance,
+    )
+    ep.robot.append(state.as_tuple())
+    ep.human.append((float(truth[t0, 0, 0]), float(truth[t0, 0, 1]), float(headings[t0])))
+    for n, t in enumerate(steps):
+        seen = observed[t - N_IN + 1 : t + 1]
+        if predicted is None:
+            # LBGP's naive baseline: the goal ahead of the human as seen now, the human standing still.
+            goal = follow.goal_pose(
+                seen, frame=-1, previous_heading=prev_heading, step_offset=1 - N_IN, **goal_kw
+            )
+            humans: Array = seen[-1:, 0, :2]
+        else:
+            goal = follow.goal_pose(
+                predicted[n], frame=cfg.goal_frame, previous_heading=prev_heading, **goal_kw
+            )
+            humans = predicted[n][:, 0, :2]
+        prev_heading = goal.theta
+        plan = planner.plan(state, humans, goal, previous=cmd)
+        ep.infeasible_steps += not plan.feasible
+        state, cmd = planner.drive.step(state, cmd, plan.command)
+        # Score against the truth at t + 1, after the robot has moved.
+        hx, hy, hh = float(truth[t + 1, 0, 0]), float(truth[t + 1, 0, 1]), float(headings[t + 1])
+        dx, dy = state.x - hx, state.y - hy
+        d = math.hypot(dx, dy)
+        bearing = wrap_deg(math.degrees(math.atan2(dy, dx) - hh) - offset)
+        ep.rewards.append(lbgp_reward(d, bearing))
+        ep.distance.append(d)
+        ep.bearing.append(bearing)
+        ep.robot.append(state.as_tuple())
+        ep.human.append((hx, hy, hh))
+        ep.goals.append(goal.as_tuple())
+        ep.commands.append(cmd.as_tuple())
+        if d < COLLISION_DISTANCE:
+            ep.collided, ep.ended = True, "collision"
+            break
+        if d > END_DISTANCE:
+            ep.ended = "too far"
+            break
+    return ep
+
+
+# ---------------------------------------------------------------------------------------------
+# A whole study
+
+
+def progress(items: Sequence[T], desc: str = "") -> Iterator[T]:
+    """tqdm when installed, else a plain one-line bar on stderr."""
+    try:
+        from tqdm import tqdm
+
+        yield from tqdm(items, desc=desc, leave=False)
+        return
+    except ImportError:
+        pass
+    n = len(items)
+    for i, item in enumerate(items):
+        done = int(30 * i / max(n, 1))
+        print(f"\r{desc} [{'#' * done}{'.' * (30 - done)}] {i}/{n}", end="", file=sys.stderr, flush=True)
+        yield item
+    print(f"\r{desc} [{'#' * 30}] {n}/{n}", file=sys.stderr, flush=True)
+
+
+@dataclass
+class Study:
+    """Every (scenario, start, method) episode of one configuration."""
+
+    label: str
+    config: SimConfig
+    episodes: list[Episode]
+    predictions: dict[tuple[str, str], Array | None]  # (scenario, method) -> predicted joints
+    scenarios: dict[str, Scenario] = field(default_factory=dict)
+    observed: dict[str, Array] = field(default_factory=dict)  # scenario -> observed joints
+
+    def totals(self) -> dict[str, dict[str, float]]:
+        out: dict[str, dict[str, float]] = {}
+        for m in dict.fromkeys(e.method for e in self.episodes):
+            eps = [e for e in self.episodes if e.method == m]
+            s = [e.summary() for e in eps]
+            out[m] = {
+                "reward": float(sum(e.total for e in eps)),
+                "collisions": float(sum(e.collided for e in eps)),
+                "episodes": float(len(eps)),
+                "distance_mean": float(np.mean([x["distance_mean"] for x in s])),
+                "bearing_abs_mean": float(np.mean([x["bearing_abs_mean"] for x in s])),
+                "time_in_zone": float(np.mean([x["time_in_zone"] for x in s])),
+                "infeasible_steps": float(sum(x["infeasible_steps"] for x in s)),
+            }
+        return out
+
+
+def run_study(
+    scenarios: Sequence[Scenario],
+    methods: Iterable[str] = METHODS,
+    starts: Iterable[str] = STARTS,
+    cfg: SimConfig | None = None,
+    predictor: Any | None = None,
+    label: str = "follow-ahead",
+    show_progress: bool = True,
+) -> Study:
+    cfg = cfg or SimConfig()
+    methods, starts = list(methods), list(starts)
+    planner = follow.Planner(cfg.limits, cfg.planner, DT)
+    episodes: list[Episode] = []
+    preds: dict[tuple[str, str], Array | None] = {}
+    jobs = [(s, st, m) for s in scenarios for st in starts for m in methods]
+    cache: dict[str, tuple[Array, Array]] = {}
+    it: Iterable[tuple[Scenario, str, str]] = progress(jobs, label) if show_progress else jobs
+    for scenario, start, method in it:
+        if scenario.name not in cache:
+            seed = cfg.seed + sum(map(ord, scenario.name))
+            cache[scenario.name] = (
+                observations(scenario.joints, cfg.noise, seed),
+                true_headings(scenario.joints),
+            )
+        observed, headings = cache[scenario.name]
+        key = (scenario.name, method)
+        if key not in preds:
+            preds[key] = predictions(method, scenario.joints, observed, predictor)
+        episodes.append(run_episode(scenario, start, method, cfg, preds[key], observed, planner, headings))
+    observed = {name: obs for name, (obs, _) in cache.items()}
+    return Study(label, cfg, episodes, preds, {s.name: s for s in scenarios}, observed)
+
+
+def study_json(study: Study) -> dict[str, Any]:
+    return {
+        "label": study.label,
+        "config": asdict(study.config),
+        "totals": study.totals(),
+        "episodes": [
+            {"scenario": e.scenario, "start": e.start, "method": e.method, "ended": e.ended, **e.summary()}
+            for e in study.episodes
+        ],
+    }
+
+
+def markdown_table(study: Study) -> str:
+    """Table 3 of the paper, our way: reward per (scenario, start) and method, then totals."""
+    methods = list(dict.fromkeys(e.method for e in study.episodes))
+    rows = list(dict.fromkeys((e.scenario, e.start) for e in study.episodes))
+    by = {(e.scenario, e.start, e.method): e for e in study.episodes}
+    lines = [
+        f"### {study.label}",
+        "",
+        "| scenario | start | " + " | ".join(methods) + " |",
+        "|---|---|" + "---:|" * len(methods),
+    ]
+    for sc, st in rows:
+        cells = []
+        for m in methods:
+            e = by.get((sc, st, m))
+            cells.append("" if e is None else f"{e.total:.1f}" + (" (C)" if e.collided else ""))
+        lines.append(f"| {sc} | {st} | " + " | ".join(cells) + " |")
+    tot = study.totals()
+    for key, fmt, name in [
+        ("reward", "{:.1f}", "**total reward**"),
+        ("collisions", "{:.0f}", "collisions"),
+        ("time_in_zone", "{:.2f}", "time in zone"),
+        ("distance_mean", "{:.2f}", "mean distance (m)"),
+        ("bearing_abs_mean", "{:.1f}", "mean abs bearing (deg)"),
+    ]:
+        lines.append(f"| {name} | | " + " | ".join(fmt.format(tot[m][key]) for m in methods) + " |")
+    return "\n".join(lines)
+
+
+def episode_details(study: Study) -> str:
+    """Per-episode mean +- std of distance and bearing, collisions, time in the zone."""
+    lines = [
+        "| scenario | start | method | reward | distance (m) | abs bearing (deg) | in zone | collided |",
+        "|---|---|---|---:|---:|---:|---:|---|",
+    ]
+    for e in study.episodes:
+        s = e.summary()
+        lines.append(
+            f"| {e.scenario} | {e.start} | {e.method} | {s['reward']:.1f} | "
+            f"{s['distance_mean']:.2f} +- {s['distance_std']:.2f} | "
+            f"{s['bearing_abs_mean']:.1f} +- {s['bearing_abs_std']:.1f} | {s['time_in_zone']:.2f} | "
+            f"{'yes' if e.collided else 'no'} |"
+        )
+    return "\n".join(lines)
+
+
+def synthetic_scenario(joints: Array, name: str = "synthetic", fps: float = 30.0) -> Scenario:
+    """A scenario from any (T, 17, 3) walk (e.g. ``training.dataset.synthetic_walk``), for tests."""
+    from .data import resample_phases
+
+    j = resample_phases(np.asarray(joints, dtype=np.float64), fps, RATE)[0] if fps != RATE else joints
+    return Scenario(name, np.ascontiguousarray(j, dtype=np.float64), "synthetic")
+
+
+__all__ = [
+    "METHODS",
+    "SHAPES",
+    "STARTS",
+    "Episode",
+    "Scenario",
+    "SimConfig",
+    "Study",
+    "control_steps",
+    "episode_details",
+    "in_zone",
+    "lbgp_reward",
+    "markdown_table",
+    "observations",
+    "predictions",
+    "progress",
+    "real_scenarios",
+    "run_episode",
+    "run_study",
+    "scenario_from_walk",
+    "start_state",
+    "steer",
+    "study_json",
+    "synthetic_scenario",
+    "true_headings",
+    "walking_base",
+    "wanted_heading",
+]

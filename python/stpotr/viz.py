@@ -1,0 +1,185 @@
+"""Pictures of the follow-ahead simulation: PNG top views (matplotlib) and a rerun recording.
+
+Both libraries are optional (``pip install stpotr[viz]``): each function imports its own and
+raises ``ImportError`` with the install hint when it is missing; ``available()`` says which are.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .sim import N_IN, Study
+
+METHOD_COLOURS = {
+    "stpotr": "#d62728",
+    "no-prediction": "#7f7f7f",
+    "constant-velocity": "#1f77b4",
+    "oracle": "#2ca02c",
+}
+HINT = "install the optional extra: pip install 'stpotr[viz]'"
+
+
+def available() -> dict[str, bool]:
+    return {
+        name: importlib.util.find_spec(mod) is not None
+        for name, mod in [("png", "matplotlib"), ("rrd", "rerun")]
+    }
+
+
+def plot_study(study: Study, path: str | Path, title: str | None = None) -> Path:
+    """One PNG: a top view per (scenario, start) with the human's path and every method's robot path."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError as e:
+        raise ImportError(f"PNG top views need matplotlib: {HINT}") from e
+    rows = list(dict.fromkeys(e.scenario for e in study.episodes))
+    cols = list(dict.fromkeys(e.start for e in study.episodes))
+    fig, axes = plt.subplots(len(rows), len(cols), figsize=(4.2 * len(cols), 4.0 * len(rows)), squeeze=False)
+    for e in study.episodes:
+        ax = axes[rows.index(e.scenario)][cols.index(e.start)]
+        human = np.asarray(e.human)
+        robot = np.asarray(e.robot)
+        if not ax.lines:  # the human once per panel
+            full = study.scenarios[e.scenario].joints[:, 0] if e.scenario in study.scenarios else human
+            ax.plot(full[:, 0], full[:, 1], color="black", lw=2.5, alpha=0.25, label="human path")
+            ax.plot(human[0, 0], human[0, 1], "ko", ms=6)
+            ax.set_title(f"{e.scenario}, robot starts {e.start}")
+        colour = METHOD_COLOURS.get(e.method, None)
+        ax.plot(robot[:, 0], robot[:, 1], color=colour, lw=1.3, label=f"{e.method} ({e.total:.0f})")
+        ax.plot(robot[0, 0], robot[0, 1], "s", color=colour, ms=4)
+        if e.collided:
+            ax.plot(robot[-1, 0], robot[-1, 1], "x", color=colour, ms=10, mew=2)
+    for ax in axes.flat:
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="best")
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+    fig.suptitle(title or study.label)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def _bones(joints: np.ndarray) -> list[np.ndarray]:
+    from .data import PARENTS
+
+    return [np.stack([joints[p], joints[c]]) for c, p in enumerate(PARENTS) if p >= 0]
+
+
+def write_rrd(
+    study: Study,
+    path: str | Path,
+    starts: Sequence[str] = ("front",),
+    method: str = "stpotr",
+    every_predicted: int = 4,
+) -> Path:
+    """A rerun recording over time (timeline ``sim_time``): per scenario and start, the true skeleton,
+    the observed window, ``method``'s predicted skeletons over the next 2 s (every
+    ``every_predicted``-th frame) and predicted hip path, the true future hip path, and every method's
+    robot, path and goal."""
+    try:
+        import rerun as rr
+    except ImportError as e:
+        raise ImportError(f"the .rrd recording needs rerun-sdk: {HINT}") from e
+    rec = rr.RecordingStream("stpotr_follow_ahead")
+    by = {(e.scenario, e.start, e.method): e for e in study.episodes}
+    for scenario_name, scenario in study.scenarios.items():
+        truth = scenario.joints
+        observed = study.observed.get(scenario_name, truth)
+        for start in starts:
+            eps = [e for (sc, st, _), e in by.items() if sc == scenario_name and st == start]
+            if not eps:
+                continue
+            root = f"world/{scenario_name}/{start}"
+            rec.log(root, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+            rec.log(
+                f"{root}/human/path",
+                rr.LineStrips3D([truth[:, 0] * [1, 1, 0]], colors=[(90, 90, 90)], radii=0.01),
+                static=True,
+            )
+            preds = study.predictions.get((scenario_name, method))
+            n_steps = max(len(e.rewards) for e in eps)
+            t0 = eps[0].first_frame
+            for n in range(n_steps + 1):
+                t = t0 + n
+                rec.set_time("sim_time", duration=n * 0.1)
+                rec.log(
+                    f"{root}/human/truth",
+                    rr.LineStrips3D(_bones(truth[t]), colors=[(20, 20, 20)], radii=0.012),
+                )
+                window = observed[max(0, t - N_IN + 1) : t + 1]
+                rec.log(
+                    f"{root}/human/observed",
+                    rr.LineStrips3D(
+                        [b for f in window for b in _bones(f)], colors=[(120, 120, 255)], radii=0.006
+                    ),
+                )
+                future = truth[t + 1 : t + 21, 0]
+                rec.log(
+                    f"{root}/human/true_future",
+                    rr.LineStrips3D([future], colors=[(40, 160, 40)], radii=0.015),
+                )
+                if preds is not None and n < len(preds):
+                    p = preds[n]
+                    rec.log(
+                        f"{root}/human/predicted",
+                        rr.LineStrips3D(
+                            [b for f in p[every_predicted - 1 :: every_predicted] for b in _bones(f)],
+                            colors=[(214, 39, 40, 120)],
+                            radii=0.006,
+                        ),
+                    )
+                    rec.log(
+                        f"{root}/human/predicted_path",
+                        rr.LineStrips3D([p[:, 0]], colors=[(214, 39, 40)], radii=0.015),
+                    )
+                for e in eps:
+                    if n >= len(e.robot):
+                        continue
+                    colour = METHOD_COLOURS.get(e.method, "#000000")
+                    rgb = tuple(int(colour[i : i + 2], 16) for i in (1, 3, 5))
+                    x, y, th = e.robot[n]
+                    base = f"{root}/robot/{e.method}"
+                    rec.log(f"{base}/body", rr.Points3D([[x, y, 0.1]], radii=0.2, colors=[rgb]))
+                    rec.log(
+                        f"{base}/heading",
+                        rr.Arrows3D(
+                            vectors=[[0.4 * math.cos(th), 0.4 * math.sin(th), 0]],
+                            origins=[[x, y, 0.1]],
+                            colors=[rgb],
+                        ),
+                    )
+                    path_xy = np.asarray(e.robot[: n + 1])
+                    path3 = np.column_stack([path_xy[:, 0], path_xy[:, 1], np.full(len(path_xy), 0.02)])
+                    rec.log(f"{base}/path", rr.LineStrips3D([path3], colors=[rgb], radii=0.01))
+                    if n < len(e.goals):
+                        gx, gy, gth = e.goals[n]
+                        rec.log(
+                            f"{base}/goal",
+                            rr.Arrows3D(
+                                vectors=[[0.3 * math.cos(gth), 0.3 * math.sin(gth), 0]],
+                                origins=[[gx, gy, 0.02]],
+                                colors=[rgb],
+                            ),
+                        )
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    rec.save(str(path))
+    return path
+
+
+def describe(paths: Sequence[Any]) -> str:
+    return ", ".join(str(p) for p in paths)

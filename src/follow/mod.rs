@@ -1,0 +1,91 @@
+//! Robot follow-ahead (issue 4): from a predicted skeleton sequence to a differential-drive
+//! command. `goal` turns a predicted frame into the pose the robot should reach, `diff_drive`
+//! is the robot model and its limits, `planner` rolls out candidate commands against the goal
+//! and the time-indexed predicted human. Ground plane x-y of the z-up world frame, metres,
+//! radians, seconds. Nothing here knows PyO3.
+
+pub mod diff_drive;
+pub mod goal;
+pub mod planner;
+
+pub use diff_drive::{Command, DiffDrive, Limits, RobotState};
+pub use goal::{heading, hip_line_heading, Goal, GoalConfig, GoalMode, HeadingConfig, Joints};
+pub use planner::{Plan, Planner, PlannerConfig};
+
+/// Joints of one frame (Human3.6M order).
+pub const N_JOINTS: usize = 17;
+pub const HIP: usize = 0;
+pub const RIGHT_HIP: usize = 1;
+pub const LEFT_HIP: usize = 4;
+
+/// What is wrong with an argument of the follow-ahead functions.
+#[derive(thiserror::Error, Debug, Clone, PartialEq)]
+pub enum FollowError {
+    #[error("{what} must be finite, got {value}")]
+    NonFinite { what: String, value: f64 },
+
+    #[error("{what} must be {rule}, got {value}")]
+    OutOfRange {
+        what: String,
+        rule: String,
+        value: f64,
+    },
+
+    #[error("{0}")]
+    Shape(String),
+
+    #[error("non-finite joint coordinate at frame {frame}, joint {joint}")]
+    NonFiniteJoint { frame: usize, joint: usize },
+}
+
+/// Checks that `value` is finite.
+pub(crate) fn finite(what: &str, value: f64) -> Result<f64, FollowError> {
+    if value.is_finite() {
+        Ok(value)
+    } else {
+        Err(FollowError::NonFinite {
+            what: what.to_string(),
+            value,
+        })
+    }
+}
+
+/// Checks that `value` is finite and `>= min` (or `> min` when `strict`).
+pub(crate) fn at_least(what: &str, value: f64, min: f64, strict: bool) -> Result<f64, FollowError> {
+    finite(what, value)?;
+    let ok = if strict { value > min } else { value >= min };
+    if ok {
+        Ok(value)
+    } else {
+        Err(FollowError::OutOfRange {
+            what: what.to_string(),
+            rule: format!("{} {min}", if strict { ">" } else { ">=" }),
+            value,
+        })
+    }
+}
+
+/// Wraps an angle to (-pi, pi].
+pub fn wrap_angle(a: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    let r = a.rem_euclid(TAU);
+    if r > PI {
+        r - TAU
+    } else {
+        r
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wrap_angle_range() {
+        use std::f64::consts::PI;
+        assert!((wrap_angle(3.0 * PI) - PI).abs() < 1e-12);
+        assert!((wrap_angle(-PI) - PI).abs() < 1e-12);
+        assert!((wrap_angle(0.5) - 0.5).abs() < 1e-15);
+        assert!((wrap_angle(-0.5 - 4.0 * PI) + 0.5).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,408 @@
+//! The local planner: sample target commands over the whole velocity box, roll each out over
+//! the prediction horizon under the acceleration limits, score it against the goal pose and the
+//! clearance from the human predicted *for the same step*, and send the first command of the
+//! best. Deterministic: a fixed candidate order and strict comparisons (the first best wins).
+
+use nalgebra::Point2;
+
+use super::diff_drive::{exact_step, Command, DiffDrive, RobotState};
+use super::{at_least, finite, wrap_angle, FollowError};
+
+/// Sampling, horizon and cost weights.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlannerConfig {
+    /// Rollout steps of the drive's `dt` (20 x 0.1 s = the 2 s prediction).
+    pub horizon: usize,
+    /// Target forward speeds sampled evenly over [v_min, v_max] (>= 2).
+    pub v_samples: usize,
+    /// Target turn rates sampled evenly over [-omega_max, omega_max] (>= 2).
+    pub omega_samples: usize,
+    /// Hard limit: a rollout that comes closer than this (robot centre to human hip, m) to the
+    /// human of the same step is rejected.
+    pub min_clearance: f64,
+    /// Soft limit: closer than this is penalised quadratically.
+    pub safe_clearance: f64,
+    /// Cost per metre of distance to the goal position.
+    pub w_position: f64,
+    /// Cost per radian of heading error against the goal's orientation (faded with the distance
+    /// to the goal d: 1 / (1 + 25 d^2)).
+    pub w_heading: f64,
+    /// Cost per m^2 of intrusion below `safe_clearance`.
+    pub w_clearance: f64,
+    /// Cost per (m/s)^2 + (rad/s)^2 of change from the previous command (damps chattering).
+    pub w_smooth: f64,
+    /// Also try each target held for only a half and a quarter of the horizon, then braking to
+    /// a stop: a held command alone cannot stop on a goal that is off its arc.
+    pub brake_candidates: bool,
+}
+
+impl Default for PlannerConfig {
+    fn default() -> Self {
+        Self {
+            horizon: 20,
+            v_samples: 11,
+            omega_samples: 15,
+            min_clearance: 0.7,
+            safe_clearance: 1.0,
+            w_position: 1.0,
+            w_heading: 0.2,
+            w_clearance: 4.0,
+            w_smooth: 0.05,
+            brake_candidates: true,
+        }
+    }
+}
+
+impl PlannerConfig {
+    pub fn check(&self) -> Result<(), FollowError> {
+        let count = |what: &str, n: usize, min: usize| {
+            if n < min || n > 10_000 {
+                Err(FollowError::OutOfRange {
+                    what: what.into(),
+                    rule: format!("between {min} and 10000"),
+                    value: n as f64,
+                })
+            } else {
+                Ok(())
+            }
+        };
+        count("horizon", self.horizon, 1)?;
+        count("v_samples", self.v_samples, 2)?;
+        count("omega_samples", self.omega_samples, 2)?;
+        at_least("min_clearance", self.min_clearance, 0.0, false)?;
+        at_least(
+            "safe_clearance",
+            self.safe_clearance,
+            self.min_clearance,
+            false,
+        )?;
+        for (what, w) in [
+            ("w_position", self.w_position),
+            ("w_heading", self.w_heading),
+            ("w_clearance", self.w_clearance),
+            ("w_smooth", self.w_smooth),
+        ] {
+            at_least(what, w, 0.0, false)?;
+        }
+        Ok(())
+    }
+}
+
+/// The chosen command and why.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Plan {
+    /// The command to send now (reachable from the previous one).
+    pub command: Command,
+    /// The target the rollout ramps to, and for how many steps before braking.
+    pub target: Command,
+    pub hold: usize,
+    pub cost: f64,
+    /// Smallest robot-human distance over the rollout, m.
+    pub min_clearance: f64,
+    /// False when every candidate broke the hard clearance (the safest one was taken).
+    pub feasible: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Planner {
+    pub drive: DiffDrive,
+    pub config: PlannerConfig,
+}
+
+impl Planner {
+    pub fn new(drive: DiffDrive, config: PlannerConfig) -> Result<Self, FollowError> {
+        drive.limits.check()?;
+        at_least("dt", drive.dt, 0.0, true)?;
+        config.check()?;
+        Ok(Self { drive, config })
+    }
+
+    /// The candidates in their fixed order: hold length outer (longest first), then v, then
+    /// omega, both ascending. Each is (target, steps the target is held before braking).
+    fn candidates(&self) -> impl Iterator<Item = (Command, usize)> + '_ {
+        let l = &self.drive.limits;
+        let (nv, nw, h) = (
+            self.config.v_samples,
+            self.config.omega_samples,
+            self.config.horizon,
+        );
+        let holds: &[usize] = if self.config.brake_candidates && h >= 4 {
+            &[1, 2, 4]
+        } else {
+            &[1]
+        };
+        let lerp =
+            |lo: f64, hi: f64, i: usize, n: usize| lo + (hi - lo) * i as f64 / (n - 1) as f64;
+        holds.iter().flat_map(move |&div| {
+            (0..nv).flat_map(move |i| {
+                (0..nw).map(move |j| {
+                    let target = Command::new(
+                        lerp(l.v_min, l.v_max, i, nv),
+                        lerp(-l.omega_max, l.omega_max, j, nw),
+                    );
+                    (target, h / div)
+                })
+            })
+        })
+    }
+
+    /// States after each of `horizon` steps when ramping from `previous` to `target` under the
+    /// acceleration limits (and to a stop after `hold` steps), with the command of each step.
+    pub fn rollout(
+        &self,
+        state: RobotState,
+        previous: Command,
+        target: Command,
+        hold: usize,
+    ) -> Vec<(RobotState, Command)> {
+        let mut out = Vec::with_capacity(self.config.horizon);
+        let (mut s, mut c) = (state, previous);
+        for k in 0..self.config.horizon {
+            c = self
+                .drive
+                .limit(c, if k < hold { target } else { Command::default() });
+            s = exact_step(s, c, self.drive.dt);
+            out.push((s, c));
+        }
+        out
+    }
+
+    /// Picks the command for this control period.
+    ///
+    /// `humans`: the predicted human (hip, ground plane) for steps 1, 2, ...; a shorter list holds
+    /// its last entry (one entry = a human assumed to stand still). `goal_step` (1-based): the step
+    /// the goal pose is meant for; the goal cost averages over that step and every later one, so
+    /// a goal for "now" (step 1) is reached as soon as possible and then held.
+    pub fn plan(
+        &self,
+        state: RobotState,
+        previous: Command,
+        humans: &[Point2<f64>],
+        goal: Point2<f64>,
+        goal_theta: f64,
+        goal_step: usize,
+    ) -> Result<Plan, FollowError> {
+        state.check()?;
+        previous.check()?;
+        finite("goal x", goal.x)?;
+        finite("goal y", goal.y)?;
+        finite("goal theta", goal_theta)?;
+        if humans.is_empty() {
+            return Err(FollowError::Shape(
+                "need at least one predicted human position".into(),
+            ));
+        }
+        if let Some(i) = humans
+            .iter()
+            .position(|p| !(p.x.is_finite() && p.y.is_finite()))
+        {
+            return Err(FollowError::Shape(format!(
+                "human position {i} is not finite"
+            )));
+        }
+        let cfg = &self.config;
+        let first_goal = goal_step.clamp(1, cfg.horizon) - 1;
+        // Later steps weigh more (1, 2, 3, ...): the robot should end on the goal, not just pass it.
+        let n_goal = (cfg.horizon - first_goal) as f64;
+        let goal_weight = n_goal * (n_goal + 1.0) / 2.0;
+        let mut best: Option<Plan> = None;
+        let mut safest: Option<Plan> = None;
+        for (target, hold) in self.candidates() {
+            let (mut s, mut c) = (state, previous);
+            let (mut pos_err, mut head_err, mut intrusion) = (0.0, 0.0, 0.0);
+            let mut clearance = f64::INFINITY;
+            let mut first = c;
+            for k in 0..cfg.horizon {
+                c = self
+                    .drive
+                    .limit(c, if k < hold { target } else { Command::default() });
+                if k == 0 {
+                    first = c;
+                }
+                s = exact_step(s, c, self.drive.dt);
+                let human = humans[k.min(humans.len() - 1)];
+                let d = (s.position - human).norm();
+                clearance = clearance.min(d);
+                intrusion += (cfg.safe_clearance - d).max(0.0).powi(2);
+                if k >= first_goal {
+                    let w = (k + 1 - first_goal) as f64;
+                    let miss = (s.position - goal).norm();
+                    pos_err += w * miss;
+                    // Orientation only matters near the goal: far away it would trap the robot
+                    // facing the goal's way but beside it.
+                    head_err +=
+                        w * wrap_angle(s.theta - goal_theta).abs() / (1.0 + 25.0 * miss * miss);
+                }
+            }
+            let smooth = (first.v - previous.v).powi(2) + (first.omega - previous.omega).powi(2);
+            let cost = cfg.w_position * pos_err / goal_weight
+                + cfg.w_heading * head_err / goal_weight
+                + cfg.w_clearance * intrusion / cfg.horizon as f64
+                + cfg.w_smooth * smooth;
+            let plan = Plan {
+                command: first,
+                target,
+                hold,
+                cost,
+                min_clearance: clearance,
+                feasible: clearance >= cfg.min_clearance,
+            };
+            if plan.feasible {
+                if best.is_none_or(|b| cost < b.cost) {
+                    best = Some(plan);
+                }
+            } else if safest.is_none_or(|b| {
+                clearance > b.min_clearance || (clearance == b.min_clearance && cost < b.cost)
+            }) {
+                safest = Some(plan);
+            }
+        }
+        // There is always a candidate (v_samples, omega_samples >= 2), so one of the two is set.
+        best.or(safest)
+            .ok_or_else(|| FollowError::Shape("planner produced no candidate".into()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::follow::Limits;
+
+    fn planner() -> Planner {
+        Planner::new(DiffDrive::default(), PlannerConfig::default()).unwrap()
+    }
+
+    /// Closed loop: plan, execute the first command, repeat.
+    fn drive_to(
+        p: &Planner,
+        mut s: RobotState,
+        humans: impl Fn(usize) -> Vec<Point2<f64>>,
+        goal: Point2<f64>,
+        theta: f64,
+        steps: usize,
+    ) -> (RobotState, f64) {
+        let mut c = Command::default();
+        let mut min_d = f64::INFINITY;
+        for t in 0..steps {
+            // humans(t) is the human at t+1, t+2, ...: the first entry is where it is after this step.
+            let h = humans(t);
+            let plan = p.plan(s, c, &h, goal, theta, 1).unwrap();
+            let (ns, nc) = p.drive.step(s, c, plan.command);
+            s = ns;
+            c = nc;
+            min_d = min_d.min((s.position - h[0]).norm());
+        }
+        (s, min_d)
+    }
+
+    #[test]
+    fn drives_to_a_static_goal() {
+        let p = planner();
+        let far = vec![Point2::new(50.0, 50.0)];
+        for (goal, theta) in [
+            (Point2::new(2.0, 1.0), 0.0),
+            (Point2::new(-1.0, 1.5), 2.0),
+            (Point2::new(3.0, -2.0), -1.0),
+        ] {
+            let (s, _) = drive_to(
+                &p,
+                RobotState::new(0.0, 0.0, 0.0),
+                |_| far.clone(),
+                goal,
+                theta,
+                150,
+            );
+            // Held-command rollouts cannot parallel-park: the last decimetres sideways stay.
+            assert!(
+                (s.position - goal).norm() < 0.3,
+                "{goal:?} {:?}",
+                s.position
+            );
+            assert!(
+                wrap_angle(s.theta - theta).abs() < 0.5,
+                "{theta} {}",
+                s.theta
+            );
+        }
+    }
+
+    #[test]
+    fn never_violates_clearance_around_a_human_in_the_way() {
+        // The human stands on the straight line to the goal and then walks across it.
+        let p = planner();
+        let human = |t: usize| {
+            (1..=20)
+                .map(|k| Point2::new(1.5, ((t + k) as f64 * 0.1 - 3.0).clamp(-1.0, 1.0) * 0.5))
+                .collect::<Vec<_>>()
+        };
+        let goal = Point2::new(3.0, 0.0);
+        let (s, min_d) = drive_to(&p, RobotState::new(0.0, 0.0, 0.0), human, goal, 0.0, 150);
+        assert!(min_d >= p.config.min_clearance - 1e-9, "{min_d}");
+        assert!((s.position - goal).norm() < 0.3, "{:?}", s.position);
+    }
+
+    #[test]
+    fn infeasible_everywhere_takes_the_safest() {
+        let p = planner();
+        // The human is on top of the robot: every rollout starts inside the hard limit.
+        let s = RobotState::new(0.0, 0.0, 0.0);
+        let plan = p
+            .plan(
+                s,
+                Command::default(),
+                &[Point2::new(0.1, 0.0)],
+                Point2::new(1.0, 0.0),
+                0.0,
+                1,
+            )
+            .unwrap();
+        assert!(!plan.feasible);
+        assert!(plan.command.v <= 0.0, "backs away: {:?}", plan.command);
+    }
+
+    #[test]
+    fn deterministic_and_reachable() {
+        let p = planner();
+        let s = RobotState::new(0.2, -0.4, 0.3);
+        let prev = Command::new(0.3, -0.2);
+        let h: Vec<_> = (0..20)
+            .map(|k| Point2::new(1.0 + 0.05 * k as f64, 0.5))
+            .collect();
+        let a = p.plan(s, prev, &h, Point2::new(3.0, 0.5), 0.0, 20).unwrap();
+        let b = p.plan(s, prev, &h, Point2::new(3.0, 0.5), 0.0, 20).unwrap();
+        assert_eq!(a, b);
+        let l: Limits = p.drive.limits;
+        assert!((a.command.v - prev.v).abs() <= l.accel_max * 0.1 + 1e-12);
+        assert!((a.command.omega - prev.omega).abs() <= l.alpha_max * 0.1 + 1e-12);
+    }
+
+    #[test]
+    fn bad_config_is_rejected() {
+        let c = PlannerConfig {
+            v_samples: 1,
+            ..PlannerConfig::default()
+        };
+        assert!(Planner::new(DiffDrive::default(), c).is_err());
+        let c = PlannerConfig {
+            safe_clearance: 0.1,
+            ..PlannerConfig::default()
+        };
+        assert!(Planner::new(DiffDrive::default(), c).is_err());
+        let p = planner();
+        let s = RobotState::new(0.0, 0.0, 0.0);
+        assert!(p
+            .plan(s, Command::default(), &[], Point2::origin(), 0.0, 1)
+            .is_err());
+        let bad = RobotState::new(f64::NAN, 0.0, 0.0);
+        assert!(p
+            .plan(
+                bad,
+                Command::default(),
+                &[Point2::origin()],
+                Point2::origin(),
+                0.0,
+                1
+            )
+            .is_err());
+    }
+}

@@ -1,0 +1,159 @@
+"""stpotr.follow: the bindings against small numpy references, bad input, determinism."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from stpotr import follow
+
+
+def skeleton(x: float, y: float, yaw: float) -> np.ndarray:
+    """A standing skeleton facing ``yaw`` with hips 0.2 m apart (left hip at +y when yaw = 0)."""
+    j = np.tile([x, y, 0.9], (17, 1)).astype(np.float64)
+    left = np.array([-math.sin(yaw), math.cos(yaw)]) * 0.1
+    j[4, :2] += left
+    j[1, :2] -= left
+    j[10, 2] = 1.6
+    return j
+
+
+def ref_step(x: float, y: float, th: float, v: float, w: float, dt: float) -> tuple[float, float, float]:
+    """SPEC section 5's body-frame arc, rotated into the world."""
+    if abs(w) < 1e-12:
+        bx, by = v * dt, 0.0
+    else:
+        bx, by = v * math.sin(w * dt) / w, v * (1 - math.cos(w * dt)) / w
+    c, s = math.cos(th), math.sin(th)
+    t = (th + w * dt + math.pi) % (2 * math.pi) - math.pi
+    return x + c * bx - s * by, y + s * bx + c * by, t
+
+
+@pytest.mark.parametrize(
+    "v,w", [(0.5, 1.3), (0.8, -1.8), (-0.2, 0.4), (0.6, 0.0), (0.6, 1e-4), (0.0, 1.0), (0.3, 3e-3)]
+)
+def test_diff_drive_matches_numpy(v: float, w: float) -> None:
+    s = follow.diff_drive_step(follow.RobotState(0.3, -1.2, 0.7), (v, w), 0.1)
+    rx, ry, rt = ref_step(0.3, -1.2, 0.7, v, w, 0.1)
+    assert s.x == pytest.approx(rx, abs=1e-12)
+    assert s.y == pytest.approx(ry, abs=1e-12)
+    assert math.remainder(s.theta - rt, 2 * math.pi) == pytest.approx(0.0, abs=1e-12)
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.5, math.pi / 2, 2.8, -2.0])
+def test_heading_matches_hip_line(yaw: float) -> None:
+    j = skeleton(1.0, 2.0, yaw)
+    across = j[4, :2] - j[1, :2]
+    ref = math.atan2(-across[0], across[1])  # the hip line turned -90 degrees
+    h, source = follow.heading_with_source(j)
+    assert source == "hip_line"
+    assert math.remainder(h - ref, 2 * math.pi) == pytest.approx(0.0, abs=1e-12)
+    assert math.remainder(h - yaw, 2 * math.pi) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_heading_falls_back_to_velocity_then_previous() -> None:
+    a, b = skeleton(0, 0, 0), skeleton(0, 0.1, 0)
+    for j in (a, b):
+        j[4] = j[0]
+        j[1] = j[0] + [0.01, 0.0, 0.2]
+    h, src = follow.heading_with_source(np.stack([a, b]), previous=3.0)
+    assert src == "velocity" and h == pytest.approx(math.pi / 2)
+    h, src = follow.heading_with_source(np.stack([a, a]), previous=3.0)
+    assert (h, src) == (3.0, "previous")
+
+
+def test_goal_modes_and_speed_distance() -> None:
+    frames = np.stack([skeleton(0.1 * k, 0, 0) for k in range(3)])
+    expect = {
+        "ahead": (1.7, 0.0),
+        "beside-left": (0.2, 1.5),
+        "beside-right": (0.2, -1.5),
+        math.pi: (-1.3, 0.0),
+    }
+    for mode, (x, y) in expect.items():
+        g = follow.goal_pose(frames, mode=mode)  # type: ignore[arg-type]
+        assert (g.x, g.y) == pytest.approx((x, y), abs=1e-12)
+        assert g.theta == pytest.approx(0.0) and g.frame == 2 and g.step == 3
+        assert g.speed == pytest.approx(1.0)
+    g = follow.goal_pose(frames, distance=1.0, speed_gain=0.5, frame=0)
+    assert g.distance == pytest.approx(1.5) and (g.x, g.y) == pytest.approx((1.5, 0.0))
+    g = follow.goal_pose(frames, distance=1.0, speed_gain=5.0, max_distance=2.0)
+    assert g.distance == 2.0
+
+
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda: follow.heading(np.zeros((3, 16, 3))),
+        lambda: follow.heading(np.zeros((0, 17, 3))),
+        lambda: follow.heading(np.full((2, 17, 3), np.nan)),
+        lambda: follow.heading(np.zeros((2, 17, 3)), index=5),
+        lambda: follow.heading("walker"),
+        lambda: follow.goal_pose(np.zeros((2, 17, 3)), distance=-1.0),
+        lambda: follow.goal_pose(np.zeros((2, 17, 3)), distance=math.nan),
+        lambda: follow.goal_pose(np.zeros((2, 17, 3)), mode="behind"),  # type: ignore[arg-type]
+        lambda: follow.goal_pose(np.zeros((2, 17, 3)), min_distance=3.0, max_distance=2.0),
+        lambda: follow.goal_pose(np.zeros((2, 17, 3)), frame=2),
+        lambda: follow.diff_drive_step(follow.RobotState(math.nan, 0, 0), (0.1, 0.0)),
+        lambda: follow.diff_drive_step(follow.RobotState(0, 0, 0), (math.inf, 0.0)),
+        lambda: follow.diff_drive_step(follow.RobotState(0, 0, 0), (0.1, 0.0), dt=-0.1),
+        lambda: follow.Planner(follow.RobotLimits(accel_max=-1.0)),
+        lambda: follow.Planner(follow.RobotLimits(v_max=math.nan)),
+        lambda: follow.Planner(follow.RobotLimits(v_min=0.5)),
+        lambda: follow.Planner(config=follow.PlannerConfig(v_samples=1)),
+        lambda: follow.Planner(config=follow.PlannerConfig(horizon=-3)),
+        lambda: follow.Planner(config=follow.PlannerConfig(min_clearance=2.0, safe_clearance=1.0)),
+        lambda: follow.Planner(dt=0.0),
+        lambda: follow.Planner().plan(follow.RobotState(0, 0, 0), np.zeros((0, 2)), (1.0, 0.0, 0.0)),
+        lambda: follow.Planner().plan(follow.RobotState(0, 0, 0), np.zeros((4, 5)), (1.0, 0.0, 0.0)),
+        lambda: follow.Planner().plan(follow.RobotState(0, 0, 0), np.full((3, 2), np.nan), (1.0, 0.0, 0.0)),
+        lambda: follow.Planner().plan(follow.RobotState(0, 0, 0), np.zeros((3, 2)), (math.nan, 0.0, 0.0)),
+        lambda: follow.Planner().plan(follow.RobotState(0, 0, 0), np.zeros((3, 2)), (1, 0, 0), (math.nan, 0)),
+    ],
+)
+def test_bad_input_raises_value_error(call: object) -> None:
+    with pytest.raises(ValueError):
+        call()  # type: ignore[operator]
+
+
+def test_limits_respected() -> None:
+    drive = follow.DiffDrive()
+    lim = drive.limits
+    prev = follow.Command()
+    for target in [(5.0, 9.0), (-5.0, -9.0), (0.3, 0.0)]:
+        for _ in range(30):
+            c = drive.limit(prev, target)
+            assert lim.v_min <= c.v <= lim.v_max and abs(c.omega) <= lim.omega_max
+            assert abs(c.v - prev.v) <= lim.accel_max * drive.dt + 1e-12
+            assert abs(c.omega - prev.omega) <= lim.alpha_max * drive.dt + 1e-12
+            prev = c
+
+
+def test_planner_is_deterministic_and_keeps_clearance() -> None:
+    planner = follow.Planner()
+    state = follow.RobotState(0.2, -0.4, 0.3)
+    human = np.stack([skeleton(1.0 + 0.06 * k, 0.3, 0.0) for k in range(1, 21)])
+    goal = follow.goal_pose(human)
+    a = planner.plan(state, human, goal, previous=(0.3, -0.2))
+    b = planner.plan(state, human.copy(), goal, previous=(0.3, -0.2))
+    assert a == b  # bitwise: dataclass equality compares the floats exactly
+    assert a.feasible and a.min_clearance >= planner.config.min_clearance
+    v, omega = a
+    assert (v, omega) == (a.command.v, a.command.omega)
+    roll = planner.rollout(state, a.target, previous=(0.3, -0.2), hold=a.hold)
+    assert roll.shape == (20, 5)
+    assert roll[0, 3:] == pytest.approx([a.v, a.omega])
+    d = np.linalg.norm(roll[:, :2] - human[:, 0, :2], axis=1)
+    assert d.min() == pytest.approx(a.min_clearance)
+
+
+def test_planner_drives_to_static_goal() -> None:
+    planner = follow.Planner()
+    s, c = follow.RobotState(0, 0, 0), follow.Command()
+    far = np.array([[50.0, 50.0]])
+    for _ in range(120):
+        plan = planner.plan(s, far, (2.0, 1.0, 0.5), previous=c, goal_step=1)
+        s, c = planner.drive.step(s, c, plan.command)
+    assert math.hypot(s.x - 2.0, s.y - 1.0) < 0.3

@@ -1,0 +1,82 @@
+"""stpotr.sim: the LBGP reward by hand, and short closed-loop episodes on a synthetic walker."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from stpotr import Predictor, sim
+from training.dataset import synthetic_walk
+
+
+@pytest.mark.parametrize(
+    "d,theta,expected",
+    [
+        (1.5, 0.0, 0.5 * 0.5 + 0.5 + 0.25),  # 1.0: the best step
+        (1.2, 10.0, 0.5 * 0.2 + 0.5 * 15 / 25 + 0.25),  # 0.65
+        (1.5, 90.0, 0.25 - 0.25 * 90 / 180),  # 0.125: in range, wrong bearing
+        (3.0, 0.0, -0.25 * 1.0 + 0.5),  # 0.25
+        (0.8, 30.0, -0.2 - 0.25 * 30 / 180),
+        (0.4, 0.0, -1.3 + 0.5),  # r = -1.3 below 0.5 m, then the bearing term: -0.8
+        (0.2, 180.0, -1.0),  # clipped
+        (2.0, -25.0, -0.25 * 25 / 180),  # d = 2.0 is not in range (strict) and adds 0
+    ],
+)
+def test_lbgp_reward_by_hand(d: float, theta: float, expected: float) -> None:
+    assert sim.lbgp_reward(d, theta) == pytest.approx(expected)
+
+
+def walker_scenario(seed: int = 0) -> sim.Scenario:
+    return sim.synthetic_scenario(synthetic_walk(np.random.default_rng(seed), 8.0), "synthetic")
+
+
+@pytest.mark.parametrize("method", ["no-prediction", "constant-velocity", "oracle"])
+def test_episode_end_to_end(method: str) -> None:
+    sc = walker_scenario()
+    cfg = sim.SimConfig()
+    preds = sim.predictions(method, sc.joints, sc.joints, None)
+    ep = sim.run_episode(sc, "front", method, cfg, preds, sc.joints)
+    assert len(ep.rewards) == len(sim.control_steps(len(sc.joints)))
+    assert not ep.collided
+    s = ep.summary()
+    assert np.isfinite(s["reward"]) and s["min_distance"] > 0.3
+    assert all(-1.0 <= r <= 1.0 for r in ep.rewards)
+
+
+def test_study_with_the_rust_model(random_small: Path) -> None:
+    """STPOTR (random weights: plumbing only), noise on, every start; the table and JSON build."""
+    predictor = Predictor.load(random_small)
+    sc = walker_scenario(1)
+    cfg = sim.SimConfig(noise=0.01)
+    st = sim.run_study([sc], cfg=cfg, predictor=predictor, show_progress=False)
+    assert len(st.episodes) == len(sim.STARTS) * len(sim.METHODS)
+    table = sim.markdown_table(st)
+    assert "total reward" in table and "stpotr" in table
+    js = sim.study_json(st)
+    assert set(js["totals"]) == set(sim.METHODS)
+    again = sim.run_study([sc], cfg=cfg, predictor=predictor, show_progress=False)
+    assert [e.rewards for e in again.episodes] == [e.rewards for e in st.episodes]  # deterministic
+
+
+def test_steer_shapes_keep_the_body() -> None:
+    walk = synthetic_walk(np.random.default_rng(2), 12.0)
+    for shape in sim.SHAPES:
+        bent = sim.steer(walk, 30.0, shape)
+        rel_a = np.linalg.norm(walk - walk[:, :1], axis=-1)
+        rel_b = np.linalg.norm(bent - bent[:, :1], axis=-1)
+        np.testing.assert_allclose(rel_a, rel_b, atol=1e-9)  # a rigid turn of each frame about its hip
+    u = sim.steer(walk, 30.0, "u-shape")
+    d = u[-1, 0, :2] - u[-30, 0, :2]
+    start = u[30, 0, :2] - u[0, 0, :2]
+    assert np.dot(d, start) < 0  # walking back the other way
+
+
+def test_bad_sim_input() -> None:
+    with pytest.raises(ValueError):
+        sim.observations(np.zeros((10, 17, 3)), -0.1, 0)
+    with pytest.raises(ValueError):
+        sim.wanted_heading("zigzag", np.zeros(3))
+    with pytest.raises(ValueError):
+        sim.start_state(np.zeros(2), 0.0, "above", 1.5)
