@@ -134,10 +134,13 @@ def cmd_demo(args: argparse.Namespace) -> int:
     have = viz.available()
     first = studies[0][1]
     scenario_sources = sorted({s.source for s in first.scenarios.values()})
+    model_name = "the bundled default" if args.weights is None else f"`{args.weights}`"
     md = [
         "# Follow-ahead in closed loop (`stpotr demo`)",
         "",
-        f"Model: `{predictor.path}`. Human: {'; '.join(scenario_sources)}. Pose-estimator noise: "
+        f"Made by `stpotr demo` (command line: `{' '.join(sys.argv[1:]) or 'demo'}`).",
+        "",
+        f"Model: {model_name}. Human: {'; '.join(scenario_sources)}. Pose-estimator noise: "
         f"{args.noise} m (Gaussian, per coordinate, the same draw for every method; the second table "
         f"has none). Robot: {first.config.limits}. Planner: {first.config.planner}.",
         "Reward: LBGP's per-step reward (SPEC section 5); a collision (d < 0.3 m) ends the episode "
