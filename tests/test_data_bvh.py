@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from stpotr.data.bvh import axis_rotation, bvh_recording, forward_kinematics, parse_bvh, read_bvh
 from stpotr.data.checks import recording_stats
 from stpotr.data.skeleton import LAFAN1_MAP, JointMap

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from stpotr.data.deepmimic import URDF_SCALE, load_deepmimic, quaternion_matrices, tile_loop
 from stpotr.data.skeleton import JOINT_NAMES
 

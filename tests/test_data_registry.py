@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 import stpotr.data.fetch as fetch_mod
 from stpotr.data import fetch_data
 from stpotr.data.recordings import REGISTRY, list_recordings, load_recording

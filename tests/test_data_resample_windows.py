@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from stpotr.data.motion import Recording
 from stpotr.data.resample import phase_count, resample_phases
 from stpotr.data.windows import make_windows, recording_windows, split_segments

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from stpotr.data.climbing import CLIMB_JOINT_NAMES, load_climbing
 from stpotr.data.h36m import H36M_KEEP, load_h36m, split_h36m
 from stpotr.data.motion import Recording
