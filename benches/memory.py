@@ -67,11 +67,16 @@ def main() -> None:
     r["growth_after_warmup_bytes"] = run[-1][1] - first_after_warm
     mb = 1e6
     print(f"{args.model}: file {size / mb:.1f} MB")
-    print(f"  load: peak RSS +{(r['peak_after_load'] - r['rss_before']) / mb:.1f} MB "
-          f"({r['load_peak_over_file']:.2f}x the file), resident after load "
-          f"+{(r['rss_after_load'] - r['rss_before']) / mb:.1f} MB ({r['resident_over_file']:.2f}x)")
-    print(f"  {args.calls} predictions: RSS " + ", ".join(f"{i}: {v / mb:.1f}" for i, v in run)
-          + f" MB; growth after warm-up {r['growth_after_warmup_bytes'] / 1e3:.0f} kB")
+    print(
+        f"  load: peak RSS +{(r['peak_after_load'] - r['rss_before']) / mb:.1f} MB "
+        f"({r['load_peak_over_file']:.2f}x the file), resident after load "
+        f"+{(r['rss_after_load'] - r['rss_before']) / mb:.1f} MB ({r['resident_over_file']:.2f}x)"
+    )
+    print(
+        f"  {args.calls} predictions: RSS "
+        + ", ".join(f"{i}: {v / mb:.1f}" for i, v in run)
+        + f" MB; growth after warm-up {r['growth_after_warmup_bytes'] / 1e3:.0f} kB"
+    )
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
         (args.out / f"memory-{args.model}.json").write_text(json.dumps(r, indent=1))

@@ -38,8 +38,9 @@ import sys
 import tempfile
 import time
 import warnings
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -47,9 +48,9 @@ sys.path.insert(0, str(ROOT / "benches"))
 
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
+from make_weights import bench_dir, ensure  # noqa: E402
 from torch import Tensor, nn  # noqa: E402
 
-from make_weights import bench_dir, ensure  # noqa: E402
 from training import frame  # noqa: E402
 from training.export import load  # noqa: E402
 from training.model import STPOTR  # noqa: E402
@@ -109,7 +110,7 @@ def sgemm_rate() -> dict[str, float]:
         a32 = np.random.default_rng(0).standard_normal((n, n), dtype=np.float32)
         b32 = np.random.default_rng(1).standard_normal((n, n), dtype=np.float32)
         ta, tb = torch.from_numpy(a32), torch.from_numpy(b32)
-        for name, fn in (("torch", lambda: ta @ tb), ("numpy", lambda: a32 @ b32)):
+        for name, fn in (("torch", lambda ta=ta, tb=tb: ta @ tb), ("numpy", lambda a=a32, b=b32: a @ b)):
             fn()
             reps = max(2, int(2e9 / (2 * n**3)))
             times = []
@@ -175,8 +176,16 @@ def onnx_export(net: InferenceNet, pose: np.ndarray, traj: np.ndarray, path: Pat
 
 
 def make_engines(
-    name: str, net: InferenceNet, weights: Path, onnx_dir: Path, batch: int, threads: int, pose: np.ndarray,
-    traj: np.ndarray, history: np.ndarray, compiled: dict[int, Any],
+    name: str,
+    net: InferenceNet,
+    weights: Path,
+    onnx_dir: Path,
+    batch: int,
+    threads: int,
+    pose: np.ndarray,
+    traj: np.ndarray,
+    history: np.ndarray,
+    compiled: dict[int, Any],
 ) -> dict[str, Callable[[], Any]]:
     """name -> a zero-argument call running one batch (world history for stpotr, model frame
     inputs for the others). Outputs are returned for the agreement check."""
@@ -307,8 +316,16 @@ def main() -> None:
             ref_world = predict_world(model, stats, history)
             for threads in THREADS:
                 engines = make_engines(
-                    name, net, weights, onnx_dir, batch, threads, pose, traj,
-                    history[0] if batch == 1 else history, compiled,
+                    name,
+                    net,
+                    weights,
+                    onnx_dir,
+                    batch,
+                    threads,
+                    pose,
+                    traj,
+                    history[0] if batch == 1 else history,
+                    compiled,
                 )
                 errors = {}
                 for k, fn in engines.items():
@@ -331,8 +348,9 @@ def main() -> None:
                         "samples_per_s": batch / p50s[k],
                         "ratio_to_stpotr": p50s[k] / p50s["stpotr"],
                         "max_abs_err": errors[k],
-                        "err_vs": "reference world output (m)" if k.startswith("stpotr") else
-                        "torch eager network output",
+                        "err_vs": "reference world output (m)"
+                        if k.startswith("stpotr")
+                        else "torch eager network output",
                         "flops": flops,
                     }
                     entry["cases"].append(row)
@@ -351,7 +369,7 @@ def main() -> None:
     results["read_bandwidth_gbs_1thread"] = bw
     results["load_average_at_end"] = os.getloadavg()
     best_sgemm, best_bw = max(sgemm.values()), max(bw.values())
-    for name, entry in results["models"].items():
+    for entry in results["models"].values():
         for row in entry["cases"]:
             compute = row["flops"] / (best_sgemm * 1e9)
             memory = entry["weight_bytes"] / (best_bw * 1e9)
@@ -374,7 +392,8 @@ def markdown(r: dict[str, Any]) -> str:
         f"at end {r['load_average_at_end'][0]:.2f} (shared machine: compare ratios, not absolute times). "
         f"torch {m['torch']}, Python {m['python']}.",
         "",
-        f"Single-thread SGEMM: {', '.join(f'{k} {v:.0f}' for k, v in r['sgemm_gflops_1thread'].items())} GFLOP/s; "
+        "Single-thread SGEMM: "
+        f"{', '.join(f'{k} {v:.0f}' for k, v in r['sgemm_gflops_1thread'].items())} GFLOP/s; "
         f"single-thread read bandwidth: "
         f"{', '.join(f'{k} {v:.1f}' for k, v in r['read_bandwidth_gbs_1thread'].items())} GB/s "
         "(best of each is the roofline's rate).",
@@ -391,7 +410,8 @@ def markdown(r: dict[str, Any]) -> str:
             f"## {name} ({e['weight_bytes'] / 1e6:.1f} MB of f32 weights, "
             f"{e['cases'][0]['flops'] / 1e6:.0f} MFLOP per sample)",
             "",
-            "| batch | threads | engine | p50 ms | p99 ms | samples/s | ratio to stpotr | roofline fraction | max abs err |",
+            "| batch | threads | engine | p50 ms | p99 ms | samples/s | ratio to stpotr "
+            "| roofline fraction | max abs err |",
             "|---:|---:|---|---:|---:|---:|---:|---:|---:|",
         ]
         for c in e["cases"]:
@@ -405,16 +425,28 @@ def markdown(r: dict[str, Any]) -> str:
         lines.append("")
     rust = r.get("rust_latency", {})
     if rust:
-        lines += ["## Rust-only latency (cargo bench --bench latency, batch 1, 1 thread, same run)", ""]
+        lines += [
+            "## Rust-only latency (cargo bench --bench latency, batch 1, 1 thread, same run, "
+            "before the engines: not interleaved, so the difference below is only indicative)",
+            "",
+        ]
         for name, row in rust.items():
             py = next(
-                (c for c in r["models"].get(name, {}).get("cases", [])
-                 if c["engine"] == "stpotr" and c["batch"] == 1 and c["threads"] == 1),
+                (
+                    c
+                    for c in r["models"].get(name, {}).get("cases", [])
+                    if c["engine"] == "stpotr" and c["batch"] == 1 and c["threads"] == 1
+                ),
                 None,
             )
-            extra = f"; stpotr.Predictor.predict p50 - Rust p50 = {py['p50_ms'] - row['p50_ms']:.3f} ms" if py else ""
+            extra = (
+                f"; stpotr.Predictor.predict p50 - Rust p50 = {py['p50_ms'] - row['p50_ms']:.3f} ms"
+                if py
+                else ""
+            )
             lines.append(
-                f"- {name}: p50 {row['p50_ms']:.3f} ms, p99 {row['p99_ms']:.3f} ms, max {row['max_ms']:.3f} ms "
+                f"- {name}: p50 {row['p50_ms']:.3f} ms, p99 {row['p99_ms']:.3f} ms, "
+                f"max {row['max_ms']:.3f} ms "
                 f"({row['iters']} calls, kernels {row['kernels']}){extra}"
             )
         lines.append("")
