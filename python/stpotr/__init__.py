@@ -20,5 +20,7 @@ def __getattr__(name: str) -> Any:
     if name in ("Prediction", "Predictor", "predict"):
         from . import predictor
 
-        return getattr(predictor, name)
+        value = getattr(predictor, name)
+        globals()[name] = value  # later lookups skip this hook (stpotr.predict is on the hot path)
+        return value
     raise AttributeError(f"module 'stpotr' has no attribute {name!r}")

@@ -29,15 +29,22 @@ def default_weights_path() -> Path:
 class Prediction:
     """A prediction in the world frame (right-handed, z up, metres).
 
-    joints: (..., N, 17, 3) every joint; trajectory: (..., N, 3) the hip;
-    pose: (..., N, 16, 3) the other joints relative to the hip of the same frame;
-    times: (N,) seconds after the last observed frame (0.1 ... 2.0).
+    joints: (..., N, 17, 3) every joint; times: (N,) seconds after the last observed frame
+    (0.1 ... 2.0). `trajectory` and `pose` are derived from `joints` when asked for.
     """
 
     joints: npt.NDArray[np.float64]
-    trajectory: npt.NDArray[np.float64]
-    pose: npt.NDArray[np.float64]
     times: npt.NDArray[np.float64]
+
+    @property
+    def trajectory(self) -> npt.NDArray[np.float64]:
+        """(..., N, 3): the hip."""
+        return self.joints[..., 0, :]
+
+    @property
+    def pose(self) -> npt.NDArray[np.float64]:
+        """(..., N, 16, 3): the other joints relative to the hip of the same frame."""
+        return self.joints[..., 1:, :] - self.joints[..., :1, :]
 
 
 class Predictor:
@@ -50,6 +57,7 @@ class Predictor:
         self.n_out: int = model.n_out
         self._times = np.arange(1, self.n_out + 1, dtype=np.float64) / FRAME_RATE
         self._times.setflags(write=False)
+        self._frame_shape = (self.n_in, N_JOINTS, 3)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str] | None = None, *, threads: int = 1) -> Predictor:
@@ -81,18 +89,14 @@ class Predictor:
         if x.dtype != np.float64 and x.dtype != np.float32:
             raise TypeError(f"history must be float32 or float64, got dtype {x.dtype}")
         single = x.ndim == 3
-        if x.shape[-3:] != (self.n_in, N_JOINTS, 3) or x.ndim not in (3, 4) or x.size == 0:
+        if x.shape[-3:] != self._frame_shape or x.ndim > 4 or x.size == 0:
             raise ValueError(
                 f"history must have shape ({self.n_in}, {N_JOINTS}, 3) or (B, {self.n_in}, {N_JOINTS}, 3), "
                 f"got {x.shape}"
             )
         batch = x[None] if single else x
         joints = self._model.predict(np.ascontiguousarray(batch, dtype=np.float64))
-        if single:
-            joints = joints[0]
-        trajectory = joints[..., 0, :]
-        pose = joints[..., 1:, :] - joints[..., :1, :]
-        return Prediction(joints, trajectory, pose, self._times)
+        return Prediction(joints[0] if single else joints, self._times)
 
     def __repr__(self) -> str:
         return f"Predictor(path={str(self.path)!r}, threads={self.threads})"
