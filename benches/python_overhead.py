@@ -1,0 +1,53 @@
+"""Python-side overhead of `stpotr.Predictor.predict` and `stpotr.predict` (not a test).
+
+Times the wrapper around a stand-in model that returns a fixed array, so only the Python work
+(shape/dtype checks, conversion, building the `Prediction`) is measured, then the real call.
+
+    python benches/python_overhead.py
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+import stpotr
+import stpotr.predictor as sp
+
+
+def per_call_us(f: Callable[[], object], n: int = 20000) -> float:
+    for _ in range(300):
+        f()
+    t = time.perf_counter_ns()
+    for _ in range(n):
+        f()
+    return (time.perf_counter_ns() - t) / n / 1e3
+
+
+def main() -> None:
+    real = stpotr.Predictor.load()
+    fixed = real._model.predict(np.zeros((1, 5, 17, 3)))
+
+    class StandIn:
+        n_in, n_out, threads = 5, 20, 1
+
+        def predict(self, x: np.ndarray) -> np.ndarray:
+            return fixed
+
+    fake = sp.Predictor(StandIn(), None)  # type: ignore[arg-type]
+    h64 = np.zeros((5, 17, 3))
+    h32 = h64.astype(np.float32)
+    print(f"Predictor.predict overhead, float64 (5,17,3): {per_call_us(lambda: fake.predict(h64)):.2f} us")
+    print(f"Predictor.predict overhead, float32 (5,17,3): {per_call_us(lambda: fake.predict(h32)):.2f} us")
+    sp._default = fake
+    print(f"stpotr.predict overhead, float64 (5,17,3):    {per_call_us(lambda: stpotr.predict(h64)):.2f} us")
+    sp._default = real
+    print(f"stpotr.predict, bundled model (full call):    {per_call_us(lambda: stpotr.predict(h64), 3000):.1f} us")
+    batch = h64[None]
+    print(f"_core.Model.predict, bundled model:           {per_call_us(lambda: real._model.predict(batch), 3000):.1f} us")
+
+
+if __name__ == "__main__":
+    main()
