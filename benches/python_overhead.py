@@ -44,9 +44,11 @@ def main() -> None:
     sp._default = fake
     print(f"stpotr.predict overhead, float64 (5,17,3):    {per_call_us(lambda: stpotr.predict(h64)):.2f} us")
     sp._default = real
-    print(f"stpotr.predict, bundled model (full call):    {per_call_us(lambda: stpotr.predict(h64), 3000):.1f} us")
+    full = per_call_us(lambda: stpotr.predict(h64), 3000)
     batch = h64[None]
-    print(f"_core.Model.predict, bundled model:           {per_call_us(lambda: real._model.predict(batch), 3000):.1f} us")
+    core = per_call_us(lambda: real._model.predict(batch), 3000)
+    print(f"stpotr.predict, bundled model (full call):    {full:.1f} us")
+    print(f"_core.Model.predict, bundled model:           {core:.1f} us")
 
 
 if __name__ == "__main__":
