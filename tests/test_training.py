@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 from safetensors.numpy import load_file
 
 import stpotr
@@ -29,29 +30,10 @@ TINY = [
 
 
 def run(tmp: Path, name: str, *extra: str) -> Path:
+    """A 30-step synthetic run in `tmp/name`; `extra` flags go before `--set` (which takes the rest)."""
     out = tmp / f"{name}.safetensors"
-    train.main(
-        [
-            "--synthetic",
-            "--out",
-            str(out),
-            "--run-dir",
-            str(tmp / name),
-            "--steps",
-            "30",
-            "--batch",
-            "16",
-            "--warmup",
-            "10",
-            "--eval-every",
-            "10",
-            "--threads",
-            "1",
-            "--set",
-            *TINY,
-            *extra,
-        ]
-    )
+    fixed = ["--synthetic", "--out", str(out), "--run-dir", str(tmp / name), "--steps", "30", "--batch", "16"]
+    train.main([*fixed, "--warmup", "10", "--eval-every", "10", "--threads", "1", *extra, "--set", *TINY])
     return out
 
 
@@ -65,31 +47,13 @@ def test_short_run_learns_and_exports(tmp_path: Path) -> None:
     assert cfg["d_pose"] == 32 and cfg["dec_layers"] == 2
 
 
-def test_resume_is_exact(tmp_path: Path) -> None:
+def test_resume_is_exact(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     straight = load_file(str(run(tmp_path, "straight")))
-    out = tmp_path / "resumed.safetensors"
-    common = [
-        "--synthetic",
-        "--out",
-        str(out),
-        "--run-dir",
-        str(tmp_path / "resumed"),
-        "--steps",
-        "30",
-        "--batch",
-        "16",
-        "--warmup",
-        "10",
-        "--eval-every",
-        "10",
-        "--threads",
-        "1",
-        "--set",
-        *TINY,
-    ]
-    train.main([*common, "--stop-after", "20"])
+    out = run(tmp_path, "resumed", "--stop-after", "20")
     assert not out.exists()
-    train.main([*common, "--resume"])
+    capsys.readouterr()
+    run(tmp_path, "resumed", "--resume")
+    assert "resumed at step 20" in capsys.readouterr().err  # it continued rather than restarted
     resumed = load_file(str(out))
     assert straight.keys() == resumed.keys()
     for k in straight:
