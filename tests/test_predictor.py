@@ -214,3 +214,15 @@ def test_from_bytes_matches_load(random_small: Path, history: np.ndarray) -> Non
     a = _core.Model.from_bytes(random_small.read_bytes()).predict(history)
     b = _core.Model.load(str(random_small)).predict(history)
     assert a.tobytes() == b.tobytes()
+
+
+def test_shared_between_python_threads(random_small: Path) -> None:
+    """`predict` releases the GIL and the model is shared: concurrent calls give the sequential bits."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    predictor = stpotr.Predictor.load(random_small)
+    histories = [random_history(3, seed) for seed in range(16)]
+    expected = [predictor.predict(h).joints.tobytes() for h in histories]
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        got = list(pool.map(lambda h: predictor.predict(h).joints.tobytes(), histories))
+    assert got == expected
