@@ -3,7 +3,6 @@
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 use safetensors::tensor::TensorView;
 use safetensors::{Dtype, SafeTensors};
@@ -437,59 +436,22 @@ fn hostile_bytes_never_panic() {
     assert!(Model::from_bytes(&hostile).is_err());
 }
 
-/// The shipped-size configs (`small`, `paper`), when `STPOTR_REFERENCE_DIR` names the directory
-/// that `python -m training.make_fixtures --paper DIR` wrote (150 MB: not in the repo). Prints the
-/// max error and the batch-1, one-thread latency; run it with `--release` for timings.
+/// The shipped-size configs (`small`, `paper`) against the PyTorch reference files that
+/// `python -m training.make_fixtures --paper DIR` writes (150 MB: not in the repo). pytest checks
+/// the same configs against live torch on every run (`tests/test_parity.py`); this is the
+/// Rust-only cross-check: `STPOTR_REFERENCE_DIR=DIR cargo test --release -- --ignored`.
 #[test]
+#[ignore = "needs STPOTR_REFERENCE_DIR with the 150 MB paper reference files"]
 fn large_models_match_pytorch_reference() {
-    let Some(dir) = std::env::var_os("STPOTR_REFERENCE_DIR") else {
-        println!("STPOTR_REFERENCE_DIR not set: skipped");
-        return;
-    };
+    let dir = std::env::var_os("STPOTR_REFERENCE_DIR").expect("set STPOTR_REFERENCE_DIR");
     for name in ["small", "paper"] {
         let dir = Path::new(&dir);
-        let t0 = Instant::now();
         let model = Model::load(dir.join(format!("{name}.safetensors"))).unwrap();
-        let loaded = t0.elapsed();
         let (history, expected) = io(&dir.join(format!("{name}.io.safetensors")));
         let batch = history.len() / SAMPLE_IN;
         let out = model.predict(&history, batch, 1).unwrap();
         let err = max_error(&out, &expected);
-        let ms = latency_ms(&model, &history[..SAMPLE_IN]);
-        println!(
-            "{name}: max |rust - torch| = {err:.3e} m over batch {batch}; loaded in {loaded:.2?}; \
-             batch-1 latency, 1 thread: {ms:.3} ms"
-        );
+        println!("{name}: max |rust - torch| = {err:.3e} m over batch {batch}");
         assert!(err < TOLERANCE, "{name}: max error {err}");
-    }
-}
-
-/// Median wall time of one batch-1, one-thread prediction.
-fn latency_ms(model: &Model, sample: &[f64]) -> f64 {
-    for _ in 0..3 {
-        model.predict(sample, 1, 1).unwrap();
-    }
-    let mut times: Vec<f64> = (0..21)
-        .map(|_| {
-            let t = Instant::now();
-            std::hint::black_box(model.predict(std::hint::black_box(sample), 1, 1).unwrap());
-            t.elapsed().as_secs_f64() * 1e3
-        })
-        .collect();
-    times.sort_by(f64::total_cmp);
-    times[times.len() / 2]
-}
-
-/// Timing only: `cargo test --release --test parity -- --ignored --nocapture`.
-#[test]
-#[ignore]
-fn latency() {
-    for name in VARIANTS {
-        let model = Model::load(fixture(&format!("{name}.safetensors"))).unwrap();
-        let (history, _) = io(&fixture(&format!("{name}.io.safetensors")));
-        println!(
-            "{name} batch-1 latency, 1 thread: {:.4} ms",
-            latency_ms(&model, &history[..SAMPLE_IN])
-        );
     }
 }
