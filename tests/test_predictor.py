@@ -134,7 +134,8 @@ def test_truncated_file(tmp_path: Path, random_small: Path, keep: float) -> None
     n = int(len(data) * keep) if isinstance(keep, float) else keep
     bad = tmp_path / "truncated.safetensors"
     bad.write_bytes(data[:n])
-    with pytest.raises(_core.WeightsError):
+    assert stpotr.WeightsError is _core.WeightsError and issubclass(stpotr.WeightsError, ValueError)
+    with pytest.raises(stpotr.WeightsError):
         stpotr.Predictor.load(bad)
 
 

@@ -11,16 +11,20 @@ from typing import TYPE_CHECKING, Any
 __version__ = "0.1.0"
 
 if TYPE_CHECKING:
+    from ._core import WeightsError
     from .predictor import Prediction, Predictor, predict
 
-__all__ = ["Prediction", "Predictor", "predict", "__version__"]
+__all__ = ["Prediction", "Predictor", "WeightsError", "predict", "__version__"]
+
+_LAZY = {"Prediction": "predictor", "Predictor": "predictor", "predict": "predictor", "WeightsError": "_core"}
 
 
 def __getattr__(name: str) -> Any:
-    if name in ("Prediction", "Predictor", "predict"):
-        from . import predictor
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'stpotr' has no attribute {name!r}")
+    import importlib
 
-        value = getattr(predictor, name)
-        globals()[name] = value  # later lookups skip this hook (stpotr.predict is on the hot path)
-        return value
-    raise AttributeError(f"module 'stpotr' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value  # later lookups skip this hook (stpotr.predict is on the hot path)
+    return value
