@@ -18,3 +18,9 @@ def test_package_ships_py_typed() -> None:
 
     assert (resources.files("stpotr") / "py.typed").is_file()
     assert (resources.files("stpotr") / "_core.pyi").is_file()
+
+
+def test_package_type_checks() -> None:
+    """The installed package, as users' type checkers see it (py.typed + _core.pyi), is mypy-clean."""
+    result = subprocess.run([sys.executable, "-m", "mypy", "-p", "stpotr"], capture_output=True, text=True)
+    assert result.returncode == 0, result.stdout + result.stderr

@@ -203,6 +203,7 @@ def goal_pose(
     the human's heading. ``step_offset``: the planner step of ``joints[0]`` (1 for a prediction that
     starts 0.1 s ahead; ``1 - T`` for an observed history whose last frame is now).
     """
+    name: str
     if isinstance(mode, str):
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES} or an angle in radians, got {mode!r}")

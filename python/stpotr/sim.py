@@ -393,7 +393,7 @@ def run_episode(
 def progress(items: Sequence[T], desc: str = "") -> Iterator[T]:
     """tqdm when installed, else a plain one-line bar on stderr."""
     try:
-        from tqdm import tqdm
+        from tqdm import tqdm  # type: ignore[import-untyped]
 
         yield from tqdm(items, desc=desc, leave=False)
         return
@@ -464,8 +464,8 @@ def run_study(
         if key not in preds:
             preds[key] = predictions(method, scenario.joints, observed, predictor)
         episodes.append(run_episode(scenario, start, method, cfg, preds[key], observed, planner, headings))
-    observed = {name: obs for name, (obs, _) in cache.items()}
-    return Study(label, cfg, episodes, preds, {s.name: s for s in scenarios}, observed)
+    observed_by_name = {name: obs for name, (obs, _) in cache.items()}
+    return Study(label, cfg, episodes, preds, {s.name: s for s in scenarios}, observed_by_name)
 
 
 def study_json(study: Study) -> dict[str, Any]:

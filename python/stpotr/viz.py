@@ -39,8 +39,8 @@ def plot_study(study: Study, path: str | Path, title: str | None = None) -> Path
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
-    except ImportError as e:
-        raise ImportError(f"PNG top views need matplotlib: {HINT}") from e
+    except ImportError as err:
+        raise ImportError(f"PNG top views need matplotlib: {HINT}") from err
     rows = list(dict.fromkeys(e.scenario for e in study.episodes))
     cols = list(dict.fromkeys(e.start for e in study.episodes))
     fig, axes = plt.subplots(len(rows), len(cols), figsize=(4.2 * len(cols), 4.0 * len(rows)), squeeze=False)
@@ -92,8 +92,8 @@ def write_rrd(
     robot, path and goal."""
     try:
         import rerun as rr
-    except ImportError as e:
-        raise ImportError(f"the .rrd recording needs rerun-sdk: {HINT}") from e
+    except ImportError as err:
+        raise ImportError(f"the .rrd recording needs rerun-sdk: {HINT}") from err
     rec = rr.RecordingStream("stpotr_follow_ahead")
     by = {(e.scenario, e.start, e.method): e for e in study.episodes}
     for scenario_name, scenario in study.scenarios.items():
