@@ -41,7 +41,9 @@ def windows_of(joints: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
     return sd.make_windows(seqs, N_IN, N_OUT, stride=1)
 
 
-def build(train: list[str], test: list[str], mirror: bool = True) -> Data:
+def build(train: list[str], test: list[str], mirror: bool = True, speeds: tuple[float, ...] = (1.0,)) -> Data:
+    """Windows of the training recordings; the training part is also mirrored and replayed at each
+    of `speeds` (0.8: 0.8x as fast), validation only as recorded."""
     parts: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {"train": [], "val": []}
     val_names = []
     for name in train:
@@ -54,9 +56,17 @@ def build(train: list[str], test: list[str], mirror: bool = True) -> Data:
             val_names.append(name)
         segments = {"train": rec.joints[:cut], "val": rec.joints[cut:]}
         for split, joints in segments.items():
-            parts[split].append(windows_of(joints, rec.fps))
-            if mirror and split == "train":
-                parts[split].append(windows_of(sd.mirror(joints), rec.fps))
+            if split == "val":
+                parts[split].append(windows_of(joints, rec.fps))
+                continue
+            for speed in speeds:
+                # Played at `speed`, the same frames pass `speed` times as fast: fps x speed
+                # (skipped where that would need upsampling below 10 Hz).
+                if rec.fps * speed < 10.0:
+                    continue
+                parts[split].append(windows_of(joints, rec.fps * speed))
+                if mirror:
+                    parts[split].append(windows_of(sd.mirror(joints), rec.fps * speed))
 
     def cat(split: str, i: int) -> np.ndarray:
         return np.concatenate([p[i] for p in parts[split]], axis=0)
@@ -64,16 +74,16 @@ def build(train: list[str], test: list[str], mirror: bool = True) -> Data:
     return Data(cat("train", 0), cat("train", 1), cat("val", 0), cat("val", 1), train, val_names, test)
 
 
-def permissive() -> Data:
+def permissive(speeds: tuple[float, ...] = (1.0,)) -> Data:
     names = [r.name for r in sd.list_recordings(permissive_only=True) if r.name not in PERMISSIVE_TEST]
-    return build(names, list(PERMISSIVE_TEST))
+    return build(names, list(PERMISSIVE_TEST), speeds=speeds)
 
 
 DATASETS = {"permissive": permissive}
 
 
-def load(name: str) -> Data:
-    return DATASETS[name]()
+def load(name: str, speeds: tuple[float, ...] = (1.0,)) -> Data:
+    return DATASETS[name](speeds)
 
 
 def synthetic_walk(rng: np.random.Generator, seconds: float, fps: float = 30.0) -> np.ndarray:

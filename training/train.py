@@ -88,6 +88,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--data", default="permissive", choices=sorted(dataset.DATASETS))
+    ap.add_argument(
+        "--speeds", default="1.0", help="comma-separated playback speeds of the training part (augmentation)"
+    )
     ap.add_argument("--synthetic", action="store_true", help="train on synthetic walkers (tests only)")
     ap.add_argument("--resume", action="store_true", help="continue from <run-dir>/last.pt")
     ap.add_argument("--stop-after", type=int, default=None, help="checkpoint and stop after N steps (tests)")
@@ -105,7 +108,8 @@ def main(argv: list[str] | None = None) -> None:
         **overrides, name=cfg.name if args.ablation == "full" else f"{cfg.name}-{args.ablation}"
     )
 
-    data = dataset.synthetic(args.seed) if args.synthetic else dataset.load(args.data)
+    speeds = tuple(float(v) for v in args.speeds.split(","))
+    data = dataset.synthetic(args.seed) if args.synthetic else dataset.load(args.data, speeds)
     stats = frame.compute_stats(data.train_x, data.train_y, cfg.canonical_frame)
     val = to_model_frame(data.val_x, data.val_y, stats, cfg.canonical_frame)
     print(
@@ -172,6 +176,7 @@ def main(argv: list[str] | None = None) -> None:
     info = {
         "command": "python -m training.train " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:])),
         "data": args.data if not args.synthetic else "synthetic",
+        "speeds": list(speeds),
         "train_recordings": data.train_names,
         "val_recordings": data.val_names,
         "test_recordings": data.test_names,
