@@ -35,10 +35,8 @@ class Data:
 
 def windows_of(joints: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
     """Every 10 Hz phase of a recording part, cut into (5 in, 20 out) windows with stride 1."""
-    seqs = [s for s in sd.resample_phases(joints, fps, 10.0) if len(s) >= N_IN + N_OUT]
-    if not seqs:
-        return np.zeros((0, N_IN, 17, 3)), np.zeros((0, N_OUT, 17, 3))
-    return sd.make_windows(seqs, N_IN, N_OUT, stride=1)
+    # make_windows skips sequences shorter than one window.
+    return sd.make_windows(sd.resample_phases(joints, fps, 10.0), N_IN, N_OUT, stride=1)
 
 
 def build(train: list[str], test: list[str], mirror: bool = True, speeds: tuple[float, ...] = (1.0,)) -> Data:

@@ -22,11 +22,9 @@ def evaluate_recording(predictor: Predictor, name: str, batch: int = 256) -> dic
     """Every 10 Hz phase, every window (stride 1): the model against zero and constant velocity."""
     from . import data
 
-    rec = data.load_recording(name)
-    seqs = [s for s in data.resample_phases(rec.joints, rec.fps, 10.0) if len(s) >= N_IN + N_OUT]
-    if not seqs:
+    x, y = data.recording_windows([data.load_recording(name)], N_IN, N_OUT)
+    if len(x) == 0:
         raise ValueError(f"{name} is shorter than one {N_IN + N_OUT}-frame window at 10 Hz")
-    x, y = data.make_windows(seqs, N_IN, N_OUT, stride=1)
     pred = np.concatenate([predictor.predict(x[i : i + batch]).joints for i in range(0, len(x), batch)])
     return {
         "stpotr": metrics.summarise(pred, y),
