@@ -77,3 +77,91 @@ def test_config_round_trips_through_rust(random_small: Path) -> None:
         for changes in ABLATIONS.values():
             cfg = config.replace(**changes)
             assert type(cfg).from_json(cfg.to_json()) == cfg
+
+
+def test_baselines_train_export_and_stay_out_of_the_rust_core(tmp_path: Path) -> None:
+    from training import export, reference
+
+    history = reference.random_history(4, 1)
+    for kind in ("mlp", "hip_gru"):
+        out = tmp_path / f"{kind}.safetensors"
+        fixed = ["--synthetic", "--steps", "20", "--batch", "16", "--warmup", "5", "--eval-every", "10"]
+        train.main(
+            [*fixed, "--threads", "1", "--model", kind, "--out", str(out), "--run-dir", str(tmp_path / kind)]
+        )
+        model, stats, meta = export.load(out)
+        assert meta["format"] == "stpotr-baseline" and json.loads(meta["config"])["kind"] == kind
+        pred = reference.predict_world(model, stats, history)
+        assert pred.shape == (4, 20, 17, 3) and np.isfinite(pred).all()
+        if kind == "hip_gru":  # predicts the hip only: the pose is the last observed one, held
+            rel = pred[:, :, 1:] - pred[:, :, :1]
+            last = history[:, -1:, 1:] - history[:, -1:, :1]
+            np.testing.assert_allclose(rel, np.broadcast_to(last, rel.shape), atol=1e-5)
+        with pytest.raises(stpotr.WeightsError, match="stpotr-baseline"):
+            stpotr.Predictor.load(out)
+
+
+def test_augmentation_noises_the_past_only_and_rescales_past_and_future_alike() -> None:
+    from stpotr.data import PARENTS
+    from training.reference import random_history
+
+    x = random_history(8, 2)
+    y = random_history(8, 3)[:, :4]
+    bones = lambda a: np.linalg.norm(a[..., 1:, :] - a[..., list(PARENTS[1:]), :], axis=-1)  # noqa: E731
+    xs, ys = train.augment(x, y, np.random.default_rng(0), noise=0.0, bone_scale=0.15)
+    rx, ry = bones(xs) / bones(x), bones(ys) / bones(y)
+    np.testing.assert_allclose(rx[:, :1], ry[:, :1])  # one person per window
+    assert np.ptp(rx[:, 0], axis=0).max() > 0.01  # not all bones alike: parts scale on their own
+    assert rx.min() >= 0.85**2 - 1e-9 and rx.max() <= 1.15**2 + 1e-9
+    np.testing.assert_array_equal(xs[:, :, 0], x[:, :, 0])  # the hip stays
+    xn, yn = train.augment(x, y, np.random.default_rng(0), noise=0.02, bone_scale=0.0)
+    np.testing.assert_array_equal(yn, y)
+    assert 0.015 < np.std(xn - x) < 0.025
+
+
+def test_ddp_with_two_processes_matches_one(tmp_path: Path) -> None:
+    """torchrun, 2 CPU processes on gloo: each takes half of every batch; DDP averages the gradients.
+    Without dropout or BatchNorm (the MLP baseline) that is the single-process run, to rounding."""
+    import os
+    import subprocess
+    import sys
+
+    args = [
+        "--model",
+        "mlp",
+        "--synthetic",
+        "--steps",
+        "20",
+        "--batch",
+        "16",
+        "--warmup",
+        "5",
+        "--eval-every",
+        "10",
+    ]
+    args += ["--threads", "1", "--set", "dropout=0.0", "hidden=64", "layers=2"]
+    one, two = tmp_path / "one.safetensors", tmp_path / "two.safetensors"
+    train.main([*args[:-4], "--out", str(one), "--run-dir", str(tmp_path / "r1"), *args[-4:]])
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2"]
+    cmd += [
+        "-m",
+        "training.train",
+        *args[:-4],
+        "--out",
+        str(two),
+        "--run-dir",
+        str(tmp_path / "r2"),
+        *args[-4:],
+    ]
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "processes 2" in done.stderr
+    a, b = load_file(str(one)), load_file(str(two))
+    assert a.keys() == b.keys()
+    for k in a:
+        np.testing.assert_allclose(a[k], b[k], atol=1e-6, err_msg=k)
+    from safetensors import safe_open
+
+    with safe_open(str(two), framework="np") as f:
+        assert json.loads(f.metadata()["training"])["processes"] == 2

@@ -8,6 +8,7 @@ each training recording.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -40,12 +41,19 @@ def windows_of(joints: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def build(train: list[str], test: list[str], mirror: bool = True, speeds: tuple[float, ...] = (1.0,)) -> Data:
+    """Windows of the named training recordings (see `build_from`)."""
+    return build_from([sd.load_recording(n) for n in train], test, mirror, speeds)
+
+
+def build_from(
+    train: list[sd.Recording], test: list[str], mirror: bool = True, speeds: tuple[float, ...] = (1.0,)
+) -> Data:
     """Windows of the training recordings; the training part is also mirrored and replayed at each
     of `speeds` (0.8: 0.8x as fast), validation only as recorded."""
     parts: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {"train": [], "val": []}
     val_names = []
-    for name in train:
-        rec = sd.load_recording(name)
+    for rec in train:
+        name = rec.name
         # DeepMimic loops are tiled copies of a 1-4 s clip: a time split would put the same motion
         # in both parts, so those clips go to training whole.
         tiled = name.startswith("deepmimic/")
@@ -69,7 +77,8 @@ def build(train: list[str], test: list[str], mirror: bool = True, speeds: tuple[
     def cat(split: str, i: int) -> np.ndarray:
         return np.concatenate([p[i] for p in parts[split]], axis=0)
 
-    return Data(cat("train", 0), cat("train", 1), cat("val", 0), cat("val", 1), train, val_names, test)
+    names = [r.name for r in train]
+    return Data(cat("train", 0), cat("train", 1), cat("val", 0), cat("val", 1), names, val_names, test)
 
 
 def permissive(speeds: tuple[float, ...] = (1.0,)) -> Data:
@@ -77,11 +86,53 @@ def permissive(speeds: tuple[float, ...] = (1.0,)) -> Data:
     return build(names, list(PERMISSIVE_TEST), speeds=speeds)
 
 
-DATASETS = {"permissive": permissive}
+def lafan1_in_domain(speeds: tuple[float, ...] = (1.0,)) -> Data:
+    """LAFAN1 in-domain protocol: the permissive training data plus LAFAN1 `test` (its last 15 % held
+    out for validation), tested on LAFAN1 `test2`. Weights made this way are CC BY-NC-ND: never ship them."""
+    names = [r.name for r in sd.list_recordings(permissive_only=True) if r.name not in PERMISSIVE_TEST]
+    return build([*names, LAFAN1[0]], [LAFAN1[1]], speeds=speeds)
 
 
-def load(name: str, speeds: tuple[float, ...] = (1.0,)) -> Data:
+def h36m(speeds: tuple[float, ...] = (1.0,), path: str | None = None) -> Data:
+    """The paper's Human3.6M protocol: train S1 S5 S6 S7 S8 (the last 15 % of each take held out for
+    validation), test S9 S11, 10 Hz, 5 in / 20 out. `path` (or $STPOTR_H36M) is the user's
+    VideoPose3D `data_3d_h36m.npz`; licence-gated, never shipped."""
+    path = path or os.environ.get("STPOTR_H36M")
+    if not path:
+        raise FileNotFoundError(
+            "the h36m protocol needs data_3d_h36m.npz: pass --h36m PATH or set STPOTR_H36M"
+        )
+    train, test = sd.split_h36m(sd.load_h36m(path))
+    return build_from(train, [r.name for r in test], speeds=speeds)
+
+
+DATASETS = {"permissive": permissive, "lafan1_in_domain": lafan1_in_domain, "h36m": h36m}
+
+
+def load(name: str, speeds: tuple[float, ...] = (1.0,), h36m_path: str | None = None) -> Data:
+    if name == "h36m":
+        return h36m(speeds, h36m_path)
     return DATASETS[name](speeds)
+
+
+def test_sets(name: str, h36m_path: str | None = None) -> list[tuple[str, list[sd.Recording]]]:
+    """The held-out data of a protocol as (name, recordings) sets, each scored on its own.
+
+    `cross_dataset` is the bundled default's protocol: trained on `permissive`, tested on LAFAN1.
+    """
+    if name == "h36m":
+        path = h36m_path or os.environ.get("STPOTR_H36M")
+        if not path:
+            raise FileNotFoundError("the h36m protocol needs data_3d_h36m.npz: pass --h36m PATH")
+        return [("h36m/S9+S11", sd.split_h36m(sd.load_h36m(path))[1])]
+    names = {
+        "permissive": PERMISSIVE_TEST,
+        "cross_dataset": LAFAN1,
+        "lafan1_in_domain": LAFAN1[1:],
+    }
+    if name not in names:
+        raise ValueError(f"unknown protocol {name!r} (one of {sorted([*names, 'h36m'])})")
+    return [(n, [sd.load_recording(n)]) for n in names[name]]
 
 
 def synthetic_walk(rng: np.random.Generator, seconds: float, fps: float = 30.0) -> np.ndarray:

@@ -3,6 +3,8 @@
 Tensors: every parameter and BatchNorm running statistic of `STPOTR.state_dict()`, float32, under
 its PyTorch name. Metadata (all strings): `format` = "stpotr", `format_version`, `config` (the
 Config JSON), `stats` (normalisation statistics JSON), `training` (what data and command made it).
+The learned baselines (`training/baselines.py`) use the same layout with `format` =
+"stpotr-baseline"; they run in PyTorch only, and the Rust core refuses them by that field.
 """
 
 from __future__ import annotations
@@ -13,18 +15,21 @@ from typing import Any
 
 from safetensors import safe_open
 from safetensors.torch import load_file, save_file
+from torch import nn
 
+from training import baselines
 from training.frame import Stats
 from training.model import STPOTR, Config, export_state
 
 FORMAT_VERSION = "1"
+BASELINE_FORMAT = "stpotr-baseline"
 
 
-def save(model: STPOTR, stats: Stats, path: str | Path, training: dict[str, Any] | None = None) -> Path:
+def save(model: nn.Module, stats: Stats, path: str | Path, training: dict[str, Any] | None = None) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     metadata = {
-        "format": "stpotr",
+        "format": "stpotr" if isinstance(model, STPOTR) else BASELINE_FORMAT,
         "format_version": FORMAT_VERSION,
         "config": model.cfg.to_json(),
         # repr-exact floats: the Rust core parses these as f64.
@@ -35,11 +40,15 @@ def save(model: STPOTR, stats: Stats, path: str | Path, training: dict[str, Any]
     return path
 
 
-def load(path: str | Path) -> tuple[STPOTR, Stats, dict[str, str]]:
-    """The inverse of `save`, for evaluation and tests."""
+def load(path: str | Path) -> tuple[nn.Module, Stats, dict[str, str]]:
+    """The inverse of `save`, for evaluation and tests: an STPOTR or a baseline, in eval mode."""
     with safe_open(str(path), framework="pt") as f:
         metadata = f.metadata()
-    model = STPOTR(Config.from_json(metadata["config"]))
+    model: nn.Module
+    if metadata.get("format") == BASELINE_FORMAT:
+        model = baselines.build(baselines.BaselineConfig.from_json(metadata["config"]))
+    else:
+        model = STPOTR(Config.from_json(metadata["config"]))
     result = model.load_state_dict(load_file(str(path)), strict=False)
     bad = [k for k in result.missing_keys if not k.endswith("num_batches_tracked")] + result.unexpected_keys
     if bad:

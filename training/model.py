@@ -327,7 +327,7 @@ class STPOTR(nn.Module):
         return pose_out, traj_out
 
 
-def export_state(model: STPOTR) -> dict[str, Tensor]:
+def export_state(model: nn.Module) -> dict[str, Tensor]:
     """The tensors that go into the weights file: parameters and BatchNorm running statistics."""
     return {
         k: v.detach().float().contiguous()

@@ -1,16 +1,24 @@
-"""Train STPOTR and export the best checkpoint (chosen on the validation split) to safetensors.
+"""Train STPOTR (or a baseline) and export the best checkpoint (chosen on validation) to safetensors.
 
     python -m training.train --config small --out python/stpotr/weights/small.safetensors
+    python -m training.train --model mlp --data lafan1_in_domain --out runs/lafan1/mlp.safetensors
+    torchrun --nproc_per_node 2 -m training.train ...   # DDP, unchanged otherwise
 
 AdamW, a linear warm-up stepped every optimisation step (the released code stepped it once per
 50 epochs: SPEC defect 3), cosine decay, gradient-norm clipping, deep supervision (the loss is
 the mean over every decoder layer's output), seeded, resumable from `<run>/last.pt`.
+Augmentation: mirroring and `--speeds` (in the dataset), `--noise` (Gaussian noise on the observed
+frames only, the paper's model of a robot's pose estimator) and `--bone-scale` (random body
+proportions per window, for past and future alike).
+Under torchrun every process draws the same global batch of step s and takes its share of it;
+DDP averages the gradients, so the run matches a single process up to BatchNorm statistics.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import shlex
 import sys
 import time
@@ -19,10 +27,14 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from torch import distributed as dist
+from torch import nn
 from tqdm import tqdm
 
-from training import dataset, export, frame
+from stpotr.data import BONE_GROUPS, scale_bones
+from training import baselines, dataset, export, frame
 from training.model import ABLATIONS, CONFIGS, STPOTR
+from training.model import Config as STPOTRConfig
 
 
 @dataclass
@@ -42,7 +54,23 @@ def to_model_frame(x: np.ndarray, y: np.ndarray, stats: frame.Stats, canonical: 
     return Batch(f(px), f(tx), f(py), f(ty))
 
 
-def loss_fn(model: STPOTR, b: Batch) -> torch.Tensor:
+def augment(
+    x: np.ndarray, y: np.ndarray, rng: np.random.Generator, noise: float, bone_scale: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Random body proportions (one draw per window, past and future alike: the same person) and
+    pose-estimator noise on the observed frames only (the future is the truth the robot wants)."""
+    if bone_scale > 0:
+        b = len(x)
+        scale = rng.uniform(1 - bone_scale, 1 + bone_scale, (b, 1, 1)) * np.ones((1, 1, 17))
+        for group in ("legs", "torso"):  # and non-uniformly: long legs, short torso, ...
+            scale[..., list(BONE_GROUPS[group])] *= rng.uniform(1 - bone_scale, 1 + bone_scale, (b, 1, 1))
+        x, y = scale_bones(x, scale), scale_bones(y, scale)
+    if noise > 0:
+        x = x + rng.normal(0.0, noise, x.shape)
+    return x, y
+
+
+def loss_fn(model: nn.Module, b: Batch) -> torch.Tensor:
     pose_out, traj_out = model(b.pose, b.traj)
     layers = [
         torch.mean((p - b.pose_y) ** 2) + torch.mean((t - b.traj_y) ** 2)
@@ -52,7 +80,7 @@ def loss_fn(model: STPOTR, b: Batch) -> torch.Tensor:
 
 
 @torch.no_grad()
-def validate(model: STPOTR, b: Batch, stats: frame.Stats) -> float:
+def validate(model: nn.Module, b: Batch, stats: frame.Stats) -> float:
     """Pose ADE (48-norm) + trajectory ADE in metres on the validation split (model frame)."""
     model.eval()
     pose_out, traj_out = model(b.pose, b.traj)
@@ -71,9 +99,38 @@ def lr_at(step: int, base: float, warmup: int, total: int) -> float:
     return base * (0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * progress)))
 
 
+def model_config(args: argparse.Namespace) -> STPOTRConfig | baselines.BaselineConfig:
+    """The config named by --model / --config / --ablation, with the --set overrides."""
+    cfg: STPOTRConfig | baselines.BaselineConfig
+    if args.model == "stpotr":
+        cfg = CONFIGS[args.config].replace(**ABLATIONS[args.ablation])
+        name = cfg.name if args.ablation == "full" else f"{cfg.name}-{args.ablation}"
+    else:
+        cfg = baselines.BASELINES[args.model]
+        name = cfg.name
+    overrides: dict[str, object] = {}
+    for item in args.set:
+        key, _, value = item.partition("=")
+        if not hasattr(cfg, key):
+            raise SystemExit(f"--set {item}: {type(cfg).__name__} has no field {key!r}")
+        current = getattr(cfg, key)
+        overrides[key] = type(current)(value) if not isinstance(current, bool) else value == "true"
+    return cfg.replace(**overrides, name=name)
+
+
+def check_replicas(model: nn.Module, world: int) -> None:
+    """DDP keeps every process's parameters identical; fail loudly if they are not."""
+    digest = torch.stack([p.detach().double().sum() for p in model.parameters()]).sum().reshape(1)
+    gathered = [torch.zeros_like(digest) for _ in range(world)]
+    dist.all_gather(gathered, digest)
+    if any(g.item() != digest.item() for g in gathered):
+        raise RuntimeError(f"DDP replicas diverged: parameter sums {[g.item() for g in gathered]}")
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--config", default="small", choices=sorted(CONFIGS))
+    ap.add_argument("--model", default="stpotr", choices=["stpotr", *sorted(baselines.BASELINES)])
+    ap.add_argument("--config", default="small", choices=sorted(CONFIGS), help="STPOTR size")
     ap.add_argument("--ablation", default="full", choices=sorted(ABLATIONS))
     ap.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE", help="override config fields")
     ap.add_argument("--out", type=Path, required=True, help="the exported .safetensors file")
@@ -87,9 +144,17 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--eval-every", type=int, default=250)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--data", default="permissive", choices=sorted(dataset.DATASETS))
+    ap.add_argument("--data", default="permissive", choices=sorted(dataset.DATASETS), help="the protocol")
+    ap.add_argument("--h36m", default=None, help="data_3d_h36m.npz for --data h36m (or $STPOTR_H36M)")
     ap.add_argument(
         "--speeds", default="1.0", help="comma-separated playback speeds of the training part (augmentation)"
+    )
+    ap.add_argument("--noise", type=float, default=0.0, help="Gaussian noise on the observed frames, m")
+    ap.add_argument(
+        "--bone-scale",
+        type=float,
+        default=0.0,
+        help="bone lengths times U(1-s, 1+s), whole body and per part",
     )
     ap.add_argument("--synthetic", action="store_true", help="train on synthetic walkers (tests only)")
     ap.add_argument("--resume", action="store_true", help="continue from <run-dir>/last.pt")
@@ -97,28 +162,31 @@ def main(argv: list[str] | None = None) -> None:
     args = ap.parse_args(argv)
 
     torch.set_num_threads(args.threads)
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    rank = 0
+    if world > 1:  # launched by torchrun
+        dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+        rank = dist.get_rank()
+        if args.batch % world:
+            raise SystemExit(f"--batch {args.batch} must be divisible by the {world} processes")
+    lead = rank == 0
     torch.manual_seed(args.seed)
-    cfg = CONFIGS[args.config].replace(**ABLATIONS[args.ablation])
-    overrides = {}
-    for item in args.set:
-        key, _, value = item.partition("=")
-        current = getattr(cfg, key)
-        overrides[key] = type(current)(value) if not isinstance(current, bool) else value == "true"
-    cfg = cfg.replace(
-        **overrides, name=cfg.name if args.ablation == "full" else f"{cfg.name}-{args.ablation}"
-    )
+    cfg = model_config(args)
 
     speeds = tuple(float(v) for v in args.speeds.split(","))
-    data = dataset.synthetic(args.seed) if args.synthetic else dataset.load(args.data, speeds)
+    data = dataset.synthetic(args.seed) if args.synthetic else dataset.load(args.data, speeds, args.h36m)
+    if len(data.val_x) == 0:
+        raise SystemExit(f"no validation windows: {data.val_names} are too short to hold one out")
     stats = frame.compute_stats(data.train_x, data.train_y, cfg.canonical_frame)
     val = to_model_frame(data.val_x, data.val_y, stats, cfg.canonical_frame)
-    print(
-        f"train windows {len(data.train_x)}, val windows {len(data.val_x)}; "
-        f"train {data.train_names}; val {data.val_names}",
-        file=sys.stderr,
-    )
+    if lead:
+        print(
+            f"train windows {len(data.train_x)}, val windows {len(data.val_x)}; "
+            f"train {data.train_names}; val {data.val_names}; processes {world}",
+            file=sys.stderr,
+        )
 
-    model = STPOTR(cfg)
+    model = STPOTR(cfg) if isinstance(cfg, STPOTRConfig) else baselines.build(cfg)
     opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=args.weight_decay)
     run_dir = args.run_dir or Path("runs") / args.out.stem
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -128,29 +196,40 @@ def main(argv: list[str] | None = None) -> None:
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["opt"])
         step, best, best_step = ck["step"], ck["best"], ck["best_step"]
-        torch.set_rng_state(ck["torch_rng"])
-        print(f"resumed at step {step}", file=sys.stderr)
+        if lead:
+            print(f"resumed at step {step}", file=sys.stderr)
+    trained = nn.parallel.DistributedDataParallel(model) if world > 1 else model
 
     n = len(data.train_x)
     model.train()
-    bar = tqdm(total=args.steps, initial=step, desc=f"train {cfg.name}", unit="step", file=sys.stderr)
+    bar = tqdm(
+        total=args.steps,
+        initial=step,
+        desc=f"train {cfg.name}",
+        unit="step",
+        file=sys.stderr,
+        disable=not lead,
+    )
     t0 = time.time()
     stop_at = args.steps if args.stop_after is None else min(args.steps, step + args.stop_after)
     while step < stop_at:
-        # The batch of step s depends on (seed, s) alone, so a resumed run sees the same data.
+        # The batch (and dropout) of step s depend on (seed, s, rank) alone: a resumed run sees the
+        # same data; every process draws the same global batch and takes its own share.
         rng = np.random.default_rng([args.seed, step])
+        torch.manual_seed(int(rng.integers(2**62)) + rank)
         idx = rng.integers(0, n, args.batch)
-        b = to_model_frame(data.train_x[idx], data.train_y[idx], stats, cfg.canonical_frame)
+        x, y = augment(data.train_x[idx], data.train_y[idx], rng, args.noise, args.bone_scale)
+        b = to_model_frame(x[rank::world], y[rank::world], stats, cfg.canonical_frame)
         for g in opt.param_groups:
             g["lr"] = lr_at(step, args.lr, args.warmup, args.steps)
-        loss = loss_fn(model, b)
+        loss = loss_fn(trained, b)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), args.clip)
         opt.step()
         step += 1
         bar.update(1)
-        if step % args.eval_every == 0 or step == stop_at:
+        if lead and (step % args.eval_every == 0 or step == stop_at):
             v = validate(model, val, stats)
             if v < best:
                 best, best_step = v, step
@@ -162,12 +241,17 @@ def main(argv: list[str] | None = None) -> None:
                     "step": step,
                     "best": best,
                     "best_step": best_step,
-                    "torch_rng": torch.get_rng_state(),
                 },
                 run_dir / "last.pt",
             )
             bar.set_postfix(loss=f"{loss.item():.4f}", val=f"{v:.4f}", best=f"{best:.4f}@{best_step}")
     bar.close()
+    if world > 1:
+        check_replicas(model, world)
+        dist.barrier()
+        dist.destroy_process_group()
+    if not lead:
+        return
     if step < args.steps:
         print(f"stopped at step {step}; continue with --resume", file=sys.stderr)
         return
@@ -177,6 +261,9 @@ def main(argv: list[str] | None = None) -> None:
         "command": "python -m training.train " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:])),
         "data": args.data if not args.synthetic else "synthetic",
         "speeds": list(speeds),
+        "noise_m": args.noise,
+        "bone_scale": args.bone_scale,
+        "processes": world,
         "train_recordings": data.train_names,
         "val_recordings": data.val_names,
         "test_recordings": data.test_names,

@@ -18,7 +18,18 @@ if TYPE_CHECKING:
     from .motion import Recording
     from .recordings import REGISTRY, RecordingInfo, list_recordings, load_recording, summary
     from .resample import TARGET_FPS, phase_count, resample_phases
-    from .skeleton import JOINT_NAMES, MIRROR_PAIRS, NUM_JOINTS, PARENTS, mirror, shift_to_floor, y_up_to_z_up
+    from .skeleton import (
+        BONE_GROUPS,
+        JOINT_NAMES,
+        MIRROR_PAIRS,
+        NUM_JOINTS,
+        PARENTS,
+        group_scale,
+        mirror,
+        scale_bones,
+        shift_to_floor,
+        y_up_to_z_up,
+    )
     from .windows import make_windows, recording_windows, split_segments
 
 # Lazy, so that `python -m stpotr.data.fetch` does not import its own module twice.
@@ -26,6 +37,7 @@ if TYPE_CHECKING:
 # download function is ``stpotr.data.fetch.fetch``, also exported here as ``fetch_data``.
 _RENAMED: dict[str, tuple[str, str]] = {"fetch_data": ("fetch", "fetch")}
 _LAZY: dict[str, str] = {
+    "BONE_GROUPS": "skeleton",
     "Bvh": "bvh",
     "BvhJoint": "bvh",
     "CLIMB_JOINT_NAMES": "climbing",
@@ -43,6 +55,7 @@ _LAZY: dict[str, str] = {
     "bvh_recording": "bvh",
     "default_cache_dir": "fetch",
     "forward_kinematics": "bvh",
+    "group_scale": "skeleton",
     "list_recordings": "recordings",
     "load_climbing": "climbing",
     "load_deepmimic": "deepmimic",
@@ -57,6 +70,7 @@ _LAZY: dict[str, str] = {
     "recording_stats": "checks",
     "recording_windows": "windows",
     "resample_phases": "resample",
+    "scale_bones": "skeleton",
     "shift_to_floor": "skeleton",
     "split_h36m": "h36m",
     "split_segments": "windows",
@@ -66,6 +80,7 @@ _LAZY: dict[str, str] = {
 }
 
 __all__ = [
+    "BONE_GROUPS",
     "CLIMB_JOINT_NAMES",
     "H36M_TEST_SUBJECTS",
     "H36M_TRAIN_SUBJECTS",
@@ -84,6 +99,7 @@ __all__ = [
     "default_cache_dir",
     "fetch_data",
     "forward_kinematics",
+    "group_scale",
     "list_recordings",
     "load_climbing",
     "load_deepmimic",
@@ -98,6 +114,7 @@ __all__ = [
     "recording_stats",
     "recording_windows",
     "resample_phases",
+    "scale_bones",
     "shift_to_floor",
     "split_h36m",
     "split_segments",

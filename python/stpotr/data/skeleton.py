@@ -58,6 +58,42 @@ def mirror(joints: np.ndarray) -> np.ndarray:
     return out
 
 
+# Bones named by the joint they end at (the bone from PARENTS[j] to j).
+BONE_GROUPS: dict[str, tuple[int, ...]] = {
+    "all": tuple(range(1, 17)),
+    "legs": (2, 3, 5, 6),  # thighs and shins
+    "torso": (7, 8, 9, 10),  # hip to spine to thorax to neck to head
+}
+
+
+def scale_bones(joints: np.ndarray, scale: np.ndarray | float) -> np.ndarray:
+    """Change body proportions: every bone vector (PARENTS[j] -> j) times `scale[..., j]`, rebuilt
+    outward from the hip, which stays where it was.
+
+    `scale` broadcasts against (..., 17) (joint 0 is ignored). Bone directions, and so the motion,
+    are kept; only lengths change, as between people of another build or pose estimators that put
+    joints elsewhere.
+    """
+    joints = np.asarray(joints, dtype=np.float64)
+    if joints.shape[-2:] != (NUM_JOINTS, 3):
+        raise ValueError(f"scale_bones expects (..., {NUM_JOINTS}, 3), got {joints.shape}")
+    factors = np.broadcast_to(np.asarray(scale, dtype=np.float64), joints.shape[:-1])
+    out = joints.copy()
+    for j in range(1, NUM_JOINTS):  # PARENTS[j] < j: parents are placed first
+        p = PARENTS[j]
+        out[..., j, :] = out[..., p, :] + factors[..., j, None] * (joints[..., j, :] - joints[..., p, :])
+    return out
+
+
+def group_scale(group: str, factor: float) -> np.ndarray:
+    """A (17,) `scale_bones` factor vector: `factor` on the bones of one of BONE_GROUPS, 1 elsewhere."""
+    if group not in BONE_GROUPS:
+        raise ValueError(f"unknown bone group {group!r} (one of {sorted(BONE_GROUPS)})")
+    out = np.ones(NUM_JOINTS)
+    out[list(BONE_GROUPS[group])] = factor
+    return out
+
+
 def y_up_to_z_up(points: np.ndarray) -> np.ndarray:
     """Rotate y-up coordinates to z-up: x' = x, y' = -z, z' = y (a rotation, never a reflection)."""
     p = np.asarray(points, dtype=np.float64)

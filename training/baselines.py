@@ -1,0 +1,108 @@
+"""The learned baselines STPOTR must beat, trained by the same `training/train.py` on the same data.
+
+Both take and return what `STPOTR` does (normalised model-frame pose (B, M, 48) and trajectory
+(B, M, 3) in, one-element lists of (B, N, 48) and (B, N, 3) out), so the loss, validation, export
+and evaluation code is shared. They run in PyTorch only: the Rust core serves STPOTR.
+
+- `MLP`: the flattened canonical-frame history -> every future frame at once, a residual on the
+  last observed frame (simple MLPs are strong on short-horizon motion).
+- `HipGRU`: the paper's Hip-Only GRU baseline: a transformer encoder over the hip history, then a
+  GRU that rolls the hip forward one frame at a time. It predicts no pose: its pose output is the
+  last observed pose held still (zero velocity).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass
+from typing import Literal
+
+import torch
+from torch import Tensor, nn
+
+from training.model import positional_encoding
+
+Kind = Literal["mlp", "hip_gru"]
+
+
+@dataclass(frozen=True)
+class BaselineConfig:
+    kind: Kind = "mlp"
+    name: str = "mlp"
+    n_in: int = 5
+    n_out: int = 20
+    n_joints: int = 17
+    hidden: int = 1024  # MLP width
+    layers: int = 3  # MLP hidden layers
+    d_model: int = 64  # HipGRU encoder width
+    heads: int = 4
+    enc_layers: int = 2
+    gru_hidden: int = 128
+    dropout: float = 0.1
+    canonical_frame: bool = True
+
+    def to_json(self) -> str:
+        return json.dumps(dataclasses.asdict(self), sort_keys=True)
+
+    @classmethod
+    def from_json(cls, text: str) -> BaselineConfig:
+        return cls(**json.loads(text))
+
+    def replace(self, **changes: object) -> BaselineConfig:
+        return dataclasses.replace(self, **changes)  # type: ignore[arg-type]
+
+
+BASELINES = {"mlp": BaselineConfig(), "hip_gru": BaselineConfig(kind="hip_gru", name="hip_gru")}
+
+
+class MLP(nn.Module):
+    def __init__(self, cfg: BaselineConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        width = 3 * cfg.n_joints
+        layers: list[nn.Module] = []
+        d = cfg.n_in * width
+        for _ in range(cfg.layers):
+            layers += [nn.Linear(d, cfg.hidden), nn.GELU(), nn.Dropout(cfg.dropout)]
+            d = cfg.hidden
+        layers.append(nn.Linear(d, cfg.n_out * width))
+        self.net = nn.Sequential(*layers)
+
+    def forward(self, pose: Tensor, traj: Tensor) -> tuple[list[Tensor], list[Tensor]]:
+        x = torch.cat([traj, pose], dim=-1)  # (B, M, 51)
+        b = x.shape[0]
+        y = self.net(x.reshape(b, -1)).reshape(b, self.cfg.n_out, -1) + x[:, -1:]
+        return [y[..., 3:]], [y[..., :3]]
+
+
+class HipGRU(nn.Module):
+    def __init__(self, cfg: BaselineConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.embed = nn.Linear(3, cfg.d_model)
+        layer = nn.TransformerEncoderLayer(
+            cfg.d_model, cfg.heads, 4 * cfg.d_model, cfg.dropout, batch_first=True, norm_first=True
+        )
+        self.encoder = nn.TransformerEncoder(layer, cfg.enc_layers, enable_nested_tensor=False)
+        self.norm = nn.LayerNorm(cfg.d_model)
+        self.init = nn.Linear(cfg.d_model, cfg.gru_hidden)
+        self.gru = nn.GRUCell(3, cfg.gru_hidden)
+        self.head = nn.Linear(cfg.gru_hidden, 3)
+        self.register_buffer("pe", positional_encoding(cfg.n_in, cfg.d_model, 10.0, 500.0), persistent=False)
+
+    def forward(self, pose: Tensor, traj: Tensor) -> tuple[list[Tensor], list[Tensor]]:
+        memory = self.norm(self.encoder(self.embed(traj) + self.pe))
+        h = torch.tanh(self.init(memory[:, -1]))
+        pos = traj[:, -1]
+        out = []
+        for _ in range(self.cfg.n_out):  # each step moves the hip on from the last prediction
+            h = self.gru(pos, h)
+            pos = pos + self.head(h)
+            out.append(pos)
+        held = pose[:, -1:].expand(-1, self.cfg.n_out, -1)
+        return [held], [torch.stack(out, dim=1)]
+
+
+def build(cfg: BaselineConfig) -> nn.Module:
+    return {"mlp": MLP, "hip_gru": HipGRU}[cfg.kind](cfg)

@@ -1,0 +1,330 @@
+"""The accuracy harness: score weights files and baselines on a named protocol, write the results.
+
+    python -m training.evaluate --protocol cross_dataset --model stpotr=bundled
+    python -m training.evaluate --protocol lafan1_in_domain --model stpotr=runs/lafan1/small.safetensors \\
+        --model mlp=runs/lafan1/mlp.safetensors --noise-study --bone-study
+
+Writes `<out>/accuracy_<protocol>.md` and `.json`, `accuracy_<protocol>_horizon.png` (error against
+horizon) and `accuracy_<protocol>_skeletons.png` (predicted skeletons against the truth, like the
+paper's Figure 3). Zero and constant velocity are always scored. STPOTR weights run through the
+installed Rust core (`stpotr.Predictor`, the product path); the learned baselines through PyTorch.
+
+Every window of every 10 Hz phase (stride 1) of each held-out recording is scored. Metrics
+(`stpotr.metrics`), in metres: trajectory = 3D hip position; pose = hip-relative joints, as the
+norm of the 48-value error vector (the paper's number) and as the per-joint mean (MPJPE).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from safetensors import safe_open
+
+import stpotr
+from stpotr import data as sd
+from stpotr import metrics
+from training import dataset, export, reference
+
+N_IN, N_OUT = 5, 20
+NOISE_LEVELS_M = (0.0, 0.01, 0.02, 0.05)
+BONE_VARIANTS: tuple[tuple[str, str, float], ...] = (
+    ("all x0.85", "all", 0.85),
+    ("as recorded", "all", 1.0),
+    ("all x1.15", "all", 1.15),
+    ("legs x0.85", "legs", 0.85),
+    ("legs x1.15", "legs", 1.15),
+    ("torso x0.85", "torso", 0.85),
+    ("torso x1.15", "torso", 1.15),
+)
+Predict = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass
+class Method:
+    name: str
+    predict: Predict  # world history (B, 5, 17, 3) -> world future (B, 20, 17, 3)
+    source: str
+    pose: bool = True  # False: the method predicts no pose (its pose is the held last frame)
+
+
+def load_method(name: str, spec: str) -> Method:
+    """`spec`: `bundled`, or a .safetensors file of STPOTR (Rust core) or of a baseline (PyTorch)."""
+    if spec == "bundled":
+        predictor = stpotr.Predictor.load()
+        return Method(name, lambda x: predictor.predict(x).joints, f"bundled `{predictor.path.name}`")
+    with safe_open(spec, framework="np") as f:
+        meta = f.metadata() or {}
+    training = json.loads(meta.get("training", "{}"))
+    source = f"`{Path(spec).name}` ({training.get('command', 'command unknown')})"
+    if meta.get("format") == export.BASELINE_FORMAT:
+        model, stats, _ = export.load(spec)
+        cfg = json.loads(meta["config"])
+        return Method(
+            name,
+            lambda x: reference.predict_world(model, stats, x),  # type: ignore[arg-type]
+            source,
+            pose=cfg.get("kind") != "hip_gru",
+        )
+    predictor = stpotr.Predictor.load(spec)
+    return Method(name, lambda x: predictor.predict(x).joints, source)
+
+
+def builtin_methods() -> list[Method]:
+    return [
+        Method("zero velocity", lambda x: metrics.zero_velocity(x, N_OUT), "last observed frame held"),
+        Method(
+            "constant velocity",
+            lambda x: metrics.constant_velocity(x, N_OUT),
+            "every joint keeps its last velocity",
+        ),
+    ]
+
+
+def windows(recordings: list[sd.Recording]) -> tuple[np.ndarray, np.ndarray]:
+    return sd.recording_windows(recordings, N_IN, N_OUT)
+
+
+def predict_all(method: Method, x: np.ndarray, batch: int = 512) -> np.ndarray:
+    return np.concatenate([method.predict(x[i : i + batch]) for i in range(0, len(x), batch)])
+
+
+def per_frame(pred: np.ndarray, y: np.ndarray) -> dict[str, list[float]]:
+    return {k: v.mean(axis=0).tolist() for k, v in metrics.frame_errors(pred, y).items()}
+
+
+def score(methods: list[Method], x: np.ndarray, y: np.ndarray, x_seen: np.ndarray | None = None) -> dict:
+    """Each method's summary and per-frame errors; `x_seen` (noisy history) is what the methods see."""
+    seen = x if x_seen is None else x_seen
+    out = {}
+    for m in methods:
+        pred = predict_all(m, seen)
+        out[m.name] = {"summary": metrics.summarise(pred, y), "per_frame": per_frame(pred, y)}
+    return out
+
+
+def noise_study(methods: list[Method], x: np.ndarray, y: np.ndarray, seed: int = 0) -> dict:
+    """Gaussian noise (per coordinate) on the observed frames; the same draw for every method."""
+    rng = np.random.default_rng(seed)
+    unit = rng.normal(0.0, 1.0, x.shape)
+    return {f"{s:g}": score(methods, x, y, x + s * unit) for s in NOISE_LEVELS_M}
+
+
+def bone_study(methods: list[Method], recordings: list[sd.Recording]) -> dict:
+    """Test skeletons with bone lengths scaled (whole body, legs only, torso only), past and future."""
+    out = {}
+    for label, group, factor in BONE_VARIANTS:
+        scale = sd.group_scale(group, factor)
+        x, y = windows(recordings)
+        out[label] = score(methods, sd.scale_bones(x, scale), sd.scale_bones(y, scale))
+    return out
+
+
+# ---- Markdown -----------------------------------------------------------------------------------
+
+HORIZONS = [f"{h:g}s" for h in metrics.HORIZONS_S]
+
+
+def main_tables(results: dict, pose_ok: dict[str, bool]) -> list[str]:
+    def row(name: str, s: dict[str, float], q: str) -> str:
+        if q != "trajectory" and not pose_ok[name]:
+            return f"| {name} | " + " | ".join(["(held pose)"] * 6) + " |"
+        cells = [s[f"{q}_ade"], *[s[f"{q}_at_{h}"] for h in HORIZONS], s[f"{q}_fde"]]
+        return f"| {name} | " + " | ".join(f"{c:.3f}" for c in cells) + " |"
+
+    lines = []
+    for q, title in (
+        ("trajectory", "hip trajectory (3D)"),
+        ("pose", "pose, norm of the 48-value error (the paper's metric)"),
+        ("pose_mpjpe", "pose, mean per-joint error"),
+    ):
+        lines += [
+            f"**{title}**, metres",
+            "",
+            "| method | ADE | " + " | ".join(f"@{h}" for h in HORIZONS) + " | FDE |",
+            "|---" * 7 + "|",
+        ]
+        for name, r in results.items():
+            lines.append(row(name, r["summary"], q))
+        lines.append("")
+    return lines
+
+
+def study_table(study: dict, pose_ok: dict[str, bool], what: str) -> list[str]:
+    methods = list(next(iter(study.values())))
+    lines = [
+        f"| {what} | " + " | ".join(f"{m}: traj FDE / pose ADE" for m in methods) + " |",
+        "|---" * (len(methods) + 1) + "|",
+    ]
+    for level, res in study.items():
+        cells = []
+        for m in methods:
+            s = res[m]["summary"]
+            pose = f"{s['pose_ade']:.3f}" if pose_ok[m] else "-"
+            cells.append(f"{s['trajectory_fde']:.3f} / {pose}")
+        lines.append(f"| {level} | " + " | ".join(cells) + " |")
+    return lines + [""]
+
+
+# ---- plots --------------------------------------------------------------------------------------
+
+
+def plot_horizon(results_by_set: dict[str, dict], path: Path, pose_ok: dict[str, bool]) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    sets = list(results_by_set)
+    fig, axes = plt.subplots(len(sets), 3, figsize=(13, 3.4 * len(sets)), squeeze=False)
+    t = (np.arange(N_OUT) + 1) / metrics.FRAME_RATE
+    for i, set_name in enumerate(sets):
+        for j, (q, label) in enumerate(
+            (("trajectory", "hip trajectory"), ("pose", "pose (48-norm)"), ("pose_mpjpe", "pose (per joint)"))
+        ):
+            ax = axes[i, j]
+            for name, r in results_by_set[set_name].items():
+                if q != "trajectory" and not pose_ok[name]:
+                    continue
+                ax.plot(t, r["per_frame"][q], label=name, lw=2 if name.startswith("stpotr") else 1.2)
+            ax.set_title(f"{set_name}: {label}", fontsize=9)
+            ax.set_xlabel("horizon, s")
+            ax.set_ylabel("error, m")
+            ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_skeletons(method: Method, x: np.ndarray, y: np.ndarray, path: Path, count: int = 3) -> Path:
+    """Side views in each window's own frame (x forward, z up): observed, truth and prediction at
+    0.5, 1.0, 1.5 and 2.0 s, for the windows whose hip travels the farthest (the hard ones)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from training import frame
+
+    travel = np.linalg.norm(y[:, -1, 0, :2] - x[:, -1, 0, :2], axis=-1)
+    picks = np.argsort(travel)[::-1][: count * 40 : 40]  # far-travelling but not all one stretch
+    pred = method.predict(x[picks])
+    fig, axes = plt.subplots(len(picks), 1, figsize=(11, 2.6 * len(picks)), squeeze=False)
+    frames = [round(h * metrics.FRAME_RATE) - 1 for h in metrics.HORIZONS_S]
+    for ax, k, p in zip(axes[:, 0], picks, pred, strict=True):
+        origin, cs = frame.transform(x[k : k + 1], True)
+        shown = np.concatenate([x[k, -1:], y[k, frames], p[frames]])[None]  # (1, 9, 17, 3)
+        pose, traj = frame.to_model(shown, origin, cs)
+        local = traj[0, :, None, :] + np.concatenate([np.zeros((9, 1, 3)), pose[0].reshape(9, 16, 3)], 1)
+        for i, q in enumerate(local):
+            colour, alpha = ("0.5", 1.0) if i == 0 else ("k", 1.0) if i <= len(frames) else ("tab:red", 0.8)
+            for child, parent in enumerate(sd.PARENTS):
+                if parent >= 0:
+                    ax.plot(q[[parent, child], 0], q[[parent, child], 2], c=colour, lw=1.4, alpha=alpha)
+        ax.set_aspect("equal")
+        ax.set_title(
+            f"window {k}: grey observed, black truth, red {method.name} at 0.5/1/1.5/2 s", fontsize=8
+        )
+        ax.set_xlabel("forward, m")
+        ax.set_ylabel("up, m")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+# ---- the command --------------------------------------------------------------------------------
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument(
+        "--protocol", required=True, choices=["cross_dataset", "lafan1_in_domain", "permissive", "h36m"]
+    )
+    ap.add_argument(
+        "--model", action="append", default=[], metavar="NAME=SPEC", help="SPEC: bundled or a weights file"
+    )
+    ap.add_argument("--h36m", default=None, help="data_3d_h36m.npz for the h36m protocol")
+    ap.add_argument("--noise-study", action="store_true", help="also score noisy observations (0-5 cm)")
+    ap.add_argument("--bone-study", action="store_true", help="also score rescaled test skeletons")
+    ap.add_argument("--skeletons", default=None, help="method whose predictions the skeleton plot shows")
+    ap.add_argument("--out", type=Path, default=Path("docs/results"))
+    ap.add_argument("--note", default="", help="a sentence for the top of the Markdown file")
+    args = ap.parse_args(argv)
+
+    methods = builtin_methods()
+    for item in args.model:
+        name, sep, spec = item.partition("=")
+        if not sep:
+            ap.error(f"--model {item!r}: expected NAME=SPEC")
+        methods.append(load_method(name, spec))
+    pose_ok = {m.name: m.pose for m in methods}
+    sets = dataset.test_sets(args.protocol, args.h36m)
+    args.out.mkdir(parents=True, exist_ok=True)
+    stem = f"accuracy_{args.protocol}"
+    payload: dict[str, Any] = {
+        "protocol": args.protocol,
+        "command": "python -m training.evaluate " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:])),
+        "methods": {m.name: m.source for m in methods},
+        "sets": {},
+    }
+    md = [
+        f"# Accuracy: `{args.protocol}` protocol",
+        "",
+        f"Made by `{payload['command']}`.",
+        "",
+        *([args.note, ""] if args.note else []),
+        "Every window (5 observed, 20 predicted frames at 10 Hz, stride 1, every phase of the source "
+        "rate) of each held-out recording. Methods:",
+        "",
+        *[f"- **{m.name}**: {m.source}" for m in methods],
+        "",
+    ]
+    main_results = {}
+    for set_name, recordings in sets:
+        x, y = windows(recordings)
+        print(f"{set_name}: {len(x)} windows", file=sys.stderr)
+        res: dict[str, Any] = {"windows": len(x), "main": score(methods, x, y)}
+        main_results[set_name] = res["main"]
+        md += [f"## {set_name} ({len(x)} windows)", "", *main_tables(res["main"], pose_ok)]
+        if args.noise_study:
+            res["noise"] = noise_study(methods, x, y)
+            md += [
+                "**noise robustness**: Gaussian noise of the given std (m, per coordinate) on the observed "
+                "frames; the truth is clean. Trajectory FDE (2 s) / pose ADE (48-norm), metres.",
+                "",
+                *study_table(res["noise"], pose_ok, "noise, m"),
+            ]
+        if args.bone_study:
+            res["bones"] = bone_study(methods, recordings)
+            md += [
+                "**body proportions**: every test skeleton's bones scaled (legs = thighs and shins, torso = "
+                "hip to head), past and future alike. Trajectory FDE (2 s) / pose ADE (48-norm), metres.",
+                "",
+                *study_table(res["bones"], pose_ok, "skeleton"),
+            ]
+        payload["sets"][set_name] = res
+    png = plot_horizon(main_results, args.out / f"{stem}_horizon.png", pose_ok)
+    md += [f"![error against horizon]({png.name})", ""]
+    shown = next((m for m in methods if m.name == args.skeletons), methods[-1])
+    x, y = windows(sets[-1][1])
+    png = plot_skeletons(shown, x, y, args.out / f"{stem}_skeletons.png")
+    md += [f"![predicted skeletons]({png.name})", ""]
+    (args.out / f"{stem}.md").write_text("\n".join(md))
+    (args.out / f"{stem}.json").write_text(json.dumps(payload, indent=1) + "\n")
+    print("\n".join(md))
+    print(f"wrote {args.out / stem}.md, .json and PNGs", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
