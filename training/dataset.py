@@ -32,6 +32,20 @@ class Data:
     train_names: list[str] = field(default_factory=list)
     val_names: list[str] = field(default_factory=list)
     test_names: list[str] = field(default_factory=list)
+    train_source: np.ndarray | None = None  # (len(train_x),) index into train_names of each window
+
+    def sampling_weights(self, weights: dict[str, float]) -> np.ndarray | None:
+        """Per-window sampling probabilities: windows of recordings whose name starts with a key of
+        `weights` count that many times (data balance); None when nothing is reweighted."""
+        if not weights:
+            return None
+        if self.train_source is None:
+            raise ValueError("this dataset has no per-window sources to reweight")
+        per_name = np.array(
+            [next((w for k, w in weights.items() if n.startswith(k)), 1.0) for n in self.train_names]
+        )
+        p = per_name[self.train_source]
+        return p / p.sum()
 
 
 def windows_of(joints: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
@@ -52,7 +66,8 @@ def build_from(
     of `speeds` (0.8: 0.8x as fast), validation only as recorded."""
     parts: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {"train": [], "val": []}
     val_names = []
-    for rec in train:
+    source: list[np.ndarray] = []
+    for i, rec in enumerate(train):
         name = rec.name
         # DeepMimic loops are tiled copies of a 1-4 s clip: a time split would put the same motion
         # in both parts, so those clips go to training whole.
@@ -73,12 +88,16 @@ def build_from(
                 parts[split].append(windows_of(joints, rec.fps * speed))
                 if mirror:
                     parts[split].append(windows_of(sd.mirror(joints), rec.fps * speed))
+            while len(source) < len(parts["train"]):
+                source.append(np.full(len(parts["train"][len(source)][0]), i))
 
     def cat(split: str, i: int) -> np.ndarray:
         return np.concatenate([p[i] for p in parts[split]], axis=0)
 
     names = [r.name for r in train]
-    return Data(cat("train", 0), cat("train", 1), cat("val", 0), cat("val", 1), names, val_names, test)
+    data = Data(cat("train", 0), cat("train", 1), cat("val", 0), cat("val", 1), names, val_names, test)
+    data.train_source = np.concatenate(source)
+    return data
 
 
 def permissive(speeds: tuple[float, ...] = (1.0,)) -> Data:

@@ -55,10 +55,24 @@ def to_model_frame(x: np.ndarray, y: np.ndarray, stats: frame.Stats, canonical: 
 
 
 def augment(
-    x: np.ndarray, y: np.ndarray, rng: np.random.Generator, noise: float, bone_scale: float
+    x: np.ndarray, y: np.ndarray, rng: np.random.Generator, noise: float, bone_scale: float, turn: float = 0.0
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Random body proportions (one draw per window, past and future alike: the same person) and
-    pose-estimator noise on the observed frames only (the future is the truth the robot wants)."""
+    """Random body proportions (one draw per window, past and future alike: the same person),
+    the body turned away from its path (`turn`: the fraction of windows), and pose-estimator noise
+    on the observed frames only (the future is the truth the robot wants)."""
+    if turn > 0:
+        # People side-step, back up and walk crabwise; most of our recordings walk where they face.
+        # Turning every frame's body about its own hip by one random yaw keeps the hip path and the
+        # pose in the body's frame, and only changes which way the body faces along the path.
+        joints = np.concatenate([x, y], axis=1)
+        yaw = np.where(rng.random(len(x)) < turn, rng.uniform(-np.pi, np.pi, len(x)), 0.0)
+        c, s = np.cos(yaw)[:, None, None], np.sin(yaw)[:, None, None]
+        rel = joints - joints[:, :, :1]
+        turned = np.stack(
+            [c * rel[..., 0] - s * rel[..., 1], s * rel[..., 0] + c * rel[..., 1], rel[..., 2]], -1
+        )
+        joints = turned + joints[:, :, :1]
+        x, y = joints[:, : x.shape[1]], joints[:, x.shape[1] :]
     if bone_scale > 0:
         b = len(x)
         scale = rng.uniform(1 - bone_scale, 1 + bone_scale, (b, 1, 1)) * np.ones((1, 1, 17))
@@ -156,6 +170,16 @@ def main(argv: list[str] | None = None) -> None:
         default=0.0,
         help="bone lengths times U(1-s, 1+s), whole body and per part",
     )
+    ap.add_argument(
+        "--turn", type=float, default=0.0, help="fraction of windows with the body turned off its path"
+    )
+    ap.add_argument(
+        "--weight",
+        nargs="*",
+        default=[],
+        metavar="PREFIX=W",
+        help="sample windows of recordings named PREFIX... W times as often (data balance)",
+    )
     ap.add_argument("--synthetic", action="store_true", help="train on synthetic walkers (tests only)")
     ap.add_argument("--resume", action="store_true", help="continue from <run-dir>/last.pt")
     ap.add_argument("--stop-after", type=int, default=None, help="checkpoint and stop after N steps (tests)")
@@ -201,6 +225,8 @@ def main(argv: list[str] | None = None) -> None:
     trained = nn.parallel.DistributedDataParallel(model) if world > 1 else model
 
     n = len(data.train_x)
+    weights = {k: float(v) for k, _, v in (w.partition("=") for w in args.weight)}
+    cdf = None if (p := data.sampling_weights(weights)) is None else np.cumsum(p)
     model.train()
     bar = tqdm(
         total=args.steps,
@@ -217,8 +243,13 @@ def main(argv: list[str] | None = None) -> None:
         # same data; every process draws the same global batch and takes its own share.
         rng = np.random.default_rng([args.seed, step])
         torch.manual_seed(int(rng.integers(2**62)) + rank)
-        idx = rng.integers(0, n, args.batch)
-        x, y = augment(data.train_x[idx], data.train_y[idx], rng, args.noise, args.bone_scale)
+        idx = (
+            rng.integers(0, n, args.batch)
+            if cdf is None
+            else np.searchsorted(cdf, rng.random(args.batch) * cdf[-1])
+        )
+        idx = np.minimum(idx, n - 1)
+        x, y = augment(data.train_x[idx], data.train_y[idx], rng, args.noise, args.bone_scale, args.turn)
         b = to_model_frame(x[rank::world], y[rank::world], stats, cfg.canonical_frame)
         for g in opt.param_groups:
             g["lr"] = lr_at(step, args.lr, args.warmup, args.steps)
@@ -263,6 +294,8 @@ def main(argv: list[str] | None = None) -> None:
         "speeds": list(speeds),
         "noise_m": args.noise,
         "bone_scale": args.bone_scale,
+        "turn": args.turn,
+        "weights": weights,
         "processes": world,
         "train_recordings": data.train_names,
         "val_recordings": data.val_names,
