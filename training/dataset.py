@@ -18,8 +18,9 @@ from stpotr import data as sd
 N_IN, N_OUT = 5, 20
 VAL_FRACTION = 0.15
 
-# Held out whole from training and validation; evaluated in the closing note and `stpotr eval`.
-PERMISSIVE_TEST = ("climb/mocap_climb_seq_0",)
+# Held out whole from training and validation; evaluated by `stpotr eval`. The DeepMimic walk is
+# the human of `stpotr demo`: held out so that the demo shows motion the model never saw.
+PERMISSIVE_TEST = ("climb/mocap_climb_seq_0", "deepmimic/0walk_forward")
 LAFAN1 = ("lafan1/test", "lafan1/test2")
 
 
@@ -108,7 +109,9 @@ def permissive(speeds: tuple[float, ...] = (1.0,)) -> Data:
 def lafan1_in_domain(speeds: tuple[float, ...] = (1.0,)) -> Data:
     """LAFAN1 in-domain protocol: the permissive training data plus LAFAN1 `test` (its last 15 % held
     out for validation), tested on LAFAN1 `test2`. Weights made this way are CC BY-NC-ND: never ship them."""
-    names = [r.name for r in sd.list_recordings(permissive_only=True) if r.name not in PERMISSIVE_TEST]
+    # Only the climbing take is held out here: the test set is LAFAN1 `test2`.
+    held = PERMISSIVE_TEST[:1]
+    names = [r.name for r in sd.list_recordings(permissive_only=True) if r.name not in held]
     return build([*names, LAFAN1[0]], [LAFAN1[1]], speeds=speeds)
 
 

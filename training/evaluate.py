@@ -4,10 +4,11 @@
     python -m training.evaluate --protocol lafan1_in_domain --model stpotr=runs/lafan1/small.safetensors \\
         --model mlp=runs/lafan1/mlp.safetensors --noise-study --bone-study
 
-Writes `<out>/accuracy_<protocol>.md` and `.json`, `accuracy_<protocol>_horizon.png` (error against
-horizon) and `accuracy_<protocol>_skeletons.png` (predicted skeletons against the truth, like the
-paper's Figure 3). Zero and constant velocity are always scored. STPOTR weights run through the
-installed Rust core (`stpotr.Predictor`, the product path); the learned baselines through PyTorch.
+Writes `<out>/<name>.md` and `.json`, `<name>_horizon.png` (error against horizon) and
+`<name>_skeletons.png` (predicted skeletons against the truth, like the paper's Figure 3); `<name>`
+is `accuracy_<protocol>` unless `--name` says otherwise. Zero and constant velocity are always
+scored. STPOTR weights run through the installed Rust core (`stpotr.Predictor`, the product path);
+the learned baselines through PyTorch.
 
 Every window of every 10 Hz phase (stride 1) of each held-out recording is scored. Metrics
 (`stpotr.metrics`), in metres: trajectory = 3D hip position; pose = hip-relative joints, as the
@@ -258,6 +259,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--bone-study", action="store_true", help="also score rescaled test skeletons")
     ap.add_argument("--skeletons", default=None, help="method whose predictions the skeleton plot shows")
     ap.add_argument("--out", type=Path, default=Path("docs/results"))
+    ap.add_argument("--name", default=None, help="file stem (default accuracy_<protocol>)")
     ap.add_argument("--note", default="", help="a sentence for the top of the Markdown file")
     args = ap.parse_args(argv)
 
@@ -270,7 +272,7 @@ def main(argv: list[str] | None = None) -> int:
     pose_ok = {m.name: m.pose for m in methods}
     sets = dataset.test_sets(args.protocol, args.h36m)
     args.out.mkdir(parents=True, exist_ok=True)
-    stem = f"accuracy_{args.protocol}"
+    stem = args.name or f"accuracy_{args.protocol}"
     payload: dict[str, Any] = {
         "protocol": args.protocol,
         "command": "python -m training.evaluate " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:])),
@@ -278,7 +280,7 @@ def main(argv: list[str] | None = None) -> int:
         "sets": {},
     }
     md = [
-        f"# Accuracy: `{args.protocol}` protocol",
+        f"# Accuracy: `{args.protocol}` protocol" + (f" ({args.name})" if args.name else ""),
         "",
         f"Made by `{payload['command']}`.",
         "",
