@@ -45,12 +45,14 @@ class Batch:
     traj_y: torch.Tensor  # (B, N, 3)
 
 
-def to_model_frame(x: np.ndarray, y: np.ndarray, stats: frame.Stats, canonical: bool) -> Batch:
+def to_model_frame(
+    x: np.ndarray, y: np.ndarray, stats: frame.Stats, canonical: bool, device: str = "cpu"
+) -> Batch:
     """World windows -> normalised model-frame tensors, with the transform taken from the history only."""
     origin, cs = frame.transform(x, canonical)
     px, tx = frame.normalise(*frame.to_model(x, origin, cs), stats)
     py, ty = frame.normalise(*frame.to_model(y, origin, cs), stats)
-    f = lambda a: torch.from_numpy(a).float()  # noqa: E731
+    f = lambda a: torch.from_numpy(a).float().to(device)  # noqa: E731
     return Batch(f(px), f(tx), f(py), f(ty))
 
 
@@ -99,8 +101,8 @@ def validate(model: nn.Module, b: Batch, stats: frame.Stats) -> float:
     model.eval()
     pose_out, traj_out = model(b.pose, b.traj)
     model.train()
-    ps = torch.from_numpy(stats.pose_std).float()
-    ts = torch.from_numpy(stats.traj_std).float()
+    ps = torch.from_numpy(stats.pose_std).float().to(b.pose.device)
+    ts = torch.from_numpy(stats.traj_std).float().to(b.pose.device)
     pose_err = ((pose_out[-1] - b.pose_y) * ps).norm(dim=-1).mean()
     traj_err = ((traj_out[-1] - b.traj_y) * ts).norm(dim=-1).mean()
     return float(pose_err + traj_err)
@@ -191,6 +193,8 @@ def main(argv: list[str] | None = None) -> None:
     if world > 1:  # launched by torchrun
         dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
         rank = dist.get_rank()
+        if torch.cuda.is_available():
+            torch.cuda.set_device(int(os.environ.get("LOCAL_RANK", "0")))
         if args.batch % world:
             raise SystemExit(f"--batch {args.batch} must be divisible by the {world} processes")
     lead = rank == 0
@@ -202,7 +206,8 @@ def main(argv: list[str] | None = None) -> None:
     if len(data.val_x) == 0:
         raise SystemExit(f"no validation windows: {data.val_names} are too short to hold one out")
     stats = frame.compute_stats(data.train_x, data.train_y, cfg.canonical_frame)
-    val = to_model_frame(data.val_x, data.val_y, stats, cfg.canonical_frame)
+    device = f"cuda:{torch.cuda.current_device()}" if torch.cuda.is_available() else "cpu"
+    val = to_model_frame(data.val_x, data.val_y, stats, cfg.canonical_frame, device)
     if lead:
         print(
             f"train windows {len(data.train_x)}, val windows {len(data.val_x)}; "
@@ -210,19 +215,21 @@ def main(argv: list[str] | None = None) -> None:
             file=sys.stderr,
         )
 
-    model = STPOTR(cfg) if isinstance(cfg, STPOTRConfig) else baselines.build(cfg)
+    model = (STPOTR(cfg) if isinstance(cfg, STPOTRConfig) else baselines.build(cfg)).to(device)
     opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=args.weight_decay)
     run_dir = args.run_dir or Path("runs") / args.out.stem
     run_dir.mkdir(parents=True, exist_ok=True)
     step, best, best_step = 0, float("inf"), -1
     if args.resume and (run_dir / "last.pt").exists():
-        ck = torch.load(run_dir / "last.pt", weights_only=False)
+        ck = torch.load(run_dir / "last.pt", weights_only=False, map_location=device)
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["opt"])
         step, best, best_step = ck["step"], ck["best"], ck["best_step"]
         if lead:
             print(f"resumed at step {step}", file=sys.stderr)
-    trained = nn.parallel.DistributedDataParallel(model) if world > 1 else model
+    trained = (
+        nn.parallel.DistributedDataParallel(model) if world > 1 else model
+    )  # device_ids: the current one
 
     n = len(data.train_x)
     weights = {k: float(v) for k, _, v in (w.partition("=") for w in args.weight)}
@@ -250,7 +257,7 @@ def main(argv: list[str] | None = None) -> None:
         )
         idx = np.minimum(idx, n - 1)
         x, y = augment(data.train_x[idx], data.train_y[idx], rng, args.noise, args.bone_scale, args.turn)
-        b = to_model_frame(x[rank::world], y[rank::world], stats, cfg.canonical_frame)
+        b = to_model_frame(x[rank::world], y[rank::world], stats, cfg.canonical_frame, device)
         for g in opt.param_groups:
             g["lr"] = lr_at(step, args.lr, args.warmup, args.steps)
         loss = loss_fn(trained, b)
@@ -287,7 +294,8 @@ def main(argv: list[str] | None = None) -> None:
         print(f"stopped at step {step}; continue with --resume", file=sys.stderr)
         return
 
-    model.load_state_dict(torch.load(run_dir / "best.pt"))
+    model.load_state_dict(torch.load(run_dir / "best.pt", map_location=device))
+    model.cpu()
     info = {
         "command": "python -m training.train " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:])),
         "data": args.data if not args.synthetic else "synthetic",
