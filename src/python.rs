@@ -326,7 +326,7 @@ impl PyPlanner {
     #[pyo3(signature = (
         *, v_max = 0.8, v_min = -0.2, omega_max = 1.8, accel_max = 1.0, alpha_max = 2.0,
         radius = 0.2, dt = 0.1, horizon = 20, v_samples = 11, omega_samples = 15,
-        min_clearance = 0.7, safe_clearance = 1.0, w_position = 1.0, w_heading = 0.2,
+        min_clearance = 0.7, safe_clearance = 1.0, clearance_growth = 0.3, w_position = 1.0, w_heading = 0.2,
         w_clearance = 4.0, w_smooth = 0.05, brake_candidates = true
     ))]
     #[allow(clippy::too_many_arguments)]
@@ -343,6 +343,7 @@ impl PyPlanner {
         omega_samples: usize,
         min_clearance: f64,
         safe_clearance: f64,
+        clearance_growth: f64,
         w_position: f64,
         w_heading: f64,
         w_clearance: f64,
@@ -363,6 +364,7 @@ impl PyPlanner {
             omega_samples,
             min_clearance,
             safe_clearance,
+            clearance_growth,
             w_position,
             w_heading,
             w_clearance,

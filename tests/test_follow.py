@@ -146,7 +146,9 @@ def test_planner_is_deterministic_and_keeps_clearance() -> None:
     assert roll.shape == (20, 5)
     assert roll[0, 3:] == pytest.approx([a.v, a.omega])
     d = np.linalg.norm(roll[:, :2] - human[:, 0, :2], axis=1)
-    assert d.min() == pytest.approx(a.min_clearance)
+    grown = planner.config.clearance_growth * planner.dt * np.arange(1, 21)  # less trust further out
+    assert (d - grown).min() == pytest.approx(a.min_clearance)
+    assert (d >= planner.config.min_clearance + grown - 1e-9).all()
 
 
 def test_planner_drives_to_static_goal() -> None:

@@ -86,6 +86,7 @@ class Planner:
         omega_samples: int = 15,
         min_clearance: float = 0.7,
         safe_clearance: float = 1.0,
+        clearance_growth: float = 0.3,
         w_position: float = 1.0,
         w_heading: float = 0.2,
         w_clearance: float = 4.0,

@@ -77,6 +77,7 @@ class PlannerConfig:
     omega_samples: int = 15
     min_clearance: float = 0.7  # m, hard: robot centre to the human's hip at the same step
     safe_clearance: float = 1.0  # m, soft: penalised below this
+    clearance_growth: float = 0.3  # m/s: both clearances grow with look-ahead time
     w_position: float = 1.0
     w_heading: float = 0.2
     w_clearance: float = 4.0

@@ -22,6 +22,10 @@ pub struct PlannerConfig {
     pub min_clearance: f64,
     /// Soft limit: closer than this is penalised quadratically.
     pub safe_clearance: f64,
+    /// Both clearances grow by this much per second of look-ahead (m/s): the further ahead, the
+    /// less the human's predicted position can be trusted, and a human predicted to stand still
+    /// may walk on. 0 trusts the prediction completely.
+    pub clearance_growth: f64,
     /// Cost per metre of distance to the goal position.
     pub w_position: f64,
     /// Cost per radian of heading error against the goal's orientation (faded with the distance
@@ -44,6 +48,7 @@ impl Default for PlannerConfig {
             omega_samples: 15,
             min_clearance: 0.7,
             safe_clearance: 1.0,
+            clearance_growth: 0.3,
             w_position: 1.0,
             w_heading: 0.2,
             w_clearance: 4.0,
@@ -76,6 +81,7 @@ impl PlannerConfig {
             self.min_clearance,
             false,
         )?;
+        at_least("clearance_growth", self.clearance_growth, 0.0, false)?;
         for (what, w) in [
             ("w_position", self.w_position),
             ("w_heading", self.w_heading),
@@ -97,7 +103,8 @@ pub struct Plan {
     pub target: Command,
     pub hold: usize,
     pub cost: f64,
-    /// Smallest robot-human distance over the rollout, m.
+    /// Smallest robot-human distance over the rollout, m, less the clearance growth of each step
+    /// (so it compares with `min_clearance` directly).
     pub min_clearance: f64,
     /// False when every candidate broke the hard clearance (the safest one was taken).
     pub feasible: bool,
@@ -221,7 +228,8 @@ impl Planner {
                 }
                 s = exact_step(s, c, self.drive.dt);
                 let human = humans[k.min(humans.len() - 1)];
-                let d = (s.position - human).norm();
+                let grown = cfg.clearance_growth * (k + 1) as f64 * self.drive.dt;
+                let d = (s.position - human).norm() - grown;
                 clearance = clearance.min(d);
                 intrusion += (cfg.safe_clearance - d).max(0.0).powi(2);
                 if k >= first_goal {
@@ -339,6 +347,47 @@ mod tests {
         let (s, min_d) = drive_to(&p, RobotState::new(0.0, 0.0, 0.0), human, goal, 0.0, 150);
         assert!(min_d >= p.config.min_clearance - 1e-9, "{min_d}");
         assert!((s.position - goal).norm() < 0.3, "{:?}", s.position);
+    }
+
+    #[test]
+    fn clearance_grows_with_look_ahead() {
+        // A standing human 1.2 m ahead, the goal beyond it: without growth the robot may plan to
+        // stop 0.7 m short; with 0.3 m/s growth every rollout step k must keep 0.7 + 0.03 k.
+        let human = [Point2::new(1.2, 0.0)];
+        let goal = Point2::new(1.2, 0.0);
+        let s = RobotState::new(0.0, 0.0, 0.0);
+        for growth in [0.0, 0.3] {
+            let p = Planner::new(
+                DiffDrive::default(),
+                PlannerConfig {
+                    clearance_growth: growth,
+                    ..PlannerConfig::default()
+                },
+            )
+            .unwrap();
+            let plan = p.plan(s, Command::default(), &human, goal, 0.0, 1).unwrap();
+            assert!(
+                plan.feasible && plan.min_clearance >= 0.7 - 1e-12,
+                "{plan:?}"
+            );
+            let rollout = p.rollout(s, Command::default(), plan.target, plan.hold);
+            for (k, (state, _)) in rollout.iter().enumerate() {
+                let d = (state.position - human[0]).norm();
+                assert!(
+                    d >= 0.7 + growth * 0.1 * (k + 1) as f64 - 1e-9,
+                    "{growth} {k} {d}"
+                );
+            }
+            if growth > 0.0 {
+                let last = rollout.last().unwrap().0.position;
+                assert!((last - human[0]).norm() >= 1.3 - 1e-9, "{last:?}");
+            }
+        }
+        let bad = PlannerConfig {
+            clearance_growth: -0.1,
+            ..PlannerConfig::default()
+        };
+        assert!(Planner::new(DiffDrive::default(), bad).is_err());
     }
 
     #[test]
