@@ -8,6 +8,7 @@ each training recording.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from dataclasses import dataclass, field
 
@@ -34,6 +35,23 @@ class Data:
     val_names: list[str] = field(default_factory=list)
     test_names: list[str] = field(default_factory=list)
     train_source: np.ndarray | None = None  # (len(train_x),) index into train_names of each window
+    val_source: np.ndarray | None = None  # (len(val_x),) the same for validation
+
+    def only_validating_on(self, prefix: str) -> Data:
+        """The same data, validating (choosing the checkpoint) on recordings named `prefix`... only."""
+        if self.val_source is None:
+            raise ValueError("this dataset has no per-window sources to select validation by")
+        keep = np.array([self.train_names[i].startswith(prefix) for i in self.val_source], dtype=bool)
+        if not keep.any():
+            raise ValueError(f"no validation windows from recordings named {prefix!r}...")
+        names = [n for n in self.val_names if n.startswith(prefix)]
+        return dataclasses.replace(
+            self,
+            val_x=self.val_x[keep],
+            val_y=self.val_y[keep],
+            val_names=names,
+            val_source=self.val_source[keep],
+        )
 
     def sampling_weights(self, weights: dict[str, float]) -> np.ndarray | None:
         """Per-window sampling probabilities: windows of recordings whose name starts with a key of
@@ -68,6 +86,7 @@ def build_from(
     parts: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {"train": [], "val": []}
     val_names = []
     source: list[np.ndarray] = []
+    val_source: list[np.ndarray] = []
     for i, rec in enumerate(train):
         name = rec.name
         # DeepMimic loops are tiled copies of a 1-4 s clip: a time split would put the same motion
@@ -80,6 +99,7 @@ def build_from(
         for split, joints in segments.items():
             if split == "val":
                 parts[split].append(windows_of(joints, rec.fps))
+                val_source.append(np.full(len(parts[split][-1][0]), i))
                 continue
             for speed in speeds:
                 # Played at `speed`, the same frames pass `speed` times as fast: fps x speed
@@ -98,6 +118,7 @@ def build_from(
     names = [r.name for r in train]
     data = Data(cat("train", 0), cat("train", 1), cat("val", 0), cat("val", 1), names, val_names, test)
     data.train_source = np.concatenate(source)
+    data.val_source = np.concatenate(val_source)
     return data
 
 
@@ -147,6 +168,10 @@ def test_sets(name: str, h36m_path: str | None = None) -> list[tuple[str, list[s
         if not path:
             raise FileNotFoundError("the h36m protocol needs data_3d_h36m.npz: pass --h36m PATH")
         return [("h36m/S9+S11", sd.split_h36m(sd.load_h36m(path))[1])]
+    if name == "lafan1_in_domain_val":  # choosing between recipes: the validation part, never test2
+        rec = sd.load_recording(LAFAN1[0])
+        part = sd.split_segments(rec, [1 - VAL_FRACTION, VAL_FRACTION])[1]
+        return [(f"{LAFAN1[0]} (last {VAL_FRACTION:.0%}: validation)", [part])]
     names = {
         "permissive": PERMISSIVE_TEST,
         "cross_dataset": LAFAN1,

@@ -249,7 +249,9 @@ def plot_skeletons(method: Method, x: np.ndarray, y: np.ndarray, path: Path, cou
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument(
-        "--protocol", required=True, choices=["cross_dataset", "lafan1_in_domain", "permissive", "h36m"]
+        "--protocol",
+        required=True,
+        choices=["cross_dataset", "lafan1_in_domain", "lafan1_in_domain_val", "permissive", "h36m"],
     )
     ap.add_argument(
         "--model", action="append", default=[], metavar="NAME=SPEC", help="SPEC: bundled or a weights file"

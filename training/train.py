@@ -182,6 +182,9 @@ def main(argv: list[str] | None = None) -> None:
         metavar="PREFIX=W",
         help="sample windows of recordings named PREFIX... W times as often (data balance)",
     )
+    ap.add_argument(
+        "--val-on", default=None, metavar="PREFIX", help="choose the checkpoint on these recordings"
+    )
     ap.add_argument("--synthetic", action="store_true", help="train on synthetic walkers (tests only)")
     ap.add_argument("--resume", action="store_true", help="continue from <run-dir>/last.pt")
     ap.add_argument("--stop-after", type=int, default=None, help="checkpoint and stop after N steps (tests)")
@@ -203,6 +206,8 @@ def main(argv: list[str] | None = None) -> None:
 
     speeds = tuple(float(v) for v in args.speeds.split(","))
     data = dataset.synthetic(args.seed) if args.synthetic else dataset.load(args.data, speeds, args.h36m)
+    if args.val_on:
+        data = data.only_validating_on(args.val_on)
     if len(data.val_x) == 0:
         raise SystemExit(f"no validation windows: {data.val_names} are too short to hold one out")
     stats = frame.compute_stats(data.train_x, data.train_y, cfg.canonical_frame)
@@ -304,6 +309,7 @@ def main(argv: list[str] | None = None) -> None:
         "bone_scale": args.bone_scale,
         "turn": args.turn,
         "weights": weights,
+        "val_on": args.val_on,
         "processes": world,
         "train_recordings": data.train_names,
         "val_recordings": data.val_names,

@@ -110,6 +110,40 @@ pub struct Plan {
     pub feasible: bool,
 }
 
+/// What one plan call scores against.
+struct Scene<'a> {
+    humans: &'a [Point2<f64>],
+    goal: Point2<f64>,
+    goal_theta: f64,
+    first_goal: usize,
+}
+
+/// A rollout in progress: where it is and its running scores.
+#[derive(Debug, Clone, Copy)]
+struct Rollout {
+    state: RobotState,
+    command: Command,
+    first: Command,
+    pos_err: f64,
+    head_err: f64,
+    intrusion: f64,
+    clearance: f64,
+}
+
+impl Rollout {
+    fn start(state: RobotState, previous: Command) -> Self {
+        Self {
+            state,
+            command: previous,
+            first: previous,
+            pos_err: 0.0,
+            head_err: 0.0,
+            intrusion: 0.0,
+            clearance: f64::INFINITY,
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Planner {
     pub drive: DiffDrive,
@@ -124,33 +158,69 @@ impl Planner {
         Ok(Self { drive, config })
     }
 
+    /// How long each target is held before braking, longest first: the whole horizon, and with
+    /// `brake_candidates` a half and a quarter of it.
+    fn holds(&self) -> Vec<usize> {
+        let h = self.config.horizon;
+        if self.config.brake_candidates && h >= 4 {
+            vec![h, h / 2, h / 4]
+        } else {
+            vec![h]
+        }
+    }
+
     /// The candidates in their fixed order: hold length outer (longest first), then v, then
     /// omega, both ascending. Each is (target, steps the target is held before braking).
     fn candidates(&self) -> impl Iterator<Item = (Command, usize)> + '_ {
         let l = &self.drive.limits;
-        let (nv, nw, h) = (
-            self.config.v_samples,
-            self.config.omega_samples,
-            self.config.horizon,
-        );
-        let holds: &[usize] = if self.config.brake_candidates && h >= 4 {
-            &[1, 2, 4]
-        } else {
-            &[1]
-        };
+        let (nv, nw) = (self.config.v_samples, self.config.omega_samples);
         let lerp =
             |lo: f64, hi: f64, i: usize, n: usize| lo + (hi - lo) * i as f64 / (n - 1) as f64;
-        holds.iter().flat_map(move |&div| {
+        self.holds().into_iter().flat_map(move |hold| {
             (0..nv).flat_map(move |i| {
                 (0..nw).map(move |j| {
                     let target = Command::new(
                         lerp(l.v_min, l.v_max, i, nv),
                         lerp(-l.omega_max, l.omega_max, j, nw),
                     );
-                    (target, h / div)
+                    (target, hold)
                 })
             })
         })
+    }
+
+    /// Steps `from..to` of a rollout towards `target`, adding to its running scores.
+    fn advance(
+        &self,
+        mut r: Rollout,
+        from: usize,
+        to: usize,
+        target: Command,
+        scene: &Scene,
+    ) -> Rollout {
+        let cfg = &self.config;
+        for k in from..to {
+            r.command = self.drive.limit(r.command, target);
+            if k == 0 {
+                r.first = r.command;
+            }
+            r.state = exact_step(r.state, r.command, self.drive.dt);
+            let human = scene.humans[k.min(scene.humans.len() - 1)];
+            let grown = cfg.clearance_growth * (k + 1) as f64 * self.drive.dt;
+            let d = (r.state.position - human).norm() - grown;
+            r.clearance = r.clearance.min(d);
+            r.intrusion += (cfg.safe_clearance - d).max(0.0).powi(2);
+            if k >= scene.first_goal {
+                let w = (k + 1 - scene.first_goal) as f64;
+                let miss = (r.state.position - scene.goal).norm();
+                r.pos_err += w * miss;
+                // Orientation only matters near the goal: far away it would trap the robot
+                // facing the goal's way but beside it.
+                r.head_err += w * wrap_angle(r.state.theta - scene.goal_theta).abs()
+                    / (1.0 + 25.0 * miss * miss);
+            }
+        }
+        r
     }
 
     /// States after each of `horizon` steps when ramping from `previous` to `target` under the
@@ -212,43 +282,44 @@ impl Planner {
         // Later steps weigh more (1, 2, 3, ...): the robot should end on the goal, not just pass it.
         let n_goal = (cfg.horizon - first_goal) as f64;
         let goal_weight = n_goal * (n_goal + 1.0) / 2.0;
+        let scene = Scene {
+            humans,
+            goal,
+            goal_theta,
+            first_goal,
+        };
+        // A candidate held for `hold` steps shares its first `hold` steps with the same target
+        // held throughout, so every target is rolled out once, with snapshots at the shorter
+        // holds; the scores are then compared in the fixed candidate order (first best wins).
+        let holds = self.holds();
+        let per_hold = cfg.v_samples * cfg.omega_samples;
+        let mut scored = vec![
+            (Command::default(), 0usize, Rollout::start(state, previous));
+            holds.len() * per_hold
+        ];
+        for (n, (target, _)) in self.candidates().take(per_hold).enumerate() {
+            let mut r = Rollout::start(state, previous);
+            let mut done = 0;
+            for (i, &hold) in holds.iter().enumerate().rev() {
+                // Shortest hold first: advance the shared prefix, then finish a copy braking.
+                r = self.advance(r, done, hold, target, &scene);
+                done = hold;
+                let braked = self.advance(r, hold, cfg.horizon, Command::default(), &scene);
+                scored[i * per_hold + n] = (target, hold, braked);
+            }
+        }
         let mut best: Option<Plan> = None;
         let mut safest: Option<Plan> = None;
-        for (target, hold) in self.candidates() {
-            let (mut s, mut c) = (state, previous);
-            let (mut pos_err, mut head_err, mut intrusion) = (0.0, 0.0, 0.0);
-            let mut clearance = f64::INFINITY;
-            let mut first = c;
-            for k in 0..cfg.horizon {
-                c = self
-                    .drive
-                    .limit(c, if k < hold { target } else { Command::default() });
-                if k == 0 {
-                    first = c;
-                }
-                s = exact_step(s, c, self.drive.dt);
-                let human = humans[k.min(humans.len() - 1)];
-                let grown = cfg.clearance_growth * (k + 1) as f64 * self.drive.dt;
-                let d = (s.position - human).norm() - grown;
-                clearance = clearance.min(d);
-                intrusion += (cfg.safe_clearance - d).max(0.0).powi(2);
-                if k >= first_goal {
-                    let w = (k + 1 - first_goal) as f64;
-                    let miss = (s.position - goal).norm();
-                    pos_err += w * miss;
-                    // Orientation only matters near the goal: far away it would trap the robot
-                    // facing the goal's way but beside it.
-                    head_err +=
-                        w * wrap_angle(s.theta - goal_theta).abs() / (1.0 + 25.0 * miss * miss);
-                }
-            }
-            let smooth = (first.v - previous.v).powi(2) + (first.omega - previous.omega).powi(2);
-            let cost = cfg.w_position * pos_err / goal_weight
-                + cfg.w_heading * head_err / goal_weight
-                + cfg.w_clearance * intrusion / cfg.horizon as f64
+        for &(target, hold, r) in &scored {
+            let smooth =
+                (r.first.v - previous.v).powi(2) + (r.first.omega - previous.omega).powi(2);
+            let cost = cfg.w_position * r.pos_err / goal_weight
+                + cfg.w_heading * r.head_err / goal_weight
+                + cfg.w_clearance * r.intrusion / cfg.horizon as f64
                 + cfg.w_smooth * smooth;
+            let clearance = r.clearance;
             let plan = Plan {
-                command: first,
+                command: r.first,
                 target,
                 hold,
                 cost,
