@@ -86,12 +86,24 @@ def augment(
     return x, y
 
 
-def loss_fn(model: nn.Module, b: Batch) -> torch.Tensor:
+def loss_fn(
+    model: nn.Module, b: Batch, kind: str = "mse", scale: tuple[torch.Tensor, ...] = ()
+) -> torch.Tensor:
+    """`mse`: mean squared error of the normalised coordinates. `norm`: the metric itself, the
+    per-frame error norm in metres of the pose (48 values) plus that of the trajectory (`scale`:
+    the pose and trajectory std), which aims at the median rather than the mean of the futures."""
     pose_out, traj_out = model(b.pose, b.traj)
-    layers = [
-        torch.mean((p - b.pose_y) ** 2) + torch.mean((t - b.traj_y) ** 2)
-        for p, t in zip(pose_out, traj_out, strict=True)
-    ]
+    if kind == "norm":
+        ps, ts = scale
+        layers = [
+            ((p - b.pose_y) * ps).norm(dim=-1).mean() + ((t - b.traj_y) * ts).norm(dim=-1).mean()
+            for p, t in zip(pose_out, traj_out, strict=True)
+        ]
+    else:
+        layers = [
+            torch.mean((p - b.pose_y) ** 2) + torch.mean((t - b.traj_y) ** 2)
+            for p, t in zip(pose_out, traj_out, strict=True)
+        ]
     return torch.stack(layers).mean()
 
 
@@ -185,6 +197,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument(
         "--val-on", default=None, metavar="PREFIX", help="choose the checkpoint on these recordings"
     )
+    ap.add_argument("--loss", default="mse", choices=["mse", "norm"], help="see loss_fn")
     ap.add_argument("--synthetic", action="store_true", help="train on synthetic walkers (tests only)")
     ap.add_argument("--resume", action="store_true", help="continue from <run-dir>/last.pt")
     ap.add_argument("--stop-after", type=int, default=None, help="checkpoint and stop after N steps (tests)")
@@ -237,6 +250,7 @@ def main(argv: list[str] | None = None) -> None:
     )  # device_ids: the current one
 
     n = len(data.train_x)
+    scale = tuple(torch.from_numpy(v).float().to(device) for v in (stats.pose_std, stats.traj_std))
     weights = {k: float(v) for k, _, v in (w.partition("=") for w in args.weight)}
     cdf = None if (p := data.sampling_weights(weights)) is None else np.cumsum(p)
     model.train()
@@ -265,7 +279,7 @@ def main(argv: list[str] | None = None) -> None:
         b = to_model_frame(x[rank::world], y[rank::world], stats, cfg.canonical_frame, device)
         for g in opt.param_groups:
             g["lr"] = lr_at(step, args.lr, args.warmup, args.steps)
-        loss = loss_fn(trained, b)
+        loss = loss_fn(trained, b, args.loss, scale)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), args.clip)
@@ -310,6 +324,7 @@ def main(argv: list[str] | None = None) -> None:
         "turn": args.turn,
         "weights": weights,
         "val_on": args.val_on,
+        "loss": args.loss,
         "processes": world,
         "train_recordings": data.train_names,
         "val_recordings": data.val_names,
