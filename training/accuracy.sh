@@ -18,8 +18,10 @@ train() {  # train OUT ARGS...: skipped when OUT exists
   [ -f "$out" ] || python -m training.train "$@" --out "$out"
 }
 
-# LAFAN1 in-domain: the recipe for STPOTR small and the plain MLP alike, and the baselines.
+# LAFAN1 in-domain: two recipes for STPOTR small (chosen between on LAFAN1 validation data), the
+# plain MLP with the same recipe and without its extras, the Hip-Only GRU.
 train $T/small_v2.safetensors $RECIPE
+train $T/small_v3.safetensors $RECIPE --val-on lafan1/ --loss norm
 train $T/mlp_v2.safetensors $RECIPE --model mlp
 train $T/mlp.safetensors $IN --model mlp
 train $T/hip_gru.safetensors $IN --model hip_gru
@@ -30,6 +32,8 @@ done
 train $T/abl_full_noise2cm.safetensors $IN --steps 2000 --noise 0.02
 
 E="python -m training.evaluate"
+$E --protocol lafan1_in_domain_val --model v2=$T/small_v2.safetensors --model v3=$T/small_v3.safetensors \
+  --model mlp_v2=$T/mlp_v2.safetensors --model mlp=$T/mlp.safetensors
 $E --protocol lafan1_in_domain --skeletons stpotr \
   --model stpotr=$T/small_v2.safetensors --model mlp=$T/mlp_v2.safetensors \
   --model "mlp (no turn/balance)=$T/mlp.safetensors" --model hip_gru=$T/hip_gru.safetensors --bone-study
@@ -44,10 +48,14 @@ $E --protocol lafan1_in_domain --name noise_lafan1_in_domain --noise-study --ske
 # Cross-dataset: the bundled default (permissive data only) on both LAFAN1 takes, next to the
 # previous bundled default (the same data without bone-length and turn augmentation).
 P=runs/bundled/previous.safetensors
+B="--speeds 0.6,0.8,1.0,1.25 --bone-scale 0.15 --turn 0.5"
 mkdir -p runs/bundled
 [ -f $P ] || git show 4e6ac4e:python/stpotr/weights/small.safetensors > $P
+train runs/bundled/mlp.safetensors $B --model mlp
+train runs/bundled/small.safetensors $B
 $E --protocol cross_dataset --skeletons stpotr --model stpotr=bundled \
-  --model "stpotr (previous, no bone/turn aug)=$P" --noise-study --bone-study
+  --model "stpotr (previous, no bone/turn aug)=$P" --model "mlp=runs/bundled/mlp.safetensors" \
+  --noise-study --bone-study
 $E --protocol permissive --skeletons stpotr --model stpotr=bundled --model "stpotr (previous)=$P"
 if [ -n "${STPOTR_H36M:-}" ]; then
   train runs/h36m/small.safetensors --data h36m --speeds 0.8,1.0,1.25 --bone-scale 0.1
