@@ -10,7 +10,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 T=runs/lafan1
-IN="--data lafan1_in_domain --speeds 0.8,1.0,1.25 --bone-scale 0.1"
+IN="--data lafan1_in_domain --speeds 0.8,1.0,1.25 --bone-scale 0.1 --threads 1"
 RECIPE="$IN --turn 0.5 --weight lafan1/=4"
 
 train() {  # train OUT ARGS...: skipped when OUT exists
@@ -23,6 +23,7 @@ train() {  # train OUT ARGS...: skipped when OUT exists
 train $T/small_v2.safetensors $RECIPE
 train $T/small_v3.safetensors $RECIPE --val-on lafan1/ --loss norm
 train $T/mlp_v2.safetensors $RECIPE --model mlp
+train $T/mlp_v3.safetensors $RECIPE --val-on lafan1/ --loss norm --model mlp
 train $T/mlp.safetensors $IN --model mlp
 train $T/hip_gru.safetensors $IN --model hip_gru
 # Table-2 ablations, noise: one shorter recipe, the same split.
@@ -32,11 +33,14 @@ done
 train $T/abl_full_noise2cm.safetensors $IN --steps 2000 --noise 0.02
 
 E="python -m training.evaluate"
-$E --protocol lafan1_in_domain_val --model v2=$T/small_v2.safetensors --model v3=$T/small_v3.safetensors \
-  --model mlp_v2=$T/mlp_v2.safetensors --model mlp=$T/mlp.safetensors
+$E --protocol lafan1_in_domain_val --model "stpotr v2=$T/small_v2.safetensors" \
+  --model "stpotr v3=$T/small_v3.safetensors" --model "mlp v1=$T/mlp.safetensors" \
+  --model "mlp v2=$T/mlp_v2.safetensors" --model "mlp v3=$T/mlp_v3.safetensors" \
+  --note "Choosing recipes on validation data: v3 (norm loss, checkpoint chosen on LAFAN1 validation) for both."
 $E --protocol lafan1_in_domain --skeletons stpotr \
-  --model stpotr=$T/small_v2.safetensors --model mlp=$T/mlp_v2.safetensors \
-  --model "mlp (no turn/balance)=$T/mlp.safetensors" --model hip_gru=$T/hip_gru.safetensors --bone-study
+  --model "stpotr=$T/small_v3.safetensors" --model "mlp=$T/mlp_v3.safetensors" \
+  --model "stpotr v2=$T/small_v2.safetensors" --model "mlp v1=$T/mlp.safetensors" \
+  --model "hip_gru=$T/hip_gru.safetensors" --bone-study
 $E --protocol lafan1_in_domain --name ablations_lafan1_in_domain --skeletons full \
   --model full=$T/abl_full.safetensors \
   --model no_shared_attention=$T/abl_no_shared_attention.safetensors \
@@ -48,7 +52,7 @@ $E --protocol lafan1_in_domain --name noise_lafan1_in_domain --noise-study --ske
 # Cross-dataset: the bundled default (permissive data only) on both LAFAN1 takes, next to the
 # previous bundled default (the same data without bone-length and turn augmentation).
 P=runs/bundled/previous.safetensors
-B="--speeds 0.6,0.8,1.0,1.25 --bone-scale 0.15 --turn 0.5"
+B="--speeds 0.6,0.8,1.0,1.25 --bone-scale 0.15 --turn 0.5 --threads 1"
 mkdir -p runs/bundled
 [ -f $P ] || git show 4e6ac4e:python/stpotr/weights/small.safetensors > $P
 train runs/bundled/mlp.safetensors $B --model mlp
