@@ -191,10 +191,18 @@ def plot_horizon(results_by_set: dict[str, dict], path: Path, pose_ok: dict[str,
             (("trajectory", "hip trajectory"), ("pose", "pose (48-norm)"), ("pose_mpjpe", "pose (per joint)"))
         ):
             ax = axes[i, j]
-            for name, r in results_by_set[set_name].items():
-                if q != "trajectory" and not pose_ok[name]:
-                    continue
-                ax.plot(t, r["per_frame"][q], label=name, lw=2 if name.startswith("stpotr") else 1.2)
+            curves = {
+                name: r["per_frame"][q]
+                for name, r in results_by_set[set_name].items()
+                if q == "trajectory" or pose_ok[name]
+            }
+            for name, curve in curves.items():
+                ax.plot(t, curve, label=name, lw=2 if name.startswith("stpotr") else 1.2)
+            # Constant velocity's pose error runs away; keep the others readable.
+            top = 1.3 * max(max(c) for n, c in curves.items() if n != "constant velocity")
+            if max(curves.get("constant velocity", [0.0])) > top:
+                ax.set_ylim(0, top)
+                label += ", constant velocity off the scale"
             ax.set_title(f"{set_name}: {label}", fontsize=9)
             ax.set_xlabel("horizon, s")
             ax.set_ylabel("error, m")
