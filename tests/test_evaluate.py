@@ -91,6 +91,7 @@ def test_evaluate_end_to_end_on_synthetic_h36m(h36m_file: Path, tmp_path: Path) 
         str(res_dir),
         "--noise-study",
         "--bone-study",
+        "--draw-any-licence",  # the synthetic stand-in is marked non-permissive like the real file
     ]
     argv += [f"--model=stpotr={weights['stpotr']}", f"--model=mlp={weights['mlp']}"]
     assert evaluate.main(argv) == 0
@@ -115,6 +116,13 @@ def test_evaluate_end_to_end_on_synthetic_h36m(h36m_file: Path, tmp_path: Path) 
     assert "| stpotr |" in md and "noise robustness" in md and "body proportions" in md
     for png in ("accuracy_h36m_horizon.png", "accuracy_h36m_skeletons.png"):
         assert (res_dir / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # Without the flag no drawing of licence-restricted poses is written.
+    other = tmp_path / "plain"
+    plain = [a for a in argv if a != "--draw-any-licence"]
+    plain[plain.index("--out") + 1] = str(other)
+    assert evaluate.main(plain) == 0
+    assert not (other / "accuracy_h36m_skeletons.png").exists()
+    assert "No skeleton figure" in (other / "accuracy_h36m.md").read_text()
 
 
 def test_missing_h36m_file_is_a_clear_error(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -268,6 +268,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--noise-study", action="store_true", help="also score noisy observations (0-5 cm)")
     ap.add_argument("--bone-study", action="store_true", help="also score rescaled test skeletons")
     ap.add_argument("--skeletons", default=None, help="method whose predictions the skeleton plot shows")
+    ap.add_argument(
+        "--draw-any-licence",
+        action="store_true",
+        help="draw skeletons of non-permissive data too (local use)",
+    )
     ap.add_argument("--out", type=Path, default=Path("docs/results"))
     ap.add_argument("--name", default=None, help="file stem (default accuracy_<protocol>)")
     ap.add_argument("--note", default="", help="a sentence for the top of the Markdown file")
@@ -328,9 +333,17 @@ def main(argv: list[str] | None = None) -> int:
     png = plot_horizon(main_results, args.out / f"{stem}_horizon.png", pose_ok)
     md += [f"![error against horizon]({png.name})", ""]
     shown = next((m for m in methods if m.name == args.skeletons), methods[-1])
-    x, y = windows(sets[-1][1])
-    png = plot_skeletons(shown, x, y, args.out / f"{stem}_skeletons.png")
-    md += [f"![predicted skeletons]({png.name})", ""]
+    recordings = sets[-1][1]
+    if all(r.permissive for r in recordings) or args.draw_any_licence:
+        x, y = windows(recordings)
+        png = plot_skeletons(shown, x, y, args.out / f"{stem}_skeletons.png")
+        md += [f"![predicted skeletons]({png.name})", ""]
+    else:  # a drawing of the poses would be a derivative of data whose licence forbids that
+        md += [
+            "No skeleton figure: the test data's licence does not allow derivatives "
+            "(`--draw-any-licence` draws one for local use).",
+            "",
+        ]
     (args.out / f"{stem}.md").write_text("\n".join(md))
     (args.out / f"{stem}.json").write_text(json.dumps(payload, indent=1) + "\n")
     print("\n".join(md))
