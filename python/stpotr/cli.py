@@ -154,7 +154,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         f"{first.config.planner.min_clearance} m from the human predicted for the same step).",
         "",
     ]
-    payload: dict[str, Any] = {"model": str(predictor.path), "noise": args.noise, "studies": {}}
+    model = "bundled (small.safetensors)" if args.weights is None else str(args.weights)
+    payload: dict[str, Any] = {"model": model, "noise": args.noise, "studies": {}}
     for stem, study, _ in studies:
         table = sim.markdown_table(study)
         print(table)
