@@ -13,21 +13,19 @@ and evaluation code is shared. They run in PyTorch only: the Rust core serves ST
 
 from __future__ import annotations
 
-import dataclasses
-import json
 from dataclasses import dataclass
 from typing import Literal
 
 import torch
 from torch import Tensor, nn
 
-from training.model import positional_encoding
+from training.model import JsonConfig, positional_encoding
 
 Kind = Literal["mlp", "hip_gru"]
 
 
 @dataclass(frozen=True)
-class BaselineConfig:
+class BaselineConfig(JsonConfig):
     kind: Kind = "mlp"
     name: str = "mlp"
     n_in: int = 5
@@ -41,16 +39,6 @@ class BaselineConfig:
     gru_hidden: int = 128
     dropout: float = 0.1
     canonical_frame: bool = True
-
-    def to_json(self) -> str:
-        return json.dumps(dataclasses.asdict(self), sort_keys=True)
-
-    @classmethod
-    def from_json(cls, text: str) -> BaselineConfig:
-        return cls(**json.loads(text))
-
-    def replace(self, **changes: object) -> BaselineConfig:
-        return dataclasses.replace(self, **changes)  # type: ignore[arg-type]
 
 
 BASELINES = {"mlp": BaselineConfig(), "hip_gru": BaselineConfig(kind="hip_gru", name="hip_gru")}

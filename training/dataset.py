@@ -140,13 +140,18 @@ def h36m(speeds: tuple[float, ...] = (1.0,), path: str | None = None) -> Data:
     """The paper's Human3.6M protocol: train S1 S5 S6 S7 S8 (the last 15 % of each take held out for
     validation), test S9 S11, 10 Hz, 5 in / 20 out. `path` (or $STPOTR_H36M) is the user's
     VideoPose3D `data_3d_h36m.npz`; licence-gated, never shipped."""
+    train, test = sd.split_h36m(sd.load_h36m(h36m_file(path)))
+    return build_from(train, [r.name for r in test], speeds=speeds)
+
+
+def h36m_file(path: str | None) -> str:
+    """`path`, else $STPOTR_H36M; a clear error when neither names the file."""
     path = path or os.environ.get("STPOTR_H36M")
     if not path:
         raise FileNotFoundError(
             "the h36m protocol needs data_3d_h36m.npz: pass --h36m PATH or set STPOTR_H36M"
         )
-    train, test = sd.split_h36m(sd.load_h36m(path))
-    return build_from(train, [r.name for r in test], speeds=speeds)
+    return path
 
 
 DATASETS = {"permissive": permissive, "lafan1_in_domain": lafan1_in_domain, "h36m": h36m}
@@ -164,10 +169,7 @@ def test_sets(name: str, h36m_path: str | None = None) -> list[tuple[str, list[s
     `cross_dataset` is the bundled default's protocol: trained on `permissive`, tested on LAFAN1.
     """
     if name == "h36m":
-        path = h36m_path or os.environ.get("STPOTR_H36M")
-        if not path:
-            raise FileNotFoundError("the h36m protocol needs data_3d_h36m.npz: pass --h36m PATH")
-        return [("h36m/S9+S11", sd.split_h36m(sd.load_h36m(path))[1])]
+        return [("h36m/S9+S11", sd.split_h36m(sd.load_h36m(h36m_file(h36m_path)))[1])]
     if name == "lafan1_in_domain_val":  # choosing between recipes: the validation part, never test2
         rec = sd.load_recording(LAFAN1[0])
         part = sd.split_segments(rec, [1 - VAL_FRACTION, VAL_FRACTION])[1]

@@ -118,12 +118,11 @@ def noise_study(methods: list[Method], x: np.ndarray, y: np.ndarray, seed: int =
     return {f"{s:g}": score(methods, x, y, x + s * unit) for s in NOISE_LEVELS_M}
 
 
-def bone_study(methods: list[Method], recordings: list[sd.Recording]) -> dict:
+def bone_study(methods: list[Method], x: np.ndarray, y: np.ndarray) -> dict:
     """Test skeletons with bone lengths scaled (whole body, legs only, torso only), past and future."""
     out = {}
     for label, group, factor in BONE_VARIANTS:
         scale = sd.group_scale(group, factor)
-        x, y = windows(recordings)
         out[label] = score(methods, sd.scale_bones(x, scale), sd.scale_bones(y, scale))
     return out
 
@@ -322,7 +321,7 @@ def main(argv: list[str] | None = None) -> int:
                 *study_table(res["noise"], pose_ok, "noise, m"),
             ]
         if args.bone_study:
-            res["bones"] = bone_study(methods, recordings)
+            res["bones"] = bone_study(methods, x, y)
             md += [
                 "**body proportions**: every test skeleton's bones scaled (legs = thighs and shins, torso = "
                 "hip to head), past and future alike. Trajectory FDE (2 s) / pose ADE (48-norm), metres.",
@@ -333,9 +332,8 @@ def main(argv: list[str] | None = None) -> int:
     png = plot_horizon(main_results, args.out / f"{stem}_horizon.png", pose_ok)
     md += [f"![error against horizon]({png.name})", ""]
     shown = next((m for m in methods if m.name == args.skeletons), methods[-1])
-    recordings = sets[-1][1]
-    if all(r.permissive for r in recordings) or args.draw_any_licence:
-        x, y = windows(recordings)
+    # x, y: the last set's windows, from the loop above.
+    if all(r.permissive for r in sets[-1][1]) or args.draw_any_licence:
         png = plot_skeletons(shown, x, y, args.out / f"{stem}_skeletons.png")
         md += [f"![predicted skeletons]({png.name})", ""]
     else:  # a drawing of the poses would be a derivative of data whose licence forbids that

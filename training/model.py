@@ -24,7 +24,7 @@ import dataclasses
 import json
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, Self
 
 import torch
 from torch import Tensor, nn
@@ -33,8 +33,22 @@ SharedAttention = Literal["pose_to_traj", "traj_to_pose", "none"]
 Norm = Literal["pre", "post"]
 
 
+class JsonConfig:
+    """JSON round trip and `replace` for the frozen config dataclasses (stored in weights files)."""
+
+    def to_json(self) -> str:
+        return json.dumps(dataclasses.asdict(self), sort_keys=True)  # type: ignore[call-overload]
+
+    @classmethod
+    def from_json(cls, text: str) -> Self:
+        return cls(**json.loads(text))
+
+    def replace(self, **changes: object) -> Self:
+        return dataclasses.replace(self, **changes)  # type: ignore[type-var]
+
+
 @dataclass(frozen=True)
-class Config:
+class Config(JsonConfig):
     """Everything that fixes the weights' shapes and the forward pass (serialised into the weights file)."""
 
     name: str = "small"
@@ -72,16 +86,6 @@ class Config:
     @property
     def n_pose(self) -> int:
         return self.n_joints - 1
-
-    def to_json(self) -> str:
-        return json.dumps(dataclasses.asdict(self), sort_keys=True)
-
-    @classmethod
-    def from_json(cls, text: str) -> Config:
-        return cls(**json.loads(text))
-
-    def replace(self, **changes: object) -> Config:
-        return dataclasses.replace(self, **changes)  # type: ignore[arg-type]
 
 
 # The paper's configuration (SPEC section 2) and the shipped default.

@@ -86,19 +86,23 @@ def augment(
     return x, y
 
 
+def error_m(
+    pose: torch.Tensor, traj: torch.Tensor, b: Batch, scale: tuple[torch.Tensor, ...]
+) -> torch.Tensor:
+    """The metric in metres: mean per-frame error norm of the pose (48 values) plus that of the
+    trajectory; `scale` is (pose std, trajectory std) on the batch's device."""
+    ps, ts = scale
+    return ((pose - b.pose_y) * ps).norm(dim=-1).mean() + ((traj - b.traj_y) * ts).norm(dim=-1).mean()
+
+
 def loss_fn(
     model: nn.Module, b: Batch, kind: str = "mse", scale: tuple[torch.Tensor, ...] = ()
 ) -> torch.Tensor:
-    """`mse`: mean squared error of the normalised coordinates. `norm`: the metric itself, the
-    per-frame error norm in metres of the pose (48 values) plus that of the trajectory (`scale`:
-    the pose and trajectory std), which aims at the median rather than the mean of the futures."""
+    """`mse`: mean squared error of the normalised coordinates. `norm`: the metric itself
+    (`error_m`), which aims at the median rather than the mean of the futures."""
     pose_out, traj_out = model(b.pose, b.traj)
     if kind == "norm":
-        ps, ts = scale
-        layers = [
-            ((p - b.pose_y) * ps).norm(dim=-1).mean() + ((t - b.traj_y) * ts).norm(dim=-1).mean()
-            for p, t in zip(pose_out, traj_out, strict=True)
-        ]
+        layers = [error_m(p, t, b, scale) for p, t in zip(pose_out, traj_out, strict=True)]
     else:
         layers = [
             torch.mean((p - b.pose_y) ** 2) + torch.mean((t - b.traj_y) ** 2)
@@ -108,16 +112,12 @@ def loss_fn(
 
 
 @torch.no_grad()
-def validate(model: nn.Module, b: Batch, stats: frame.Stats) -> float:
+def validate(model: nn.Module, b: Batch, scale: tuple[torch.Tensor, ...]) -> float:
     """Pose ADE (48-norm) + trajectory ADE in metres on the validation split (model frame)."""
     model.eval()
     pose_out, traj_out = model(b.pose, b.traj)
     model.train()
-    ps = torch.from_numpy(stats.pose_std).float().to(b.pose.device)
-    ts = torch.from_numpy(stats.traj_std).float().to(b.pose.device)
-    pose_err = ((pose_out[-1] - b.pose_y) * ps).norm(dim=-1).mean()
-    traj_err = ((traj_out[-1] - b.traj_y) * ts).norm(dim=-1).mean()
-    return float(pose_err + traj_err)
+    return float(error_m(pose_out[-1], traj_out[-1], b, scale))
 
 
 def lr_at(step: int, base: float, warmup: int, total: int) -> float:
@@ -287,7 +287,7 @@ def main(argv: list[str] | None = None) -> None:
         step += 1
         bar.update(1)
         if lead and (step % args.eval_every == 0 or step == stop_at):
-            v = validate(model, val, stats)
+            v = validate(model, val, scale)
             if v < best:
                 best, best_step = v, step
                 torch.save(model.state_dict(), run_dir / "best.pt")

@@ -79,6 +79,13 @@ def _bones(joints: np.ndarray) -> list[np.ndarray]:
     return [np.stack([joints[p], joints[c]]) for c, p in enumerate(PARENTS) if p >= 0]
 
 
+def _arrow(rr: Any, x: float, y: float, z: float, theta: float, length: float, rgb: tuple[int, ...]) -> Any:
+    """A horizontal rerun arrow of `length` from (x, y, z) pointing along `theta`."""
+    return rr.Arrows3D(
+        vectors=[[length * math.cos(theta), length * math.sin(theta), 0]], origins=[[x, y, z]], colors=[rgb]
+    )
+
+
 def write_rrd(
     study: Study,
     path: str | Path,
@@ -154,27 +161,13 @@ def write_rrd(
                     x, y, th = e.robot[n]
                     base = f"{root}/robot/{e.method}"
                     rec.log(f"{base}/body", rr.Points3D([[x, y, 0.1]], radii=0.2, colors=[rgb]))
-                    rec.log(
-                        f"{base}/heading",
-                        rr.Arrows3D(
-                            vectors=[[0.4 * math.cos(th), 0.4 * math.sin(th), 0]],
-                            origins=[[x, y, 0.1]],
-                            colors=[rgb],
-                        ),
-                    )
+                    rec.log(f"{base}/heading", _arrow(rr, x, y, 0.1, th, 0.4, rgb))
                     path_xy = np.asarray(e.robot[: n + 1])
                     path3 = np.column_stack([path_xy[:, 0], path_xy[:, 1], np.full(len(path_xy), 0.02)])
                     rec.log(f"{base}/path", rr.LineStrips3D([path3], colors=[rgb], radii=0.01))
                     if n < len(e.goals):
                         gx, gy, gth = e.goals[n]
-                        rec.log(
-                            f"{base}/goal",
-                            rr.Arrows3D(
-                                vectors=[[0.3 * math.cos(gth), 0.3 * math.sin(gth), 0]],
-                                origins=[[gx, gy, 0.02]],
-                                colors=[rgb],
-                            ),
-                        )
+                        rec.log(f"{base}/goal", _arrow(rr, gx, gy, 0.02, gth, 0.3, rgb))
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     rec.save(str(path))

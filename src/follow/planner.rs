@@ -169,22 +169,19 @@ impl Planner {
         }
     }
 
-    /// The candidates in their fixed order: hold length outer (longest first), then v, then
-    /// omega, both ascending. Each is (target, steps the target is held before braking).
-    fn candidates(&self) -> impl Iterator<Item = (Command, usize)> + '_ {
+    /// The target commands in their fixed order: v, then omega, both ascending. The candidates
+    /// are every target with every hold, hold length outer (longest first).
+    fn targets(&self) -> impl Iterator<Item = Command> + '_ {
         let l = &self.drive.limits;
         let (nv, nw) = (self.config.v_samples, self.config.omega_samples);
         let lerp =
             |lo: f64, hi: f64, i: usize, n: usize| lo + (hi - lo) * i as f64 / (n - 1) as f64;
-        self.holds().into_iter().flat_map(move |hold| {
-            (0..nv).flat_map(move |i| {
-                (0..nw).map(move |j| {
-                    let target = Command::new(
-                        lerp(l.v_min, l.v_max, i, nv),
-                        lerp(-l.omega_max, l.omega_max, j, nw),
-                    );
-                    (target, hold)
-                })
+        (0..nv).flat_map(move |i| {
+            (0..nw).map(move |j| {
+                Command::new(
+                    lerp(l.v_min, l.v_max, i, nv),
+                    lerp(-l.omega_max, l.omega_max, j, nw),
+                )
             })
         })
     }
@@ -297,7 +294,7 @@ impl Planner {
             (Command::default(), 0usize, Rollout::start(state, previous));
             holds.len() * per_hold
         ];
-        for (n, (target, _)) in self.candidates().take(per_hold).enumerate() {
+        for (n, target) in self.targets().enumerate() {
             let mut r = Rollout::start(state, previous);
             let mut done = 0;
             for (i, &hold) in holds.iter().enumerate().rev() {
