@@ -213,6 +213,39 @@ pub fn pack_into(k: usize, n: usize, get: impl Fn(usize, usize) -> f32, packed: 
     }
 }
 
+/// [`pack_into`] of the `(k, n)` block `b[kk][j] = src[kk * ld + j]` (or, `transposed`,
+/// `src[j * ld + kk]`) of a strided matrix: the attention's per-head keys and values, packed on
+/// every call, so written as plain copies rather than through a closure.
+#[inline(always)]
+pub fn pack_strided_into(
+    src: &[f32],
+    ld: usize,
+    k: usize,
+    n: usize,
+    transposed: bool,
+    packed: &mut Vec<f32>,
+) {
+    let panels = n.div_ceil(NR);
+    packed.clear();
+    packed.resize(k * panels * NR, 0.0);
+    let mut dst = packed.chunks_exact_mut(NR);
+    for k0 in (0..k).step_by(KC) {
+        for p in 0..panels {
+            let (j0, j1) = (p * NR, ((p + 1) * NR).min(n));
+            for kk in k0..(k0 + KC).min(k) {
+                let Some(d) = dst.next() else { return };
+                if transposed {
+                    for (v, j) in d.iter_mut().zip(j0..j1) {
+                        *v = src[j * ld + kk];
+                    }
+                } else {
+                    d[..j1 - j0].copy_from_slice(&src[kk * ld + j0..kk * ld + j1]);
+                }
+            }
+        }
+    }
+}
+
 /// `out[r * ldo + c] = act(init + sum_kk a[r * lda + kk] b[kk][c])` for `r < m`, `c < n`, with
 /// `b` packed by [`pack_into`] (the arithmetic of [`Matrix::gemm`], on strided rows).
 #[allow(clippy::too_many_arguments)]
@@ -564,26 +597,32 @@ unsafe fn block_avx2<const MR: usize>(blk: &Block) {
     }
 }
 
-/// Defines `$name`, which runs `$imp` (an `#[inline(always)]` function) compiled for AVX2 when the
-/// chosen path ([`isa`]) is a SIMD one, so the compiler's vectorisation of the small kernels
-/// (attention, LayerNorm, tanh) uses 256-bit registers. The arithmetic is the same either way:
-/// Rust never fuses or reorders floating-point operations.
+/// Defines `$name`, which runs `$imp` (an `#[inline(always)]` function) compiled for the chosen
+/// path ([`isa`]): AVX-512 or AVX2 registers for the compiler's vectorisation of the small
+/// kernels (attention, LayerNorm, tanh). The arithmetic is the same on every path: Rust never
+/// fuses or reorders floating-point operations, whatever the register width.
 macro_rules! with_avx2 {
     ($(#[$m:meta])* $vis:vis fn $name:ident / $fast:ident ($($arg:ident: $ty:ty),* $(,)?) => $imp:path) => {
         $(#[$m])*
         $vis fn $name($($arg: $ty),*) {
             #[cfg(target_arch = "x86_64")]
-            if $crate::kernels::isa() != $crate::kernels::Isa::Portable {
-                // SAFETY: the SIMD paths are only chosen when the CPU has AVX2 and FMA
-                // (`Isa::detect`).
-                return unsafe { $fast($($arg),*) };
+            {
+                #[target_feature(enable = "avx2,fma")]
+                unsafe fn $fast($($arg: $ty),*) {
+                    $imp($($arg),*)
+                }
+                #[target_feature(enable = "avx512f,avx2,fma")]
+                unsafe fn wide($($arg: $ty),*) {
+                    $imp($($arg),*)
+                }
+                match $crate::kernels::isa() {
+                    // SAFETY: a path is only chosen when the CPU has its features
+                    // (`Isa::detect`).
+                    $crate::kernels::Isa::Avx512 => return unsafe { wide($($arg),*) },
+                    $crate::kernels::Isa::Avx2 => return unsafe { $fast($($arg),*) },
+                    $crate::kernels::Isa::Portable => {}
+                }
             }
-            $imp($($arg),*)
-        }
-
-        #[cfg(target_arch = "x86_64")]
-        #[target_feature(enable = "avx2,fma")]
-        unsafe fn $fast($($arg: $ty),*) {
             $imp($($arg),*)
         }
     };
@@ -744,7 +783,10 @@ pub fn exp(x: f32) -> f32 {
     // Round to nearest (even) by the 1.5 * 2^23 trick: plain adds, valid far beyond |x| < 128.
     const ROUND: f32 = 12_582_912.0;
     let xc = x.clamp(-87.336_55, 88.722_83);
-    let n = (xc * LOG2E + ROUND) - ROUND;
+    // t = n + 1.5 * 2^23 holds n in its low mantissa bits: read n from the bits rather than by
+    // a float-to-int conversion, which keeps the whole function vectorisable.
+    let t = xc * LOG2E + ROUND;
+    let n = t - ROUND;
     let r = (xc - n * LN2_HI) - n * LN2_LO;
     let p = 1.0 / 720.0;
     let p = p * r + 1.0 / 120.0;
@@ -754,8 +796,8 @@ pub fn exp(x: f32) -> f32 {
     let p = p * r + 1.0;
     let p = p * r + 1.0;
     // 2^n as two factors, so n = 128 (x near 88.7) and n = -126 stay representable.
-    let n = n as i32;
-    let h = n / 2;
+    let n = t.to_bits().wrapping_sub(ROUND.to_bits()) as i32;
+    let h = n >> 1;
     let s1 = f32::from_bits(((h + 127) as u32) << 23);
     let s2 = f32::from_bits(((n - h + 127) as u32) << 23);
     let y = p * s1 * s2;
@@ -790,20 +832,50 @@ pub fn tanh(x: f32) -> f32 {
     t.copysign(x)
 }
 
-/// Softmax of one row in place, the maximum subtracted first.
+/// Softmax of each row of `width` values in place, the row's maximum subtracted first. The
+/// exponentials run over the whole block at once (rows here are 5 to 25 keys, too short to fill
+/// vector registers one by one); each row's sum is taken over 8 interleaved partial sums
+/// combined in a fixed order.
 #[inline(always)]
-pub fn softmax(row: &mut [f32]) {
-    let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-    let mut sum = 0.0f32;
-    for v in row.iter_mut() {
-        *v = exp(*v - max);
+pub fn softmax(block: &mut [f32], width: usize) {
+    for row in block.chunks_exact_mut(width) {
+        let mut m = [f32::NEG_INFINITY; 8];
+        let chunks = row.chunks_exact(8);
+        let tail = chunks.remainder();
+        for c in chunks {
+            for (mi, &v) in m.iter_mut().zip(c) {
+                *mi = mi.max(v);
+            }
+        }
+        for (mi, &v) in m.iter_mut().zip(tail) {
+            *mi = mi.max(v);
+        }
+        // max is exact in any order (for the finite inputs here), so this is the row's maximum.
+        let max = m.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        for v in row.iter_mut() {
+            *v -= max;
+        }
     }
-    for v in row.iter() {
-        sum += *v;
+    for v in block.iter_mut() {
+        *v = exp(*v);
     }
-    let inv = 1.0 / sum;
-    for v in row.iter_mut() {
-        *v *= inv;
+    for row in block.chunks_exact_mut(width) {
+        let mut s = [0.0f32; 8];
+        let chunks = row.chunks_exact(8);
+        let tail = chunks.remainder();
+        for c in chunks {
+            for (si, &v) in s.iter_mut().zip(c) {
+                *si += v;
+            }
+        }
+        for (si, &v) in s.iter_mut().zip(tail) {
+            *si += v;
+        }
+        let sum = ((s[0] + s[4]) + (s[2] + s[6])) + ((s[1] + s[5]) + (s[3] + s[7]));
+        let inv = 1.0 / sum;
+        for v in row.iter_mut() {
+            *v *= inv;
+        }
     }
 }
 
@@ -954,8 +1026,15 @@ mod tests {
         let mean: f32 = y.iter().sum::<f32>() / 4.0;
         let var: f32 = y.iter().map(|v| v * v).sum::<f32>() / 4.0;
         assert!(mean.abs() < 1e-6 && (var - 1.0).abs() < 1e-5);
-        let mut s = [1000.0, 1000.0, 0.0];
-        softmax(&mut s);
-        assert!((s[0] - 0.5).abs() < 1e-6 && s[2] < 1e-30);
+        // Two rows of 11 (past one chunk of 8): each normalised on its own, the max subtracted.
+        let mut s: Vec<f32> = (0..22).map(|i| (i % 11) as f32 * 0.7).collect();
+        s[3] = 1000.0;
+        softmax(&mut s, 11);
+        assert!((s[3] - 1.0).abs() < 1e-6 && s[0] < 1e-30);
+        let row: Vec<f64> = (0..11).map(|i| (i as f64 * 0.7).exp()).collect();
+        let total: f64 = row.iter().sum();
+        for (i, &v) in s[11..].iter().enumerate() {
+            assert!((v as f64 - row[i] / total).abs() < 1e-6, "softmax {i}");
+        }
     }
 }

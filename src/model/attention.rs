@@ -2,7 +2,7 @@
 //! projections with bias, softmax over the keys, no mask. Batched: the projections run over the
 //! rows of every sample at once, the attention itself sample by sample.
 
-use crate::kernels::{gemm_packed, pack_into, softmax, with_avx2, Linear};
+use crate::kernels::{gemm_packed, pack_strided_into, softmax, with_avx2, Linear};
 use crate::model::Scratch;
 use crate::weights::Tensors;
 use crate::Error;
@@ -94,11 +94,11 @@ fn attend(
     for h in 0..heads {
         let c0 = h * dh;
         // scores (tq, tk) = q_h (tq, dh) k_h^T (dh, tk)
-        pack_into(dh, tk, |c, j| k[j * d + c0 + c], packed);
+        pack_strided_into(&k[c0..], d, dh, tk, true, packed);
         gemm_packed(packed, dh, tk, &q[c0..], d, tq, scores, tk);
         scale_softmax(scores, tk, scale);
         // y_h (tq, dh) = scores (tq, tk) v_h (tk, dh)
-        pack_into(tk, dh, |j, c| v[j * d + c0 + c], packed);
+        pack_strided_into(&v[c0..], d, tk, dh, false, packed);
         gemm_packed(packed, tk, dh, scores, tk, tq, &mut y[c0..], d);
     }
 }
@@ -110,10 +110,8 @@ with_avx2!(
 
 #[inline(always)]
 fn scale_softmax_impl(scores: &mut [f32], tk: usize, scale: f32) {
-    for row in scores.chunks_exact_mut(tk) {
-        for s in row.iter_mut() {
-            *s /= scale;
-        }
-        softmax(row);
+    for s in scores.iter_mut() {
+        *s /= scale;
     }
+    softmax(scores, tk);
 }
