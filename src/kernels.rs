@@ -273,7 +273,21 @@ pub fn gemm_packed(
     gemm_raw(isa(), packed, k, n, a, lda, m, None, Act::None, out, ldo);
 }
 
-/// The shared driver; lengths checked by the callers.
+/// Products smaller than this many multiply-adds run on one thread even when a split is asked
+/// for ([`crate::pool::with_split`]): below it, waking a worker costs more than it saves.
+const SPLIT_MIN: usize = 1 << 20;
+
+/// The output of a product shared by the threads of a split, each writing its own columns.
+#[derive(Clone, Copy)]
+struct OutPtr(*mut f32);
+// SAFETY: the threads of a split write disjoint column ranges, and the caller's `&mut` borrow
+// of the output outlives them (`rayon::scope` joins them before returning).
+unsafe impl Send for OutPtr {}
+unsafe impl Sync for OutPtr {}
+
+/// The shared driver; lengths checked by the callers. Under a split, the output's panels are
+/// cut into equal ranges of panel pairs, one per thread; each output is computed exactly as on
+/// one thread.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn gemm_raw(
@@ -290,6 +304,50 @@ fn gemm_raw(
     ldo: usize,
 ) {
     let panels = n.div_ceil(NR);
+    let pairs = panels.div_ceil(2);
+    let split = crate::pool::split().filter(|_| m * k * n >= SPLIT_MIN);
+    let parts = split.map_or(1, |(_, parts)| parts.min(pairs));
+    let o = OutPtr(out.as_mut_ptr());
+    let run = |part: usize| {
+        let lo = (2 * (pairs * part / parts)).min(panels);
+        let hi = (2 * (pairs * (part + 1) / parts)).min(panels);
+        // SAFETY: lengths checked by the callers; parts write disjoint columns.
+        unsafe { gemm_panels(isa, packed, k, n, a, lda, m, bias, act, o, ldo, lo, hi) }
+    };
+    match split {
+        // On a worker of `pool` (the caller installed the prediction there).
+        Some(_) if parts > 1 => rayon::scope(|scope| {
+            for part in 1..parts {
+                scope.spawn(move |_| run(part));
+            }
+            run(0);
+        }),
+        _ => run(0),
+    }
+}
+
+/// Panels `p_lo..p_hi` of the product (all `k` blocks, all rows).
+///
+/// # Safety
+/// `out` must hold `(m - 1) * ldo + n` values, not written by anyone else in these columns.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+unsafe fn gemm_panels(
+    isa: Isa,
+    packed: &[f32],
+    k: usize,
+    n: usize,
+    a: &[f32],
+    lda: usize,
+    m: usize,
+    bias: Option<&[f32]>,
+    act: Act,
+    out: OutPtr,
+    ldo: usize,
+    p_lo: usize,
+    p_hi: usize,
+) {
+    let panels = n.div_ceil(NR);
     for k0 in (0..k).step_by(KC) {
         let kc = (k - k0).min(KC);
         let last = k0 + kc == k;
@@ -304,8 +362,8 @@ fn gemm_raw(
                 Isa::Portable => (false, 12),
             };
             let nb = rows.div_ceil(max_rows);
-            let mut p = 0;
-            while p < panels {
+            let mut p = p_lo;
+            while p < p_hi {
                 let two = pair && p + 1 < panels;
                 let col = p * NR;
                 let cols = (n - col).min(if two { 2 * NR } else { NR });
@@ -337,7 +395,7 @@ fn gemm_raw(
                         w1,
                         pf: if b == 0 { next } else { std::ptr::null() },
                         kc,
-                        out: out[r * ldo + col..].as_mut_ptr(),
+                        out: out.0.wrapping_add(r * ldo + col),
                         ldo,
                         cols,
                         init,
@@ -979,6 +1037,34 @@ mod tests {
                         .zip(&zero)
                         .all(|(x, y)| x.to_bits() == y.to_bits()));
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn split_products_equal_one_thread_to_the_bit() {
+        // Shapes above SPLIT_MIN, with panel counts that do and do not divide among the parts.
+        for &(m, k, n) in &[(5, 512, 512), (20, 300, 200), (7, 2048, 48), (3, 700, 1000)] {
+            let b = values(k * n, (k + n) as u32);
+            let bias = values(n, 5);
+            let mat = Matrix::pack(&b, k, n);
+            let a = values(m * k, 9);
+            let mut one = vec![0.0; m * n];
+            mat.gemm(&a, Some(&bias), Act::Relu, &mut one);
+            for parts in [2, 3, 8] {
+                let pool = crate::pool::get(parts).expect("threads");
+                let mut split = vec![f32::NAN; m * n];
+                pool.install(|| {
+                    crate::pool::with_split(pool, parts, || {
+                        mat.gemm(&a, Some(&bias), Act::Relu, &mut split)
+                    })
+                });
+                assert!(
+                    one.iter()
+                        .zip(&split)
+                        .all(|(x, y)| x.to_bits() == y.to_bits()),
+                    "m {m} k {k} n {n} parts {parts}"
+                );
             }
         }
     }

@@ -10,6 +10,7 @@ pub mod follow;
 pub mod frame;
 pub mod kernels;
 pub mod model;
+mod pool;
 pub mod weights;
 
 #[cfg(feature = "python")]
@@ -33,7 +34,15 @@ pub struct Model {
     metadata: BTreeMap<String, String>,
     stats: Stats,
     net: Network,
+    /// Whether a prediction with fewer samples than threads splits its weight products over the
+    /// spare threads: only for models whose weights stream from memory (see [`SPLIT_BYTES`]).
+    split_products: bool,
 }
+
+/// Weights-file size from which batch-1 predictions split their products over `threads`.
+/// Measured (`cargo bench --bench latency`, 2-core Xeon): `paper` (152 MB) 18.8 -> 14.8 ms with
+/// 2 threads; `small` (4.4 MB) 0.51 -> 0.64 ms, its products too short to pay for the hand-off.
+const SPLIT_BYTES: usize = 32 << 20;
 
 impl Model {
     /// Observed frames of the shipped configs (the loaded config's `n_in` is what counts).
@@ -94,6 +103,7 @@ impl Model {
             metadata: file.metadata,
             stats: file.stats,
             net,
+            split_products: bytes.len() >= SPLIT_BYTES,
         })
     }
 
@@ -110,6 +120,13 @@ impl Model {
         &self.stats
     }
 
+    /// Turns the product split of [`Model::predict_into`] on or off whatever the model's size
+    /// (for tests: results must not change).
+    #[doc(hidden)]
+    pub fn set_split_products(&mut self, on: bool) {
+        self.split_products = on;
+    }
+
     /// Observed frames per sample.
     pub fn n_in(&self) -> usize {
         self.config.n_in
@@ -121,8 +138,10 @@ impl Model {
     }
 
     /// `history`: `batch * n_in * 17 * 3` world-frame joints (row-major, z up, metres); returns
-    /// `batch * n_out * 17 * 3` predicted world-frame joints. Samples are split over `threads`
-    /// scoped threads; each sample's result is the same whatever `batch` and `threads` are.
+    /// `batch * n_out * 17 * 3` predicted world-frame joints. With `threads > 1` the work runs on
+    /// a persistent pool of that many threads (samples split over them, or with fewer samples
+    /// than threads the large weight products' columns); each sample's result is the same, to
+    /// the bit, whatever `batch` and `threads` are.
     pub fn predict(
         &self,
         history: &[f64],
@@ -146,39 +165,50 @@ impl Model {
     ) -> Result<(), Error> {
         self.check_inputs(history, batch, threads, out)?;
         let (sample_in, sample_out) = (self.sample_in(), self.sample_out());
-        let threads = threads.min(batch);
-        if threads == 1 {
+        let serial = |history: &[f64], out: &mut [f64]| {
             WORKSPACE.with(|ws| match ws.try_borrow_mut() {
                 Ok(mut ws) => self.predict_chunks(history, out, &mut ws),
                 // Only reachable if a prediction re-entered this thread's workspace.
                 Err(_) => self.predict_chunks(history, out, &mut Workspace::default()),
-            });
+            })
+        };
+        let per_sample = if self.split_products {
+            pool::MAX_SPLIT
+        } else {
+            1
+        };
+        let threads = threads
+            .min(batch.saturating_mul(per_sample))
+            .min(pool::MAX_THREADS);
+        let pool = if threads > 1 {
+            pool::get(threads)
+        } else {
+            None
+        };
+        let Some(pool) = pool else {
+            serial(history, out);
             return Ok(());
-        }
-        let per_thread = batch.div_ceil(threads);
-        std::thread::scope(|scope| {
-            let chunks: Vec<_> = history
-                .chunks(per_thread * sample_in)
-                .zip(out.chunks_mut(per_thread * sample_out))
-                .map(|(hs, os)| {
-                    // Shared borrows only, so the work can be rerun here should the OS refuse a
-                    // thread; each thread returns its samples' results.
-                    let work = move || {
-                        let mut o = vec![0.0; hs.len() / sample_in * sample_out];
-                        self.predict_chunks(hs, &mut o, &mut Workspace::default());
-                        o
-                    };
-                    let handle = std::thread::Builder::new().spawn_scoped(scope, work);
-                    (os, work, handle)
-                })
-                .collect();
-            for (os, work, handle) in chunks {
-                let result = match handle {
-                    Ok(h) => h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)),
-                    Err(_) => work(),
-                };
-                os.copy_from_slice(&result);
-            }
+        };
+        // Samples in `chunks` equal parts, one per worker (this thread waits); with fewer
+        // samples than threads, the large products of each part split over the threads left
+        // (batch 1: all of them).
+        let chunks = threads.min(batch);
+        let per_chunk = batch.div_ceil(chunks);
+        let split = threads / chunks;
+        let serial = &serial;
+        pool.install(|| {
+            rayon::scope(|scope| {
+                let mut parts = history
+                    .chunks(per_chunk * sample_in)
+                    .zip(out.chunks_mut(per_chunk * sample_out));
+                let first = parts.next();
+                for (hs, os) in parts {
+                    scope.spawn(move |_| pool::with_split(pool, split, || serial(hs, os)));
+                }
+                if let Some((hs, os)) = first {
+                    pool::with_split(pool, split, || serial(hs, os));
+                }
+            })
         });
         Ok(())
     }

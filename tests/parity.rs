@@ -117,6 +117,32 @@ fn deterministic_across_calls_threads_and_batch_position() {
     let mut into = vec![0.0; 3 * SAMPLE_OUT];
     model.predict_into(&history, 3, 2, &mut into).unwrap();
     assert_eq!(bits(&into), reference);
+    // Fewer samples than threads: the products split over the spare threads. The bundled model
+    // has products above the split's minimum size (the fixtures' are below it), and it does not
+    // split by default: force it.
+    let bundled = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/python/stpotr/weights/small.safetensors"
+    );
+    let mut split = Model::load(bundled).unwrap();
+    let one = bits(&split.predict(&history, 3, 1).unwrap());
+    split.set_split_products(true);
+    for threads in [2, 3, 8, 64] {
+        assert_eq!(
+            bits(&split.predict(&history, 3, threads).unwrap()),
+            one,
+            "split, threads {threads}"
+        );
+        assert_eq!(
+            bits(
+                &split
+                    .predict(&history[SAMPLE_IN..2 * SAMPLE_IN], 1, threads)
+                    .unwrap()
+            ),
+            one[SAMPLE_OUT..2 * SAMPLE_OUT],
+            "split, batch 1, threads {threads}"
+        );
+    }
     // Sample 1 alone, then at every position k of a batch of 5 filled with the other samples.
     let sample = &history[SAMPLE_IN..2 * SAMPLE_IN];
     let alone = bits(&model.predict(sample, 1, 1).unwrap());
