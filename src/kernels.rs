@@ -2,9 +2,10 @@
 //!
 //! The weight products ([`Matrix::gemm`]) are written for this model's shapes: few rows (5 to 25
 //! per sample, a few hundred for a batch) against weights 3 to 8192 deep and up to 2048 wide.
-//! Weights are repacked once at load into 32-column panels, cut along `k` into blocks of [`KC`];
-//! a register block of up to 12 rows x 32 columns runs down one panel block, so the weights
-//! stream from memory once per product however many rows there are. Bias and ReLU are fused.
+//! Weights are repacked once at load into 16-column panels, cut along `k` into blocks of [`KC`];
+//! a register block (on AVX-512, up to 28 rows x 16 columns, or 12 rows x 32 for many rows) runs
+//! down one panel block, so the weights stream from memory once per product however many rows
+//! there are. Bias and ReLU are fused.
 //!
 //! **Determinism.** Every output element is `init` (the bias, or 0) followed by one fused
 //! multiply-add per `k`, in ascending `k`; the accumulator is stored and reloaded between `k`
@@ -35,8 +36,8 @@ pub enum Isa {
     Portable,
     /// x86-64 AVX2 with FMA: register blocks of up to 6 rows x 16 columns.
     Avx2,
-    /// x86-64 AVX-512F: register blocks of up to 12 rows x 32 columns (two panels), the next
-    /// panels prefetched into L2 while the first row block runs.
+    /// x86-64 AVX-512F: register blocks of up to 28 rows x 16 columns, or for more rows 12 x 32
+    /// (two panels); the next panels prefetched into L2 while the first row block runs.
     Avx512,
 }
 
@@ -354,9 +355,14 @@ unsafe fn gemm_panels(
         let blocks = &packed[k0 * panels * NR..];
         for r0 in (0..m).step_by(MC) {
             let rows = (m - r0).min(MC);
-            // AVX-512: two panels per register block (a lone last panel alone); balanced
-            // row blocks. (Measured: 24 x 16 blocks lose to 12 x 32 at every row count.)
+            // AVX-512: up to 28 rows (one sample's 5, 20 or 25) in one block of one panel, so
+            // each weight is read once and the stream from memory never pauses; more rows in
+            // balanced blocks of up to 12 x 32 (two panels; a lone last panel alone), which
+            // reuse each weight from L1. (Measured, `cargo bench --bench latency`: paper batch 1
+            // 18.4 -> 16.5 ms with the tall blocks; batch 32 290 -> 345 ms had they been used
+            // there too.)
             let (pair, max_rows) = match isa {
+                Isa::Avx512 if rows <= 28 => (false, 28),
                 Isa::Avx512 => (true, 12),
                 Isa::Avx2 => (false, 6),
                 Isa::Portable => (false, 12),
@@ -424,7 +430,9 @@ unsafe fn run_block(isa: Isa, mr: usize, blk: &Block) {
         #[cfg(target_arch = "x86_64")]
         Isa::Avx512 if !blk.w1.is_null() => by_rows!(block_avx512_pair, 1 2 3 4 5 6 7 8 9 10 11 12),
         #[cfg(target_arch = "x86_64")]
-        Isa::Avx512 => by_rows!(block_avx512, 1 2 3 4 5 6 7 8 9 10 11 12),
+        Isa::Avx512 => {
+            by_rows!(block_avx512, 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28)
+        }
         #[cfg(target_arch = "x86_64")]
         Isa::Avx2 => by_rows!(block_avx2, 1 2 3 4 5 6),
         _ => by_rows!(block_portable, 1 2 3 4 5 6 7 8 9 10 11 12),
@@ -495,7 +503,8 @@ fn lanes16(c: usize) -> __mmask16 {
 }
 
 /// # Safety
-/// See [`run_block`]; needs AVX-512F. One panel (the last of an odd count), up to 12 rows.
+/// See [`run_block`]; needs AVX-512F. One panel, up to 28 rows (or the last of an odd count of
+/// panels under 12-row blocks).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 unsafe fn block_avx512<const MR: usize>(blk: &Block) {
@@ -517,7 +526,12 @@ unsafe fn block_avx512<const MR: usize>(blk: &Block) {
     }
     let mut w = blk.w;
     let mut a = blk.a;
+    let mut pf = blk.pf;
     for _ in 0..blk.kc {
+        if !blk.pf.is_null() {
+            _mm_prefetch::<_MM_HINT_T1>(pf as *const i8);
+            pf = pf.wrapping_add(NR);
+        }
         let w0 = _mm512_loadu_ps(w);
         for (r, acc) in acc.iter_mut().enumerate() {
             *acc = _mm512_fmadd_ps(_mm512_set1_ps(*a.add(r * blk.lda)), w0, *acc);
@@ -1016,7 +1030,7 @@ mod tests {
             let a = values(120 * k, 3);
             for &isa in Isa::available() {
                 let full = reference_on(isa, &a, &b, &bias, 120, k, n);
-                for m in [1, 2, 5, 7, 12, 13, 20, 25, 97, 120] {
+                for m in [1, 2, 5, 7, 12, 13, 20, 25, 28, 29, 97, 120] {
                     let mut out = vec![f32::NAN; m * n];
                     mat.gemm_on(isa, &a[..m * k], Some(&bias), Act::None, &mut out);
                     assert!(
