@@ -16,7 +16,10 @@ What it does, in one run:
    (`STPOTR.forward` also evaluates them for every earlier decoder layer, for deep supervision;
    the Rust core and `InferenceNet` below skip that, which is the same output).
 3. Timing: every engine's calls are interleaved round-robin for `--seconds` per case, so that
-   the noise of a shared machine hits all of them alike; p50, p99 and throughput (batch / p50).
+   the noise of a shared machine hits all of them alike, each after `--gap` of idle (so no
+   engine's still-spinning worker threads take the next one's cores); p50, p99 and throughput
+   (batch / p50). For the latency target, `stpotr.predict` on `small` at batch 1 is also timed
+   alone, calls back to back as a control loop makes them.
    stpotr is timed through `stpotr.Predictor.predict` (the public API: world frame in and out,
    input checks included) and through the raw `_core.Model.predict`; the Rust-only time comes
    from `cargo bench --bench latency` in the same run, for the Python-side overhead.
@@ -24,7 +27,9 @@ What it does, in one run:
    read bandwidth (numpy and torch reductions over a buffer the size of the weights), then the
    roofline max(FLOPs / SGEMM, weight bytes / bandwidth) per case, FLOPs counted by
    `torch.utils.flop_counter` on the inference path.
-5. Writes `speed.md` and `speed.json` into `--out`.
+5. The Python-side overhead of `stpotr.predict` (`benches/python_overhead.py`, around a stand-in
+   model), then the table of issue 5's targets, all from this run.
+6. Writes `speed.md` and `speed.json` into `--out`.
 """
 
 from __future__ import annotations
@@ -49,6 +54,7 @@ sys.path.insert(0, str(ROOT / "benches"))
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 from make_weights import bench_dir, ensure  # noqa: E402
+from python_overhead import overheads  # noqa: E402
 from torch import Tensor, nn  # noqa: E402
 
 from training import frame  # noqa: E402
@@ -264,7 +270,10 @@ def rust_latency(models: list[str]) -> dict[str, dict[str, Any]]:
     return rows
 
 
-def interleaved(engines: dict[str, Callable[[], Any]], seconds: float) -> dict[str, list[float]]:
+def interleaved(engines: dict[str, Callable[[], Any]], seconds: float, gap: float) -> dict[str, list[float]]:
+    """Round-robin calls; `gap` seconds of idle before each, so that an engine's worker threads
+    still spinning after its call (onnxruntime's and OpenMP's do) do not take the next engine's
+    cores."""
     for fn in engines.values():  # warm-up
         for _ in range(3):
             fn()
@@ -272,9 +281,23 @@ def interleaved(engines: dict[str, Callable[[], Any]], seconds: float) -> dict[s
     start = time.perf_counter()
     while time.perf_counter() - start < seconds or min(len(v) for v in times.values()) < 8:
         for k, fn in engines.items():
+            time.sleep(gap)
             t = time.perf_counter()
             fn()
             times[k].append(time.perf_counter() - t)
+    return times
+
+
+def alone(fn: Callable[[], Any], seconds: float) -> list[float]:
+    """Back-to-back calls of one engine, as a control loop makes them (for its p99)."""
+    for _ in range(20):
+        fn()
+    times = []
+    start = time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
     return times
 
 
@@ -282,6 +305,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--models", default="small,paper")
     parser.add_argument("--seconds", type=float, default=4.0, help="per (model, batch, threads) case")
+    parser.add_argument("--gap", type=float, default=0.002, help="idle seconds before each timed call")
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "results")
     parser.add_argument("--dir", type=Path, default=None, help="weights directory")
     args = parser.parse_args()
@@ -335,7 +359,15 @@ def main() -> None:
                         errors[k] = float(np.abs(world - ref_world).max())
                     else:
                         errors[k] = float(np.abs(as_network_output(out) - ref_net).max())
-                times = interleaved(engines, args.seconds)
+                times = interleaved(engines, args.seconds, args.gap)
+                if batch == 1 and threads == 1:
+                    solo = np.asarray(alone(engines["stpotr"], args.seconds))
+                    entry["stpotr_alone_b1"] = {
+                        "calls": len(solo),
+                        "p50_ms": float(np.percentile(solo, 50)) * 1e3,
+                        "p99_ms": float(np.percentile(solo, 99)) * 1e3,
+                        "max_ms": float(solo.max()) * 1e3,
+                    }
                 p50s = {k: float(np.percentile(v, 50)) for k, v in times.items()}
                 for k, v in times.items():
                     row = {
@@ -367,6 +399,7 @@ def main() -> None:
     bw = bandwidth(largest)
     results["sgemm_gflops_1thread"] = sgemm
     results["read_bandwidth_gbs_1thread"] = bw
+    results["python_overhead_us"] = overheads()
     results["load_average_at_end"] = os.getloadavg()
     best_sgemm, best_bw = max(sgemm.values()), max(bw.values())
     for entry in results["models"].values():
@@ -380,6 +413,60 @@ def main() -> None:
     (args.out / "speed.json").write_text(json.dumps(results, indent=1))
     (args.out / "speed.md").write_text(markdown(results))
     print((args.out / "speed.md").read_text())
+
+
+def case(r: dict[str, Any], model: str, engine: str, batch: int, threads: int) -> dict[str, Any] | None:
+    rows = r["models"].get(model, {}).get("cases", [])
+    return next(
+        (c for c in rows if (c["engine"], c["batch"], c["threads"]) == (engine, batch, threads)), None
+    )
+
+
+def targets(r: dict[str, Any]) -> list[str]:
+    """Issue 5's "done when", measured in this run: (target, measured, met) rows."""
+    out = ["## Targets (issue 5), this run", "", "| target | measured | met |", "|---|---|---|"]
+
+    def row(target: str, measured: str, met: bool) -> None:
+        out.append(f"| {target} | {measured} | {'yes' if met else 'no'} |")
+
+    st = case(r, "paper", "stpotr", 1, 1)
+    for peer, bound in (("onnxruntime", 0.5), ("torch eager", 0.25)):
+        p = case(r, "paper", peer, 1, 1)
+        if st and p:
+            ratio = st["p50_ms"] / p["p50_ms"]
+            row(
+                f"paper b1 1 thread: stpotr p50 <= {bound}x {peer}",
+                f"{ratio:.2f}x ({st['p50_ms']:.1f} / {p['p50_ms']:.1f} ms)",
+                ratio <= bound,
+            )
+    if st:
+        f = st["roofline_fraction"]
+        row(
+            "paper b1 1 thread: within 2x of the roofline",
+            f"{1 / f:.2f}x the roofline ({st['roofline_ms']:.1f} ms)",
+            f >= 0.5,
+        )
+    small = r["models"].get("small", {}).get("stpotr_alone_b1")
+    if small:
+        row(
+            "small b1: `stpotr.predict` p99 <= 100 us (calls back to back)",
+            f"p99 {small['p99_ms'] * 1e3:.0f} us (p50 {small['p50_ms'] * 1e3:.0f} us)",
+            small["p99_ms"] <= 0.1,
+        )
+    over = r.get("python_overhead_us", {}).get("Predictor.predict overhead, float64 (5,17,3)")
+    if over is not None:
+        row("small b1: Python-side overhead <= 10 us", f"{over:.1f} us", over <= 10)
+    for model in r["models"]:
+        for threads in THREADS:
+            s, o = case(r, model, "stpotr", 32, threads), case(r, model, "onnxruntime", 32, threads)
+            if s and o:
+                ratio = s["samples_per_s"] / o["samples_per_s"]
+                row(
+                    f"{model} b32 {threads} thread{'s' if threads > 1 else ''}: throughput >= onnxruntime",
+                    f"{ratio:.2f}x ({s['samples_per_s']:.0f} / {o['samples_per_s']:.0f} samples/s)",
+                    ratio >= 1.0,
+                )
+    return out + [""]
 
 
 def markdown(r: dict[str, Any]) -> str:
@@ -420,6 +507,12 @@ def markdown(r: dict[str, Any]) -> str:
                 f"{c['samples_per_s']:.0f} | {c['ratio_to_stpotr']:.2f} | {c['roofline_fraction']:.2f} | "
                 f"{c['max_abs_err']:.1e} |"
             )
+        solo = e.get("stpotr_alone_b1")
+        if solo:
+            lines.append(
+                f"\n`stpotr.predict` alone (batch 1, 1 thread, {solo['calls']} calls back to back): "
+                f"p50 {solo['p50_ms']:.3f} ms, p99 {solo['p99_ms']:.3f} ms, max {solo['max_ms']:.3f} ms."
+            )
         for k, v in e.get("errors", {}).items():
             lines.append(f"\n{k} failed: `{v}`")
         lines.append("")
@@ -450,6 +543,12 @@ def markdown(r: dict[str, Any]) -> str:
                 f"({row['iters']} calls, kernels {row['kernels']}){extra}"
             )
         lines.append("")
+    over = r.get("python_overhead_us", {})
+    if over:
+        lines += ["## Python-side overhead (benches/python_overhead.py, same run)", ""]
+        lines += [f"- {k}: {v:.2f} us" for k, v in over.items()]
+        lines.append("")
+    lines += targets(r)
     return "\n".join(lines)
 
 

@@ -26,7 +26,8 @@ def per_call_us(f: Callable[[], object], n: int = 20000) -> float:
     return (time.perf_counter_ns() - t) / n / 1e3
 
 
-def main() -> None:
+def overheads() -> dict[str, float]:
+    """Microseconds per call: the Python-side work around a stand-in model, then the real calls."""
     real = stpotr.Predictor.load()
     fixed = real._model.predict(np.zeros((1, 5, 17, 3)))
 
@@ -39,16 +40,24 @@ def main() -> None:
     fake = sp.Predictor(StandIn(), None)  # type: ignore[arg-type]
     h64 = np.zeros((5, 17, 3))
     h32 = h64.astype(np.float32)
-    print(f"Predictor.predict overhead, float64 (5,17,3): {per_call_us(lambda: fake.predict(h64)):.2f} us")
-    print(f"Predictor.predict overhead, float32 (5,17,3): {per_call_us(lambda: fake.predict(h32)):.2f} us")
+    r = {
+        "Predictor.predict overhead, float64 (5,17,3)": per_call_us(lambda: fake.predict(h64)),
+        "Predictor.predict overhead, float32 (5,17,3)": per_call_us(lambda: fake.predict(h32)),
+    }
+    previous = sp._default
     sp._default = fake
-    print(f"stpotr.predict overhead, float64 (5,17,3):    {per_call_us(lambda: stpotr.predict(h64)):.2f} us")
-    sp._default = real
-    full = per_call_us(lambda: stpotr.predict(h64), 3000)
-    batch = h64[None]
-    core = per_call_us(lambda: real._model.predict(batch), 3000)
-    print(f"stpotr.predict, bundled model (full call):    {full:.1f} us")
-    print(f"_core.Model.predict, bundled model:           {core:.1f} us")
+    try:
+        r["stpotr.predict overhead, float64 (5,17,3)"] = per_call_us(lambda: stpotr.predict(h64))
+    finally:
+        sp._default = previous
+    r["Predictor.predict, bundled model (full call)"] = per_call_us(lambda: real.predict(h64), 3000)
+    r["_core.Model.predict, bundled model"] = per_call_us(lambda: real._model.predict(h64[None]), 3000)
+    return r
+
+
+def main() -> None:
+    for k, v in overheads().items():
+        print(f"{k + ':':48} {v:8.2f} us")
 
 
 if __name__ == "__main__":
