@@ -12,9 +12,11 @@
 //! blocks, which does not change its value. Rows never mix, so how rows are grouped into register
 //! blocks (which depends on the batch size) cannot change a result. All code paths (AVX-512,
 //! AVX2+FMA, and the portable one, which uses `f32::mul_add`) do exactly this arithmetic, so they
-//! agree to the bit; the path is chosen once per process ([`isa`]). The exception: on x86-64
-//! CPUs without FMA the portable path multiplies and adds separately ([`PORTABLE_FUSED`]), so
-//! its results are deterministic but differ from the other paths' in the last bits.
+//! agree to the bit; the path is chosen once per process ([`isa`]). The exception: an x86-64
+//! build without FMA enabled at compile time (the default target) has the portable path
+//! multiply and add separately ([`PORTABLE_FUSED`]); it is only chosen on CPUs without AVX2 and
+//! FMA (or when `STPOTR_KERNELS=portable` forces it), and its results are deterministic but
+//! differ from the other paths' in the last bits.
 //!
 //! The other kernels (LayerNorm, softmax, attention, [`exp`], [`tanh`]) are plain Rust with a
 //! fixed operation order and no fused operations, so they too give the same bits on every path.
@@ -476,8 +478,8 @@ unsafe fn block_portable<const MR: usize>(blk: &Block) {
 }
 
 /// Whether the portable path fuses its multiply-adds: everywhere but on x86-64 built without
-/// FMA, where `mul_add` would be a library call (that path is only taken on CPUs without FMA,
-/// and its results then differ in the last bits from the SIMD paths').
+/// FMA, where `mul_add` would be a library call (that path is only chosen on CPUs without FMA,
+/// or when forced, and its results then differ in the last bits from the SIMD paths').
 pub const PORTABLE_FUSED: bool = !cfg!(target_arch = "x86_64") || cfg!(target_feature = "fma");
 
 #[inline(always)]

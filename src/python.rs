@@ -517,10 +517,18 @@ fn add_follow(m: &Bound<'_, PyModule>) -> PyResult<()> {
     Ok(())
 }
 
+/// The instruction set the weight products run on: `avx512f`, `avx2+fma` or `portable` (the
+/// fastest this CPU has, or the one `STPOTR_KERNELS` names; fixed for the process).
+#[pyfunction]
+fn kernels() -> &'static str {
+    crate::kernels::isa().name()
+}
+
 #[pymodule]
 #[pyo3(name = "_core")]
 fn core_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyModel>()?;
+    m.add_function(wrap_pyfunction!(kernels, m)?)?;
     m.add("WeightsError", m.py().get_type::<WeightsError>())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     add_follow(m)?;

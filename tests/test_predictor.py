@@ -227,3 +227,33 @@ def test_shared_between_python_threads(random_small: Path) -> None:
     with ThreadPoolExecutor(max_workers=4) as pool:
         got = list(pool.map(lambda h: predictor.predict(h).joints.tobytes(), histories))
     assert got == expected
+
+
+def test_every_simd_kernel_path_gives_the_same_bits(tmp_path: Path) -> None:
+    # The path is fixed per process, so each runs in its own; every kernel (products, softmax,
+    # LayerNorm, tanh, adjacency) is on the path, so this covers the whole forward pass. (The
+    # portable path of an x86-64 build multiplies and adds separately: deterministic, but other
+    # bits; `kernels::tests` checks it against its own definition.)
+    import os
+    import subprocess
+    import sys
+
+    np.save(tmp_path / "h.npy", random_history(7, 11))
+    script = (
+        "import sys, numpy as np, stpotr; from stpotr import _core\n"
+        f"h = np.load({str(tmp_path / 'h.npy')!r})\n"
+        "p = stpotr.Predictor.load().predict(h).joints\n"
+        "np.save(sys.argv[1], p); print(_core.kernels())\n"
+    )
+    outs = {}
+    for name in ("portable", "avx2", "avx512"):
+        out = tmp_path / f"{name}.npy"
+        env = {**os.environ, "STPOTR_KERNELS": name}
+        r = subprocess.run([sys.executable, "-c", script, str(out)], env=env, capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+        outs[r.stdout.strip()] = np.load(out)
+    assert "portable" in outs  # the variable is honoured
+    simd = [v for k, v in outs.items() if k != "portable"]
+    if len(simd) < 2:
+        pytest.skip(f"one SIMD path on this CPU: {sorted(outs)}")
+    assert simd[0].tobytes() == simd[1].tobytes()

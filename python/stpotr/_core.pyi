@@ -13,8 +13,12 @@ __all__ = [
     "diff_drive_step",
     "follow_goal",
     "follow_heading",
+    "kernels",
 ]
 __version__: str
+
+def kernels() -> str:
+    """The instruction set the weight products run on: `avx512f`, `avx2+fma` or `portable`."""
 
 class WeightsError(ValueError):
     """The weights file is not a valid stpotr model (truncated, corrupt, or not matching its config)."""

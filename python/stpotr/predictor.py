@@ -61,7 +61,13 @@ class Predictor:
 
     @classmethod
     def load(cls, path: str | os.PathLike[str] | None = None, *, threads: int = 1) -> Predictor:
-        """Load a weights file; `None` loads the bundled default model."""
+        """Load a weights file; `None` loads the bundled default model.
+
+        `threads > 1` runs predictions on a pool of that many threads, started on first use and
+        kept for the process: a batch's samples are split over them, and for models of 32 MB and
+        more a single sample's large weight products too. Results are the same, to the bit, for
+        every thread count.
+        """
         if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
             raise ValueError(f"threads must be an int >= 1, got {threads!r}")
         resolved = default_weights_path() if path is None else Path(path)
