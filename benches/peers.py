@@ -18,8 +18,8 @@ What it does, in one run:
 3. Timing: every engine's calls are interleaved round-robin for `--seconds` per case, so that
    the noise of a shared machine hits all of them alike, each after `--gap` of idle (so no
    engine's still-spinning worker threads take the next one's cores); p50, p99 and throughput
-   (batch / p50). For the latency target, `stpotr.predict` on `small` at batch 1 is also timed
-   alone, calls back to back as a control loop makes them.
+   (batch / p50). For the latency target, `stpotr.predict` at batch 1 is also timed alone: calls
+   back to back, and one every 100 ms as a 10 Hz control loop makes them (caches cool between).
    stpotr is timed through `stpotr.Predictor.predict` (the public API: world frame in and out,
    input checks included) and through the raw `_core.Model.predict`; the Rust-only time comes
    from `cargo bench --bench latency` in the same run, for the Python-side overhead.
@@ -288,8 +288,9 @@ def interleaved(engines: dict[str, Callable[[], Any]], seconds: float, gap: floa
     return times
 
 
-def alone(fn: Callable[[], Any], seconds: float) -> list[float]:
-    """Back-to-back calls of one engine, as a control loop makes them (for its p99)."""
+def alone(fn: Callable[[], Any], seconds: float, period: float = 0.0) -> list[float]:
+    """Calls of one engine alone: back to back, or one every `period` seconds as a control loop
+    makes them (the caches cool down in between)."""
     for _ in range(20):
         fn()
     times = []
@@ -298,6 +299,8 @@ def alone(fn: Callable[[], Any], seconds: float) -> list[float]:
         t = time.perf_counter()
         fn()
         times.append(time.perf_counter() - t)
+        if period:
+            time.sleep(max(0.0, period - (time.perf_counter() - t)))
     return times
 
 
@@ -361,13 +364,14 @@ def main() -> None:
                         errors[k] = float(np.abs(as_network_output(out) - ref_net).max())
                 times = interleaved(engines, args.seconds, args.gap)
                 if batch == 1 and threads == 1:
-                    solo = np.asarray(alone(engines["stpotr"], args.seconds))
-                    entry["stpotr_alone_b1"] = {
-                        "calls": len(solo),
-                        "p50_ms": float(np.percentile(solo, 50)) * 1e3,
-                        "p99_ms": float(np.percentile(solo, 99)) * 1e3,
-                        "max_ms": float(solo.max()) * 1e3,
-                    }
+                    for key, period in (("stpotr_alone_b1", 0.0), ("stpotr_10hz_b1", 0.1)):
+                        solo = np.asarray(alone(engines["stpotr"], max(args.seconds, 6.0), period))
+                        entry[key] = {
+                            "calls": len(solo),
+                            "p50_ms": float(np.percentile(solo, 50)) * 1e3,
+                            "p99_ms": float(np.percentile(solo, 99)) * 1e3,
+                            "max_ms": float(solo.max()) * 1e3,
+                        }
                 p50s = {k: float(np.percentile(v, 50)) for k, v in times.items()}
                 for k, v in times.items():
                     row = {
@@ -446,13 +450,14 @@ def targets(r: dict[str, Any]) -> list[str]:
             f"{1 / f:.2f}x the roofline ({st['roofline_ms']:.1f} ms)",
             f >= 0.5,
         )
-    small = r["models"].get("small", {}).get("stpotr_alone_b1")
-    if small:
-        row(
-            "small b1: `stpotr.predict` p99 <= 100 us (calls back to back)",
-            f"p99 {small['p99_ms'] * 1e3:.0f} us (p50 {small['p50_ms'] * 1e3:.0f} us)",
-            small["p99_ms"] <= 0.1,
-        )
+    for key, how in (("stpotr_alone_b1", "back to back"), ("stpotr_10hz_b1", "at 10 Hz")):
+        small = r["models"].get("small", {}).get(key)
+        if small:
+            row(
+                f"small b1: `stpotr.predict` p99 <= 100 us ({how})",
+                f"p99 {small['p99_ms'] * 1e3:.0f} us (p50 {small['p50_ms'] * 1e3:.0f} us)",
+                small["p99_ms"] <= 0.1,
+            )
     over = r.get("python_overhead_us", {}).get("Predictor.predict overhead, float64 (5,17,3)")
     if over is not None:
         row("small b1: Python-side overhead <= 10 us", f"{over:.1f} us", over <= 10)
@@ -507,12 +512,13 @@ def markdown(r: dict[str, Any]) -> str:
                 f"{c['samples_per_s']:.0f} | {c['ratio_to_stpotr']:.2f} | {c['roofline_fraction']:.2f} | "
                 f"{c['max_abs_err']:.1e} |"
             )
-        solo = e.get("stpotr_alone_b1")
-        if solo:
-            lines.append(
-                f"\n`stpotr.predict` alone (batch 1, 1 thread, {solo['calls']} calls back to back): "
-                f"p50 {solo['p50_ms']:.3f} ms, p99 {solo['p99_ms']:.3f} ms, max {solo['max_ms']:.3f} ms."
-            )
+        for key, how in (("stpotr_alone_b1", "back to back"), ("stpotr_10hz_b1", "one every 100 ms")):
+            solo = e.get(key)
+            if solo:
+                lines.append(
+                    f"\n`stpotr.predict` alone, batch 1, 1 thread, {solo['calls']} calls {how}: "
+                    f"p50 {solo['p50_ms']:.3f} ms, p99 {solo['p99_ms']:.3f} ms, max {solo['max_ms']:.3f} ms."
+                )
         for k, v in e.get("errors", {}).items():
             lines.append(f"\n{k} failed: `{v}`")
         lines.append("")
