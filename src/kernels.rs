@@ -163,7 +163,8 @@ impl Matrix {
         Matrix::pack_with(k, n, |kk, j| w[j * k + kk])
     }
 
-    fn pack_with(k: usize, n: usize, get: impl Fn(usize, usize) -> f32) -> Matrix {
+    /// From any `(k, n)` matrix given element by element.
+    pub fn pack_with(k: usize, n: usize, get: impl Fn(usize, usize) -> f32) -> Matrix {
         let mut packed = Vec::new();
         pack_into(k, n, get, &mut packed);
         Matrix { k, n, packed }
@@ -719,6 +720,16 @@ impl Linear {
             d_in,
             d_out,
             weight: Matrix::pack_transposed(weight, d_in, d_out),
+            bias,
+        }
+    }
+
+    /// From a row-major `(in, out)` weight (not PyTorch's layout) and `(out,)` bias.
+    pub fn from_in_out(weight: &[f32], bias: Vec<f32>, d_in: usize, d_out: usize) -> Linear {
+        Linear {
+            d_in,
+            d_out,
+            weight: Matrix::pack(weight, d_in, d_out),
             bias,
         }
     }

@@ -2,7 +2,7 @@
 //! convolutions with a learned dense adjacency, BatchNorm (eval: running statistics) and tanh,
 //! then the nodes flattened and projected to the model width.
 
-use crate::kernels::{add_assign, matmul, scale_shift_tanh, Act, Linear, Matrix};
+use crate::kernels::{add_assign, axpy, matmul, scale_shift_tanh, Act, Linear, Matrix};
 use crate::model::Scratch;
 use crate::weights::Tensors;
 use crate::Error;
@@ -94,14 +94,19 @@ impl GraphBlock {
 }
 
 /// phi: GC(3 -> H), a residual block of two GC(H -> H), GC(H -> D), flatten, Linear(n D -> D).
+///
+/// The last graph convolution and the projection are linear with nothing between them, so they
+/// are folded at load into one product from the flattened `(n H)` features to `D`:
+/// `M[j H + e][o] = sum_i A[i][j] sum_c W[e][c] P[o][i D + c]`. At batch 1 that is 5 x nH x D
+/// multiply-adds instead of 5n x H x D + 5n x n x D + 5 x nD x D (`small`: 0.66 M instead of
+/// 2.1 M); the result differs from the two-step one by rounding only.
 #[derive(Debug, Clone)]
 pub struct Embedding {
     n: usize,
     inp: GraphBlock,
     res1: GraphBlock,
     res2: GraphBlock,
-    out: GraphConv,
-    proj: Linear,
+    out: Linear,
 }
 
 impl Embedding {
@@ -113,13 +118,29 @@ impl Embedding {
         d: usize,
         bn_eps: f64,
     ) -> Result<Self, Error> {
+        let inp = GraphBlock::load(t, &format!("{prefix}.inp"), n, 3, hidden, bn_eps)?;
+        let res1 = GraphBlock::load(t, &format!("{prefix}.res1"), n, hidden, hidden, bn_eps)?;
+        let res2 = GraphBlock::load(t, &format!("{prefix}.res2"), n, hidden, hidden, bn_eps)?;
+        let adjacency = t.take(&format!("{prefix}.out.adjacency"), &[n, n])?;
+        let w = t.take(&format!("{prefix}.out.weight"), &[hidden, d])?;
+        let p = t.take(&format!("{prefix}.proj.weight"), &[d, n * d])?;
+        let bias = t.take(&format!("{prefix}.proj.bias"), &[d])?;
+        let mut fused = vec![0.0f32; n * hidden * d];
+        let mut q = vec![0.0f32; hidden * d];
+        for i in 0..n {
+            // q (H, D) = W (H, D) P_i^T, with P_i^T[c][o] = P[o][i D + c].
+            let p_i = Matrix::pack_with(d, d, |c, o| p[o * n * d + i * d + c]);
+            p_i.gemm(&w, None, Act::None, &mut q);
+            for (j, m_j) in fused.chunks_exact_mut(hidden * d).enumerate() {
+                axpy(adjacency[i * n + j], &q, m_j);
+            }
+        }
         Ok(Embedding {
             n,
-            inp: GraphBlock::load(t, &format!("{prefix}.inp"), n, 3, hidden, bn_eps)?,
-            res1: GraphBlock::load(t, &format!("{prefix}.res1"), n, hidden, hidden, bn_eps)?,
-            res2: GraphBlock::load(t, &format!("{prefix}.res2"), n, hidden, hidden, bn_eps)?,
-            out: GraphConv::load(t, &format!("{prefix}.out"), n, hidden, d)?,
-            proj: Linear::load(t, &format!("{prefix}.proj"), n * d, d)?,
+            inp,
+            res1,
+            res2,
+            out: Linear::from_in_out(&fused, bias, n * hidden, d),
         })
     }
 
@@ -133,10 +154,9 @@ impl Embedding {
         self.res1.forward(&h, frames, &mut r1, ws);
         self.res2.forward(&r1, frames, &mut r2, ws);
         add_assign(&mut h, &r2);
-        let mut g = ws.get(frames * self.n * self.proj.d_out);
-        self.out.forward(&h, frames, &mut g, ws);
-        self.proj.forward(&g, frames, out);
-        for buf in [h, r1, r2, g] {
+        // h is (frames * n, H) row-major, i.e. (frames, n H): the fused product's input.
+        self.out.forward(&h, frames, out);
+        for buf in [h, r1, r2] {
             ws.put(buf);
         }
     }
