@@ -17,7 +17,9 @@ What it does, in one run:
    the Rust core and `InferenceNet` below skip that, which is the same output).
 3. Timing: every engine's calls are interleaved round-robin for `--seconds` per case, so that
    the noise of a shared machine hits all of them alike, each after `--gap` of idle (so no
-   engine's still-spinning worker threads take the next one's cores); p50, p99 and throughput
+   engine's still-spinning worker threads take the next one's cores: with 2 threads,
+   onnxruntime's keep a core busy for ~30 ms after each call, hence `--gap-threads`, 40 ms, and
+   twice the time per case there); p50, p99 and throughput
    (batch / p50). For the latency target, `stpotr.predict` at batch 1 is also timed alone: calls
    back to back, and one every 100 ms as a 10 Hz control loop makes them (caches cool between).
    stpotr is timed through `stpotr.Predictor.predict` (the public API: world frame in and out,
@@ -309,6 +311,12 @@ def main() -> None:
     parser.add_argument("--models", default="small,paper")
     parser.add_argument("--seconds", type=float, default=4.0, help="per (model, batch, threads) case")
     parser.add_argument("--gap", type=float, default=0.002, help="idle seconds before each timed call")
+    parser.add_argument(
+        "--gap-threads",
+        type=float,
+        default=0.04,
+        help="the same with 2 threads: onnxruntime's workers spin on a core for ~30 ms after a call",
+    )
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "results")
     parser.add_argument("--dir", type=Path, default=None, help="weights directory")
     args = parser.parse_args()
@@ -362,7 +370,10 @@ def main() -> None:
                         errors[k] = float(np.abs(world - ref_world).max())
                     else:
                         errors[k] = float(np.abs(as_network_output(out) - ref_net).max())
-                times = interleaved(engines, args.seconds, args.gap)
+                if threads == 1:
+                    times = interleaved(engines, args.seconds, args.gap)
+                else:
+                    times = interleaved(engines, 2 * args.seconds, args.gap_threads)
                 if batch == 1 and threads == 1:
                     for key, period in (("stpotr_alone_b1", 0.0), ("stpotr_10hz_b1", 0.1)):
                         solo = np.asarray(alone(engines["stpotr"], max(args.seconds, 6.0), period))
