@@ -143,6 +143,24 @@ fn deterministic_across_calls_threads_and_batch_position() {
             "split, batch 1, threads {threads}"
         );
     }
+    // Several callers at once on the same pools (a worker waiting inside one prediction's split
+    // may run another's): still the same bits.
+    std::thread::scope(|scope| {
+        for caller in 0..4 {
+            let (split, history, one) = (&split, &history, &one);
+            scope.spawn(move || {
+                for round in 0..5 {
+                    let threads = 2 + (caller + round) % 3;
+                    let s = (caller + round) % 3;
+                    let out = split
+                        .predict(&history[s * SAMPLE_IN..(s + 1) * SAMPLE_IN], 1, threads)
+                        .unwrap();
+                    assert_eq!(bits(&out), one[s * SAMPLE_OUT..(s + 1) * SAMPLE_OUT]);
+                    assert_eq!(bits(&split.predict(history, 3, threads).unwrap()), *one);
+                }
+            });
+        }
+    });
     // Sample 1 alone, then at every position k of a batch of 5 filled with the other samples.
     let sample = &history[SAMPLE_IN..2 * SAMPLE_IN];
     let alone = bits(&model.predict(sample, 1, 1).unwrap());

@@ -217,13 +217,16 @@ def test_from_bytes_matches_load(random_small: Path, history: np.ndarray) -> Non
     assert a.tobytes() == b.tobytes()
 
 
-def test_shared_between_python_threads(random_small: Path) -> None:
-    """`predict` releases the GIL and the model is shared: concurrent calls give the sequential bits."""
+@pytest.mark.parametrize("threads", [1, 2])
+def test_shared_between_python_threads(random_small: Path, threads: int) -> None:
+    """`predict` releases the GIL and the model is shared: concurrent calls give the sequential
+    bits, also when each call itself runs on the worker pool."""
     from concurrent.futures import ThreadPoolExecutor
 
-    predictor = stpotr.Predictor.load(random_small)
+    predictor = stpotr.Predictor.load(random_small, threads=threads)
     histories = [random_history(3, seed) for seed in range(16)]
-    expected = [predictor.predict(h).joints.tobytes() for h in histories]
+    one = stpotr.Predictor.load(random_small)
+    expected = [one.predict(h).joints.tobytes() for h in histories]
     with ThreadPoolExecutor(max_workers=4) as pool:
         got = list(pool.map(lambda h: predictor.predict(h).joints.tobytes(), histories))
     assert got == expected
