@@ -278,14 +278,14 @@ pub fn gemm_packed(
 }
 
 /// Products smaller than this many multiply-adds run on one thread even when a split is asked
-/// for ([`crate::pool::with_split`]): below it, waking a worker costs more than it saves.
+/// for ([`crate::pool::with_crew`]): below it, handing parts over costs more than it saves.
 const SPLIT_MIN: usize = 1 << 20;
 
 /// The output of a product shared by the threads of a split, each writing its own columns.
 #[derive(Clone, Copy)]
 struct OutPtr(*mut f32);
 // SAFETY: the threads of a split write disjoint column ranges, and the caller's `&mut` borrow
-// of the output outlives them (`rayon::scope` joins them before returning).
+// of the output outlives them (`Crew::run` returns once every part is done).
 unsafe impl Send for OutPtr {}
 unsafe impl Sync for OutPtr {}
 
@@ -309,8 +309,8 @@ fn gemm_raw(
 ) {
     let panels = n.div_ceil(NR);
     let pairs = panels.div_ceil(2);
-    let split = crate::pool::split().filter(|_| m * k * n >= SPLIT_MIN);
-    let parts = split.map_or(1, |(_, parts)| parts.min(pairs));
+    let crew = crate::pool::crew().filter(|_| m * k * n >= SPLIT_MIN);
+    let parts = crew.map_or(1, |c| c.size().min(pairs));
     let o = OutPtr(out.as_mut_ptr());
     let run = |part: usize| {
         let lo = (2 * (pairs * part / parts)).min(panels);
@@ -318,14 +318,8 @@ fn gemm_raw(
         // SAFETY: lengths checked by the callers; parts write disjoint columns.
         unsafe { gemm_panels(isa, packed, k, n, a, lda, m, bias, act, o, ldo, lo, hi) }
     };
-    match split {
-        // On a worker of `pool` (the caller installed the prediction there).
-        Some(_) if parts > 1 => rayon::scope(|scope| {
-            for part in 1..parts {
-                scope.spawn(move |_| run(part));
-            }
-            run(0);
-        }),
+    match crew {
+        Some(crew) if parts > 1 => crew.run(parts, &run),
         _ => run(0),
     }
 }
@@ -1082,7 +1076,7 @@ mod tests {
                 let pool = crate::pool::get(parts).expect("threads");
                 let mut split = vec![f32::NAN; m * n];
                 pool.install(|| {
-                    crate::pool::with_split(pool, parts, || {
+                    crate::pool::with_crew(parts, || {
                         mat.gemm(&a, Some(&bias), Act::Relu, &mut split)
                     })
                 });

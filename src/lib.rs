@@ -203,10 +203,10 @@ impl Model {
                     .zip(out.chunks_mut(per_chunk * sample_out));
                 let first = parts.next();
                 for (hs, os) in parts {
-                    scope.spawn(move |_| pool::with_split(pool, split, || serial(hs, os)));
+                    scope.spawn(move |_| pool::with_crew(split, || serial(hs, os)));
                 }
                 if let Some((hs, os)) = first {
-                    pool::with_split(pool, split, || serial(hs, os));
+                    pool::with_crew(split, || serial(hs, os));
                 }
             })
         });

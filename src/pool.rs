@@ -3,11 +3,13 @@
 //! `predict(.., threads = 2)` 10 times a second does not start threads on every call.
 //!
 //! Work is divided in a fixed way (samples into equal chunks; a large weight product's output
-//! columns into equal panel ranges), never by which thread gets there first, and no output is
-//! ever summed across threads: results are the same, to the bit, for every thread count.
+//! columns into equal panel ranges, handed out by a [`Crew`]), never by which thread gets there
+//! first, and no output is ever summed across threads: results are the same, to the bit, for
+//! every thread count. Which thread computes a part does not matter.
 
 use std::cell::Cell;
 use std::collections::HashMap;
+use std::sync::atomic::{AtomicBool, AtomicPtr, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Mutex, OnceLock};
 
 /// The most threads one prediction uses: `threads` above it (or above what a split can use,
@@ -37,26 +39,129 @@ pub fn get(threads: usize) -> Option<&'static rayon::ThreadPool> {
     Some(pool)
 }
 
-thread_local! {
-    /// The pool and the number of column ranges this thread's large weight products are split
-    /// into.
-    static SPLIT: Cell<Option<(&'static rayon::ThreadPool, usize)>> = const { Cell::new(None) };
+/// The threads that share one prediction's large weight products. Waking a sleeping thread for
+/// every product would cost about as much as the product, so for the length of the prediction
+/// the helpers spin between products. The prediction's own thread publishes each product's parts
+/// and takes them too; parts are claimed one at a time, so a helper that never gets a core (all
+/// workers busy with other callers) costs only its share of the speed-up, never a deadlock.
+pub struct Crew {
+    size: usize,
+    /// Epoch (high 32 bits), part count (16 bits), next unclaimed part (16 bits).
+    state: AtomicU64,
+    /// The current product's `Job`, valid while its epoch's parts are unfinished.
+    job: AtomicPtr<()>,
+    /// Parts of the current epoch finished by helpers.
+    done: AtomicUsize,
+    stop: AtomicBool,
 }
 
-/// Runs `f` with this thread's large weight products split over `parts` threads of `pool`.
-pub fn with_split<R>(pool: &'static rayon::ThreadPool, parts: usize, f: impl FnOnce() -> R) -> R {
-    struct Restore(Option<(&'static rayon::ThreadPool, usize)>);
-    impl Drop for Restore {
-        fn drop(&mut self) {
-            SPLIT.with(|s| s.set(self.0));
+type Job<'a> = &'a (dyn Fn(usize) + Sync);
+
+impl Crew {
+    /// The most parts one product is cut into.
+    const MAX_PARTS: usize = 0xffff;
+
+    /// Threads sharing a product: the caller and `size - 1` helpers.
+    pub fn size(&self) -> usize {
+        self.size
+    }
+
+    /// Runs `job(i)` for every `i < parts` over this thread and the helpers, and returns once
+    /// all are done. Only the thread that made the crew calls this.
+    pub fn run(&self, parts: usize, job: Job<'_>) {
+        let parts = parts.min(Self::MAX_PARTS);
+        let epoch = (self.state.load(Ordering::Relaxed) >> 32) + 1;
+        self.done.store(0, Ordering::Relaxed);
+        self.job
+            .store(&job as *const Job<'_> as *mut (), Ordering::Relaxed);
+        self.state
+            .store(epoch << 32 | (parts as u64) << 16, Ordering::Release);
+        let mut mine = 0;
+        while let Some(i) = self.claim(epoch) {
+            job(i);
+            mine += 1;
+        }
+        while mine + self.done.load(Ordering::Acquire) < parts {
+            std::hint::spin_loop();
         }
     }
-    let split = (parts > 1).then_some((pool, parts));
-    let _restore = Restore(SPLIT.with(|s| s.replace(split)));
-    f()
+
+    /// The next unclaimed part of `epoch`, if any.
+    fn claim(&self, epoch: u64) -> Option<usize> {
+        let mut s = self.state.load(Ordering::Acquire);
+        loop {
+            let (e, parts, next) = (s >> 32, (s >> 16) & 0xffff, s & 0xffff);
+            if e != epoch || next >= parts {
+                return None;
+            }
+            match self
+                .state
+                .compare_exchange_weak(s, s + 1, Ordering::AcqRel, Ordering::Acquire)
+            {
+                Ok(_) => return Some(next as usize),
+                Err(now) => s = now,
+            }
+        }
+    }
+
+    /// A helper: takes parts of every product until the prediction ends.
+    fn help(&self) {
+        let mut seen = 0;
+        while !self.stop.load(Ordering::Acquire) {
+            let epoch = self.state.load(Ordering::Acquire) >> 32;
+            if epoch == seen {
+                std::hint::spin_loop();
+                continue;
+            }
+            seen = epoch;
+            while let Some(i) = self.claim(epoch) {
+                // SAFETY: the claim succeeded in `epoch`, so its publisher is still inside
+                // `run`, waiting for this part: `job` points at that call's live `Job`.
+                let job = unsafe { *(self.job.load(Ordering::Acquire) as *const Job<'_>) };
+                job(i);
+                self.done.fetch_add(1, Ordering::Release);
+            }
+        }
+    }
 }
 
-/// The current thread's split, if its products are to be split.
-pub fn split() -> Option<(&'static rayon::ThreadPool, usize)> {
-    SPLIT.with(|s| s.get())
+thread_local! {
+    /// The crew of the prediction running on this thread, if its products are to be split.
+    static CREW: Cell<*const Crew> = const { Cell::new(std::ptr::null()) };
+}
+
+/// Runs `f` with this thread's large weight products shared by `size` threads: this one and
+/// `size - 1` helpers on the current rayon pool (call it on a worker of the pool).
+pub fn with_crew<R: Send>(size: usize, f: impl FnOnce() -> R + Send) -> R {
+    if size < 2 {
+        return f();
+    }
+    let crew = Crew {
+        size,
+        state: AtomicU64::new(0),
+        job: AtomicPtr::new(std::ptr::null_mut()),
+        done: AtomicUsize::new(0),
+        stop: AtomicBool::new(false),
+    };
+    struct Finish<'a>(&'a Crew, *const Crew);
+    impl Drop for Finish<'_> {
+        fn drop(&mut self) {
+            // Also on a panic: the helpers must stop spinning for the scope to end.
+            self.0.stop.store(true, Ordering::Release);
+            CREW.with(|c| c.set(self.1));
+        }
+    }
+    rayon::scope(|scope| {
+        for _ in 1..size {
+            scope.spawn(|_| crew.help());
+        }
+        let _finish = Finish(&crew, CREW.with(|c| c.replace(&crew)));
+        f()
+    })
+}
+
+/// The crew of the prediction running on this thread, if any.
+pub fn crew<'a>() -> Option<&'a Crew> {
+    // SAFETY: the pointer is set only for the extent of `with_crew`, whose `crew` outlives it.
+    CREW.with(|c| unsafe { c.get().as_ref() })
 }
