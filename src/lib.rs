@@ -40,8 +40,9 @@ pub struct Model {
 }
 
 /// Weights-file size from which batch-1 predictions split their products over `threads`.
-/// Measured (`cargo bench --bench latency`, 2-core Xeon): `paper` (152 MB) 18.8 -> 14.8 ms with
-/// 2 threads; `small` (4.4 MB) 0.51 -> 0.64 ms, its products too short to pay for the hand-off.
+/// Measured (`cargo bench --bench latency`, 2-core Xeon): `paper` (152 MB) 13.4 -> 7.4 ms with
+/// 2 threads; `small` (4.4 MB), split even down to products of 2^16 multiply-adds, 0.39 -> 0.42
+/// ms: its products are too short to pay for moving their inputs to the other core.
 const SPLIT_BYTES: usize = 32 << 20;
 
 impl Model {
