@@ -1,10 +1,11 @@
 //! Latency harness: times single `predict` calls (batch 1, 1 thread, and a few other cases) and
 //! prints p50, p99 and max.
 //!
-//!     cargo bench --bench latency [-- small|paper ...] [--iters N] [--batch1] [--json]
+//!     cargo bench --bench latency [-- small|paper ...] [--iters N] [--batch1] [--gap MS] [--json]
 //!
-//! `--batch1` runs only batch 1, 1 thread; `--json` adds one `JSON {...}` line per case (read by
-//! `benches/peers.py`).
+//! `--batch1` runs only batch 1, 1 thread; `--gap MS` sleeps that long before each call (100: a
+//! 10 Hz control loop, whose caches and cores cool in between); `--json` adds one `JSON {...}`
+//! line per case (read by `benches/peers.py`).
 //!
 //! Weights: see `benches/common.rs` ($STPOTR_BENCH_DIR, default /tmp/stpotr-paper).
 
@@ -23,6 +24,7 @@ fn main() {
         .filter(|a| a != "--bench")
         .collect();
     let mut iters = None;
+    let mut gap = 0.0f64;
     let json = args.iter().any(|a| a == "--json");
     let batch1 = args.iter().any(|a| a == "--batch1");
     let mut names = Vec::new();
@@ -30,6 +32,8 @@ fn main() {
     while let Some(a) = it.next() {
         if a == "--iters" {
             iters = it.next().and_then(|v| v.parse::<usize>().ok());
+        } else if a == "--gap" {
+            gap = it.next().and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
         } else if !a.starts_with('-') {
             names.push(a.clone());
         }
@@ -49,13 +53,16 @@ fn main() {
         let cases = if batch1 { &all[..1] } else { all };
         for &(batch, threads) in cases {
             let per_call = if name == "paper" { 25e-3 } else { 0.6e-3 } * batch as f64;
-            let n = iters.unwrap_or(((2.0 / per_call) as usize).clamp(20, 5000));
+            let n = iters.unwrap_or(((2.0 / (per_call + gap * 1e-3)) as usize).clamp(20, 5000));
             let mut out = vec![0.0; batch * model.n_out() * 17 * 3];
             let n_pool = pool.len() / sample;
             let mut times = Vec::with_capacity(n);
             for i in 0..n + 5 {
                 let start = (i * batch) % (n_pool - batch + 1);
                 let h = &pool[start * sample..(start + batch) * sample];
+                if gap > 0.0 {
+                    std::thread::sleep(std::time::Duration::from_secs_f64(gap * 1e-3));
+                }
                 let t = Instant::now();
                 model
                     .predict_into(black_box(h), batch, threads, &mut out)
