@@ -311,12 +311,24 @@ fn gemm_raw(
     let pairs = panels.div_ceil(2);
     let crew = crate::pool::crew().filter(|_| m * k * n >= SPLIT_MIN);
     let parts = crew.map_or(1, |c| c.size().min(pairs));
-    let o = OutPtr(out.as_mut_ptr());
+    let product = Product {
+        isa,
+        packed,
+        k,
+        n,
+        a,
+        lda,
+        m,
+        bias,
+        act,
+        out: OutPtr(out.as_mut_ptr()),
+        ldo,
+    };
     let run = |part: usize| {
         let lo = (2 * (pairs * part / parts)).min(panels);
         let hi = (2 * (pairs * (part + 1) / parts)).min(panels);
         // SAFETY: lengths checked by the callers; parts write disjoint columns.
-        unsafe { gemm_panels(isa, packed, k, n, a, lda, m, bias, act, o, ldo, lo, hi) }
+        unsafe { product.panels(lo, hi) }
     };
     match crew {
         Some(crew) if parts > 1 => crew.run(parts, &run),
@@ -324,92 +336,107 @@ fn gemm_raw(
     }
 }
 
-/// Panels `p_lo..p_hi` of the product (all `k` blocks, all rows).
-///
-/// # Safety
-/// `out` must hold `(m - 1) * ldo + n` values, not written by anyone else in these columns.
-#[allow(clippy::too_many_arguments)]
-#[inline(always)]
-unsafe fn gemm_panels(
+/// One product's operands, as [`gemm_raw`] got them.
+struct Product<'a> {
     isa: Isa,
-    packed: &[f32],
+    packed: &'a [f32],
     k: usize,
     n: usize,
-    a: &[f32],
+    a: &'a [f32],
     lda: usize,
     m: usize,
-    bias: Option<&[f32]>,
+    bias: Option<&'a [f32]>,
     act: Act,
     out: OutPtr,
     ldo: usize,
-    p_lo: usize,
-    p_hi: usize,
-) {
-    let panels = n.div_ceil(NR);
-    for k0 in (0..k).step_by(KC) {
-        let kc = (k - k0).min(KC);
-        let last = k0 + kc == k;
-        let blocks = &packed[k0 * panels * NR..];
-        for r0 in (0..m).step_by(MC) {
-            let rows = (m - r0).min(MC);
-            // AVX-512: up to 28 rows (one sample's 5, 20 or 25) in one block of one panel, so
-            // each weight is read once and the stream from memory never pauses; more rows in
-            // balanced blocks of up to 12 x 32 (two panels; a lone last panel alone), which
-            // reuse each weight from L1. (Measured, `cargo bench --bench latency`: paper batch 1
-            // 18.4 -> 16.5 ms with the tall blocks; batch 32 290 -> 345 ms had they been used
-            // there too.)
-            let (pair, max_rows) = match isa {
-                Isa::Avx512 if rows <= 28 => (false, 28),
-                Isa::Avx512 => (true, 12),
-                Isa::Avx2 => (false, 6),
-                Isa::Portable => (false, 12),
-            };
-            let nb = rows.div_ceil(max_rows);
-            let mut p = p_lo;
-            while p < p_hi {
-                let two = pair && p + 1 < panels;
-                let col = p * NR;
-                let cols = (n - col).min(if two { 2 * NR } else { NR });
-                let w = blocks[p * kc * NR..(p + 1) * kc * NR].as_ptr();
-                let w1 = if two {
-                    blocks[(p + 1) * kc * NR..(p + 2) * kc * NR].as_ptr()
-                } else {
-                    std::ptr::null()
+}
+
+impl Product<'_> {
+    /// Panels `p_lo..p_hi` of the product (all `k` blocks, all rows).
+    ///
+    /// # Safety
+    /// `out` must hold `(m - 1) * ldo + n` values, not written by anyone else in these columns.
+    #[inline(always)]
+    unsafe fn panels(&self, p_lo: usize, p_hi: usize) {
+        let Product {
+            isa,
+            packed,
+            k,
+            n,
+            a,
+            lda,
+            m,
+            bias,
+            act,
+            out,
+            ldo,
+        } = *self;
+        let panels = n.div_ceil(NR);
+        for k0 in (0..k).step_by(KC) {
+            let kc = (k - k0).min(KC);
+            let last = k0 + kc == k;
+            let blocks = &packed[k0 * panels * NR..];
+            for r0 in (0..m).step_by(MC) {
+                let rows = (m - r0).min(MC);
+                // AVX-512: up to 28 rows (one sample's 5, 20 or 25) in one block of one panel, so
+                // each weight is read once and the stream from memory never pauses; more rows in
+                // balanced blocks of up to 12 x 32 (two panels; a lone last panel alone), which
+                // reuse each weight from L1. (Measured, `cargo bench --bench latency`: paper batch 1
+                // 18.4 -> 16.5 ms with the tall blocks; batch 32 290 -> 345 ms had they been used
+                // there too.)
+                let (pair, max_rows) = match isa {
+                    Isa::Avx512 if rows <= 28 => (false, 28),
+                    Isa::Avx512 => (true, 12),
+                    Isa::Avx2 => (false, 6),
+                    Isa::Portable => (false, 12),
                 };
-                // Prefetch the next panels during the first row block, so that the weights
-                // stream while the other blocks compute.
-                let step = if two { 2 } else { 1 };
-                let next = blocks.as_ptr().wrapping_add((p + step) * kc * NR);
-                let mut r = r0;
-                for b in 0..nb {
-                    let mr = rows / nb + usize::from(b < rows % nb);
-                    let init = if k0 > 0 {
-                        Init::Out
+                let nb = rows.div_ceil(max_rows);
+                let mut p = p_lo;
+                while p < p_hi {
+                    let two = pair && p + 1 < panels;
+                    let col = p * NR;
+                    let cols = (n - col).min(if two { 2 * NR } else { NR });
+                    let w = blocks[p * kc * NR..(p + 1) * kc * NR].as_ptr();
+                    let w1 = if two {
+                        blocks[(p + 1) * kc * NR..(p + 2) * kc * NR].as_ptr()
                     } else {
-                        match bias {
-                            Some(bias) => Init::Bias(bias[col..].as_ptr()),
-                            None => Init::Zero,
-                        }
+                        std::ptr::null()
                     };
-                    let blk = Block {
-                        a: a[r * lda + k0..].as_ptr(),
-                        lda,
-                        w,
-                        w1,
-                        pf: if b == 0 { next } else { std::ptr::null() },
-                        kc,
-                        out: out.0.wrapping_add(r * ldo + col),
-                        ldo,
-                        cols,
-                        init,
-                        relu: last && act == Act::Relu,
-                    };
-                    // SAFETY: the block's rows, columns and depth lie inside `a`, `out`,
-                    // `bias` and the panels (checked by the callers); `isa` is available.
-                    unsafe { run_block(isa, mr, &blk) };
-                    r += mr;
+                    // Prefetch the next panels during the first row block, so that the weights
+                    // stream while the other blocks compute.
+                    let step = if two { 2 } else { 1 };
+                    let next = blocks.as_ptr().wrapping_add((p + step) * kc * NR);
+                    let mut r = r0;
+                    for b in 0..nb {
+                        let mr = rows / nb + usize::from(b < rows % nb);
+                        let init = if k0 > 0 {
+                            Init::Out
+                        } else {
+                            match bias {
+                                Some(bias) => Init::Bias(bias[col..].as_ptr()),
+                                None => Init::Zero,
+                            }
+                        };
+                        let blk = Block {
+                            a: a[r * lda + k0..].as_ptr(),
+                            lda,
+                            w,
+                            w1,
+                            pf: if b == 0 { next } else { std::ptr::null() },
+                            kc,
+                            out: out.0.wrapping_add(r * ldo + col),
+                            ldo,
+                            cols,
+                            init,
+                            relu: last && act == Act::Relu,
+                        };
+                        // SAFETY: the block's rows, columns and depth lie inside `a`, `out`,
+                        // `bias` and the panels (checked by the callers); `isa` is available.
+                        unsafe { run_block(isa, mr, &blk) };
+                        r += mr;
+                    }
+                    p += step;
                 }
-                p += step;
             }
         }
     }
