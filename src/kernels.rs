@@ -111,7 +111,7 @@ pub enum Act {
 pub struct Matrix {
     pub k: usize,
     pub n: usize,
-    packed: Vec<f32>,
+    packed: crate::arena::Panels,
 }
 
 /// The accumulator's starting value in one register block.
@@ -165,8 +165,15 @@ impl Matrix {
 
     /// From any `(k, n)` matrix given element by element.
     pub fn pack_with(k: usize, n: usize, get: impl Fn(usize, usize) -> f32) -> Matrix {
-        let mut packed = Vec::new();
-        pack_into(k, n, get, &mut packed);
+        let len = k * n.div_ceil(NR) * NR;
+        let packed = crate::arena::alloc(len, |buf| {
+            let mut v = buf.iter_mut();
+            pack_each(k, n, get, |x| {
+                if let Some(slot) = v.next() {
+                    *slot = x;
+                }
+            });
+        });
         Matrix { k, n, packed }
     }
 
@@ -202,15 +209,21 @@ impl Matrix {
 /// Packs the `(k, n)` matrix `get(kk, j)` in [`Matrix`]'s layout into `packed` (cleared first).
 #[inline(always)]
 pub fn pack_into(k: usize, n: usize, get: impl Fn(usize, usize) -> f32, packed: &mut Vec<f32>) {
-    let panels = n.div_ceil(NR);
     packed.clear();
-    packed.reserve(k * panels * NR);
+    packed.reserve(k * n.div_ceil(NR) * NR);
+    pack_each(k, n, get, |x| packed.push(x));
+}
+
+/// The values of [`pack_into`]'s layout, in order, to `put`.
+#[inline(always)]
+fn pack_each(k: usize, n: usize, get: impl Fn(usize, usize) -> f32, mut put: impl FnMut(f32)) {
+    let panels = n.div_ceil(NR);
     for k0 in (0..k).step_by(KC) {
         let k1 = (k0 + KC).min(k);
         for p in 0..panels {
             for kk in k0..k1 {
                 for j in p * NR..(p + 1) * NR {
-                    packed.push(if j < n { get(kk, j) } else { 0.0 });
+                    put(if j < n { get(kk, j) } else { 0.0 });
                 }
             }
         }

@@ -4,6 +4,7 @@
 //! predict 20 future frames of a 17-joint skeleton from 5 observed ones, in the world frame.
 //! `training/model.py`, `training/frame.py` and `training/reference.py` are the specification.
 
+mod arena;
 pub mod config;
 pub mod error;
 pub mod follow;
@@ -98,7 +99,7 @@ impl Model {
     fn from_parsed(bytes: &[u8], release: Option<weights::Release<'_>>) -> Result<Model, Error> {
         let mut file = WeightsFile::parse(bytes)?;
         file.tensors.release = release;
-        let net = Network::load(file.tensors, &file.config)?;
+        let net = arena::with_arena(|| Network::load(file.tensors, &file.config))?;
         Ok(Model {
             config: file.config,
             metadata: file.metadata,

@@ -1,0 +1,149 @@
+//! Where the packed weights live. While a model loads, its matrices are packed one after the
+//! other into large chunks of anonymous memory that Linux may back with 2 MB pages
+//! (`MADV_HUGEPAGE`), in the order the forward pass reads them: a batch-1 prediction streams the
+//! weights from memory, and with 4 KB pages the hardware prefetchers stop at every page boundary
+//! (measured, `cargo bench --bench latency`, interleaved A/B: paper batch 1 15.4-16.5 -> 13.5-13.7
+//! ms, batch 32 270-277 -> 254-257 ms). Outside a load (tests, scratch) a matrix owns a `Vec`.
+
+use std::cell::RefCell;
+use std::sync::Arc;
+
+/// Floats per chunk (64 MB), unless one matrix needs more. Untouched pages of a chunk are never
+/// made resident, so a small model pays for what it uses (rounded up to one 2 MB page).
+const CHUNK: usize = 16 << 20;
+/// Chunk starts are aligned to this many bytes, so that whole 2 MB pages fit in them.
+const HUGE: usize = 2 << 20;
+/// Matrices start on cache lines.
+const LINE: usize = 16;
+
+/// One chunk: written only while its model loads (disjoint ranges, one thread), then read-only.
+pub struct Chunk {
+    _map: memmap2::MmapMut,
+    ptr: *mut f32,
+    cap: usize,
+}
+
+// SAFETY: after the load that fills it, a chunk is never written again; during the load only the
+// loading thread writes, each range once, before any reader can see it.
+unsafe impl Send for Chunk {}
+unsafe impl Sync for Chunk {}
+
+impl Chunk {
+    fn new(floats: usize) -> Option<Chunk> {
+        let map = memmap2::MmapMut::map_anon(floats * 4 + HUGE).ok()?;
+        #[cfg(target_os = "linux")]
+        let _ = map.advise(memmap2::Advice::HugePage); // a hint: without it, 4 KB pages
+        let base = map.as_ptr() as usize;
+        let offset = base.next_multiple_of(HUGE) - base;
+        // SAFETY: `offset < HUGE`, inside the map; the map lives as long as the chunk.
+        let ptr = unsafe { map.as_ptr().add(offset) } as *mut f32;
+        Some(Chunk {
+            _map: map,
+            ptr,
+            cap: floats,
+        })
+    }
+}
+
+/// The values of one packed matrix.
+pub enum Panels {
+    Owned(Vec<f32>),
+    Shared {
+        chunk: Arc<Chunk>,
+        start: usize,
+        len: usize,
+    },
+}
+
+impl std::ops::Deref for Panels {
+    type Target = [f32];
+    fn deref(&self) -> &[f32] {
+        match self {
+            Panels::Owned(v) => v,
+            // SAFETY: `start + len <= cap`, written before this `Panels` was made.
+            Panels::Shared { chunk, start, len } => unsafe {
+                std::slice::from_raw_parts(chunk.ptr.add(*start), *len)
+            },
+        }
+    }
+}
+
+impl Clone for Panels {
+    fn clone(&self) -> Panels {
+        match self {
+            Panels::Owned(v) => Panels::Owned(v.clone()),
+            Panels::Shared { chunk, start, len } => Panels::Shared {
+                chunk: Arc::clone(chunk),
+                start: *start,
+                len: *len,
+            },
+        }
+    }
+}
+
+impl std::fmt::Debug for Panels {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Panels({} values)", self.len())
+    }
+}
+
+/// The chunk being filled by this thread's load, and how much of it is used.
+struct Builder {
+    chunk: Option<Arc<Chunk>>,
+    used: usize,
+}
+
+thread_local! {
+    static BUILDER: RefCell<Option<Builder>> = const { RefCell::new(None) };
+}
+
+/// Runs `f` (a model load) with every matrix it packs placed in shared chunks.
+pub fn with_arena<R>(f: impl FnOnce() -> R) -> R {
+    struct Clear(Option<Builder>);
+    impl Drop for Clear {
+        fn drop(&mut self) {
+            BUILDER.with(|b| *b.borrow_mut() = self.0.take());
+        }
+    }
+    let before = BUILDER.with(|b| {
+        b.borrow_mut().replace(Builder {
+            chunk: None,
+            used: 0,
+        })
+    });
+    let _clear = Clear(before);
+    f()
+}
+
+/// `len` values filled by `fill` (which must write all of them): in the current load's chunk if
+/// a load is running, else in a `Vec`.
+pub fn alloc(len: usize, fill: impl FnOnce(&mut [f32])) -> Panels {
+    let place = BUILDER.with(|b| {
+        let mut b = b.borrow_mut();
+        let b = b.as_mut()?;
+        let start = b.used.next_multiple_of(LINE);
+        let fits = b.chunk.as_ref().is_some_and(|c| start + len <= c.cap);
+        let (chunk, start) = if fits {
+            (Arc::clone(b.chunk.as_ref()?), start)
+        } else {
+            let chunk = Arc::new(Chunk::new(len.max(CHUNK))?);
+            b.chunk = Some(Arc::clone(&chunk));
+            (chunk, 0)
+        };
+        b.used = start + len;
+        Some((chunk, start))
+    });
+    match place {
+        Some((chunk, start)) => {
+            // SAFETY: `[start, start + len)` lies in the chunk and is handed out once, here.
+            let buf = unsafe { std::slice::from_raw_parts_mut(chunk.ptr.add(start), len) };
+            fill(buf);
+            Panels::Shared { chunk, start, len }
+        }
+        None => {
+            let mut v = vec![0.0; len];
+            fill(&mut v);
+            Panels::Owned(v)
+        }
+    }
+}
