@@ -170,7 +170,8 @@ impl Model {
         let serial = |history: &[f64], out: &mut [f64]| {
             WORKSPACE.with(|ws| match ws.try_borrow_mut() {
                 Ok(mut ws) => self.predict_chunks(history, out, &mut ws),
-                // Only reachable if a prediction re-entered this thread's workspace.
+                // A pool worker waiting inside one prediction may run another's part: that
+                // one gets a fresh workspace (same results).
                 Err(_) => self.predict_chunks(history, out, &mut Workspace::default()),
             })
         };
@@ -196,7 +197,7 @@ impl Model {
         // (batch 1: all of them).
         let chunks = threads.min(batch);
         let per_chunk = batch.div_ceil(chunks);
-        let split = threads / chunks;
+        let split = (threads / chunks).min(pool::cpus());
         let serial = &serial;
         pool.install(|| {
             rayon::scope(|scope| {

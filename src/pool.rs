@@ -18,6 +18,13 @@ pub const MAX_THREADS: usize = 256;
 /// The most threads one sample's products are split over.
 pub const MAX_SPLIT: usize = 8;
 
+/// The CPUs this process may run on: predictions make no crew larger than this, since a helper
+/// spinning on a CPU that the prediction's own thread needs only slows it down.
+pub fn cpus() -> usize {
+    static CPUS: OnceLock<usize> = OnceLock::new();
+    *CPUS.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+}
+
 /// The pool of `threads` workers, or `None` if the OS refuses the threads (callers then run the work on the calling thread, with
 /// the same results). Pools are kept for the life of the process.
 pub fn get(threads: usize) -> Option<&'static rayon::ThreadPool> {
