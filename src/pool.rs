@@ -76,6 +76,24 @@ impl Crew {
     /// Runs `job(i)` for every `i < parts` over this thread and the helpers, and returns once
     /// all are done. Only the thread that made the crew calls this.
     pub fn run(&self, parts: usize, job: Job<'_>) {
+        /// Waits, also when a part panics here, until no helper is still inside this product:
+        /// the parts nobody has claimed are claimed (and skipped, when unwinding) first.
+        struct Wait<'a> {
+            crew: &'a Crew,
+            epoch: u64,
+            parts: usize,
+            mine: usize,
+        }
+        impl Drop for Wait<'_> {
+            fn drop(&mut self) {
+                while self.crew.claim(self.epoch).is_some() {
+                    self.mine += 1;
+                }
+                while self.mine + self.crew.done.load(Ordering::Acquire) < self.parts {
+                    std::hint::spin_loop();
+                }
+            }
+        }
         let parts = parts.min(Self::MAX_PARTS);
         let epoch = (self.state.load(Ordering::Relaxed) >> 32) + 1;
         self.done.store(0, Ordering::Relaxed);
@@ -83,13 +101,15 @@ impl Crew {
             .store(&job as *const Job<'_> as *mut (), Ordering::Relaxed);
         self.state
             .store(epoch << 32 | (parts as u64) << 16, Ordering::Release);
-        let mut mine = 0;
+        let mut wait = Wait {
+            crew: self,
+            epoch,
+            parts,
+            mine: 0,
+        };
         while let Some(i) = self.claim(epoch) {
+            wait.mine += 1; // before the part, so that a panic in it is counted too
             job(i);
-            mine += 1;
-        }
-        while mine + self.done.load(Ordering::Acquire) < parts {
-            std::hint::spin_loop();
         }
     }
 
@@ -125,10 +145,21 @@ impl Crew {
                 // SAFETY: the claim succeeded in `epoch`, so its publisher is still inside
                 // `run`, waiting for this part: `job` points at that call's live `Job`.
                 let job = unsafe { *(self.job.load(Ordering::Acquire) as *const Job<'_>) };
+                // Counted done also if the part panics, so that the publisher stops waiting
+                // (the panic then reaches the prediction's caller through the scope).
+                let _done = Done(&self.done);
                 job(i);
-                self.done.fetch_add(1, Ordering::Release);
             }
         }
+    }
+}
+
+/// Adds one to a crew's `done` when dropped.
+struct Done<'a>(&'a AtomicUsize);
+
+impl Drop for Done<'_> {
+    fn drop(&mut self) {
+        self.0.fetch_add(1, Ordering::Release);
     }
 }
 
@@ -171,4 +202,39 @@ pub fn with_crew<R: Send>(size: usize, f: impl FnOnce() -> R + Send) -> R {
 pub fn crew<'a>() -> Option<&'a Crew> {
     // SAFETY: the pointer is set only for the extent of `with_crew`, whose `crew` outlives it.
     CREW.with(|c| unsafe { c.get().as_ref() })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_part_runs_once_and_a_panicking_part_neither_hangs_nor_is_lost() {
+        let pool = get(3).expect("threads");
+        let hits: Vec<AtomicUsize> = (0..40).map(|_| AtomicUsize::new(0)).collect();
+        pool.install(|| {
+            with_crew(3, || {
+                let crew = crew().expect("a crew");
+                for round in 1..=5 {
+                    crew.run(hits.len(), &|i| {
+                        hits[i].fetch_add(1, Ordering::Relaxed);
+                    });
+                    assert!(hits.iter().all(|h| h.load(Ordering::Relaxed) == round));
+                }
+            })
+        });
+        let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            pool.install(|| {
+                with_crew(3, || {
+                    crew()
+                        .expect("a crew")
+                        .run(8, &|i| assert_ne!(i, 5, "part 5 fails"));
+                })
+            })
+        }));
+        assert!(result.is_err());
+        assert!(crew().is_none());
+        // The pool still serves.
+        assert_eq!(pool.install(|| with_crew(2, || 7)), 7);
+    }
 }
