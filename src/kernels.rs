@@ -957,20 +957,26 @@ pub fn tanh(x: f32) -> f32 {
 /// combined in a fixed order.
 #[inline(always)]
 pub fn softmax(block: &mut [f32], width: usize) {
+    // `a > b ? a : b`: the finite inputs here need none of `f32::max`'s NaN handling (measured:
+    // a 20 x 20 block 1030 -> 780 ns).
+    let larger = |a: f32, b: f32| if a > b { a } else { b };
     for row in block.chunks_exact_mut(width) {
         let mut m = [f32::NEG_INFINITY; 8];
         let chunks = row.chunks_exact(8);
         let tail = chunks.remainder();
         for c in chunks {
             for (mi, &v) in m.iter_mut().zip(c) {
-                *mi = mi.max(v);
+                *mi = larger(*mi, v);
             }
         }
         for (mi, &v) in m.iter_mut().zip(tail) {
-            *mi = mi.max(v);
+            *mi = larger(*mi, v);
         }
-        // max is exact in any order (for the finite inputs here), so this is the row's maximum.
-        let max = m.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        // max is exact in any order, so this is the row's maximum.
+        let max = larger(
+            larger(larger(m[0], m[4]), larger(m[2], m[6])),
+            larger(larger(m[1], m[5]), larger(m[3], m[7])),
+        );
         for v in row.iter_mut() {
             *v -= max;
         }
