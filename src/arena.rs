@@ -46,6 +46,7 @@ impl Chunk {
 }
 
 /// The values of one packed matrix.
+#[derive(Clone)]
 pub enum Panels {
     Owned(Vec<f32>),
     Shared {
@@ -68,19 +69,6 @@ impl std::ops::Deref for Panels {
     }
 }
 
-impl Clone for Panels {
-    fn clone(&self) -> Panels {
-        match self {
-            Panels::Owned(v) => Panels::Owned(v.clone()),
-            Panels::Shared { chunk, start, len } => Panels::Shared {
-                chunk: Arc::clone(chunk),
-                start: *start,
-                len: *len,
-            },
-        }
-    }
-}
-
 impl std::fmt::Debug for Panels {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(f, "Panels({} values)", self.len())
@@ -97,22 +85,31 @@ thread_local! {
     static BUILDER: RefCell<Option<Builder>> = const { RefCell::new(None) };
 }
 
-/// Runs `f` (a model load) with every matrix it packs placed in shared chunks.
-pub fn with_arena<R>(f: impl FnOnce() -> R) -> R {
-    struct Clear(Option<Builder>);
-    impl Drop for Clear {
+/// Runs `f` with `builder` as this thread's (restored afterwards, also on a panic).
+fn with_builder<R>(builder: Option<Builder>, f: impl FnOnce() -> R) -> R {
+    struct Restore(Option<Builder>);
+    impl Drop for Restore {
         fn drop(&mut self) {
             BUILDER.with(|b| *b.borrow_mut() = self.0.take());
         }
     }
-    let before = BUILDER.with(|b| {
-        b.borrow_mut().replace(Builder {
-            chunk: None,
-            used: 0,
-        })
-    });
-    let _clear = Clear(before);
+    let _restore = Restore(BUILDER.with(|b| std::mem::replace(&mut *b.borrow_mut(), builder)));
     f()
+}
+
+/// Runs `f` (a model load) with every matrix it packs placed in shared chunks.
+pub fn with_arena<R>(f: impl FnOnce() -> R) -> R {
+    let builder = Builder {
+        chunk: None,
+        used: 0,
+    };
+    with_builder(Some(builder), f)
+}
+
+/// Runs `f` (inside a load) with the matrices it packs in `Vec`s: for temporaries, which would
+/// otherwise keep their share of a chunk resident for the model's life.
+pub fn outside<R>(f: impl FnOnce() -> R) -> R {
+    with_builder(None, f)
 }
 
 /// `len` values filled by `fill` (which must write all of them): in the current load's chunk if
@@ -122,13 +119,13 @@ pub fn alloc(len: usize, fill: impl FnOnce(&mut [f32])) -> Panels {
         let mut b = b.borrow_mut();
         let b = b.as_mut()?;
         let start = b.used.next_multiple_of(LINE);
-        let fits = b.chunk.as_ref().is_some_and(|c| start + len <= c.cap);
-        let (chunk, start) = if fits {
-            (Arc::clone(b.chunk.as_ref()?), start)
-        } else {
-            let chunk = Arc::new(Chunk::new(len.max(CHUNK))?);
-            b.chunk = Some(Arc::clone(&chunk));
-            (chunk, 0)
+        let (chunk, start) = match b.chunk.as_ref().filter(|c| start + len <= c.cap) {
+            Some(chunk) => (Arc::clone(chunk), start),
+            None => {
+                let chunk = Arc::new(Chunk::new(len.max(CHUNK))?);
+                b.chunk = Some(Arc::clone(&chunk));
+                (chunk, 0)
+            }
         };
         b.used = start + len;
         Some((chunk, start))

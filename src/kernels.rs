@@ -206,15 +206,7 @@ impl Matrix {
     }
 }
 
-/// Packs the `(k, n)` matrix `get(kk, j)` in [`Matrix`]'s layout into `packed` (cleared first).
-#[inline(always)]
-pub fn pack_into(k: usize, n: usize, get: impl Fn(usize, usize) -> f32, packed: &mut Vec<f32>) {
-    packed.clear();
-    packed.reserve(k * n.div_ceil(NR) * NR);
-    pack_each(k, n, get, |x| packed.push(x));
-}
-
-/// The values of [`pack_into`]'s layout, in order, to `put`.
+/// The values of a `(k, n)` matrix `get(kk, j)` in [`Matrix`]'s layout, in order, to `put`.
 #[inline(always)]
 fn pack_each(k: usize, n: usize, get: impl Fn(usize, usize) -> f32, mut put: impl FnMut(f32)) {
     let panels = n.div_ceil(NR);
@@ -230,7 +222,7 @@ fn pack_each(k: usize, n: usize, get: impl Fn(usize, usize) -> f32, mut put: imp
     }
 }
 
-/// [`pack_into`] of the `(k, n)` block `b[kk][j] = src[kk * ld + j]` (or, `transposed`,
+/// [`Matrix`]'s layout of the `(k, n)` block `b[kk][j] = src[kk * ld + j]` (or, `transposed`,
 /// `src[j * ld + kk]`) of a strided matrix: the attention's per-head keys and values, packed on
 /// every call, so written as plain copies rather than through a closure.
 #[inline(always)]
@@ -264,7 +256,7 @@ pub fn pack_strided_into(
 }
 
 /// `out[r * ldo + c] = act(init + sum_kk a[r * lda + kk] b[kk][c])` for `r < m`, `c < n`, with
-/// `b` packed by [`pack_into`] (the arithmetic of [`Matrix::gemm`], on strided rows).
+/// `b` in [`Matrix`]'s layout ([`pack_strided_into`]; the arithmetic of [`Matrix::gemm`], on strided rows).
 #[allow(clippy::too_many_arguments)]
 pub fn gemm_packed(
     packed: &[f32],
@@ -834,21 +826,32 @@ pub fn transpose_into(a: &[f32], rows: usize, cols: usize, t: &mut [f32]) {
     }
 }
 
-/// `sum_i f(x_i)` in f64 over 8 interleaved partial sums, combined in a fixed order.
+/// `x` reduced by `op` over 8 interleaved lanes (`x_i` into lane `i % 8`, each lane from `init`
+/// through `map`), the lanes then combined in a fixed order: the same operations, in the same
+/// order, whatever the vector width the compiler picks.
 #[inline(always)]
-fn sum8(x: &[f32], f: impl Fn(f64) -> f64) -> f64 {
-    let mut s = [0.0f64; 8];
+fn fold8<T: Copy>(x: &[f32], init: T, map: impl Fn(f32) -> T, op: impl Fn(T, T) -> T) -> T {
+    let mut s = [init; 8];
     let chunks = x.chunks_exact(8);
     let tail = chunks.remainder();
     for c in chunks {
         for (si, &v) in s.iter_mut().zip(c) {
-            *si += f(v as f64);
+            *si = op(*si, map(v));
         }
     }
     for (si, &v) in s.iter_mut().zip(tail) {
-        *si += f(v as f64);
+        *si = op(*si, map(v));
     }
-    ((s[0] + s[4]) + (s[2] + s[6])) + ((s[1] + s[5]) + (s[3] + s[7]))
+    op(
+        op(op(s[0], s[4]), op(s[2], s[6])),
+        op(op(s[1], s[5]), op(s[3], s[7])),
+    )
+}
+
+/// `sum_i f(x_i)` in f64 ([`fold8`]).
+#[inline(always)]
+fn sum8(x: &[f32], f: impl Fn(f64) -> f64) -> f64 {
+    fold8(x, 0.0, |v| f(v as f64), |a, b| a + b)
 }
 
 /// LayerNorm over each row of `d` values: biased variance, statistics accumulated in f64.
@@ -953,30 +956,15 @@ pub fn tanh(x: f32) -> f32 {
 
 /// Softmax of each row of `width` values in place, the row's maximum subtracted first. The
 /// exponentials run over the whole block at once (rows here are 5 to 25 keys, too short to fill
-/// vector registers one by one); each row's sum is taken over 8 interleaved partial sums
-/// combined in a fixed order.
+/// vector registers one by one); each row's maximum and sum are [`fold8`]s.
 #[inline(always)]
 pub fn softmax(block: &mut [f32], width: usize) {
     // `a > b ? a : b`: the finite inputs here need none of `f32::max`'s NaN handling (measured:
     // a 20 x 20 block 1030 -> 780 ns).
     let larger = |a: f32, b: f32| if a > b { a } else { b };
     for row in block.chunks_exact_mut(width) {
-        let mut m = [f32::NEG_INFINITY; 8];
-        let chunks = row.chunks_exact(8);
-        let tail = chunks.remainder();
-        for c in chunks {
-            for (mi, &v) in m.iter_mut().zip(c) {
-                *mi = larger(*mi, v);
-            }
-        }
-        for (mi, &v) in m.iter_mut().zip(tail) {
-            *mi = larger(*mi, v);
-        }
         // max is exact in any order, so this is the row's maximum.
-        let max = larger(
-            larger(larger(m[0], m[4]), larger(m[2], m[6])),
-            larger(larger(m[1], m[5]), larger(m[3], m[7])),
-        );
+        let max = fold8(row, f32::NEG_INFINITY, |v| v, larger);
         for v in row.iter_mut() {
             *v -= max;
         }
@@ -985,18 +973,7 @@ pub fn softmax(block: &mut [f32], width: usize) {
         *v = exp(*v);
     }
     for row in block.chunks_exact_mut(width) {
-        let mut s = [0.0f32; 8];
-        let chunks = row.chunks_exact(8);
-        let tail = chunks.remainder();
-        for c in chunks {
-            for (si, &v) in s.iter_mut().zip(c) {
-                *si += v;
-            }
-        }
-        for (si, &v) in s.iter_mut().zip(tail) {
-            *si += v;
-        }
-        let sum = ((s[0] + s[4]) + (s[2] + s[6])) + ((s[1] + s[5]) + (s[3] + s[7]));
+        let sum = fold8(row, 0.0, |v| v, |a, b| a + b);
         let inv = 1.0 / sum;
         for v in row.iter_mut() {
             *v *= inv;

@@ -128,8 +128,10 @@ impl Embedding {
         let mut fused = vec![0.0f32; n * hidden * d];
         let mut q = vec![0.0f32; hidden * d];
         for i in 0..n {
-            // q (H, D) = W (H, D) P_i^T, with P_i^T[c][o] = P[o][i D + c].
-            let p_i = Matrix::pack_with(d, d, |c, o| p[o * n * d + i * d + c]);
+            // q (H, D) = W (H, D) P_i^T, with P_i^T[c][o] = P[o][i D + c]; P_i^T is a
+            // temporary, so not packed into the model's weights memory.
+            let p_i =
+                crate::arena::outside(|| Matrix::pack_with(d, d, |c, o| p[o * n * d + i * d + c]));
             p_i.gemm(&w, None, Act::None, &mut q);
             for (j, m_j) in fused.chunks_exact_mut(hidden * d).enumerate() {
                 axpy(adjacency[i * n + j], &q, m_j);
