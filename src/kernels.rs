@@ -959,8 +959,8 @@ pub fn tanh(x: f32) -> f32 {
 /// vector registers one by one); each row's maximum and sum are [`fold8`]s.
 #[inline(always)]
 pub fn softmax(block: &mut [f32], width: usize) {
-    // `a > b ? a : b`: the finite inputs here need none of `f32::max`'s NaN handling (measured:
-    // a 20 x 20 block 1030 -> 780 ns).
+    // `a > b ? a : b`: the finite inputs here need none of `f32::max`'s NaN handling (measured
+    // by a scratch program: a 20 x 20 block 1030 -> 780 ns).
     let larger = |a: f32, b: f32| if a > b { a } else { b };
     for row in block.chunks_exact_mut(width) {
         // max is exact in any order, so this is the row's maximum.
