@@ -48,10 +48,34 @@ pub struct Config {
     pub end_attention: bool,
     pub norm: Norm,
     pub canonical_frame: bool,
+    /// Retarget every person to the training bodies' mean bone lengths before the network and
+    /// restore theirs after (`frame::bone_factors`). Absent in older files: off.
+    #[serde(default)]
+    pub canonical_bones: bool,
+    /// The pose is a residual over its velocity damped by this per frame (0: over the held last
+    /// pose, the paper's parameterisation; 1: constant velocity). Absent in older files: 0.
+    #[serde(default)]
+    pub pose_prior_decay: f64,
+    /// The same for the hip's ground-plane velocity (0: the hip held still).
+    #[serde(default)]
+    pub traj_prior_decay: f64,
+    /// The hip prior's velocity is a least-squares slope over this many last observed frames.
+    #[serde(default = "default_prior_frames")]
+    pub prior_frames: usize,
+    /// The same for the pose prior.
+    #[serde(default = "default_prior_frames")]
+    pub pose_prior_frames: usize,
+    /// The network's residual grows linearly to full over this many output frames (0: off).
+    #[serde(default)]
+    pub residual_ramp: usize,
     pub pe_alpha: f64,
     pub pe_beta: f64,
     pub ln_eps: f64,
     pub bn_eps: f64,
+}
+
+fn default_prior_frames() -> usize {
+    2
 }
 
 /// Upper bounds that keep a hostile config from asking for absurd allocations (the positional
@@ -129,6 +153,35 @@ impl Config {
                 return bad(format!("{name} is {v}, expected a finite positive number"));
             }
         }
+        for (name, v) in [
+            ("pose_prior_decay", self.pose_prior_decay),
+            ("traj_prior_decay", self.traj_prior_decay),
+        ] {
+            if !(0.0..=1.0).contains(&v) {
+                return bad(format!("{name} is {v}, expected 0 <= {name} <= 1"));
+            }
+        }
+        for (decay, name, frames) in [
+            (self.traj_prior_decay, "prior_frames", self.prior_frames),
+            (
+                self.pose_prior_decay,
+                "pose_prior_frames",
+                self.pose_prior_frames,
+            ),
+        ] {
+            if decay > 0.0 && !(2..=self.n_in).contains(&frames) {
+                return bad(format!(
+                    "{name} is {frames}, expected 2..={} (n_in)",
+                    self.n_in
+                ));
+            }
+        }
+        if self.residual_ramp > self.n_out {
+            return bad(format!(
+                "residual_ramp is {}, expected 0..={} (n_out)",
+                self.residual_ramp, self.n_out
+            ));
+        }
         if !(0.0..1.0).contains(&self.dropout) {
             return bad(format!(
                 "dropout is {}, expected 0 <= dropout < 1",
@@ -160,8 +213,39 @@ mod tests {
         let json = cfg.to_json();
         assert!(
             json.starts_with(r#"{"bn_eps":"#)
-                && json.ends_with(r#""shared_attention":"pose_to_traj"}"#)
+                && json.ends_with(r#""shared_attention":"pose_to_traj","traj_prior_decay":0.0}"#)
         );
+    }
+
+    #[test]
+    fn model_frame_fields_default_to_the_paper_and_are_checked() {
+        let cfg = Config::from_json(SMALL).unwrap();
+        assert!(!cfg.canonical_bones);
+        assert_eq!((cfg.pose_prior_decay, cfg.traj_prior_decay), (0.0, 0.0));
+        assert_eq!(cfg.prior_frames, 2);
+        let with = SMALL.replace(
+            "\"name\"",
+            "\"canonical_bones\": true, \"traj_prior_decay\": 1.0, \"prior_frames\": 5, \"name\"",
+        );
+        let cfg = Config::from_json(&with).unwrap();
+        assert!(cfg.canonical_bones && cfg.traj_prior_decay == 1.0 && cfg.prior_frames == 5);
+        for bad in [
+            ("\"traj_prior_decay\": 1.5", "traj_prior_decay"),
+            ("\"pose_prior_decay\": -0.1", "pose_prior_decay"),
+            (
+                "\"pose_prior_decay\": 0.5, \"pose_prior_frames\": 6",
+                "pose_prior_frames",
+            ),
+            (
+                "\"traj_prior_decay\": 0.5, \"prior_frames\": 1",
+                "prior_frames",
+            ),
+            ("\"residual_ramp\": 21", "residual_ramp"),
+        ] {
+            let text = SMALL.replace("\"name\"", &format!("{}, \"name\"", bad.0));
+            let err = Config::from_json(&text).unwrap_err().to_string();
+            assert!(err.contains(bad.1), "{err}");
+        }
     }
 
     #[test]

@@ -24,7 +24,7 @@ pub use config::{Config, Norm, SharedAttention};
 pub use error::{Error, InputError};
 pub use frame::Stats;
 
-use frame::{Frame, N_JOINTS, N_POSE};
+use frame::{Frame, N_BONES, N_JOINTS, N_POSE};
 use model::Network;
 use weights::WeightsFile;
 
@@ -38,6 +38,11 @@ pub struct Model {
     /// Whether a prediction with fewer samples than threads splits its weight products over the
     /// spare threads: only for models whose weights stream from memory (see [`SPLIT_BYTES`]).
     split_products: bool,
+    /// Frames of velocity each output frame's pose and hip priors travel (empty: no prior).
+    pose_gain: Vec<f64>,
+    traj_gain: Vec<f64>,
+    /// The network residual's scale per output frame (empty: 1 everywhere).
+    ramp: Vec<f64>,
 }
 
 /// Weights-file size from which batch-1 predictions split their products over `threads`.
@@ -100,7 +105,28 @@ impl Model {
         let mut file = WeightsFile::parse(bytes)?;
         file.tensors.release = release;
         let net = arena::with_arena(|| Network::load(file.tensors, &file.config))?;
+        let cfg = &file.config;
+        if cfg.canonical_bones && file.stats.bone_lengths.is_none() {
+            return Err(Error::Stats(
+                "canonical_bones needs bone_lengths in the stats".to_string(),
+            ));
+        }
+        let gain = |decay: f64| {
+            if decay > 0.0 {
+                frame::prior_gain(decay, cfg.n_out)
+            } else {
+                Vec::new()
+            }
+        };
+        let (pose_gain, traj_gain) = (gain(cfg.pose_prior_decay), gain(cfg.traj_prior_decay));
+        let ramp = (0..cfg.n_out)
+            .map(|k| ((k + 1) as f64 / cfg.residual_ramp as f64).min(1.0))
+            .filter(|_| cfg.residual_ramp > 0)
+            .collect();
         Ok(Model {
+            pose_gain,
+            traj_gain,
+            ramp,
             config: file.config,
             metadata: file.metadata,
             stats: file.stats,
@@ -315,6 +341,27 @@ impl Model {
             let frame = Frame::from_history(h, self.config.canonical_frame);
             let (pose, traj) = (&mut pose[..n_in * N_POSE], &mut traj[..n_in * 3]);
             frame.to_model(h, pose, traj);
+            let mut prep = Prepared {
+                frame,
+                factors: None,
+                pose_v: [0.0; N_POSE],
+                traj_v: [0.0; 3],
+                last_pose: [0.0; N_POSE],
+            };
+            if let (true, Some(lengths)) = (self.config.canonical_bones, &s.bone_lengths) {
+                let f = frame::bone_factors(pose, lengths);
+                frame::scale_pose(pose, &f, false);
+                prep.factors = Some(f);
+            }
+            prep.last_pose
+                .copy_from_slice(&pose[(n_in - 1) * N_POSE..n_in * N_POSE]);
+            if !self.pose_gain.is_empty() {
+                frame::slope(pose, self.config.pose_prior_frames, &mut prep.pose_v);
+            }
+            if !self.traj_gain.is_empty() {
+                frame::slope(traj, self.config.prior_frames, &mut prep.traj_v);
+                prep.traj_v[2] = 0.0; // the ground plane only (training/frame.py)
+            }
             frame::normalise(pose, &s.pose_mean, &s.pose_std);
             frame::normalise(traj, &s.traj_mean, &s.traj_std);
             for (d, &v) in p32.iter_mut().zip(pose.iter()) {
@@ -323,13 +370,13 @@ impl Model {
             for (d, &v) in t32.iter_mut().zip(traj.iter()) {
                 *d = v as f32;
             }
-            frames.push(frame);
+            frames.push(prep);
         }
         pose_out32.resize(b * n_out * N_POSE, 0.0);
         traj_out32.resize(b * n_out * 3, 0.0);
         self.net
             .forward(pose32, traj32, pose_out32, traj_out32, scratch);
-        for (((frame, o), p32), t32) in frames
+        for (((prep, o), p32), t32) in frames
             .iter()
             .zip(out.chunks_exact_mut(sample_out))
             .zip(pose_out32.chunks_exact(n_out * N_POSE))
@@ -344,7 +391,28 @@ impl Model {
             }
             frame::denormalise(pose, &s.pose_mean, &s.pose_std);
             frame::denormalise(traj, &s.traj_mean, &s.traj_std);
-            frame.to_world(pose, traj, o);
+            for (k, &r) in self.ramp.iter().enumerate() {
+                for (x, last) in pose[k * N_POSE..][..N_POSE].iter_mut().zip(&prep.last_pose) {
+                    *x = last + r * (*x - last);
+                }
+                for x in &mut traj[k * 3..][..3] {
+                    *x *= r;
+                }
+            }
+            for (row, g) in pose.chunks_exact_mut(N_POSE).zip(&self.pose_gain) {
+                for (x, v) in row.iter_mut().zip(&prep.pose_v) {
+                    *x += v * g;
+                }
+            }
+            for (row, g) in traj.chunks_exact_mut(3).zip(&self.traj_gain) {
+                for (x, v) in row.iter_mut().zip(&prep.traj_v) {
+                    *x += v * g;
+                }
+            }
+            if let Some(f) = &prep.factors {
+                frame::scale_pose(pose, f, true);
+            }
+            prep.frame.to_world(pose, traj, o);
         }
     }
 }
@@ -353,12 +421,23 @@ impl Model {
 /// enough that the activations stay in cache.
 const CHUNK: usize = 16;
 
+/// One sample's way back from the model frame: its frame, bone factors and prior velocities.
+#[derive(Debug, Clone, Copy)]
+struct Prepared {
+    frame: Frame,
+    factors: Option<[f64; N_BONES]>,
+    pose_v: [f64; N_POSE],
+    traj_v: [f64; 3],
+    /// The last observed pose, model frame (bones scaled): the base of the residual ramp.
+    last_pose: [f64; N_POSE],
+}
+
 /// Per-thread buffers of [`Model::predict_into`], reused from call to call (no allocation once
 /// warm).
 #[derive(Debug, Default)]
 struct Workspace {
     scratch: model::Scratch,
-    frames: Vec<Frame>,
+    frames: Vec<Prepared>,
     pose: Vec<f64>,
     traj: Vec<f64>,
     pose32: Vec<f32>,

@@ -8,13 +8,14 @@ use safetensors::tensor::TensorView;
 use safetensors::{Dtype, SafeTensors};
 use stpotr::{Error, InputError, Model};
 
-const VARIANTS: [&str; 6] = [
+const VARIANTS: [&str; 7] = [
     "full",
     "no_shared_attention",
     "traj_to_pose",
     "no_end_attention",
     "post_norm",
     "no_canonical_frame",
+    "frame_priors",
 ];
 const TOLERANCE: f64 = 1e-4;
 const SAMPLE_IN: usize = 5 * 17 * 3;

@@ -16,7 +16,8 @@ from stpotr.data.recordings import REGISTRY, list_recordings, load_recording
 
 def test_registry_lists_every_section_4_recording() -> None:
     names = [r.name for r in list_recordings()]
-    assert len(names) == 2 + 2 + 1 + 20 + 5
+    assert len(names) == 2 + 2 + 1 + 20 + 5 + 4
+    assert {"c3d/pyc3dsample_testsample2", "c3d/dart_freeform", "c3d/dart_squat"} <= set(names)
     for name in ("lafan1/test", "lafan1/test2", "cmu/01_01", "cmu/01_03", "boxing/Boxing_Toes"):
         assert name in names
     assert "deepmimic/humanoid3d_walk" in names and "deepmimic/turn_left0" in names

@@ -97,10 +97,22 @@ def test_evaluate_end_to_end_on_synthetic_h36m(h36m_file: Path, tmp_path: Path) 
     assert evaluate.main(argv) == 0
     payload = json.loads((res_dir / "accuracy_h36m.json").read_text())
     res = payload["sets"]["h36m/S9+S11"]
-    assert set(res["main"]) == {"zero velocity", "constant velocity", "stpotr", "mlp"}
+    assert set(res["main"]) == {
+        "zero velocity",
+        "constant velocity",
+        "fitted velocity",
+        "damped velocity (fitted)",
+        "stpotr",
+        "mlp",
+    }
     # The harness's numbers are the metrics of the held-out windows, nothing else.
     x, y = sd.recording_windows(dataset.test_sets("h36m", str(h36m_file))[0][1], 5, 20)
     assert res["windows"] == len(x)
+    walk = metrics.walking(x)
+    assert res["walking_windows"] == int(walk.sum()) > 0
+    assert res["walking"]["zero velocity"]["summary"] == metrics.summarise(
+        metrics.zero_velocity(x[walk], 20), y[walk]
+    )
     expected = metrics.summarise(metrics.constant_velocity(x, 20), y)
     for key, value in expected.items():
         assert res["main"]["constant velocity"]["summary"][key] == pytest.approx(value, rel=1e-12)

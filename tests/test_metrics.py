@@ -26,3 +26,46 @@ def test_error_definitions() -> None:
     assert np.isclose(e["trajectory_ade"], 1.0) and np.isclose(e["trajectory_at_2s"], 1.0)
     assert np.isclose(e["pose_mpjpe_ade"], 1.0)
     assert np.isclose(e["pose_ade"], 4.0)  # the 48-value norm: sqrt(16) = 4x the per-joint error
+
+
+def test_errors_that_grow_over_the_horizon() -> None:
+    """ADE is the mean over the 20 frames, FDE the last frame, @h the frame h seconds ahead: an
+    error that differs per frame tells them apart (an off-by-one or a swapped index fails)."""
+    true = np.zeros((2, 20, 17, 3))
+    pred = true.copy()
+    hip = 0.1 * (np.arange(20) + 1.0)  # 0.1 m at 0.1 s ... 2.0 m at 2 s
+    pred[:, :, 0, 0] = hip[None]
+    pred[:, :, 1:, 1] = (0.05 * np.arange(20) ** 2)[None, :, None]  # the pose only: hip-relative
+    e = metrics.summarise(pred, true)
+    assert np.isclose(e["trajectory_ade"], hip.mean()) and np.isclose(e["trajectory_fde"], 2.0)
+    for h in metrics.HORIZONS_S:
+        assert np.isclose(e[f"trajectory_at_{h:g}s"], hip[round(h * 10) - 1])
+    # pose: joints 1..16 are off by (0.05 k^2 in y) - (the hip's x offset), relative to the hip
+    per_joint = np.sqrt(hip**2 + (0.05 * np.arange(20) ** 2) ** 2)
+    assert np.isclose(e["pose_mpjpe_ade"], per_joint.mean()) and np.isclose(e["pose_fde"], 4 * per_joint[-1])
+    assert np.isclose(e["pose_at_0.5s"], 4 * per_joint[4])
+
+
+def test_fitted_and_damped_baselines() -> None:
+    rng = np.random.default_rng(1)
+    start, vel = rng.normal(size=(17, 3)), rng.normal(size=(17, 3)) * 0.1
+    t = np.arange(25, dtype=np.float64)[:, None, None]
+    motion = (start + t * vel)[None]
+    x, y = motion[:, :5], motion[:, 5:]
+    # Linear motion: the fitted velocity is exact; so is the undamped prior but for the hip's
+    # height, which it holds (a gait's bob does not extrapolate).
+    assert np.abs(metrics.fitted_velocity(x) - y).max() < 1e-12
+    d = metrics.damped_velocity(x, 20, 1.0, 1.0, 5)
+    assert np.abs((d - y)[..., :2]).max() < 1e-12
+    assert np.allclose(d[..., 0, 2], x[:, -1:, 0, 2])
+    # Decay 0 holds everything; decay 0.5 travels 1 - 0.5^k frames of velocity by frame k.
+    assert np.abs(metrics.damped_velocity(x, 20, 0.0, 0.0, 2) - metrics.zero_velocity(x)).max() < 1e-12
+    half = metrics.damped_velocity(x, 20, 0.5, 0.5, 2)
+    gain = 1 - 0.5 ** np.arange(1, 21)
+    expected = x[:, -1:, 0, 0] + gain * vel[0, 0]
+    assert np.allclose(half[:, :, 0, 0], expected)
+    # walking: the hip moved >= 0.5 m/s over the observed frames
+    slow, fast = motion.copy(), motion.copy()
+    slow[..., :2] = 0.0
+    fast[..., 0] = t[:, 0, 0][None, :, None] * 0.06  # 0.6 m/s
+    assert list(metrics.walking(np.concatenate([slow, fast])[:, :5])) == [False, True]

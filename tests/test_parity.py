@@ -12,15 +12,27 @@ from training import export
 from training.model import ABLATIONS, CONFIGS
 from training.reference import predict_world, random_history, random_model, random_stats
 
-CASES = [(c, a) for c in ("small", "paper") for a in ABLATIONS] + [("small", "canonical_off")]
+# The model frame's options: the canonical frame off; canonical bones with both velocity priors.
+FRAME_CASES: dict[str, dict[str, object]] = {
+    "canonical_off": {"canonical_frame": False},
+    "frame_priors": {
+        "canonical_bones": True,
+        "pose_prior_decay": 0.6,
+        "traj_prior_decay": 1.0,
+        "prior_frames": 5,
+        "pose_prior_frames": 3,
+        "residual_ramp": 4,
+    },
+}
+CASES = [(c, a) for c in ("small", "paper") for a in ABLATIONS] + [("small", k) for k in FRAME_CASES]
 
 
 @pytest.mark.parametrize(("config", "ablation"), CASES)
 def test_rust_matches_pytorch(tmp_path: Path, config: str, ablation: str) -> None:
-    changes = {"canonical_frame": False} if ablation == "canonical_off" else ABLATIONS[ablation]
+    changes = FRAME_CASES.get(ablation) or ABLATIONS[ablation]
     cfg = CONFIGS[config].replace(**changes)
     seed = len(ablation) + 7 * len(config)
-    model, stats = random_model(cfg, seed), random_stats(seed)
+    model, stats = random_model(cfg, seed), random_stats(seed, bones=cfg.canonical_bones)
     path = export.save(model, stats, tmp_path / "m.safetensors")
     history = random_history(4, seed)
     expected = predict_world(model, stats, history)

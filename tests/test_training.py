@@ -42,7 +42,11 @@ def test_short_run_learns_and_exports(tmp_path: Path) -> None:
     predictor = stpotr.Predictor.load(out)
     meta = json.loads(predictor.metadata["training"])
     assert meta["data"] == "synthetic" and meta["steps"] == 30
-    assert 0 < meta["best_step"] <= 30 and np.isfinite(meta["val_metric_m"])
+    assert 0 < meta["best_step"] <= 30 and np.isfinite(meta["val_score"])
+    # It learns: the validation score at the end of training is below the one after 10 steps.
+    scores = [h["val"] for h in meta["val_history"]]
+    assert [h["step"] for h in meta["val_history"]] == [10, 20, 30]
+    assert scores[-1] < scores[0], scores
     cfg = json.loads(predictor.metadata["config"])
     assert cfg["d_pose"] == 32 and cfg["dec_layers"] == 2
 

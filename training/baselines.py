@@ -16,10 +16,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+import numpy as np
 import torch
 from torch import Tensor, nn
 
-from training.model import JsonConfig, positional_encoding
+from stpotr import metrics
+from training.model import JsonConfig, check_frame_fields, positional_encoding
 
 Kind = Literal["mlp", "hip_gru"]
 
@@ -39,6 +41,15 @@ class BaselineConfig(JsonConfig):
     gru_hidden: int = 128
     dropout: float = 0.1
     canonical_frame: bool = True
+    canonical_bones: bool = False  # the model-frame fields of training/model.py's Config
+    pose_prior_decay: float = 0.0
+    traj_prior_decay: float = 0.0
+    prior_frames: int = 2
+    pose_prior_frames: int = 2
+    residual_ramp: int = 0
+
+    def __post_init__(self) -> None:
+        check_frame_fields(self)
 
 
 BASELINES = {"mlp": BaselineConfig(), "hip_gru": BaselineConfig(kind="hip_gru", name="hip_gru")}
@@ -94,3 +105,39 @@ class HipGRU(nn.Module):
 
 def build(cfg: BaselineConfig) -> nn.Module:
     return {"mlp": MLP, "hip_gru": HipGRU}[cfg.kind](cfg)
+
+
+DECAYS = tuple(i / 20 for i in range(21))  # the grid the damped baseline's decays are fitted on
+FIT_WINDOWS = 10000
+
+
+def fit_damped(x: np.ndarray, y: np.ndarray, frames: int | None = None) -> dict[str, float | int]:
+    """The damped-velocity baseline fitted on training windows: for the pose and for the hip, the
+    decay (a grid of `DECAYS`) and, unless `frames` is given, the fit length (2..n_in frames) that
+    minimise its pose ADE and hip ADE (`stpotr.metrics.damped_velocity`'s keywords)."""
+    n = y.shape[1]
+    if len(x) > FIT_WINDOWS:  # a fixed random subset: the grid search is many passes
+        pick = np.sort(np.random.default_rng(0).choice(len(x), FIT_WINDOWS, replace=False))
+        x, y = x[pick], y[pick]
+    lengths = [frames] if frames else list(range(2, x.shape[1] + 1))
+    # The same numbers as metrics.damped_velocity, computed once per fit length.
+    rel_x, rel_y = x - x[:, :, :1], y - y[:, :, :1]
+    pose_target = (rel_y - rel_x[:, -1:])[:, :, 1:].reshape(len(x), n, -1)  # (B, N, 48)
+    hip_target = (y[:, :, 0] - x[:, -1:, 0])[..., :2]  # (B, N, 2)
+    best_pose, best_traj = (np.inf, 0.0, 0), (np.inf, 0.0, 0)
+    for f in lengths:
+        pv = metrics.slope(rel_x, f)[:, 1:].reshape(len(x), 1, -1)
+        hv = metrics.slope(x[:, :, :1], f)[:, 0, :2][:, None, :]
+        for d in DECAYS:
+            gain = np.cumsum(d ** np.arange(1, n + 1, dtype=np.float64))[None, :, None]
+            pe = float(np.linalg.norm(pose_target - gain * pv, axis=-1).mean())
+            # The hip's vertical offset is held (0) whatever the decay: only the plane counts here.
+            te = float(np.linalg.norm(hip_target - gain * hv, axis=-1).mean())
+            best_pose = min(best_pose, (pe, d, f))
+            best_traj = min(best_traj, (te, d, f))
+    return {
+        "pose_decay": best_pose[1],
+        "traj_decay": best_traj[1],
+        "frames": best_pose[2],
+        "traj_frames": best_traj[2],
+    }

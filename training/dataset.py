@@ -15,6 +15,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from stpotr import data as sd
+from stpotr.metrics import walking
+from training import walks
 
 N_IN, N_OUT = 5, 20
 VAL_FRACTION = 0.15
@@ -23,6 +25,18 @@ VAL_FRACTION = 0.15
 # the human of `stpotr demo`: held out so that the demo shows motion the model never saw.
 PERMISSIVE_TEST = ("climb/mocap_climb_seq_0", "deepmimic/0walk_forward")
 LAFAN1 = ("lafan1/test", "lafan1/test2")
+# Choosing a recipe (the `selection` protocol): these people are held out of training whole and
+# are the "new bodies" of validation (CMU's subject 01 and the C3D walker walk, DART's two do
+# not); the bundled default is then retrained with them (`permissive`).
+NEW_BODIES = (
+    "cmu/01_01",
+    "cmu/01_03",
+    "c3d/pyc3dsample_testsample",
+    "c3d/pyc3dsample_testsample2",
+    "c3d/dart_freeform",
+    "c3d/dart_squat",
+)
+STEADY_WALKS_PER_BODY = 30
 
 
 @dataclass
@@ -36,6 +50,31 @@ class Data:
     test_names: list[str] = field(default_factory=list)
     train_source: np.ndarray | None = None  # (len(train_x),) index into train_names of each window
     val_source: np.ndarray | None = None  # (len(val_x),) the same for validation
+    # Validation windows by group ("in-body": the last part of each training recording; "new
+    # bodies": people never trained on), each also as its walking slice; see `val_groups`.
+    new_body_x: np.ndarray | None = None
+    new_body_y: np.ndarray | None = None
+    new_body_names: list[str] = field(default_factory=list)
+    steady_x: np.ndarray | None = None  # the new bodies' steady walks (training/walks.py)
+    steady_y: np.ndarray | None = None
+    walk_names: list[str] = field(default_factory=list)  # the sources of the synthetic walks
+
+    def val_groups(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """name -> (x, y): in-body and new-body validation windows, all and walking."""
+        groups = {"in-body": (self.val_x, self.val_y)}
+        if self.new_body_x is not None and len(self.new_body_x):
+            assert self.new_body_y is not None
+            groups["new bodies"] = (self.new_body_x, self.new_body_y)
+        out = {}
+        for name, (x, y) in groups.items():
+            out[name] = (x, y)
+            w = walking(x)
+            if w.any():
+                out[f"{name}, walking"] = (x[w], y[w])
+        if self.steady_x is not None and len(self.steady_x):
+            assert self.steady_y is not None
+            out["new bodies, steady walks"] = (self.steady_x, self.steady_y)
+        return out
 
     def only_validating_on(self, prefix: str) -> Data:
         """The same data, validating (choosing the checkpoint) on recordings named `prefix`... only."""
@@ -73,20 +112,46 @@ def windows_of(joints: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
     return sd.make_windows(sd.resample_phases(joints, fps, 10.0), N_IN, N_OUT, stride=1)
 
 
-def build(train: list[str], test: list[str], mirror: bool = True, speeds: tuple[float, ...] = (1.0,)) -> Data:
-    """Windows of the named training recordings (see `build_from`)."""
-    return build_from([sd.load_recording(n) for n in train], test, mirror, speeds)
+@dataclass(frozen=True)
+class Options:
+    """How a protocol's training data is made (train.py's flags)."""
+
+    speeds: tuple[float, ...] = (1.0,)
+    walk_minutes: float = 0.0  # synthetic steered walks (training/walks.py) added to training
+    seed: int = 0
+    mirror: bool = True
 
 
-def build_from(
-    train: list[sd.Recording], test: list[str], mirror: bool = True, speeds: tuple[float, ...] = (1.0,)
+def build(
+    train: list[str], test: list[str], opts: Options = Options(), new_bodies: tuple[str, ...] = ()
 ) -> Data:
+    """Windows of the named training recordings (see `build_from`)."""
+    data = build_from([sd.load_recording(n) for n in train], test, opts)
+    if new_bodies:
+        recs = [sd.load_recording(n) for n in new_bodies]
+        data.new_body_x, data.new_body_y = windows_of_recordings(recs)
+        data.new_body_names = list(new_bodies)
+        # Their walking, looped by gait cycle and walked on steadily along gentle curves.
+        steady = walks.steady_walks(walks.sources_of(recs), STEADY_WALKS_PER_BODY, seed=0)
+        data.steady_x, data.steady_y = sd.make_windows(steady, N_IN, N_OUT, stride=1)
+    return data
+
+
+def windows_of_recordings(recs: list[sd.Recording]) -> tuple[np.ndarray, np.ndarray]:
+    parts = [windows_of(r.joints, r.fps) for r in recs]
+    return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
+
+
+def build_from(train: list[sd.Recording], test: list[str], opts: Options = Options()) -> Data:
     """Windows of the training recordings; the training part is also mirrored and replayed at each
-    of `speeds` (0.8: 0.8x as fast), validation only as recorded."""
+    of `opts.speeds` (0.8: 0.8x as fast), validation only as recorded. With `opts.walk_minutes`,
+    synthetic walks made from the walking in the training parts alone are added to training."""
+    speeds, mirror = opts.speeds, opts.mirror
     parts: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {"train": [], "val": []}
     val_names = []
     source: list[np.ndarray] = []
     val_source: list[np.ndarray] = []
+    train_parts: list[sd.Recording] = []
     for i, rec in enumerate(train):
         name = rec.name
         # DeepMimic loops are tiled copies of a 1-4 s clip: a time split would put the same motion
@@ -96,6 +161,7 @@ def build_from(
         if not tiled:
             val_names.append(name)
         segments = {"train": rec.joints[:cut], "val": rec.joints[cut:]}
+        train_parts.append(dataclasses.replace(rec, joints=rec.joints[:cut]))
         for split, joints in segments.items():
             if split == "val":
                 parts[split].append(windows_of(joints, rec.fps))
@@ -116,32 +182,57 @@ def build_from(
         return np.concatenate([p[i] for p in parts[split]], axis=0)
 
     names = [r.name for r in train]
+    walk_names: list[str] = []
+    if opts.walk_minutes > 0:
+        # Walks from the training parts only: validation frames never reach training.
+        srcs = walks.sources_of([r for r in train_parts if not r.name.startswith("lafan1/")])
+        walk_names = [w.name for w in srcs]
+        made = walks.synthetic_walks(srcs, opts.walk_minutes, opts.seed)
+        names.append("walks/")
+        for rec in made:
+            parts["train"].append(windows_of(rec.joints, rec.fps))
+            if mirror:
+                parts["train"].append(windows_of(sd.mirror(rec.joints), rec.fps))
+        while len(source) < len(parts["train"]):
+            source.append(np.full(len(parts["train"][len(source)][0]), len(names) - 1))
     data = Data(cat("train", 0), cat("train", 1), cat("val", 0), cat("val", 1), names, val_names, test)
     data.train_source = np.concatenate(source)
     data.val_source = np.concatenate(val_source)
+    data.walk_names = walk_names
     return data
 
 
-def permissive(speeds: tuple[float, ...] = (1.0,)) -> Data:
-    names = [r.name for r in sd.list_recordings(permissive_only=True) if r.name not in PERMISSIVE_TEST]
-    return build(names, list(PERMISSIVE_TEST), speeds=speeds)
+def permissive_names() -> list[str]:
+    """Every permissive recording but the held-out test takes: the bundled default's training."""
+    return [r.name for r in sd.list_recordings(permissive_only=True) if r.name not in PERMISSIVE_TEST]
 
 
-def lafan1_in_domain(speeds: tuple[float, ...] = (1.0,)) -> Data:
+def permissive(opts: Options = Options()) -> Data:
+    return build(permissive_names(), list(PERMISSIVE_TEST), opts)
+
+
+def selection(opts: Options = Options()) -> Data:
+    """Choosing a recipe: `permissive` without the NEW_BODIES, which validate (with the in-body
+    tails); LAFAN1 and the permissive test takes play no part."""
+    names = [n for n in permissive_names() if n not in NEW_BODIES]
+    return build(names, list(PERMISSIVE_TEST), opts, new_bodies=NEW_BODIES)
+
+
+def lafan1_in_domain(opts: Options = Options()) -> Data:
     """LAFAN1 in-domain protocol: the permissive training data plus LAFAN1 `test` (its last 15 % held
     out for validation), tested on LAFAN1 `test2`. Weights made this way are CC BY-NC-ND: never ship them."""
     # Only the climbing take is held out here: the test set is LAFAN1 `test2`.
     held = PERMISSIVE_TEST[:1]
     names = [r.name for r in sd.list_recordings(permissive_only=True) if r.name not in held]
-    return build([*names, LAFAN1[0]], [LAFAN1[1]], speeds=speeds)
+    return build([*names, LAFAN1[0]], [LAFAN1[1]], opts)
 
 
-def h36m(speeds: tuple[float, ...] = (1.0,), path: str | None = None) -> Data:
+def h36m(opts: Options = Options(), path: str | None = None) -> Data:
     """The paper's Human3.6M protocol: train S1 S5 S6 S7 S8 (the last 15 % of each take held out for
     validation), test S9 S11, 10 Hz, 5 in / 20 out. `path` (or $STPOTR_H36M) is the user's
     VideoPose3D `data_3d_h36m.npz`; licence-gated, never shipped."""
     train, test = sd.split_h36m(sd.load_h36m(h36m_file(path)))
-    return build_from(train, [r.name for r in test], speeds=speeds)
+    return build_from(train, [r.name for r in test], opts)
 
 
 def h36m_file(path: str | None) -> str:
@@ -154,13 +245,18 @@ def h36m_file(path: str | None) -> str:
     return path
 
 
-DATASETS = {"permissive": permissive, "lafan1_in_domain": lafan1_in_domain, "h36m": h36m}
+DATASETS = {
+    "permissive": permissive,
+    "selection": selection,
+    "lafan1_in_domain": lafan1_in_domain,
+    "h36m": h36m,
+}
 
 
-def load(name: str, speeds: tuple[float, ...] = (1.0,), h36m_path: str | None = None) -> Data:
+def load(name: str, opts: Options = Options(), h36m_path: str | None = None) -> Data:
     if name == "h36m":
-        return h36m(speeds, h36m_path)
-    return DATASETS[name](speeds)
+        return h36m(opts, h36m_path)
+    return DATASETS[name](opts)
 
 
 def test_sets(name: str, h36m_path: str | None = None) -> list[tuple[str, list[sd.Recording]]]:

@@ -6,9 +6,10 @@
 
 Writes `<out>/<name>.md` and `.json`, `<name>_horizon.png` (error against horizon) and
 `<name>_skeletons.png` (predicted skeletons against the truth, like the paper's Figure 3); `<name>`
-is `accuracy_<protocol>` unless `--name` says otherwise. Zero and constant velocity are always
-scored. STPOTR weights run through the installed Rust core (`stpotr.Predictor`, the product path);
-the learned baselines through PyTorch.
+is `accuracy_<protocol>` unless `--name` says otherwise. The baselines of `stpotr.metrics` (zero,
+constant and fitted velocity; the damped velocity, fitted on the training data) are always scored,
+on all windows and on the walking ones. STPOTR weights run through the installed Rust core
+(`stpotr.Predictor`, the product path); the learned baselines through PyTorch.
 
 Every window of every 10 Hz phase (stride 1) of each held-out recording is scored. Metrics
 (`stpotr.metrics`), in metres: trajectory = 3D hip position; pose = hip-relative joints, as the
@@ -32,7 +33,7 @@ from safetensors import safe_open
 import stpotr
 from stpotr import data as sd
 from stpotr import metrics
-from training import dataset, export, reference
+from training import baselines, dataset, export, reference
 
 N_IN, N_OUT = 5, 20
 NOISE_LEVELS_M = (0.0, 0.01, 0.02, 0.05)
@@ -78,15 +79,34 @@ def load_method(name: str, spec: str) -> Method:
     return Method(name, lambda x: predictor.predict(x).joints, source)
 
 
-def builtin_methods() -> list[Method]:
-    return [
-        Method("zero velocity", lambda x: metrics.zero_velocity(x, N_OUT), "last observed frame held"),
-        Method(
-            "constant velocity",
-            lambda x: metrics.constant_velocity(x, N_OUT),
-            "every joint keeps its last velocity",
-        ),
-    ]
+def builtin_methods(damped: dict[str, Any] | None = None, damped_source: str = "") -> list[Method]:
+    """The simple baselines of every table (`stpotr.metrics.baselines`); the damped velocity when
+    its fitted parameters are given."""
+    out = []
+    for name in metrics.baselines(np.zeros((1, N_IN, 17, 3)), N_OUT, damped):
+        source = metrics.BASELINE_SOURCES[name] + (
+            f" ({damped_source}: {damped})" if name == metrics.DAMPED else ""
+        )
+        out.append(
+            Method(name, lambda x, name=name: metrics.baselines(x, N_OUT, damped)[name], source)  # type: ignore[misc]
+        )
+    return out
+
+
+def damped_params(methods_specs: list[str], protocol: str) -> tuple[dict[str, Any], str]:
+    """The damped baseline's parameters: fitted on the training windows of the first weights file
+    that stores them (train.py does), else fitted here on the protocol's training data."""
+    for spec in methods_specs:
+        path = stpotr.Predictor.load().path if spec == "bundled" else Path(spec)
+        with safe_open(str(path), framework="np") as f:
+            training = json.loads((f.metadata() or {}).get("training", "{}"))
+        if training.get("damped_baseline"):
+            return training["damped_baseline"], f"fitted on the training windows of `{path.name}`"
+    train = {"cross_dataset": "permissive", "lafan1_in_domain_val": "lafan1_in_domain"}.get(
+        protocol, protocol
+    )
+    data = dataset.load(train)
+    return baselines.fit_damped(data.train_x, data.train_y), f"fitted on the `{train}` training windows"
 
 
 def windows(recordings: list[sd.Recording]) -> tuple[np.ndarray, np.ndarray]:
@@ -101,14 +121,42 @@ def per_frame(pred: np.ndarray, y: np.ndarray) -> dict[str, list[float]]:
     return {k: v.mean(axis=0).tolist() for k, v in metrics.frame_errors(pred, y).items()}
 
 
-def score(methods: list[Method], x: np.ndarray, y: np.ndarray, x_seen: np.ndarray | None = None) -> dict:
-    """Each method's summary and per-frame errors; `x_seen` (noisy history) is what the methods see."""
+def score(
+    methods: list[Method],
+    x: np.ndarray,
+    y: np.ndarray,
+    x_seen: np.ndarray | None = None,
+    keep: np.ndarray | None = None,
+) -> dict:
+    """Each method's summary and per-frame errors; `x_seen` (noisy history) is what the methods see;
+    `keep`: a mask of the windows to score."""
     seen = x if x_seen is None else x_seen
+    if keep is not None:
+        seen, y = seen[keep], y[keep]
     out = {}
     for m in methods:
         pred = predict_all(m, seen)
         out[m.name] = {"summary": metrics.summarise(pred, y), "per_frame": per_frame(pred, y)}
     return out
+
+
+def targets_table(by_slice: dict[str, dict], pose_ok: dict[str, bool]) -> list[str]:
+    """The issue's numbers per slice: 2 s hip error, pose ADE, and both at 0.1 s and 0.5 s."""
+    lines = [
+        "| slice | method | hip FDE 2 s | pose ADE | hip @0.1s | hip @0.5s | pose @0.1s | pose @0.5s |",
+        "|---" * 8 + "|",
+    ]
+    for slice_name, (count, res) in by_slice.items():
+        for name, r in res.items():
+            s, f = r["summary"], r["per_frame"]
+            pose = [f"{s['pose_ade']:.3f}", f"{f['pose'][0]:.3f}", f"{f['pose'][4]:.3f}"]
+            if not pose_ok[name]:
+                pose = ["(held)"] * 3
+            lines.append(
+                f"| {slice_name} ({count}) | {name} | {s['trajectory_fde']:.3f} | {pose[0]} | "
+                f"{f['trajectory'][0]:.3f} | {f['trajectory'][4]:.3f} | {pose[1]} | {pose[2]} |"
+            )
+    return lines + [""]
 
 
 def noise_study(methods: list[Method], x: np.ndarray, y: np.ndarray, seed: int = 0) -> dict:
@@ -277,12 +325,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--note", default="", help="a sentence for the top of the Markdown file")
     args = ap.parse_args(argv)
 
-    methods = builtin_methods()
+    specs = []
     for item in args.model:
         name, sep, spec = item.partition("=")
         if not sep:
             ap.error(f"--model {item!r}: expected NAME=SPEC")
-        methods.append(load_method(name, spec))
+        specs.append((name, spec))
+    damped, damped_source = damped_params([spec for _, spec in specs], args.protocol)
+    methods = builtin_methods(damped, damped_source)
+    methods += [load_method(name, spec) for name, spec in specs]
     pose_ok = {m.name: m.pose for m in methods}
     sets = dataset.test_sets(args.protocol, args.h36m)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -309,9 +360,23 @@ def main(argv: list[str] | None = None) -> int:
     for set_name, recordings in sets:
         x, y = windows(recordings)
         print(f"{set_name}: {len(x)} windows", file=sys.stderr)
+        walk = metrics.walking(x)
         res: dict[str, Any] = {"windows": len(x), "main": score(methods, x, y)}
+        res["walking_windows"] = int(walk.sum())
+        res["walking"] = score(methods, x, y, keep=walk) if walk.any() else {}
         main_results[set_name] = res["main"]
-        md += [f"## {set_name} ({len(x)} windows)", "", *main_tables(res["main"], pose_ok)]
+        slices = {"all": (len(x), res["main"])}
+        if walk.any():
+            slices["walking"] = (int(walk.sum()), res["walking"])
+        md += [
+            f"## {set_name} ({len(x)} windows, {int(walk.sum())} walking)",
+            "",
+            "**the targets**: all windows and the walking ones "
+            f"(observed hip >= {metrics.WALKING_SPEED} m/s), metres",
+            "",
+            *targets_table(slices, pose_ok),
+            *main_tables(res["main"], pose_ok),
+        ]
         if args.noise_study:
             res["noise"] = noise_study(methods, x, y)
             md += [

@@ -9,17 +9,37 @@ file is the specification. Steps, for a history of M frames and any number of fr
    degrees; cos/sin come from normalising that vector (no trigonometry, so Rust and numpy agree to
    the last bit). If it is shorter than 1e-9 m the rotation is the identity.
 3. trajectory = hip (3 values); pose = the 16 other joints minus the hip of the same frame (48).
-4. z-score each with the training-split statistics.
+4. With canonical bones on, every bone (PARENTS[j] -> j) is scaled by `bone_factors`: the
+   training bodies' mean length over this person's, measured as the mean over the observed frames
+   (clipped to [1/3, 3]; 1 for a bone shorter than 1e-6 m), rebuilt outward from the hip. The
+   model sees every person with the same proportions; the prediction gets the person's back (the
+   exact inverse).
+5. z-score each with the training-split statistics.
+
+The network predicts a residual over a prior (`priors`): the pose over the last observed pose
+moved on by its velocity, the hip over the last hip moved on by its ground-plane velocity, each
+velocity a least-squares slope over the last `pose_prior_frames` / `prior_frames` observed frames,
+damped per frame by `pose_prior_decay` / `traj_prior_decay` (0: held still, the paper's
+parameterisation; 1: constant velocity). With `residual_ramp` R > 0 the network's residual (its
+output minus the last observed frame, in metres) is scaled by min(1, (k + 1) / R) at output frame
+k: the prediction starts where the person is and the network's noise cannot move its first
+frames. Prior and ramp apply after de-normalising (and before restoring the bone lengths):
+
+    pred_k = last + ramp_k (denormalise(output_k) - last) + prior_k
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 RHIP, LHIP = 1, 4
 STD_FLOOR = 1e-3  # metres: a dimension that never moves must not blow up the normalisation
+PARENTS = (-1, 0, 1, 2, 0, 4, 5, 0, 7, 8, 9, 8, 11, 12, 8, 14, 15)  # stpotr.data.PARENTS
+MIN_BONE = 1e-6  # m: a shorter bone has no length to rescale
+BONE_FACTOR_RANGE = (1.0 / 3.0, 3.0)
 
 
 @dataclass(frozen=True)
@@ -28,21 +48,17 @@ class Stats:
     pose_std: np.ndarray
     traj_mean: np.ndarray  # (3,)
     traj_std: np.ndarray
+    bone_lengths: np.ndarray | None = field(default=None)  # (16,) for joints 1..16: canonical bones
 
     def to_dict(self) -> dict[str, list[float]]:
-        return {
-            k: [float(x) for x in getattr(self, k)]
-            for k in ("pose_mean", "pose_std", "traj_mean", "traj_std")
-        }
+        keys = ["pose_mean", "pose_std", "traj_mean", "traj_std"]
+        keys += ["bone_lengths"] if self.bone_lengths is not None else []
+        return {k: [float(x) for x in getattr(self, k)] for k in keys}
 
     @classmethod
-    def from_dict(cls, d: dict[str, list[float]]) -> Stats:
-        return cls(
-            **{
-                k: np.asarray(d[k], dtype=np.float64)
-                for k in ("pose_mean", "pose_std", "traj_mean", "traj_std")
-            }
-        )
+    def from_dict(cls, d: dict[str, Any]) -> Stats:
+        keys = ("pose_mean", "pose_std", "traj_mean", "traj_std", "bone_lengths")
+        return cls(**{k: np.asarray(d[k], dtype=np.float64) for k in keys if k in d})
 
     @classmethod
     def identity(cls) -> Stats:
@@ -85,6 +101,147 @@ def to_world(pose: np.ndarray, traj: np.ndarray, origin: np.ndarray, cs: np.ndar
     return w + origin[:, None, None, :]
 
 
+@dataclass(frozen=True)
+class FrameConfig:
+    """The model-frame fields of a model's config (STPOTR's or a baseline's)."""
+
+    canonical_frame: bool = True
+    canonical_bones: bool = False
+    pose_prior_decay: float = 0.0
+    traj_prior_decay: float = 0.0
+    prior_frames: int = 2
+    pose_prior_frames: int = 2
+    residual_ramp: int = 0
+
+    @classmethod
+    def of(cls, cfg: object) -> FrameConfig:
+        return cls(**{k: getattr(cfg, k) for k in cls.__dataclass_fields__ if hasattr(cfg, k)})
+
+
+def bone_lengths(pose: np.ndarray) -> np.ndarray:
+    """Mean bone lengths over the frames of model-frame poses (B, T, 48) -> (B, 16)."""
+    q = pose.reshape(*pose.shape[:2], 16, 3)
+    parent = np.stack([np.zeros_like(q[:, :, 0]) if p == 0 else q[:, :, p - 1] for p in PARENTS[1:]], 2)
+    return np.sqrt(((q - parent) ** 2).sum(-1)).mean(axis=1)
+
+
+def bone_factors(pose_history: np.ndarray, canonical: np.ndarray) -> np.ndarray:
+    """Per-sample factors (B, 16) that give the observed person the canonical bone lengths."""
+    length = bone_lengths(pose_history)
+    ok = length >= MIN_BONE
+    f = np.where(ok, canonical / np.where(ok, length, 1.0), 1.0)
+    return np.clip(f, *BONE_FACTOR_RANGE)
+
+
+def scale_pose(pose: np.ndarray, factors: np.ndarray) -> np.ndarray:
+    """Every bone of model-frame poses (B, T, 48) times `factors` (B, 16), rebuilt from the hip."""
+    q = pose.reshape(*pose.shape[:2], 16, 3)
+    out = np.empty_like(q)
+    for j in range(16):
+        p = PARENTS[j + 1] - 1  # index of the parent in the pose (-1: the hip, at the origin)
+        bone = q[:, :, j] - (q[:, :, p] if p >= 0 else 0.0)
+        out[:, :, j] = (out[:, :, p] if p >= 0 else 0.0) + factors[:, None, j, None] * bone
+    return out.reshape(pose.shape)
+
+
+def prior_gain(decay: float, n_out: int) -> np.ndarray:
+    """(n_out,): frames of velocity travelled by output frame k: sum of decay^i for i = 1..k."""
+    gain = np.zeros(n_out)
+    acc, power = 0.0, 1.0
+    for k in range(n_out):
+        power *= decay
+        acc += power
+        gain[k] = acc
+    return gain
+
+
+def slope(x: np.ndarray, frames: int) -> np.ndarray:
+    """Least-squares velocity per frame over the last `frames` frames of (B, M, D) -> (B, D)."""
+    tail = x[:, -frames:]
+    tau = np.arange(frames, dtype=np.float64) - (frames - 1) / 2.0
+    centred = tail - tail.mean(axis=1, keepdims=True)
+    return (tau[None, :, None] * centred).sum(axis=1) / float((tau * tau).sum())
+
+
+def priors(
+    pose_hist: np.ndarray, traj_hist: np.ndarray, fc: FrameConfig, n_out: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """What the prior adds to the held last frame: pose (B, N, 48) and hip (B, N, 3), model frame."""
+    b = len(pose_hist)
+    dp, dt = np.zeros((b, n_out, pose_hist.shape[-1])), np.zeros((b, n_out, 3))
+    if fc.pose_prior_decay > 0:
+        gain = prior_gain(fc.pose_prior_decay, n_out)[:, None]
+        dp = slope(pose_hist, fc.pose_prior_frames)[:, None, :] * gain
+    if fc.traj_prior_decay > 0:
+        v = slope(traj_hist, fc.prior_frames)
+        v[:, 2] = 0.0  # the ground plane only: a gait's vertical bob does not extrapolate
+        dt = v[:, None, :] * prior_gain(fc.traj_prior_decay, n_out)[:, None]
+    return dp, dt
+
+
+@dataclass
+class Prepared:
+    """One batch's per-sample frame: what `finish` needs to take a prediction back to the world."""
+
+    origin: np.ndarray  # (B, 3)
+    cs: np.ndarray  # (B, 2)
+    factors: np.ndarray | None  # (B, 16) bone factors, None without canonical bones
+    prior_pose: np.ndarray  # (B, N, 48)
+    prior_traj: np.ndarray  # (B, N, 3)
+    last_pose: np.ndarray  # (B, 1, 48): the last observed pose, model frame (the hip's is 0)
+    ramp: np.ndarray | None  # (N,) the residual's scale per output frame; None: 1 everywhere
+
+
+def ramp(frames: int, n_out: int) -> np.ndarray | None:
+    """min(1, (k + 1) / frames) for output frames k; None when off (frames = 0)."""
+    if frames <= 0:
+        return None
+    return np.minimum(1.0, (np.arange(n_out) + 1.0) / frames)
+
+
+def prepare(
+    history: np.ndarray, fc: FrameConfig, stats: Stats, n_out: int
+) -> tuple[Prepared, np.ndarray, np.ndarray]:
+    """World history (B, M, 17, 3) -> its frame and the normalised model input (pose, traj)."""
+    origin, cs = transform(history, fc.canonical_frame)
+    pose, traj = to_model(history, origin, cs)
+    factors = None
+    if fc.canonical_bones:
+        if stats.bone_lengths is None:
+            raise ValueError("canonical bones need the canonical bone_lengths in the stats")
+        factors = bone_factors(pose, stats.bone_lengths)
+        pose = scale_pose(pose, factors)
+    dp, dt = priors(pose, traj, fc, n_out)
+    prep = Prepared(origin, cs, factors, dp, dt, pose[:, -1:].copy(), ramp(fc.residual_ramp, n_out))
+    return prep, *normalise(pose, traj, stats)
+
+
+def targets(future: np.ndarray, prep: Prepared, stats: Stats) -> tuple[np.ndarray, np.ndarray]:
+    """World future (B, N, 17, 3) -> the normalised targets of the network (training)."""
+    pose, traj = to_model(future, prep.origin, prep.cs)
+    if prep.factors is not None:
+        pose = scale_pose(pose, prep.factors)
+    pose, traj = pose - prep.prior_pose, traj - prep.prior_traj
+    if prep.ramp is not None:  # the inverse of finish's ramp
+        r = prep.ramp[None, :, None]
+        pose = prep.last_pose + (pose - prep.last_pose) / r
+        traj = traj / r
+    return normalise(pose, traj, stats)
+
+
+def finish(pose: np.ndarray, traj: np.ndarray, prep: Prepared, stats: Stats) -> np.ndarray:
+    """Normalised network output (B, N, 48), (B, N, 3) -> world joints (B, N, 17, 3)."""
+    p, t = denormalise(pose, traj, stats)
+    if prep.ramp is not None:
+        r = prep.ramp[None, :, None]
+        p = prep.last_pose + r * (p - prep.last_pose)
+        t = r * t
+    p, t = p + prep.prior_pose, t + prep.prior_traj
+    if prep.factors is not None:
+        p = scale_pose(p, 1.0 / prep.factors)
+    return to_world(p, t, prep.origin, prep.cs)
+
+
 def normalise(pose: np.ndarray, traj: np.ndarray, stats: Stats) -> tuple[np.ndarray, np.ndarray]:
     return (pose - stats.pose_mean) / stats.pose_std, (traj - stats.traj_mean) / stats.traj_std
 
@@ -93,14 +250,21 @@ def denormalise(pose: np.ndarray, traj: np.ndarray, stats: Stats) -> tuple[np.nd
     return pose * stats.pose_std + stats.pose_mean, traj * stats.traj_std + stats.traj_mean
 
 
-def compute_stats(x: np.ndarray, y: np.ndarray, canonical: bool) -> Stats:
-    """Statistics of the model-frame windows (observed and future frames) of the training split."""
-    origin, cs = transform(x, canonical)
+def compute_stats(x: np.ndarray, y: np.ndarray, fc: FrameConfig | bool) -> Stats:
+    """Statistics of the model-frame windows (observed and future frames) of the training split;
+    with canonical bones, the canonical lengths (the mean person's) and the retargeted poses'."""
+    fc = fc if isinstance(fc, FrameConfig) else FrameConfig(canonical_frame=fc)
+    origin, cs = transform(x, fc.canonical_frame)
     pose, traj = to_model(np.concatenate([x, y], axis=1), origin, cs)
+    lengths = None
+    if fc.canonical_bones:
+        lengths = bone_lengths(pose[:, : x.shape[1]]).mean(axis=0)
+        pose = scale_pose(pose, bone_factors(pose[:, : x.shape[1]], lengths))
     pose, traj = pose.reshape(-1, pose.shape[-1]), traj.reshape(-1, 3)
     return Stats(
         pose.mean(0),
         np.maximum(pose.std(0), STD_FLOOR),
         traj.mean(0),
         np.maximum(traj.std(0), STD_FLOOR),
+        lengths,
     )

@@ -48,12 +48,21 @@ VARIANTS: dict[str, dict[str, object]] = {
     "no_end_attention": {"end_attention": False, **ONE_LAYER},
     "post_norm": {"norm": "post", "enc_layers": 2, "dec_layers": 2},
     "no_canonical_frame": {"canonical_frame": False, **ONE_LAYER},
+    "frame_priors": {
+        "canonical_bones": True,
+        "pose_prior_decay": 0.6,
+        "traj_prior_decay": 1.0,
+        "prior_frames": 5,
+        "pose_prior_frames": 3,
+        "residual_ramp": 4,
+        **ONE_LAYER,
+    },
 }
 
 
 def write(cfg: Config, seed: int, directory: Path, name: str, batch: int = 3) -> None:
     model = random_model(cfg, seed)
-    stats = random_stats(seed)
+    stats = random_stats(seed, bones=cfg.canonical_bones)
     save(model, stats, directory / f"{name}.safetensors", training={"fixture": name, "seed": seed})
     history = random_history(batch, seed)
     output = predict_world(model, stats, history)

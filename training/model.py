@@ -47,6 +47,19 @@ class JsonConfig:
         return dataclasses.replace(self, **changes)  # type: ignore[type-var]
 
 
+def check_frame_fields(cfg: object) -> None:
+    """The model-frame fields shared by STPOTR's and the baselines' configs."""
+    for name in ("pose_prior_decay", "traj_prior_decay"):
+        if not 0.0 <= getattr(cfg, name) <= 1.0:
+            raise ValueError(f"{name} must be in [0, 1], got {getattr(cfg, name)}")
+    n_in = cfg.n_in  # type: ignore[attr-defined]
+    for decay, frames in (("traj_prior_decay", "prior_frames"), ("pose_prior_decay", "pose_prior_frames")):
+        if getattr(cfg, decay) > 0 and not 2 <= getattr(cfg, frames) <= n_in:
+            raise ValueError(f"{frames} must be in 2..n_in, got {getattr(cfg, frames)}")
+    if not 0 <= cfg.residual_ramp <= cfg.n_out:  # type: ignore[attr-defined]
+        raise ValueError(f"residual_ramp must be in 0..n_out, got {cfg.residual_ramp}")  # type: ignore[attr-defined]
+
+
 @dataclass(frozen=True)
 class Config(JsonConfig):
     """Everything that fixes the weights' shapes and the forward pass (serialised into the weights file)."""
@@ -70,6 +83,13 @@ class Config(JsonConfig):
     end_attention: bool = True
     norm: Norm = "pre"
     canonical_frame: bool = True  # translate to the last observed hip, rotate the heading to +x
+    # The model frame's priors and bone retargeting (training/frame.py; defaults: the paper's).
+    canonical_bones: bool = False  # every person seen with the training bodies' mean proportions
+    pose_prior_decay: float = 0.0  # pose: residual over its damped velocity (0: the last pose)
+    traj_prior_decay: float = 0.0  # hip: residual over its damped ground velocity (0: held still)
+    prior_frames: int = 2  # the hip's velocity: a least-squares slope over this many last frames
+    pose_prior_frames: int = 2  # the pose's
+    residual_ramp: int = 0  # the network's residual grows to full over this many output frames
     pe_alpha: float = 10.0
     pe_beta: float = 500.0
     ln_eps: float = 1e-5
@@ -82,6 +102,7 @@ class Config(JsonConfig):
             raise ValueError(f"unknown shared_attention {self.shared_attention!r}")
         if self.norm not in ("pre", "post"):
             raise ValueError(f"unknown norm {self.norm!r}")
+        check_frame_fields(self)
 
     @property
     def n_pose(self) -> int:

@@ -14,11 +14,9 @@ def predict_world(model: STPOTR, stats: frame.Stats, history: np.ndarray) -> np.
     """World history (B, M, 17, 3) -> predicted world joints (B, N, 17, 3), float64."""
     model.eval()
     history = np.asarray(history, dtype=np.float64)
-    origin, cs = frame.transform(history, model.cfg.canonical_frame)
-    pose, traj = frame.normalise(*frame.to_model(history, origin, cs), stats)
+    prep, pose, traj = frame.prepare(history, frame.FrameConfig.of(model.cfg), stats, model.cfg.n_out)
     pose_out, traj_out = model(torch.from_numpy(pose).float(), torch.from_numpy(traj).float())
-    p, t = frame.denormalise(pose_out[-1].double().numpy(), traj_out[-1].double().numpy(), stats)
-    return frame.to_world(p, t, origin, cs)
+    return frame.finish(pose_out[-1].double().numpy(), traj_out[-1].double().numpy(), prep, stats)
 
 
 def random_model(cfg: Config, seed: int) -> STPOTR:
@@ -38,10 +36,15 @@ def random_model(cfg: Config, seed: int) -> STPOTR:
     return model.eval()
 
 
-def random_stats(seed: int) -> frame.Stats:
+def random_stats(seed: int, bones: bool = False) -> frame.Stats:
+    """Random statistics; with `bones`, canonical bone lengths too (for canonical-bone configs)."""
     rng = np.random.default_rng(seed)
     return frame.Stats(
-        rng.normal(0, 0.2, 48), rng.uniform(0.05, 0.4, 48), rng.normal(0, 0.1, 3), rng.uniform(0.1, 0.6, 3)
+        rng.normal(0, 0.2, 48),
+        rng.uniform(0.05, 0.4, 48),
+        rng.normal(0, 0.1, 3),
+        rng.uniform(0.1, 0.6, 3),
+        rng.uniform(0.1, 0.5, 16) if bones else None,
     )
 
 

@@ -31,6 +31,7 @@ from torch import distributed as dist
 from torch import nn
 from tqdm import tqdm
 
+from stpotr import metrics
 from stpotr.data import BONE_GROUPS, scale_bones
 from training import baselines, dataset, export, frame
 from training.model import ABLATIONS, CONFIGS, STPOTR
@@ -46,22 +47,55 @@ class Batch:
 
 
 def to_model_frame(
-    x: np.ndarray, y: np.ndarray, stats: frame.Stats, canonical: bool, device: str = "cpu"
+    x: np.ndarray, y: np.ndarray, stats: frame.Stats, fc: frame.FrameConfig, device: str = "cpu"
 ) -> Batch:
-    """World windows -> normalised model-frame tensors, with the transform taken from the history only."""
-    origin, cs = frame.transform(x, canonical)
-    px, tx = frame.normalise(*frame.to_model(x, origin, cs), stats)
-    py, ty = frame.normalise(*frame.to_model(y, origin, cs), stats)
+    """World windows -> normalised model-frame tensors (the targets: residuals over the priors),
+    with the transform taken from the history only."""
+    prep, px, tx = frame.prepare(x, fc, stats, y.shape[1])
+    py, ty = frame.targets(y, prep, stats)
     f = lambda a: torch.from_numpy(a).float().to(device)  # noqa: E731
     return Batch(f(px), f(tx), f(py), f(ty))
 
 
-def augment(
-    x: np.ndarray, y: np.ndarray, rng: np.random.Generator, noise: float, bone_scale: float, turn: float = 0.0
+def swap_styles(
+    x: np.ndarray, y: np.ndarray, rng: np.random.Generator, share: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Random body proportions (one draw per window, past and future alike: the same person),
-    the body turned away from its path (`turn`: the fraction of windows), and pose-estimator noise
-    on the observed frames only (the future is the truth the robot wants)."""
+    """For `share` of the windows, the body (hip-relative joints, past and future) of another
+    window carried along this window's own hip path, turned to this window's heading: how fast a
+    person goes must not be read from whose body it is."""
+    pick = np.flatnonzero(rng.random(len(x)) < share)
+    if len(pick) == 0:
+        return x, y
+    donor = rng.integers(0, len(x), len(pick))
+    joints = np.concatenate([x, y], axis=1)
+    _, cs = frame.transform(x, True)
+    # rotation from the donor's heading to the window's: R(a - b) as cos/sin of the difference
+    c = cs[pick, 0] * cs[donor, 0] + cs[pick, 1] * cs[donor, 1]
+    s = cs[pick, 1] * cs[donor, 0] - cs[pick, 0] * cs[donor, 1]
+    rel = joints[donor] - joints[donor][:, :, :1]
+    c, s = c[:, None, None], s[:, None, None]
+    turned = np.stack([c * rel[..., 0] - s * rel[..., 1], s * rel[..., 0] + c * rel[..., 1], rel[..., 2]], -1)
+    out = joints.copy()
+    out[pick] = turned + joints[pick][:, :, :1]
+    m = x.shape[1]
+    return out[:, :m], out[:, m:]
+
+
+def augment(
+    x: np.ndarray,
+    y: np.ndarray,
+    rng: np.random.Generator,
+    noise: float,
+    bone_scale: float,
+    turn: float = 0.0,
+    swap: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Another window's body on this one's path (`swap`: the fraction of windows), random body
+    proportions (one draw per window, past and future alike: the same person), the body turned
+    away from its path (`turn`: the fraction of windows), and pose-estimator noise on the observed
+    frames only (the future is the truth the robot wants)."""
+    if swap > 0:
+        x, y = swap_styles(x, y, rng, swap)
     if turn > 0:
         # People side-step, back up and walk crabwise; most of our recordings walk where they face.
         # Turning every frame's body about its own hip by one random yaw keeps the hip path and the
@@ -111,13 +145,70 @@ def loss_fn(
     return torch.stack(layers).mean()
 
 
+# A validation group with fewer windows is reported but not scored (too noisy to choose by).
+MIN_SCORED_WINDOWS = 200
+
+
+@dataclass
+class ValGroup:
+    """Validation windows of one group and the numbers of the baselines on them."""
+
+    x: np.ndarray
+    y: np.ndarray
+    best_traj_fde: float  # the best of zero, constant and fitted velocity
+    zero_pose_ade: float
+
+
+def val_groups(data: dataset.Data) -> dict[str, ValGroup]:
+    out = {}
+    for name, (x, y) in data.val_groups().items():
+        traj = [
+            metrics.summarise(f(x, y.shape[1]), y)["trajectory_fde"]
+            for f in (metrics.zero_velocity, metrics.constant_velocity, metrics.fitted_velocity)
+        ]
+        zero = metrics.summarise(metrics.zero_velocity(x, y.shape[1]), y)["pose_ade"]
+        out[name] = ValGroup(x, y, min(traj), zero)
+    return out
+
+
 @torch.no_grad()
-def validate(model: nn.Module, b: Batch, scale: tuple[torch.Tensor, ...]) -> float:
-    """Pose ADE (48-norm) + trajectory ADE in metres on the validation split (model frame)."""
+def validate(
+    model: nn.Module, stats: frame.Stats, groups: dict[str, ValGroup], device: str
+) -> tuple[float, dict[str, dict[str, float]]]:
+    """The selection score and its parts. Per group (in-body / new bodies, all / walking): the 2 s
+    hip error over the best of zero, constant and fitted velocity, and the pose ADE over zero
+    velocity's, in the world frame; the score is the mean of these ratios over the groups of at
+    least MIN_SCORED_WINDOWS windows, or all if none is that big (below 1: better than the
+    baselines)."""
     model.eval()
-    pose_out, traj_out = model(b.pose, b.traj)
+    fc = frame.FrameConfig.of(model.cfg)
+    parts: dict[str, dict[str, float]] = {}
+    ratios: list[tuple[bool, float, float]] = []
+    for name, g in groups.items():
+        preds = []
+        for i in range(0, len(g.x), 2048):
+            prep, px, tx = frame.prepare(g.x[i : i + 2048], fc, stats, g.y.shape[1])
+            f = lambda a: torch.from_numpy(a).float().to(device)  # noqa: E731
+            pose_out, traj_out = model(f(px), f(tx))
+            preds.append(
+                frame.finish(
+                    pose_out[-1].double().cpu().numpy(), traj_out[-1].double().cpu().numpy(), prep, stats
+                )
+            )
+        s = metrics.summarise(np.concatenate(preds), g.y)
+        traj_r, pose_r = s["trajectory_fde"] / g.best_traj_fde, s["pose_ade"] / g.zero_pose_ade
+        parts[name] = {
+            "trajectory_fde": s["trajectory_fde"],
+            "pose_ade": s["pose_ade"],
+            "trajectory_fde_ratio": traj_r,
+            "pose_ade_ratio": pose_r,
+            "windows": len(g.x),
+        }
+        ratios.append((len(g.x) >= MIN_SCORED_WINDOWS, traj_r, pose_r))
     model.train()
-    return float(error_m(pose_out[-1], traj_out[-1], b, scale))
+    # Too little validation data for any group to count (tests): every group counts.
+    scored = [r for ok, *rs in ratios if ok for r in rs] or [r for _, *rs in ratios for r in rs]
+    return float(np.mean(scored)), parts
 
 
 def lr_at(step: int, base: float, warmup: int, total: int) -> float:
@@ -188,6 +279,17 @@ def main(argv: list[str] | None = None) -> None:
         "--turn", type=float, default=0.0, help="fraction of windows with the body turned off its path"
     )
     ap.add_argument(
+        "--swap", type=float, default=0.0, help="fraction of windows with another window's body on their path"
+    )
+    ap.add_argument(
+        "--walks", type=float, default=0.0, help="minutes of synthetic steered walks (training/walks.py)"
+    )
+    ap.add_argument(
+        "--fit-decay",
+        action="store_true",
+        help="set the priors' decays to the damped-velocity baseline's, fitted on the training windows",
+    )
+    ap.add_argument(
         "--weight",
         nargs="*",
         default=[],
@@ -218,18 +320,28 @@ def main(argv: list[str] | None = None) -> None:
     cfg = model_config(args)
 
     speeds = tuple(float(v) for v in args.speeds.split(","))
-    data = dataset.synthetic(args.seed) if args.synthetic else dataset.load(args.data, speeds, args.h36m)
+    opts = dataset.Options(speeds=speeds, walk_minutes=args.walks, seed=args.seed)
+    data = dataset.synthetic(args.seed) if args.synthetic else dataset.load(args.data, opts, args.h36m)
     if args.val_on:
         data = data.only_validating_on(args.val_on)
     if len(data.val_x) == 0:
         raise SystemExit(f"no validation windows: {data.val_names} are too short to hold one out")
-    stats = frame.compute_stats(data.train_x, data.train_y, cfg.canonical_frame)
+    # The damped-velocity baseline, fitted on these training windows: stored with the weights (so
+    # every evaluation has it) and, with --fit-decay, the decays of the model's priors.
+    damped = baselines.fit_damped(data.train_x, data.train_y) if not args.synthetic else {}
+    if args.fit_decay:
+        fit = baselines.fit_damped(data.train_x, data.train_y, cfg.prior_frames)
+        cfg = cfg.replace(pose_prior_decay=fit["pose_decay"], traj_prior_decay=fit["traj_decay"])
+    fc = frame.FrameConfig.of(cfg)
+    stats = frame.compute_stats(data.train_x, data.train_y, fc)
     device = f"cuda:{torch.cuda.current_device()}" if torch.cuda.is_available() else "cpu"
-    val = to_model_frame(data.val_x, data.val_y, stats, cfg.canonical_frame, device)
+    groups = val_groups(data)
     if lead:
         print(
             f"train windows {len(data.train_x)}, val windows {len(data.val_x)}; "
-            f"train {data.train_names}; val {data.val_names}; processes {world}",
+            f"train {data.train_names}; val {data.val_names}; new bodies {data.new_body_names}; "
+            f"walk sources {len(data.walk_names)}; groups "
+            f"{ {k: len(g.x) for k, g in groups.items()} }; processes {world}",
             file=sys.stderr,
         )
 
@@ -237,12 +349,14 @@ def main(argv: list[str] | None = None) -> None:
     opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=args.weight_decay)
     run_dir = args.run_dir or Path("runs") / args.out.stem
     run_dir.mkdir(parents=True, exist_ok=True)
-    step, best, best_step = 0, float("inf"), -1
+    step, best, best_step, best_parts = 0, float("inf"), -1, {}
+    history: list[dict[str, float]] = []
     if args.resume and (run_dir / "last.pt").exists():
         ck = torch.load(run_dir / "last.pt", weights_only=False, map_location=device)
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["opt"])
         step, best, best_step = ck["step"], ck["best"], ck["best_step"]
+        best_parts, history = ck.get("best_parts", {}), ck.get("history", [])
         if lead:
             print(f"resumed at step {step}", file=sys.stderr)
     trained = (
@@ -275,8 +389,10 @@ def main(argv: list[str] | None = None) -> None:
             else np.searchsorted(cdf, rng.random(args.batch) * cdf[-1])
         )
         idx = np.minimum(idx, n - 1)
-        x, y = augment(data.train_x[idx], data.train_y[idx], rng, args.noise, args.bone_scale, args.turn)
-        b = to_model_frame(x[rank::world], y[rank::world], stats, cfg.canonical_frame, device)
+        x, y = augment(
+            data.train_x[idx], data.train_y[idx], rng, args.noise, args.bone_scale, args.turn, args.swap
+        )
+        b = to_model_frame(x[rank::world], y[rank::world], stats, fc, device)
         for g in opt.param_groups:
             g["lr"] = lr_at(step, args.lr, args.warmup, args.steps)
         loss = loss_fn(trained, b, args.loss, scale)
@@ -287,9 +403,10 @@ def main(argv: list[str] | None = None) -> None:
         step += 1
         bar.update(1)
         if lead and (step % args.eval_every == 0 or step == stop_at):
-            v = validate(model, val, scale)
+            v, parts = validate(model, stats, groups, device)
+            history.append({"step": step, "loss": float(loss.item()), "val": v})
             if v < best:
-                best, best_step = v, step
+                best, best_step, best_parts = v, step, parts
                 torch.save(model.state_dict(), run_dir / "best.pt")
             torch.save(
                 {
@@ -298,6 +415,8 @@ def main(argv: list[str] | None = None) -> None:
                     "step": step,
                     "best": best,
                     "best_step": best_step,
+                    "best_parts": best_parts,
+                    "history": history,
                 },
                 run_dir / "last.pt",
             )
@@ -322,6 +441,10 @@ def main(argv: list[str] | None = None) -> None:
         "noise_m": args.noise,
         "bone_scale": args.bone_scale,
         "turn": args.turn,
+        "swap": args.swap,
+        "walk_minutes": args.walks,
+        "walk_sources": data.walk_names,
+        "new_body_recordings": data.new_body_names,
         "weights": weights,
         "val_on": args.val_on,
         "loss": args.loss,
@@ -331,12 +454,15 @@ def main(argv: list[str] | None = None) -> None:
         "test_recordings": data.test_names,
         "steps": args.steps,
         "best_step": best_step,
-        "val_metric_m": best,
+        "damped_baseline": damped,
+        "val_score": best,
+        "val_parts": best_parts,
+        "val_history": history,
         "seed": args.seed,
         "train_seconds": round(time.time() - t0, 1),
     }
     export.save(model, stats, args.out, info)
-    print(f"best val {best:.4f} m at step {best_step}; wrote {args.out}", file=sys.stderr)
+    print(f"best val score {best:.4f} at step {best_step}; wrote {args.out}", file=sys.stderr)
 
 
 if __name__ == "__main__":

@@ -7,10 +7,22 @@ mean error, SPEC section 3); `pose_mpjpe` is the per-joint mean.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 HORIZONS_S = (0.5, 1.0, 1.5, 2.0)
 FRAME_RATE = 10.0
+# The follow-ahead regime: windows whose observed hip moved at least this fast (ground plane, from
+# the first to the last observed frame).
+WALKING_SPEED = 0.5  # m/s
+
+
+def walking(history: np.ndarray, rate: float = FRAME_RATE, speed: float = WALKING_SPEED) -> np.ndarray:
+    """(B,) mask of the walking windows of histories (B, M, 17, 3)."""
+    hip = history[:, :, 0, :2]
+    seconds = (history.shape[1] - 1) / rate
+    return np.asarray(np.linalg.norm(hip[:, -1] - hip[:, 0], axis=-1) / seconds >= speed)
 
 
 def zero_velocity(history: np.ndarray, n_out: int = 20) -> np.ndarray:
@@ -25,6 +37,81 @@ def constant_velocity(history: np.ndarray, n_out: int = 20) -> np.ndarray:
     vel = last - history[..., -2:-1, :, :]
     steps = np.arange(1, n_out + 1, dtype=np.float64).reshape(-1, 1, 1)
     return last + steps * vel
+
+
+def slope(history: np.ndarray, frames: int) -> np.ndarray:
+    """Least-squares velocity per frame over the last `frames` observed frames: (..., M, J, 3) ->
+    (..., J, 3)."""
+    tail = history[..., -frames:, :, :]
+    tau = np.arange(frames, dtype=np.float64) - (frames - 1) / 2.0
+    centred = tail - tail.mean(axis=-3, keepdims=True)
+    return np.asarray((tau[:, None, None] * centred).sum(axis=-3) / float((tau * tau).sum()))
+
+
+def fitted_velocity(history: np.ndarray, n_out: int = 20) -> np.ndarray:
+    """Every joint moves on from its last observed position at its velocity fitted by least
+    squares over all observed frames."""
+    vel = slope(history, history.shape[-3])[..., None, :, :]
+    steps = np.arange(1, n_out + 1, dtype=np.float64).reshape(-1, 1, 1)
+    return np.asarray(history[..., -1:, :, :] + steps * vel)
+
+
+def damped_velocity(
+    history: np.ndarray,
+    n_out: int,
+    pose_decay: float,
+    traj_decay: float,
+    frames: int,
+    traj_frames: int | None = None,
+) -> np.ndarray:
+    """The hip moves on at its ground-plane velocity and the hip-relative pose at its own, each a
+    least-squares slope over the last `frames` (hip: `traj_frames`, default the same) frames,
+    damped per frame: output frame k travels sum of decay^i, i = 1..k, frames of velocity. The
+    model frame's prior (`training/frame.py`), and a baseline whose decays are fitted on training
+    data (`training/baselines.fit_damped`)."""
+
+    def gain(decay: float) -> np.ndarray:
+        return np.cumsum(decay ** np.arange(1, n_out + 1, dtype=np.float64)).reshape(-1, 1, 1)
+
+    v = slope(history, frames)[..., None, :, :]
+    hip_v = slope(history[..., :1, :], traj_frames or frames)[..., None, :, :].copy()
+    hip_v[..., 2] = 0.0
+    pose_v = v - v[..., :1, :]
+    last = history[..., -1:, :, :]
+    hip = last[..., :1, :] + gain(traj_decay) * hip_v
+    pose = (last - last[..., :1, :]) + gain(pose_decay) * pose_v
+    return np.asarray(hip + pose)
+
+
+DAMPED = "damped velocity (fitted)"
+
+
+def baselines(
+    history: np.ndarray, n_out: int = 20, damped: dict[str, Any] | None = None
+) -> dict[str, np.ndarray]:
+    """The simple predictors every table holds: zero, constant (last interval) and fitted velocity,
+    and, given its fitted parameters (`damped_velocity`'s keywords), the damped velocity."""
+    out = {
+        "zero velocity": zero_velocity(history, n_out),
+        "constant velocity": constant_velocity(history, n_out),
+        "fitted velocity": fitted_velocity(history, n_out),
+    }
+    if damped:
+        out[DAMPED] = damped_velocity(history, n_out, **damped)
+    return out
+
+
+BASELINE_SOURCES = {
+    "zero velocity": "the last observed frame held",
+    "constant velocity": "every joint keeps the velocity of the last observed interval",
+    "fitted velocity": "every joint keeps its least-squares velocity over the 5 observed frames",
+    DAMPED: "hip and pose velocities damped per frame, decays and fit lengths fitted on the training data",
+}
+
+
+def slices(history: np.ndarray) -> dict[str, np.ndarray]:
+    """The window masks every table reports: all windows, and the walking ones (`walking`)."""
+    return {"all": np.ones(len(history), dtype=bool), "walking": walking(history)}
 
 
 def frame_errors(pred: np.ndarray, true: np.ndarray) -> dict[str, np.ndarray]:

@@ -121,17 +121,28 @@ def wanted_heading(shape: str, t: Array) -> Array:
 def steer(joints: Array, fps: float, shape: str) -> Array:
     """Bend a walk along ``shape``: each frame re-rotated about its hip, the hip path rebuilt from the
     walk's own steps turned by the same angle (see the module docstring)."""
-    hip = joints[:, 0]
     own = _body_heading(joints, fps)
     t = np.arange(len(joints)) / fps
     # The take's mean heading over its first second is the path's start direction.
     start = float(np.mean(own[: max(1, round(fps))]))
-    delta = start + wanted_heading(shape, t) - own
+    return steer_along(joints, fps, start + wanted_heading(shape, t), own=own)
+
+
+def steer_along(
+    joints: Array, fps: float, heading: Array, step_scale: Array | None = None, own: Array | None = None
+) -> Array:
+    """The walk with its body facing ``heading`` (rad, per frame): each frame re-rotated about its
+    hip by the difference to its own facing, the hip path rebuilt from the walk's own steps turned
+    the same way and, with ``step_scale`` (per frame), lengthened or shortened."""
+    hip = joints[:, 0]
+    own = _body_heading(joints, fps) if own is None else own
+    delta = heading - own
+    scale = np.ones(len(joints)) if step_scale is None else step_scale
     out = np.empty_like(joints)
     pos = hip[0, :2].copy()
     for i in range(len(joints)):
         if i > 0:
-            step = hip[i, :2] - hip[i - 1, :2]
+            step = (hip[i, :2] - hip[i - 1, :2]) * scale[i - 1]
             c, s = math.cos(delta[i - 1]), math.sin(delta[i - 1])
             pos = pos + np.array([c * step[0] - s * step[1], s * step[0] + c * step[1]])
         out[i] = _rotate_about_hip(joints[i], float(delta[i]), pos)

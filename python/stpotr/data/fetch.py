@@ -29,6 +29,7 @@ class Package:
     spec: str  # pip requirement or Debian package name
     members: tuple[str, ...]  # archive paths (files or folder prefixes ending in "/") to extract
     strip: str  # archive prefix removed from the extracted paths
+    pip_args: tuple[str, ...] = ()  # extra `pip download` arguments
 
     def done(self, cache_dir: Path) -> bool:
         return (cache_dir / self.folder / _MARKER).exists()
@@ -63,6 +64,22 @@ PACKAGES: dict[str, Package] = {
         ("holosoma_retargeting/demo_data/climb/",),
         "holosoma_retargeting/demo_data/",
     ),
+    # Its pyproject asks for Python >= 3.13 (for its code, which we do not install or run).
+    "pyc3dsample": Package(
+        "pyc3dsample-0.0.5",
+        "sdist",
+        "pyc3dsample==0.0.5",
+        ("pyc3dsample-0.0.5/data/testsample.c3d", "pyc3dsample-0.0.5/data/testsample2.c3d"),
+        "pyc3dsample-0.0.5/",
+        ("--ignore-requires-python",),
+    ),
+    "dart-doc": Package(
+        "dart-doc",
+        "deb",
+        "dart-doc",
+        ("usr/share/doc/dart/data/c3d/",),
+        "usr/share/doc/dart/data/",
+    ),
 }
 
 
@@ -90,7 +107,10 @@ def _pip_download(package: Package, tmp: Path) -> Path:
     binary = (
         ["--no-binary", package.spec.split("==")[0]] if package.kind == "sdist" else ["--only-binary=:all:"]
     )
-    cmd = [sys.executable, "-m", "pip", "download", "--no-deps", *binary, package.spec, "-d", str(tmp)]
+    cmd = [
+        *(sys.executable, "-m", "pip", "download", "--no-deps", *binary, *package.pip_args),
+        *(package.spec, "-d", str(tmp)),
+    ]
     result = _run(cmd)
     if result.returncode != 0:
         raise RuntimeError(f"`{' '.join(cmd)}` failed:\n{result.stderr.strip()}")

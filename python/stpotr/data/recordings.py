@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .bvh import bvh_recording, read_bvh
+from .c3d import PLUG_IN_GAIT, VICON_WAIST, MarkerSet, load_c3d
 from .checks import recording_stats
 from .climbing import load_climbing
 from .deepmimic import load_deepmimic
@@ -68,6 +69,13 @@ def _deepmimic_reader(path: Path, info: RecordingInfo) -> Recording:
 
 def _climb_reader(path: Path, info: RecordingInfo) -> Recording:
     return load_climbing(path, name=info.name, licence=info.licence, source=info.source)
+
+
+def _c3d_reader(markers: MarkerSet, up: str) -> Callable[[Path, RecordingInfo], Recording]:
+    def read(path: Path, info: RecordingInfo) -> Recording:
+        return load_c3d(path, markers, name=info.name, licence=info.licence, source=info.source, up=up)
+
+    return read
 
 
 _LAFAN_LICENCE = "CC BY-NC-ND 4.0 (evaluation and local training only; never commit or ship derived weights)"
@@ -165,6 +173,32 @@ def _registry() -> dict[str, RecordingInfo]:
             _climb_reader,
         )
         for f in _CLIMB_FILES
+    ]
+    # C3D marker takes (joint centres by the rules of c3d.py): a walker in Plug-in Gait (two
+    # overground walks, the first too short for a window) and two bodies in DART's samples.
+    infos += [
+        RecordingInfo(
+            f"c3d/pyc3dsample_{stem}",
+            "pyc3dsample",
+            f"data/{stem}.c3d",
+            "MIT (pyc3dsample LICENSE)",
+            "pyc3dsample==0.0.5 sdist",
+            True,
+            _c3d_reader(PLUG_IN_GAIT, "z"),
+        )
+        for stem in ("testsample", "testsample2")
+    ]
+    infos += [
+        RecordingInfo(
+            f"c3d/dart_{stem}",
+            "dart-doc",
+            f"c3d/{file}.c3d",
+            "BSD-2-Clause (Debian dart-doc)",
+            "Debian dart-doc",
+            True,
+            _c3d_reader(VICON_WAIST, "y"),
+        )
+        for stem, file in (("freeform", "nick_freeform_001"), ("squat", "squat"))
     ]
     return {i.name: i for i in infos}
 

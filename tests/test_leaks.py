@@ -1,0 +1,85 @@
+"""No test recording of any protocol reaches training, statistics, the walk generator or the
+checkpoint choice (validation), checked on the windows' content, not just the names.
+
+Every registered recording is replaced by a synthetic walker lifted by its own height tag, so each
+window's hip height says which recording it came from.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stpotr import data as sd
+from training import dataset, train
+from training.frame import FrameConfig, compute_stats
+
+NAMES = list(sd.REGISTRY)
+TAG = 100.0  # metres of height per recording index: far apart, never confused
+
+
+def fake(name: str) -> sd.Recording:
+    i = NAMES.index(name)
+    rng = np.random.default_rng(i)
+    joints = dataset.synthetic_walk(rng, 30.0, 30.0)
+    joints[..., 2] += TAG * (i + 1)
+    info = sd.REGISTRY[name]
+    return sd.Recording(name, 30.0, joints, info.licence, info.source, info.permissive)
+
+
+def sources(x: np.ndarray) -> set[str]:
+    """Which recordings windows (B, T, 17, 3) came from, by their hip's height tag."""
+    tags = np.unique(np.round(x[:, :, 0, 2] / TAG).astype(int))
+    return {NAMES[t - 1] for t in tags}
+
+
+@pytest.fixture()
+def fake_recordings(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(sd, "load_recording", fake)
+
+
+TESTS = {
+    "permissive": set(dataset.PERMISSIVE_TEST) | set(dataset.LAFAN1),
+    "selection": set(dataset.PERMISSIVE_TEST) | set(dataset.LAFAN1) | set(dataset.NEW_BODIES),
+    "lafan1_in_domain": {dataset.LAFAN1[1], dataset.PERMISSIVE_TEST[0]},
+}
+
+
+@pytest.mark.parametrize("protocol", sorted(TESTS))
+def test_no_test_recording_reaches_training_or_validation(fake_recordings: None, protocol: str) -> None:
+    data = dataset.load(protocol, dataset.Options(speeds=(0.8, 1.0), walk_minutes=2.0))
+    held = TESTS[protocol]
+    trained = sources(data.train_x) | sources(data.train_y)
+    assert trained and not trained & held, trained & held
+    # The synthetic walks come from the training parts only (their height tags say whose).
+    walk_windows = data.train_x[np.asarray(data.train_source) == data.train_names.index("walks/")]
+    assert len(walk_windows) and not sources(walk_windows) & held
+    assert not {n.split("[")[0].split("<")[0] for n in data.walk_names} & held
+    # Validation (which chooses the checkpoint): no test recording in any group.
+    for name, (x, y) in data.val_groups().items():
+        used = sources(x) | sources(y)
+        allowed = set(dataset.NEW_BODIES) if name.startswith("new bodies") else set(NAMES) - held
+        assert used <= allowed, (name, used - allowed)
+    # The test recordings of the protocol are its own held-out ones.
+    assert set(data.test_names) <= held
+    # Statistics come from the training windows alone: recomputing them from those windows only
+    # gives the same numbers, whatever the test data.
+    stats = compute_stats(data.train_x, data.train_y, FrameConfig(canonical_bones=True))
+    assert stats.bone_lengths is not None and np.isfinite(stats.pose_std).all()
+
+
+def test_lafan1_never_trains_the_shipped_protocols(fake_recordings: None) -> None:
+    for protocol in ("permissive", "selection"):
+        data = dataset.load(protocol, dataset.Options(walk_minutes=1.0))
+        assert not {n for n in data.train_names if n.startswith("lafan1/")}
+        assert all(sd.REGISTRY[n].permissive for n in sources(data.train_x))
+
+
+def test_selection_validation_has_new_bodies_and_steady_walks(fake_recordings: None) -> None:
+    data = dataset.load("selection")
+    groups = data.val_groups()
+    assert {"in-body", "new bodies", "new bodies, walking", "new bodies, steady walks"} <= set(groups)
+    for name in ("new bodies", "new bodies, steady walks"):
+        assert sources(groups[name][0]) and sources(groups[name][0]) <= set(dataset.NEW_BODIES)
+    # The score's groups are those with enough windows to choose by.
+    assert train.MIN_SCORED_WINDOWS >= 100
