@@ -78,12 +78,14 @@ fn default_prior_frames() -> usize {
     2
 }
 
-/// Upper bounds that keep a hostile config from asking for absurd allocations (the positional
-/// tables depend on `n_in`/`n_out` alone, no tensor shape bounds them) or overflowing shape
-/// arithmetic. Far above any real model.
-const MAX_FRAMES: usize = 4096;
+/// Upper bounds that keep a hostile config from asking for absurd allocations or work (the
+/// positional tables and the attention over frames depend on `n_in`/`n_out` alone, no tensor
+/// shape bounds them) or overflowing shape arithmetic. Far above any real model: 6.4 s observed,
+/// 25.6 s predicted at 10 Hz.
+pub const MAX_IN_FRAMES: usize = 64;
+pub const MAX_OUT_FRAMES: usize = 256;
 const MAX_WIDTH: usize = 1 << 16;
-const MAX_LAYERS: usize = 256;
+const MAX_LAYERS: usize = 64;
 
 impl Config {
     /// Parses and validates the JSON that `Config.to_json` writes.
@@ -114,8 +116,8 @@ impl Config {
             return bad(format!("n_joints is {}, expected 17", self.n_joints));
         }
         for (name, v, max) in [
-            ("n_in", self.n_in, MAX_FRAMES),
-            ("n_out", self.n_out, MAX_FRAMES),
+            ("n_in", self.n_in, MAX_IN_FRAMES),
+            ("n_out", self.n_out, MAX_OUT_FRAMES),
             ("d_pose", self.d_pose, MAX_WIDTH),
             ("d_traj", self.d_traj, MAX_WIDTH),
             ("ffn_pose", self.ffn_pose, MAX_WIDTH),

@@ -1,4 +1,6 @@
-//! The crate's one error type: every message names what is wrong (path, tensor, shape, index).
+//! The model's errors: [`Error`] (loading and predicting) and [`InputError`] (the arguments of a
+//! prediction); the follow-ahead functions have their own, `follow::FollowError`. Every message
+//! names what is wrong (path, tensor, shape, index).
 
 use std::path::PathBuf;
 
@@ -10,6 +12,10 @@ pub enum Error {
         #[source]
         source: std::io::Error,
     },
+
+    /// Weights are read from regular files only (a FIFO would block, a device never end).
+    #[error("weights path {path} is {what}, not a regular file", path = .path.display())]
+    NotAFile { path: PathBuf, what: &'static str },
 
     #[error("not a valid safetensors file: {0}")]
     SafeTensors(String),
@@ -51,13 +57,21 @@ pub enum Error {
     #[error("tensor `{name}` contains a NaN or infinite value at flat index {index}")]
     NonFiniteTensor { name: String, index: usize },
 
+    #[error("tensor `{name}` has {value:e} at flat index {index}, expected a value {rule}")]
+    TensorValue {
+        name: String,
+        index: usize,
+        value: f64,
+        rule: String,
+    },
+
     /// A bad argument to `predict` / `predict_into` (the weights are fine).
     #[error(transparent)]
     Input(#[from] InputError),
 }
 
 /// What is wrong with the arguments of a prediction.
-#[derive(thiserror::Error, Debug, Clone, PartialEq, Eq)]
+#[derive(thiserror::Error, Debug, Clone, PartialEq)]
 pub enum InputError {
     #[error("batch must be at least 1")]
     EmptyBatch,
@@ -93,4 +107,21 @@ pub enum InputError {
         frame: usize,
         joint: usize,
     },
+
+    #[error(
+        "history value {value:e} at batch {batch}, frame {frame}, joint {joint} is beyond +-{limit:e} m"
+    )]
+    HistoryRange {
+        batch: usize,
+        frame: usize,
+        joint: usize,
+        value: f64,
+        limit: f64,
+    },
+
+    #[error(
+        "the prediction for batch {batch} is not finite: its history is far outside any motion the \
+         model knows (joints metres from the hip, or kilometres per frame)"
+    )]
+    NonFinitePrediction { batch: usize },
 }

@@ -18,6 +18,10 @@ const RHIP: usize = 1;
 const LHIP: usize = 4;
 /// Parent of each joint (the hip's own entry unused), `stpotr.data.PARENTS`.
 const PARENTS: [usize; N_JOINTS] = [0, 0, 1, 2, 0, 4, 5, 0, 7, 8, 9, 8, 11, 12, 8, 14, 15];
+/// Bounds of the statistics (model-frame metres): |mean| <= STATS_MAX, STATS_MIN_SCALE <= std
+/// (and bone length) <= STATS_MAX. A file beyond them is corrupt.
+pub const STATS_MAX: f64 = 100.0;
+pub const STATS_MIN_SCALE: f64 = 1e-6;
 /// A bone shorter than this (m) has no length to rescale: its factor is 1.
 const MIN_BONE: f64 = 1e-6;
 /// Bone factors are clipped to this range (a person 3x the training bodies is broken input).
@@ -56,6 +60,12 @@ impl Stats {
                 .as_ref()
                 .map(|b| ("bone_lengths", b, N_BONES, true)),
         ) {
+            // Model-frame metres: means within a room, spreads and bones between 1 um and 100 m.
+            let (lo, hi) = if positive {
+                (STATS_MIN_SCALE, STATS_MAX)
+            } else {
+                (-STATS_MAX, STATS_MAX)
+            };
             if v.len() != n {
                 return Err(Error::Stats(format!(
                     "{name} has {} values, expected {n}",
@@ -65,13 +75,11 @@ impl Stats {
             if let Some(i) = v.iter().position(|x| !x.is_finite()) {
                 return Err(Error::Stats(format!("{name}[{i}] is not finite")));
             }
-            if positive {
-                if let Some(i) = v.iter().position(|&x| x <= 0.0) {
-                    return Err(Error::Stats(format!(
-                        "{name}[{i}] is {}, expected > 0",
-                        v[i]
-                    )));
-                }
+            if let Some(i) = v.iter().position(|&x| !(lo..=hi).contains(&x)) {
+                return Err(Error::Stats(format!(
+                    "{name}[{i}] is {:e}, expected {lo:e} ..= {hi:e}",
+                    v[i]
+                )));
             }
         }
         Ok(stats)
@@ -446,6 +454,14 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("pose_std[7]"));
+        let mut tiny = ok.clone();
+        tiny["traj_std"][1] = serde_json::json!(1e-300);
+        let mut huge = ok.clone();
+        huge["pose_mean"][0] = serde_json::json!(1e300);
+        for (bad, name) in [(tiny, "traj_std[1]"), (huge, "pose_mean[0]")] {
+            let err = Stats::from_json(&bad.to_string()).unwrap_err().to_string();
+            assert!(err.contains(name), "{err}");
+        }
         assert!(Stats::from_json("{}").is_err());
         let mut bones = ok.clone();
         bones["bone_lengths"] = serde_json::json!(vec![0.2; 16]);

@@ -45,6 +45,54 @@ pub struct Model {
     ramp: Vec<f64>,
 }
 
+/// History coordinates beyond this (metres, either sign) are refused: far beyond any world frame
+/// a robot uses (UTM northings are ~1e7 m), and within f64's sub-millimetre precision.
+pub const MAX_COORDINATE: f64 = 1e9;
+
+/// Weights files up to this size are read into memory; larger ones are memory-mapped.
+pub const READ_BYTES: u64 = 64 << 20;
+
+/// Opens `path` for reading if it is a regular file. Without blocking: opening a FIFO for
+/// reading would otherwise wait (uninterruptibly) for a writer.
+fn open_regular(path: &Path) -> Result<std::fs::File, Error> {
+    let io = |source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut options = std::fs::OpenOptions::new();
+    options.read(true);
+    #[cfg(unix)]
+    std::os::unix::fs::OpenOptionsExt::custom_flags(&mut options, libc::O_NONBLOCK);
+    let file = options.open(path).map_err(io)?;
+    let kind = file.metadata().map_err(io)?.file_type();
+    if kind.is_file() {
+        return Ok(file);
+    }
+    let what = if kind.is_dir() {
+        "a directory"
+    } else {
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::FileTypeExt;
+            if kind.is_fifo() {
+                "a FIFO"
+            } else if kind.is_socket() {
+                "a socket"
+            } else if kind.is_block_device() || kind.is_char_device() {
+                "a device"
+            } else {
+                "something else"
+            }
+        }
+        #[cfg(not(unix))]
+        "something else"
+    };
+    Err(Error::NotAFile {
+        path: path.to_path_buf(),
+        what,
+    })
+}
+
 /// Weights-file size from which batch-1 predictions split their products over `threads`.
 /// Measured (`cargo bench --bench latency`, 2-core Xeon): `paper` (152 MB) 13.4 -> 7.4 ms with
 /// 2 threads; `small` (4.4 MB), split even down to products of 2^16 multiply-adds, 0.39 -> 0.42
@@ -58,16 +106,29 @@ impl Model {
     pub const N_OUT: usize = 20;
     pub const N_JOINTS: usize = N_JOINTS;
 
-    /// Reads and checks a weights file. The file is memory-mapped and each tensor's pages are
-    /// dropped once it is repacked, so the peak memory of loading stays near the model's size
-    /// (the file must not be truncated by another process while it loads).
+    /// Reads and checks a weights file (a regular file: anything else is an
+    /// [`Error::NotAFile`]). Files up to [`READ_BYTES`] are read into memory whole, so another
+    /// process rewriting the file cannot disturb the load. Larger ones are memory-mapped and each
+    /// tensor's pages are dropped once it is repacked, so the peak memory of loading stays near
+    /// the model's size; such a file must not be truncated by another process while it loads (the
+    /// read would fault). Once loaded, the model holds no reference to the file.
     pub fn load(path: impl AsRef<Path>) -> Result<Model, Error> {
         let path = path.as_ref();
         let io = |source| Error::Io {
             path: path.to_path_buf(),
             source,
         };
-        let file = std::fs::File::open(path).map_err(io)?;
+        let file = open_regular(path)?;
+        let len = file.metadata().map_err(io)?.len();
+        if len <= READ_BYTES {
+            let mut bytes = Vec::with_capacity(len as usize);
+            // One more byte than allowed: a file that grew since the check is mapped instead.
+            std::io::Read::read_to_end(&mut std::io::Read::take(&file, READ_BYTES + 1), &mut bytes)
+                .map_err(io)?;
+            if bytes.len() as u64 <= READ_BYTES {
+                return Model::from_parsed(&bytes, None);
+            }
+        }
         // SAFETY: the map is read-only and private to this call; the bytes are only read, and
         // copied out before the map is dropped. (Another process truncating the file during the
         // load would fault, as documented.)
@@ -165,8 +226,9 @@ impl Model {
         self.config.n_out
     }
 
-    /// `history`: `batch * n_in * 17 * 3` world-frame joints (row-major, z up, metres); returns
-    /// `batch * n_out * 17 * 3` predicted world-frame joints. With `threads > 1` the work runs on
+    /// `history`: `batch * n_in * 17 * 3` world-frame joints (row-major, z up, metres, each within
+    /// +-[`MAX_COORDINATE`]); returns `batch * n_out * 17 * 3` predicted world-frame joints, all
+    /// finite (else [`InputError::NonFinitePrediction`] names the sample). With `threads > 1` the work runs on
     /// a persistent pool of that many threads (samples split over them, or with fewer samples
     /// than threads the large weight products' columns); each sample's result is the same, to
     /// the bit, whatever `batch` and `threads` are.
@@ -216,8 +278,9 @@ impl Model {
         };
         let Some(pool) = pool else {
             serial(history, out);
-            return Ok(());
+            return self.check_output(out);
         };
+        let pool = &*pool;
         // Samples in `chunks` equal parts, one per worker (this thread waits); with fewer
         // samples than threads, the large products of each part split over the threads left
         // (batch 1: all of them).
@@ -239,7 +302,7 @@ impl Model {
                 }
             })
         });
-        Ok(())
+        self.check_output(out)
     }
 
     fn sample_in(&self) -> usize {
@@ -288,16 +351,44 @@ impl Model {
             }
             .into());
         }
-        if let Some(i) = history.iter().position(|v| !v.is_finite()) {
+        // One pass for both checks (a NaN fails the range test too).
+        let in_range = |v: &f64| v.abs() <= MAX_COORDINATE; // false for NaN too
+        if let Some(i) = history.iter().position(|v| !in_range(v)) {
             let joint = i / 3;
-            return Err(InputError::NonFiniteHistory {
-                batch: joint / (self.config.n_in * N_JOINTS),
-                frame: joint / N_JOINTS % self.config.n_in,
-                joint: joint % N_JOINTS,
+            let (batch, frame, joint) = (
+                joint / (self.config.n_in * N_JOINTS),
+                joint / N_JOINTS % self.config.n_in,
+                joint % N_JOINTS,
+            );
+            return Err(if history[i].is_finite() {
+                InputError::HistoryRange {
+                    batch,
+                    frame,
+                    joint,
+                    value: history[i],
+                    limit: MAX_COORDINATE,
+                }
+            } else {
+                InputError::NonFiniteHistory {
+                    batch,
+                    frame,
+                    joint,
+                }
             }
             .into());
         }
         Ok(())
+    }
+
+    /// The finite-output guarantee: a prediction is finite or an error names the sample.
+    fn check_output(&self, out: &[f64]) -> Result<(), Error> {
+        match out.iter().position(|v| !v.is_finite()) {
+            Some(i) => Err(InputError::NonFinitePrediction {
+                batch: i / self.sample_out(),
+            }
+            .into()),
+            None => Ok(()),
+        }
     }
 
     /// Samples in groups of up to [`CHUNK`], world in, world out, like

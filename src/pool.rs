@@ -1,19 +1,22 @@
-//! The persistent worker threads of `threads > 1` predictions: one rayon pool per thread count,
-//! built on first use and kept for the life of the process, so a control loop calling
-//! `predict(.., threads = 2)` 10 times a second does not start threads on every call.
+//! The persistent worker threads of `threads > 1` predictions: one rayon pool per process,
+//! built on first use with as many threads as the largest `threads` asked for so far (rebuilt
+//! larger when a caller asks for more; at most [`MAX_THREADS`]), so a control loop calling
+//! `predict(.., threads = 2)` 10 times a second does not start threads on every call, and no
+//! mix of thread counts piles up pools. A forked child, which inherits the pool but none of its
+//! threads, builds its own on first use (the parent's is left alone: dropping it would wait for
+//! threads that do not exist in the child).
 //!
 //! Work is divided in a fixed way (samples into equal chunks; a large weight product's output
 //! columns into equal panel ranges, handed out by a [`Crew`]), never by which thread gets there
 //! first, and no output is ever summed across threads: results are the same, to the bit, for
-//! every thread count. Which thread computes a part does not matter.
+//! every thread count and pool size. Which thread computes a part does not matter.
 
 use std::cell::Cell;
-use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, AtomicPtr, AtomicU64, AtomicUsize, Ordering};
-use std::sync::{Mutex, OnceLock};
+use std::sync::{Arc, Mutex, OnceLock};
 
 /// The most threads one prediction uses: `threads` above it (or above what a split can use,
-/// [`MAX_SPLIT`] per sample) are capped.
+/// [`MAX_SPLIT`] per sample) are capped. The pool never grows past it.
 pub const MAX_THREADS: usize = 256;
 /// The most threads one sample's products are split over.
 pub const MAX_SPLIT: usize = 8;
@@ -25,24 +28,38 @@ pub fn cpus() -> usize {
     *CPUS.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
 }
 
-/// The pool of `threads` workers, or `None` if the OS refuses the threads (callers then run the work on the calling thread, with
-/// the same results). Pools are kept for the life of the process.
-pub fn get(threads: usize) -> Option<&'static rayon::ThreadPool> {
-    static POOLS: OnceLock<Mutex<HashMap<usize, &'static rayon::ThreadPool>>> = OnceLock::new();
-    let mut pools = POOLS
-        .get_or_init(Default::default)
-        .lock()
-        .unwrap_or_else(|e| e.into_inner());
-    if let Some(pool) = pools.get(&threads) {
-        return Some(pool);
+/// The process's pool: the process that built it, and the pool.
+struct Shared {
+    pid: u32,
+    pool: Arc<rayon::ThreadPool>,
+}
+
+/// A pool of at least `threads` workers (`threads` <= [`MAX_THREADS`]), or `None` if the OS
+/// refuses the threads (callers then run the work on the calling thread, with the same results).
+pub fn get(threads: usize) -> Option<Arc<rayon::ThreadPool>> {
+    static POOL: Mutex<Option<Shared>> = Mutex::new(None);
+    let threads = threads.min(MAX_THREADS);
+    let mut shared = POOL.lock().unwrap_or_else(|e| e.into_inner());
+    let pid = std::process::id();
+    if let Some(s) = shared.as_ref() {
+        if s.pid != pid {
+            // A forked child: the pool's threads stayed in the parent. Forget it unjoined.
+            std::mem::forget(shared.take());
+        } else if s.pool.current_num_threads() >= threads {
+            return Some(Arc::clone(&s.pool));
+        }
     }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .thread_name(|i| format!("stpotr-{i}"))
         .build()
         .ok()?;
-    let pool: &'static rayon::ThreadPool = Box::leak(Box::new(pool));
-    pools.insert(threads, pool);
+    // A smaller pool it replaces ends when its last running prediction lets go of it.
+    let pool = Arc::new(pool);
+    *shared = Some(Shared {
+        pid,
+        pool: Arc::clone(&pool),
+    });
     Some(pool)
 }
 
@@ -211,6 +228,7 @@ mod tests {
     #[test]
     fn every_part_runs_once_and_a_panicking_part_neither_hangs_nor_is_lost() {
         let pool = get(3).expect("threads");
+        assert!(pool.current_num_threads() >= 3);
         let hits: Vec<AtomicUsize> = (0..40).map(|_| AtomicUsize::new(0)).collect();
         pool.install(|| {
             with_crew(3, || {

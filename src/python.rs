@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use numpy::{PyArray, PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::create_exception;
-use pyo3::exceptions::{PyFileNotFoundError, PyOSError, PyValueError};
+use pyo3::exceptions::{PyFileNotFoundError, PyIsADirectoryError, PyOSError, PyValueError};
 use pyo3::prelude::*;
 
 use crate::{Error, Model};
@@ -18,6 +18,42 @@ create_exception!(
     "The weights file is not a valid stpotr model (truncated, corrupt, or not matching its config)."
 );
 
+/// An input error of a slice of the batch, renumbered to the whole batch.
+fn offset_batch(err: Error, offset: usize) -> Error {
+    use crate::InputError as E;
+    match err {
+        Error::Input(E::NonFiniteHistory {
+            batch,
+            frame,
+            joint,
+        }) => E::NonFiniteHistory {
+            batch: batch + offset,
+            frame,
+            joint,
+        }
+        .into(),
+        Error::Input(E::HistoryRange {
+            batch,
+            frame,
+            joint,
+            value,
+            limit,
+        }) => E::HistoryRange {
+            batch: batch + offset,
+            frame,
+            joint,
+            value,
+            limit,
+        }
+        .into(),
+        Error::Input(E::NonFinitePrediction { batch }) => E::NonFinitePrediction {
+            batch: batch + offset,
+        }
+        .into(),
+        other => other,
+    }
+}
+
 fn to_py(err: Error) -> PyErr {
     let msg = err.to_string();
     match &err {
@@ -25,6 +61,11 @@ fn to_py(err: Error) -> PyErr {
             PyFileNotFoundError::new_err(msg)
         }
         Error::Io { .. } => PyOSError::new_err(msg),
+        Error::NotAFile {
+            what: "a directory",
+            ..
+        } => PyIsADirectoryError::new_err(msg),
+        Error::NotAFile { .. } => PyOSError::new_err(msg),
         Error::Input(_) => PyValueError::new_err(msg),
         _ => WeightsError::new_err(msg),
     }
@@ -37,29 +78,53 @@ struct PyModel {
     threads: usize,
 }
 
-fn check_threads(threads: usize) -> PyResult<usize> {
-    if threads == 0 {
-        return Err(PyValueError::new_err("threads must be at least 1"));
+/// A thread count in 1..=MAX_THREADS; anything else (0, negative, 2**64, not an int) is a
+/// ValueError naming the range, never an OverflowError.
+struct Threads(usize);
+
+impl<'a, 'py> FromPyObject<'a, 'py> for Threads {
+    type Error = PyErr;
+
+    fn extract(obj: pyo3::Borrowed<'a, 'py, PyAny>) -> PyResult<Self> {
+        let max = crate::pool::MAX_THREADS;
+        match obj.extract::<i64>() {
+            Ok(n) if (1..=max as i64).contains(&n) => Ok(Threads(n as usize)),
+            _ => Err(PyValueError::new_err(format!(
+                "threads must be an integer from 1 to {max}, got {}",
+                obj.repr()
+                    .map(|r| r.to_string())
+                    .unwrap_or_else(|_| "?".into())
+            ))),
+        }
     }
-    Ok(threads)
+}
+
+/// Predictions of at most this many samples run between checks for Ctrl-C (a huge batch stays
+/// interruptible; results do not depend on it).
+const INTERRUPT_SAMPLES: usize = 1024;
+
+/// The values of an array of any layout and byte order, in C order, as an owned copy: the
+/// computation that follows (without the GIL) reads memory no other thread can change.
+fn owned<D: numpy::ndarray::Dimension>(array: &numpy::PyReadonlyArray<'_, f64, D>) -> Vec<f64> {
+    array.as_array().iter().copied().collect()
 }
 
 #[pymethods]
 impl PyModel {
     /// Load a `.safetensors` weights file.
     #[staticmethod]
-    #[pyo3(signature = (path, threads = 1))]
-    fn load(py: Python<'_>, path: PathBuf, threads: usize) -> PyResult<Self> {
-        let threads = check_threads(threads)?;
+    #[pyo3(signature = (path, threads = Threads(1)))]
+    fn load(py: Python<'_>, path: PathBuf, threads: Threads) -> PyResult<Self> {
+        let threads = threads.0;
         let inner = py.detach(|| Model::load(&path)).map_err(to_py)?;
         Ok(Self { inner, threads })
     }
 
     /// Load a model from the bytes of a `.safetensors` file.
     #[staticmethod]
-    #[pyo3(signature = (data, threads = 1))]
-    fn from_bytes(py: Python<'_>, data: &[u8], threads: usize) -> PyResult<Self> {
-        let threads = check_threads(threads)?;
+    #[pyo3(signature = (data, threads = Threads(1)))]
+    fn from_bytes(py: Python<'_>, data: &[u8], threads: Threads) -> PyResult<Self> {
+        let threads = threads.0;
         let inner = py.detach(|| Model::from_bytes(data)).map_err(to_py)?;
         Ok(Self { inner, threads })
     }
@@ -91,8 +156,9 @@ impl PyModel {
         self.inner.metadata().clone()
     }
 
-    /// World-frame history `(B, n_in, 17, 3)` float64, C-contiguous -> predicted joints
-    /// `(B, n_out, 17, 3)`. The GIL is released while Rust computes.
+    /// World-frame history `(B, n_in, 17, 3)` float64 (any layout: it is copied) -> predicted
+    /// joints `(B, n_out, 17, 3)`. The GIL is released while Rust computes, and taken back every
+    /// INTERRUPT_SAMPLES samples to check for Ctrl-C.
     fn predict<'py>(
         &self,
         py: Python<'py>,
@@ -112,20 +178,23 @@ impl PyModel {
             )));
         }
         let batch = shape[0];
-        let input = history
-            .as_slice()
-            .map_err(|_| PyValueError::new_err("history must be C-contiguous"))?;
-        let out = PyArray::<f64, _>::zeros(py, vec![batch, cfg.n_out, 17, 3], false);
+        let input = owned(&history);
+        let (sample_in, sample_out) = (cfg.n_in * 17 * 3, cfg.n_out * 17 * 3);
+        let mut result = vec![0.0; batch * sample_out];
+        let threads = self.threads;
+        for (k, (hs, os)) in input
+            .chunks(INTERRUPT_SAMPLES * sample_in)
+            .zip(result.chunks_mut(INTERRUPT_SAMPLES * sample_out))
+            .enumerate()
         {
-            let mut rw = out.readwrite();
-            let slice = rw
-                .as_slice_mut()
-                .map_err(|_| PyValueError::new_err("internal: output not contiguous"))?;
-            let threads = self.threads;
-            py.detach(|| self.inner.predict_into(input, batch, threads, slice))
-                .map_err(to_py)?;
+            let n = hs.len() / sample_in;
+            py.detach(|| self.inner.predict_into(hs, n, threads, os))
+                .map_err(|e| to_py(offset_batch(e, k * INTERRUPT_SAMPLES)))?;
+            py.check_signals()?;
         }
-        Ok(out)
+        PyArray::from_vec(py, result)
+            .reshape(vec![batch, cfg.n_out, 17, 3])
+            .map_err(|e| PyValueError::new_err(format!("internal: {e}")))
     }
 
     fn __repr__(&self) -> String {
@@ -159,9 +228,7 @@ fn frames_from(array: &PyReadonlyArrayDyn<'_, f64>, what: &str) -> PyResult<Vec<
             "{what} must have shape (T, 17, 3) with T >= 1 or (17, 3), got {shape:?}"
         )));
     }
-    let data = array
-        .as_slice()
-        .map_err(|_| PyValueError::new_err(format!("{what} must be C-contiguous")))?;
+    let data = owned(array);
     let frames: Vec<Joints> = data
         .chunks_exact(follow::N_JOINTS * 3)
         .map(|f| std::array::from_fn(|j| Point3::new(f[3 * j], f[3 * j + 1], f[3 * j + 2])))
@@ -296,9 +363,11 @@ fn diff_drive_step(
     state.check().map_err(follow_err)?;
     let cmd = Command::new(v, omega);
     cmd.check().map_err(follow_err)?;
-    follow::at_least("dt", dt, 0.0, false).map_err(follow_err)?;
+    follow::within("dt", dt, 0.0, follow::bounds::DT.1).map_err(follow_err)?;
     let s = follow::diff_drive::exact_step(state, cmd, dt);
-    Ok((s.position.x, s.position.y, s.theta))
+    let out = (s.position.x, s.position.y, s.theta);
+    follow::finite_result("step", &[out.0, out.1, out.2]).map_err(follow_err)?;
+    Ok(out)
 }
 
 fn state_from(s: (f64, f64, f64)) -> PyResult<RobotState> {
@@ -443,9 +512,7 @@ impl PyPlanner {
                 "humans must have shape (K, 2) with K >= 1, got {shape:?}"
             )));
         }
-        let data = humans
-            .as_slice()
-            .map_err(|_| PyValueError::new_err("humans must be C-contiguous"))?;
+        let data = owned(&humans);
         let pts: Vec<Point2<f64>> = data
             .chunks_exact(2)
             .map(|p| Point2::new(p[0], p[1]))
@@ -531,6 +598,8 @@ fn core_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(kernels, m)?)?;
     m.add("WeightsError", m.py().get_type::<WeightsError>())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("MAX_THREADS", crate::pool::MAX_THREADS)?;
+    m.add("MAX_COORDINATE", crate::MAX_COORDINATE)?;
     add_follow(m)?;
     Ok(())
 }

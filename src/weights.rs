@@ -13,6 +13,10 @@ use crate::{Config, Error};
 pub const FORMAT: &str = "stpotr";
 pub const FORMAT_VERSION: &str = "1";
 
+/// No value of a trained model comes near this (the bundled one's largest is under 10); a
+/// tensor beyond it is corrupt, and would drive predictions to overflow.
+pub const MAX_VALUE: f32 = 1e5;
+
 /// The parsed, not yet checked content of a weights file.
 pub struct WeightsFile<'a> {
     pub metadata: BTreeMap<String, String>,
@@ -112,6 +116,14 @@ impl Tensors<'_> {
             return Err(Error::NonFiniteTensor {
                 name: name.to_string(),
                 index,
+            });
+        }
+        if let Some(index) = values.iter().position(|v| v.abs() > MAX_VALUE) {
+            return Err(Error::TensorValue {
+                name: name.to_string(),
+                index,
+                value: values[index] as f64,
+                rule: format!("within +-{MAX_VALUE:e}"),
             });
         }
         Ok(values)

@@ -26,13 +26,19 @@ def test_eval_scores_model_and_baselines(
     printed = capsys.readouterr().out
     assert "synthetic/walk" in printed and "zero velocity" in printed
     results = json.loads(out.read_text())["synthetic/walk"]
-    assert set(results) == {"stpotr", "zero velocity", "constant velocity", "_windows"}
-    # 6 s at 30 fps -> 3 phases of 60 frames -> 36 windows each.
-    assert results["_windows"]["count"] == 3 * (60 - 25 + 1)
     x, y = stpotr.data.make_windows(stpotr.data.resample_phases(joints, 30.0, 10.0), 5, 20, stride=1)
-    expected = metrics.summarise(metrics.zero_velocity(x), y)
-    assert results["zero velocity"]["trajectory_ade"] == pytest.approx(expected["trajectory_ade"])
-    assert all(np.isfinite(v) for v in results["stpotr"].values())
+    walking = metrics.walking(x)
+    assert 0 < walking.sum() < len(x)  # both slices are non-trivial here
+    assert set(results) == {"all", "walking"}
+    for name, keep in (("all", np.ones(len(x), dtype=bool)), ("walking", walking)):
+        res = results[name]
+        assert set(res) == {"stpotr", "zero velocity", "constant velocity", "fitted velocity", "_windows"}
+        assert res["_windows"]["count"] == keep.sum()
+        expected = metrics.summarise(metrics.fitted_velocity(x[keep]), y[keep])
+        assert res["fitted velocity"]["trajectory_ade"] == pytest.approx(expected["trajectory_ade"])
+        assert all(np.isfinite(v) for v in res["stpotr"].values())
+    # 6 s at 30 fps -> 3 phases of 60 frames -> 36 windows each.
+    assert results["all"]["_windows"]["count"] == 3 * (60 - 25 + 1)
 
 
 def test_eval_without_recording_or_test_split_fails_clearly(

@@ -47,6 +47,7 @@ PIG = {
 
 def write_c3d(path: Path, markers: dict[str, tuple[float, float, float]], frames: int = 50) -> None:
     import ezc3d  # type: ignore[import-untyped]
+
     c = ezc3d.c3d()
     c["parameters"]["POINT"]["RATE"]["value"] = [100]
     c["parameters"]["POINT"]["LABELS"]["value"] = tuple(markers)

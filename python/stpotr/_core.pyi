@@ -6,6 +6,8 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = [
+    "MAX_COORDINATE",
+    "MAX_THREADS",
     "Model",
     "Planner",
     "WeightsError",
@@ -16,6 +18,8 @@ __all__ = [
     "kernels",
 ]
 __version__: str
+MAX_THREADS: int
+MAX_COORDINATE: float
 
 def kernels() -> str:
     """The instruction set the weight products run on: `avx512f`, `avx2+fma` or `portable`."""
@@ -28,9 +32,9 @@ class Model:
     """A loaded model: immutable, shareable between threads."""
 
     @staticmethod
-    def load(path: str, threads: int = 1) -> Model: ...
+    def load(path: str, threads: int = ...) -> Model: ...  # threads: 1 .. MAX_THREADS, default 1
     @staticmethod
-    def from_bytes(data: bytes, threads: int = 1) -> Model: ...
+    def from_bytes(data: bytes, threads: int = ...) -> Model: ...  # default 1
     @property
     def threads(self) -> int: ...
     @property

@@ -15,36 +15,44 @@ import numpy as np
 from . import metrics
 from .predictor import Predictor
 
-N_IN, N_OUT = 5, 20
 
-
-def evaluate_recording(predictor: Predictor, name: str, batch: int = 256) -> dict[str, dict[str, float]]:
-    """Every 10 Hz phase, every window (stride 1): the model against zero and constant velocity."""
+def evaluate_recording(
+    predictor: Predictor, name: str, batch: int = 256
+) -> dict[str, dict[str, dict[str, float]]]:
+    """Every 10 Hz phase, every window (stride 1): the model against the baselines of
+    `stpotr.metrics` (the damped one with the parameters stored in the weights, fitted on their
+    training data), on all windows and on the walking ones."""
     from . import data
 
-    x, y = data.recording_windows([data.load_recording(name)], N_IN, N_OUT)
+    n_in, n_out = predictor.n_in, predictor.n_out
+    x, y = data.recording_windows([data.load_recording(name)], n_in, n_out)
     if len(x) == 0:
-        raise ValueError(f"{name} is shorter than one {N_IN + N_OUT}-frame window at 10 Hz")
+        raise ValueError(f"{name} is shorter than one {n_in + n_out}-frame window at 10 Hz")
     pred = np.concatenate([predictor.predict(x[i : i + batch]).joints for i in range(0, len(x), batch)])
-    return {
-        "stpotr": metrics.summarise(pred, y),
-        "zero velocity": metrics.summarise(metrics.zero_velocity(x, N_OUT), y),
-        "constant velocity": metrics.summarise(metrics.constant_velocity(x, N_OUT), y),
-        "_windows": {"count": float(len(x))},
-    }
+    damped = json.loads(predictor.metadata.get("training", "{}")).get("damped_baseline")
+    methods = {"stpotr": pred, **metrics.baselines(x, n_out, damped)}
+    out: dict[str, dict[str, dict[str, float]]] = {}
+    for slice_name, keep in metrics.slices(x).items():
+        if keep.any():
+            out[slice_name] = {m: metrics.summarise(p[keep], y[keep]) for m, p in methods.items()}
+            out[slice_name]["_windows"] = {"count": float(keep.sum())}
+    return out
 
 
-def format_table(name: str, results: dict[str, dict[str, float]]) -> str:
+def format_table(name: str, results: dict[str, dict[str, dict[str, float]]]) -> str:
     cols = ["trajectory_ade", "trajectory_fde", "pose_ade", "pose_fde", "pose_mpjpe_ade"]
-    lines = [
-        f"### {name} ({int(results['_windows']['count'])} windows, metres)",
-        "",
-        "| method | " + " | ".join(cols) + " |",
-        "|---" * (len(cols) + 1) + "|",
-    ]
-    for method, m in results.items():
-        if not method.startswith("_"):
-            lines.append(f"| {method} | " + " | ".join(f"{m[c]:.3f}" for c in cols) + " |")
+    lines = []
+    for slice_name, res in results.items():
+        lines += [
+            f"### {name}, {slice_name} windows ({int(res['_windows']['count'])}, metres)",
+            "",
+            "| method | " + " | ".join(cols) + " |",
+            "|---" * (len(cols) + 1) + "|",
+        ]
+        for method, m in res.items():
+            if not method.startswith("_"):
+                lines.append(f"| {method} | " + " | ".join(f"{m[c]:.3f}" for c in cols) + " |")
+        lines.append("")
     return "\n".join(lines)
 
 

@@ -136,10 +136,14 @@ class Plan:
 
 def _frames(joints: npt.ArrayLike, what: str = "joints") -> npt.NDArray[np.float64]:
     try:
-        x = np.ascontiguousarray(joints, dtype=np.float64)
+        raw = np.asarray(joints)
     except (TypeError, ValueError) as e:
         raise ValueError(f"{what} must be a numeric array of shape (T, 17, 3) or (17, 3): {e}") from None
-    return x
+    # Real numbers only: a complex array would lose its imaginary part, bools and objects are
+    # not coordinates. (ValueError, like every bad argument of this module.)
+    if raw.dtype.kind not in "fiu":
+        raise ValueError(f"{what} must be a real numeric array, got dtype {raw.dtype}")
+    return np.ascontiguousarray(raw, dtype=np.float64)
 
 
 def _int(value: object, what: str) -> int:
@@ -245,6 +249,9 @@ def _command(c: Command | tuple[float, float]) -> tuple[float, float]:
 def _humans(predicted: npt.ArrayLike) -> npt.NDArray[np.float64]:
     """(K, 17, 3) joints -> (K, 2) hip on the ground; (K, 2) or (K, 3) positions -> (K, 2)."""
     x = _frames(predicted, "predicted")
+    if not np.isfinite(x).all():  # every joint, not just the hips the planner reads
+        bad = tuple(int(i) for i in np.argwhere(~np.isfinite(x))[0])
+        raise ValueError(f"predicted contains NaN or infinite values at index {bad}")
     if x.ndim == 2 and x.shape == (17, 3):
         x = x[None]
     if x.ndim == 3 and x.shape[1:] == (17, 3):

@@ -16,6 +16,7 @@ import numpy.typing as npt
 from . import _core
 
 N_JOINTS = 17
+MAX_THREADS = _core.MAX_THREADS  # the Rust core's bound on `threads`
 FRAME_RATE = 10.0  # Hz: the rate of the history and of the prediction
 DEFAULT_WEIGHTS = "small.safetensors"
 
@@ -68,8 +69,10 @@ class Predictor:
         more a single sample's large weight products too. Results are the same, to the bit, for
         every thread count.
         """
-        if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
-            raise ValueError(f"threads must be an int >= 1, got {threads!r}")
+        if isinstance(threads, bool) or not isinstance(threads, int) or not 1 <= threads <= MAX_THREADS:
+            raise ValueError(f"threads must be an int from 1 to {MAX_THREADS}, got {threads!r}")
+        if isinstance(path, str | bytes) and not path:  # Path("") would be the current directory
+            raise FileNotFoundError("the weights path is empty")
         resolved = default_weights_path() if path is None else Path(path)
         return cls(_core.Model.load(str(resolved), threads=threads), resolved)
 
@@ -92,7 +95,7 @@ class Predictor:
         history: (5, 17, 3) or (B, 5, 17, 3) joints in metres, z up, 10 Hz, float32 or float64.
         """
         x = np.asarray(history)
-        if x.dtype != np.float64 and x.dtype != np.float32:
+        if x.dtype.kind != "f" or x.dtype.itemsize not in (4, 8):  # either byte order
             raise TypeError(f"history must be float32 or float64, got dtype {x.dtype}")
         single = x.ndim == 3
         if x.shape[-3:] != self._frame_shape or x.ndim > 4 or x.size == 0:

@@ -3,7 +3,7 @@
 
 use nalgebra::{Point2, Vector2};
 
-use super::{at_least, finite, wrap_angle, FollowError};
+use super::{at_least, bounds, within, wrap_angle, FollowError};
 
 /// Below this |omega dt| the closed form loses digits to cancellation: use its Taylor series.
 const SMALL_TURN: f64 = 1e-3;
@@ -24,9 +24,10 @@ impl RobotState {
     }
 
     pub fn check(&self) -> Result<(), FollowError> {
-        finite("robot x", self.position.x)?;
-        finite("robot y", self.position.y)?;
-        finite("robot theta", self.theta)?;
+        let p = bounds::POSITION;
+        within("robot x", self.position.x, -p, p)?;
+        within("robot y", self.position.y, -p, p)?;
+        within("robot theta", self.theta, -p, p)?;
         Ok(())
     }
 }
@@ -44,8 +45,9 @@ impl Command {
     }
 
     pub fn check(&self) -> Result<(), FollowError> {
-        finite("command v", self.v)?;
-        finite("command omega", self.omega)?;
+        let s = bounds::SPEED;
+        within("command v", self.v, -s, s)?;
+        within("command omega", self.omega, -s, s)?;
         Ok(())
     }
 }
@@ -83,8 +85,13 @@ impl Default for Limits {
 
 impl Limits {
     pub fn check(&self) -> Result<(), FollowError> {
-        at_least("v_max", self.v_max, 0.0, false)?;
-        finite("v_min", self.v_min)?;
+        let (s, a) = (bounds::SPEED, bounds::ACCEL);
+        within("v_max", self.v_max, 0.0, s)?;
+        within("v_min", self.v_min, -s, s)?;
+        within("omega_max", self.omega_max, 0.0, s)?;
+        within("accel_max", self.accel_max, 0.0, a)?;
+        within("alpha_max", self.alpha_max, 0.0, a)?;
+        within("radius", self.radius, 0.0, bounds::DISTANCE)?;
         if self.v_min > 0.0 {
             return Err(FollowError::OutOfRange {
                 what: "v_min".into(),
@@ -163,7 +170,7 @@ impl Default for DiffDrive {
 impl DiffDrive {
     pub fn new(limits: Limits, dt: f64) -> Result<Self, FollowError> {
         limits.check()?;
-        at_least("dt", dt, 0.0, true)?;
+        within("dt", dt, bounds::DT.0, bounds::DT.1)?;
         Ok(Self { limits, dt })
     }
 

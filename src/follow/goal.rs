@@ -3,7 +3,10 @@
 
 use nalgebra::{Point2, Point3, Vector2};
 
-use super::{at_least, finite, FollowError, HIP, LEFT_HIP, N_JOINTS, RIGHT_HIP};
+use super::{
+    at_least, bounds, finite, finite_result, within, FollowError, HIP, LEFT_HIP, N_JOINTS,
+    RIGHT_HIP,
+};
 
 /// One frame of world-frame joints (Human3.6M order, z up, metres).
 pub type Joints = [Point3<f64>; N_JOINTS];
@@ -37,8 +40,10 @@ impl Default for HeadingConfig {
 impl HeadingConfig {
     pub fn check(&self) -> Result<(), FollowError> {
         at_least("min_hip_width", self.min_hip_width, 0.0, true)?;
+        within("min_hip_width", self.min_hip_width, 0.0, bounds::DISTANCE)?;
         at_least("min_speed", self.min_speed, 0.0, true)?;
-        at_least("dt", self.dt, 0.0, true)?;
+        within("min_speed", self.min_speed, 0.0, bounds::SPEED)?;
+        within("dt", self.dt, bounds::DT.0, bounds::DT.1)?;
         Ok(())
     }
 }
@@ -152,9 +157,16 @@ impl Default for GoalConfig {
 impl GoalConfig {
     pub fn check(&self) -> Result<(), FollowError> {
         at_least("distance", self.distance, 0.0, true)?;
-        finite("speed_gain", self.speed_gain)?;
-        at_least("min_distance", self.min_distance, 0.0, false)?;
+        within("distance", self.distance, 0.0, bounds::DISTANCE)?;
+        within(
+            "speed_gain",
+            self.speed_gain,
+            -bounds::WEIGHT,
+            bounds::WEIGHT,
+        )?;
+        within("min_distance", self.min_distance, 0.0, bounds::DISTANCE)?;
         at_least("max_distance", self.max_distance, self.min_distance, false)?;
+        within("max_distance", self.max_distance, 0.0, bounds::DISTANCE)?;
         finite("mode angle", self.mode.angle())?;
         self.heading.check()
     }
@@ -189,6 +201,20 @@ pub fn check_frames(frames: &[Joints]) -> Result<(), FollowError> {
     for (f, joints) in frames.iter().enumerate() {
         if let Some(j) = joints.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
             return Err(FollowError::NonFiniteJoint { frame: f, joint: j });
+        }
+        if let Some(j) = joints
+            .iter()
+            .position(|p| !p.iter().all(|v| v.abs() <= bounds::POSITION))
+        {
+            let value = joints[j]
+                .iter()
+                .copied()
+                .fold(0.0, |a: f64, v| a.max(v.abs()));
+            return Err(FollowError::JointRange {
+                frame: f,
+                joint: j,
+                value,
+            });
         }
     }
     Ok(())
@@ -230,8 +256,10 @@ pub fn goal_pose(
         (cfg.distance + cfg.speed_gain * speed).clamp(cfg.min_distance, cfg.max_distance);
     let human = ground(&frames[frame][HIP]);
     let a = h + cfg.mode.angle();
+    let position = human + Vector2::new(a.cos(), a.sin()) * distance;
+    finite_result("goal", &[position.x, position.y, h, speed, distance])?;
     Ok(Goal {
-        position: human + Vector2::new(a.cos(), a.sin()) * distance,
+        position,
         theta: h,
         human,
         human_heading: h,

@@ -36,6 +36,57 @@ pub enum FollowError {
 
     #[error("non-finite joint coordinate at frame {frame}, joint {joint}")]
     NonFiniteJoint { frame: usize, joint: usize },
+
+    #[error("joint coordinate {value:e} at frame {frame}, joint {joint} is beyond +-1e9 m")]
+    JointRange {
+        frame: usize,
+        joint: usize,
+        value: f64,
+    },
+
+    #[error("the {0} came out non-finite; its inputs are too extreme to use")]
+    NonFiniteResult(String),
+}
+
+/// Bounds every argument of the follow-ahead functions is checked against, so that no finite
+/// input can overflow to a non-finite goal, plan or step (SI units).
+pub mod bounds {
+    /// Positions: joints, the robot, goals (m). UTM northings are ~1e7 m.
+    pub const POSITION: f64 = 1e9;
+    /// Distances and clearances (m).
+    pub const DISTANCE: f64 = 1e3;
+    /// Speeds (m/s) and turn rates (rad/s), limits and commands alike.
+    pub const SPEED: f64 = 100.0;
+    /// Accelerations (m/s^2, rad/s^2).
+    pub const ACCEL: f64 = 1e4;
+    /// Time steps (s).
+    pub const DT: (f64, f64) = (1e-4, 100.0);
+    /// Cost weights and gains.
+    pub const WEIGHT: f64 = 1e6;
+}
+
+/// Checks that `value` is finite and within `lo..=hi`.
+pub(crate) fn within(what: &str, value: f64, lo: f64, hi: f64) -> Result<f64, FollowError> {
+    finite(what, value)?;
+    if (lo..=hi).contains(&value) {
+        Ok(value)
+    } else {
+        Err(FollowError::OutOfRange {
+            what: what.to_string(),
+            rule: format!("between {lo:e} and {hi:e}"),
+            value,
+        })
+    }
+}
+
+/// A result that came out non-finite although every argument was in range: an error, never a
+/// NaN handed to a robot.
+pub(crate) fn finite_result(what: &str, values: &[f64]) -> Result<(), FollowError> {
+    if values.iter().all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        Err(FollowError::NonFiniteResult(what.to_string()))
+    }
 }
 
 /// Checks that `value` is finite.

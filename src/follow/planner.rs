@@ -6,7 +6,11 @@
 use nalgebra::Point2;
 
 use super::diff_drive::{exact_step, Command, DiffDrive, RobotState};
-use super::{at_least, finite, wrap_angle, FollowError};
+use super::{at_least, bounds, finite_result, within, wrap_angle, FollowError};
+
+/// The most rollout steps one plan call may take (`v_samples * omega_samples * horizon`; the
+/// default is 3300): about a second on a laptop core.
+pub const MAX_PLAN_WORK: usize = 4_000_000;
 
 /// Sampling, horizon and cost weights.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -74,21 +78,37 @@ impl PlannerConfig {
         count("horizon", self.horizon, 1)?;
         count("v_samples", self.v_samples, 2)?;
         count("omega_samples", self.omega_samples, 2)?;
-        at_least("min_clearance", self.min_clearance, 0.0, false)?;
+        // Memory is bounded by design (candidates are scored as they are made); the work of one
+        // plan call is bounded here, so no setting can stall a control loop for minutes.
+        let work = self.v_samples * self.omega_samples * self.horizon;
+        if work > MAX_PLAN_WORK {
+            return Err(FollowError::OutOfRange {
+                what: "v_samples x omega_samples x horizon".into(),
+                rule: format!("at most {MAX_PLAN_WORK}"),
+                value: work as f64,
+            });
+        }
+        within("min_clearance", self.min_clearance, 0.0, bounds::DISTANCE)?;
         at_least(
             "safe_clearance",
             self.safe_clearance,
             self.min_clearance,
             false,
         )?;
-        at_least("clearance_growth", self.clearance_growth, 0.0, false)?;
+        within("safe_clearance", self.safe_clearance, 0.0, bounds::DISTANCE)?;
+        within(
+            "clearance_growth",
+            self.clearance_growth,
+            0.0,
+            bounds::SPEED,
+        )?;
         for (what, w) in [
             ("w_position", self.w_position),
             ("w_heading", self.w_heading),
             ("w_clearance", self.w_clearance),
             ("w_smooth", self.w_smooth),
         ] {
-            at_least(what, w, 0.0, false)?;
+            within(what, w, 0.0, bounds::WEIGHT)?;
         }
         Ok(())
     }
@@ -153,7 +173,7 @@ pub struct Planner {
 impl Planner {
     pub fn new(drive: DiffDrive, config: PlannerConfig) -> Result<Self, FollowError> {
         drive.limits.check()?;
-        at_least("dt", drive.dt, 0.0, true)?;
+        within("dt", drive.dt, bounds::DT.0, bounds::DT.1)?;
         config.check()?;
         Ok(Self { drive, config })
     }
@@ -258,9 +278,10 @@ impl Planner {
     ) -> Result<Plan, FollowError> {
         state.check()?;
         previous.check()?;
-        finite("goal x", goal.x)?;
-        finite("goal y", goal.y)?;
-        finite("goal theta", goal_theta)?;
+        let p = bounds::POSITION;
+        within("goal x", goal.x, -p, p)?;
+        within("goal y", goal.y, -p, p)?;
+        within("goal theta", goal_theta, -p, p)?;
         if humans.is_empty() {
             return Err(FollowError::Shape(
                 "need at least one predicted human position".into(),
@@ -268,10 +289,10 @@ impl Planner {
         }
         if let Some(i) = humans
             .iter()
-            .position(|p| !(p.x.is_finite() && p.y.is_finite()))
+            .position(|h| !(h.x.abs() <= p && h.y.abs() <= p))
         {
             return Err(FollowError::Shape(format!(
-                "human position {i} is not finite"
+                "human position {i} is not finite or beyond +-{p:e} m"
             )));
         }
         let cfg = &self.config;
@@ -287,14 +308,14 @@ impl Planner {
         };
         // A candidate held for `hold` steps shares its first `hold` steps with the same target
         // held throughout, so every target is rolled out once, with snapshots at the shorter
-        // holds; the scores are then compared in the fixed candidate order (first best wins).
+        // holds. Each is scored as it is made and only the best (and the safest) of each hold
+        // length is kept, so memory does not grow with the sample counts; comparing the holds'
+        // winners in hold order afterwards gives the first best of the fixed candidate order
+        // (hold length outer, longest first; then the targets), as if all were listed.
         let holds = self.holds();
-        let per_hold = cfg.v_samples * cfg.omega_samples;
-        let mut scored = vec![
-            (Command::default(), 0usize, Rollout::start(state, previous));
-            holds.len() * per_hold
-        ];
-        for (n, target) in self.targets().enumerate() {
+        let mut best: Vec<Option<Plan>> = vec![None; holds.len()];
+        let mut safest: Vec<Option<Plan>> = vec![None; holds.len()];
+        for target in self.targets() {
             let mut r = Rollout::start(state, previous);
             let mut done = 0;
             for (i, &hold) in holds.iter().enumerate().rev() {
@@ -302,40 +323,69 @@ impl Planner {
                 r = self.advance(r, done, hold, target, &scene);
                 done = hold;
                 let braked = self.advance(r, hold, cfg.horizon, Command::default(), &scene);
-                scored[i * per_hold + n] = (target, hold, braked);
+                let plan = self.score(braked, target, hold, previous, goal_weight);
+                keep(&mut best[i], &mut safest[i], plan);
             }
         }
-        let mut best: Option<Plan> = None;
-        let mut safest: Option<Plan> = None;
-        for &(target, hold, r) in &scored {
-            let smooth =
-                (r.first.v - previous.v).powi(2) + (r.first.omega - previous.omega).powi(2);
-            let cost = cfg.w_position * r.pos_err / goal_weight
-                + cfg.w_heading * r.head_err / goal_weight
-                + cfg.w_clearance * r.intrusion / cfg.horizon as f64
-                + cfg.w_smooth * smooth;
-            let clearance = r.clearance;
-            let plan = Plan {
-                command: r.first,
-                target,
-                hold,
-                cost,
-                min_clearance: clearance,
-                feasible: clearance >= cfg.min_clearance,
-            };
-            if plan.feasible {
-                if best.is_none_or(|b| cost < b.cost) {
-                    best = Some(plan);
-                }
-            } else if safest.is_none_or(|b| {
-                clearance > b.min_clearance || (clearance == b.min_clearance && cost < b.cost)
-            }) {
-                safest = Some(plan);
+        let (mut winner, mut fallback) = (None, None);
+        for (b, s) in best.into_iter().zip(safest) {
+            for plan in b.into_iter().chain(s) {
+                keep(&mut winner, &mut fallback, plan);
             }
         }
         // There is always a candidate (v_samples, omega_samples >= 2), so one of the two is set.
-        best.or(safest)
-            .ok_or_else(|| FollowError::Shape("planner produced no candidate".into()))
+        let plan = winner
+            .or(fallback)
+            .ok_or_else(|| FollowError::Shape("planner produced no candidate".into()))?;
+        finite_result(
+            "plan",
+            &[
+                plan.command.v,
+                plan.command.omega,
+                plan.cost,
+                plan.min_clearance,
+            ],
+        )?;
+        Ok(plan)
+    }
+
+    fn score(
+        &self,
+        r: Rollout,
+        target: Command,
+        hold: usize,
+        previous: Command,
+        goal_weight: f64,
+    ) -> Plan {
+        let cfg = &self.config;
+        let smooth = (r.first.v - previous.v).powi(2) + (r.first.omega - previous.omega).powi(2);
+        let cost = cfg.w_position * r.pos_err / goal_weight
+            + cfg.w_heading * r.head_err / goal_weight
+            + cfg.w_clearance * r.intrusion / cfg.horizon as f64
+            + cfg.w_smooth * smooth;
+        Plan {
+            command: r.first,
+            target,
+            hold,
+            cost,
+            min_clearance: r.clearance,
+            feasible: r.clearance >= cfg.min_clearance,
+        }
+    }
+}
+
+/// Keeps `plan` if it is the first cheapest feasible one (`best`) or, infeasible, the first
+/// safest (largest clearance, then cheapest) so far.
+fn keep(best: &mut Option<Plan>, safest: &mut Option<Plan>, plan: Plan) {
+    if plan.feasible {
+        if best.is_none_or(|b| plan.cost < b.cost) {
+            *best = Some(plan);
+        }
+    } else if safest.is_none_or(|b| {
+        plan.min_clearance > b.min_clearance
+            || (plan.min_clearance == b.min_clearance && plan.cost < b.cost)
+    }) {
+        *safest = Some(plan);
     }
 }
 

@@ -70,7 +70,16 @@ impl GraphBlock {
         let weight = t.take(&format!("{prefix}.bn.weight"), &shape)?;
         let bias = t.take(&format!("{prefix}.bn.bias"), &shape)?;
         let mean = t.take(&format!("{prefix}.bn.running_mean"), &shape)?;
-        let var = t.take(&format!("{prefix}.bn.running_var"), &shape)?;
+        let var_name = format!("{prefix}.bn.running_var");
+        let var = t.take(&var_name, &shape)?;
+        if let Some(index) = var.iter().position(|&v| v < 0.0) {
+            return Err(Error::TensorValue {
+                name: var_name,
+                index,
+                value: var[index] as f64,
+                rule: ">= 0 (a variance)".to_string(),
+            });
+        }
         let mut scale = Vec::with_capacity(n * d_out);
         let mut shift = Vec::with_capacity(n * d_out);
         for i in 0..n * d_out {

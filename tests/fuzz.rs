@@ -1,0 +1,137 @@
+//! Property-based fuzzing (proptest; `cargo fuzz` needs a nightly toolchain this project does not
+//! use) of the weights parser and the predict / goal / plan entry points: whatever the bytes or
+//! numbers, the result is an `Err` or finite, never a panic, a hang or a NaN.
+
+use nalgebra::{Point2, Point3};
+use proptest::prelude::*;
+use stpotr::follow::{
+    goal::goal_pose, Command, DiffDrive, GoalConfig, GoalMode, HeadingConfig, Joints, Limits,
+    Planner, PlannerConfig, RobotState,
+};
+use stpotr::Model;
+
+const FIXTURE: &[u8] = include_bytes!("fixtures/frame_priors.safetensors");
+
+fn model() -> &'static Model {
+    static MODEL: std::sync::OnceLock<Model> = std::sync::OnceLock::new();
+    MODEL.get_or_init(|| Model::from_bytes(FIXTURE).expect("the fixture loads"))
+}
+
+/// Any f64, weighted towards the awkward ones.
+fn number() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        4 => -3.0..3.0f64,
+        1 => -1e12..1e12f64,
+        1 => any::<f64>(),
+        1 => Just(f64::NAN),
+        1 => Just(f64::INFINITY),
+        1 => Just(1e308),
+        1 => Just(-1e-320),
+        1 => Just(0.0),
+    ]
+}
+
+proptest! {
+    // A fixed seed: CI sees the same cases every run (a failure is reproducible).
+    #![proptest_config(ProptestConfig {
+        cases: 2000,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0x5707),
+        failure_persistence: None,
+        ..ProptestConfig::default()
+    })]
+
+    /// Bytes flipped anywhere, most of them in the header (length, JSON, metadata), or cut short.
+    #[test]
+    fn weights_parser_never_panics(
+        flips in prop::collection::vec((0usize..4096, any::<u8>()), 1..12),
+        far in prop::collection::vec((any::<usize>(), any::<u8>()), 0..4),
+        cut in prop::option::of(any::<usize>()),
+    ) {
+        let mut bytes = FIXTURE.to_vec();
+        let n = bytes.len();
+        for (i, b) in flips.into_iter().chain(far) {
+            bytes[i % n] ^= b.max(1);
+        }
+        if let Some(c) = cut {
+            bytes.truncate(c % n);
+        }
+        if let Ok(m) = Model::from_bytes(&bytes) {
+            // A file that still parses must predict finite numbers or refuse.
+            let h = vec![0.1; m.n_in() * 17 * 3];
+            if let Ok(out) = m.predict(&h, 1, 1) {
+                prop_assert!(out.iter().all(|v| v.is_finite()));
+            }
+        }
+    }
+
+    #[test]
+    fn predict_is_finite_or_an_error(
+        values in prop::collection::vec(number(), 5 * 17 * 3..=5 * 17 * 3),
+        scale in prop_oneof![Just(1.0), Just(1e6), Just(1e9), Just(1e20)],
+        threads in 1usize..4,
+    ) {
+        let h: Vec<f64> = values.iter().map(|v| v * scale).collect();
+        match model().predict(&h, 1, threads) {
+            Ok(out) => prop_assert!(out.iter().all(|v| v.is_finite())),
+            Err(e) => prop_assert!(!e.to_string().is_empty()),
+        }
+    }
+
+    #[test]
+    fn goal_is_finite_or_an_error(
+        coords in prop::collection::vec(number(), 2 * 17 * 3..=2 * 17 * 3),
+        distance in number(), speed_gain in number(), dt in number(), angle in number(),
+    ) {
+        let frames: Vec<Joints> = coords
+            .chunks_exact(17 * 3)
+            .map(|f| std::array::from_fn(|j| Point3::new(f[3 * j], f[3 * j + 1], f[3 * j + 2])))
+            .collect();
+        let cfg = GoalConfig {
+            distance,
+            speed_gain,
+            mode: GoalMode::Angle(angle),
+            heading: HeadingConfig { dt, ..HeadingConfig::default() },
+            ..GoalConfig::default()
+        };
+        if let Ok(g) = goal_pose(&frames, &cfg, None) {
+            prop_assert!([g.position.x, g.position.y, g.theta, g.speed, g.distance].iter().all(|v| v.is_finite()));
+        }
+    }
+
+    #[test]
+    fn plan_is_finite_or_an_error(
+        limits in prop::collection::vec(number(), 6..=6),
+        dt in number(),
+        state in prop::collection::vec(number(), 3..=3),
+        previous in prop::collection::vec(number(), 2..=2),
+        humans in prop::collection::vec(number(), 2..8),
+        goal in prop::collection::vec(number(), 3..=3),
+        samples in (2usize..6, 2usize..6, 1usize..25),
+    ) {
+        let limits = Limits {
+            v_max: limits[0], v_min: limits[1], omega_max: limits[2],
+            accel_max: limits[3], alpha_max: limits[4], radius: limits[5],
+        };
+        let config = PlannerConfig {
+            v_samples: samples.0, omega_samples: samples.1, horizon: samples.2,
+            ..PlannerConfig::default()
+        };
+        let Ok(drive) = DiffDrive::new(limits, dt) else { return Ok(()) };
+        let Ok(planner) = Planner::new(drive, config) else { return Ok(()) };
+        let pts: Vec<Point2<f64>> = humans.chunks_exact(2).map(|p| Point2::new(p[0], p[1])).collect();
+        if pts.is_empty() {
+            return Ok(());
+        }
+        let result = planner.plan(
+            RobotState::new(state[0], state[1], state[2]),
+            Command::new(previous[0], previous[1]),
+            &pts,
+            Point2::new(goal[0], goal[1]),
+            goal[2],
+            3,
+        );
+        if let Ok(p) = result {
+            prop_assert!([p.command.v, p.command.omega, p.cost, p.min_clearance].iter().all(|v| v.is_finite()));
+        }
+    }
+}
