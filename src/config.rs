@@ -68,6 +68,10 @@ pub struct Config {
     /// The network's residual grows linearly to full over this many output frames (0: off).
     #[serde(default)]
     pub residual_ramp: usize,
+    /// The pose residual is further scaled by this (<= 1; calibrated after training on
+    /// validation data, `training/calibrate.py`). Absent in older files: 1.
+    #[serde(default = "one")]
+    pub pose_residual_scale: f64,
     pub pe_alpha: f64,
     pub pe_beta: f64,
     pub ln_eps: f64,
@@ -76,6 +80,10 @@ pub struct Config {
 
 fn default_prior_frames() -> usize {
     2
+}
+
+fn one() -> f64 {
+    1.0
 }
 
 /// Upper bounds that keep a hostile config from asking for absurd allocations or work (the
@@ -158,6 +166,7 @@ impl Config {
         for (name, v) in [
             ("pose_prior_decay", self.pose_prior_decay),
             ("traj_prior_decay", self.traj_prior_decay),
+            ("pose_residual_scale", self.pose_residual_scale),
         ] {
             if !(0.0..=1.0).contains(&v) {
                 return bad(format!("{name} is {v}, expected 0 <= {name} <= 1"));

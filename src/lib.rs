@@ -41,8 +41,9 @@ pub struct Model {
     /// Frames of velocity each output frame's pose and hip priors travel (empty: no prior).
     pose_gain: Vec<f64>,
     traj_gain: Vec<f64>,
-    /// The network residual's scale per output frame (empty: 1 everywhere).
-    ramp: Vec<f64>,
+    /// The network residual's scale per output frame, hip and pose (empty: 1 everywhere).
+    traj_ramp: Vec<f64>,
+    pose_ramp: Vec<f64>,
 }
 
 /// History coordinates beyond this (metres, either sign) are refused: far beyond any world frame
@@ -179,15 +180,33 @@ impl Model {
                 Vec::new()
             }
         };
-        let (pose_gain, traj_gain) = (gain(cfg.pose_prior_decay), gain(cfg.traj_prior_decay));
-        let ramp = (0..cfg.n_out)
-            .map(|k| ((k + 1) as f64 / cfg.residual_ramp as f64).min(1.0))
-            .filter(|_| cfg.residual_ramp > 0)
+        // The calibrated scale shrinks the pose's prior with its residual (training/frame.py).
+        let pose_gain = gain(cfg.pose_prior_decay)
+            .into_iter()
+            .map(|g| cfg.pose_residual_scale * g)
             .collect();
+        let traj_gain = gain(cfg.traj_prior_decay);
+        let ramp = |scale: f64| -> Vec<f64> {
+            if cfg.residual_ramp == 0 && scale == 1.0 {
+                return Vec::new();
+            }
+            (0..cfg.n_out)
+                .map(|k| {
+                    let r = if cfg.residual_ramp == 0 {
+                        1.0
+                    } else {
+                        ((k + 1) as f64 / cfg.residual_ramp as f64).min(1.0)
+                    };
+                    scale * r
+                })
+                .collect()
+        };
+        let (traj_ramp, pose_ramp) = (ramp(1.0), ramp(cfg.pose_residual_scale));
         Ok(Model {
             pose_gain,
             traj_gain,
-            ramp,
+            traj_ramp,
+            pose_ramp,
             config: file.config,
             metadata: file.metadata,
             stats: file.stats,
@@ -482,11 +501,13 @@ impl Model {
             }
             frame::denormalise(pose, &s.pose_mean, &s.pose_std);
             frame::denormalise(traj, &s.traj_mean, &s.traj_std);
-            for (k, &r) in self.ramp.iter().enumerate() {
-                for (x, last) in pose[k * N_POSE..][..N_POSE].iter_mut().zip(&prep.last_pose) {
+            for (row, &r) in pose.chunks_exact_mut(N_POSE).zip(&self.pose_ramp) {
+                for (x, last) in row.iter_mut().zip(&prep.last_pose) {
                     *x = last + r * (*x - last);
                 }
-                for x in &mut traj[k * 3..][..3] {
+            }
+            for (row, &r) in traj.chunks_exact_mut(3).zip(&self.traj_ramp) {
+                for x in row {
                     *x *= r;
                 }
             }

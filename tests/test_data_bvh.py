@@ -237,3 +237,33 @@ def test_a_missing_source_joint_is_named() -> None:
     broken = JointMap("lafan1", LAFAN1_MAP.names)
     with pytest.raises(ValueError, match="Spine2"):
         bvh_recording(bvh, name="t", joint_map=broken, metres_per_unit=0.01, licence="x", source="y")
+
+
+def test_a_folder_of_the_users_recordings(tmp_path: Path) -> None:
+    """read_folder: BVH units from the thighs (cm here), npz as given, in name order."""
+    from stpotr.data import read_folder
+
+    (tmp_path / "b_walk.bvh").write_text(lafan_like_bvh(30, 2.0))
+    joints = np.zeros((40, 17, 3))
+    joints[:, :, 0] = np.arange(40)[:, None] * 0.03
+    np.savez(tmp_path / "a_take.npz", joints=joints, fps=30.0)
+    (tmp_path / "notes.txt").write_text("ignored")
+    recs = read_folder(tmp_path)
+    assert [r.name for r in recs] == ["user/a_take", "user/b_walk"]
+    assert not any(r.permissive for r in recs)
+    np.testing.assert_array_equal(recs[0].joints, joints)
+    bvh = bvh_recording(
+        read_bvh(tmp_path / "b_walk.bvh"),
+        name="x",
+        joint_map=LAFAN1_MAP,
+        metres_per_unit=0.01,
+        licence="x",
+        source="x",
+    )
+    np.testing.assert_allclose(recs[1].joints, bvh.joints)
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(FileNotFoundError, match="holds no"):
+        read_folder(tmp_path / "empty")
+    np.savez(tmp_path / "bad.npz", joints=np.zeros((3, 16, 3)), fps=30.0)
+    with pytest.raises(ValueError, match="bad.npz"):
+        read_folder(tmp_path / "bad.npz")

@@ -22,6 +22,7 @@ FRAME_CASES: dict[str, dict[str, object]] = {
         "prior_frames": 5,
         "pose_prior_frames": 3,
         "residual_ramp": 4,
+        "pose_residual_scale": 0.7,
     },
 }
 CASES = [(c, a) for c in ("small", "paper") for a in ABLATIONS] + [("small", k) for k in FRAME_CASES]

@@ -169,3 +169,26 @@ def test_ddp_with_two_processes_matches_one(tmp_path: Path) -> None:
 
     with safe_open(str(two), framework="np") as f:
         assert json.loads(f.metadata()["training"])["processes"] == 2
+
+
+def test_fine_tuning_on_the_users_folder_keeps_the_units_and_learns(tmp_path: Path) -> None:
+    """`--data user:PATH --init WEIGHTS`: the user's recordings, the weights' config and stats."""
+    from training.dataset import synthetic_walk
+
+    base = run(tmp_path, "base")
+    folder = tmp_path / "mine"
+    folder.mkdir()
+    for i in range(2):
+        np.savez(folder / f"walk{i}.npz", joints=synthetic_walk(np.random.default_rng(10 + i), 20.0), fps=30.0)
+    out = tmp_path / "tuned.safetensors"
+    train.main(
+        ["--data", f"user:{folder}", "--init", str(base), "--out", str(out), "--run-dir", str(tmp_path / "t")]
+        + ["--steps", "20", "--batch", "16", "--warmup", "5", "--eval-every", "10", "--threads", "1"]
+    )
+    before, after = stpotr.Predictor.load(base), stpotr.Predictor.load(out)
+    assert after.metadata["stats"] == before.metadata["stats"]
+    assert json.loads(after.metadata["config"]) == json.loads(before.metadata["config"])
+    meta = json.loads(after.metadata["training"])
+    assert meta["train_recordings"] == ["user/walk0", "user/walk1"] and meta["init"] == str(base)
+    scores = [h["val"] for h in meta["val_history"]]
+    assert scores[-1] < scores[0], scores

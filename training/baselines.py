@@ -47,6 +47,7 @@ class BaselineConfig(JsonConfig):
     prior_frames: int = 2
     pose_prior_frames: int = 2
     residual_ramp: int = 0
+    pose_residual_scale: float = 1.0
 
     def __post_init__(self) -> None:
         check_frame_fields(self)

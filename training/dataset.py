@@ -118,6 +118,7 @@ class Options:
 
     speeds: tuple[float, ...] = (1.0,)
     walk_minutes: float = 0.0  # synthetic steered walks (training/walks.py) added to training
+    walk_hold: tuple[float, float] = walks.HOLD  # how long each of their speeds is held, s
     seed: int = 0
     mirror: bool = True
 
@@ -187,7 +188,7 @@ def build_from(train: list[sd.Recording], test: list[str], opts: Options = Optio
         # Walks from the training parts only: validation frames never reach training.
         srcs = walks.sources_of([r for r in train_parts if not r.name.startswith("lafan1/")])
         walk_names = [w.name for w in srcs]
-        made = walks.synthetic_walks(srcs, opts.walk_minutes, opts.seed)
+        made = walks.synthetic_walks(srcs, opts.walk_minutes, opts.seed, opts.walk_hold)
         names.append("walks/")
         for rec in made:
             parts["train"].append(windows_of(rec.joints, rec.fps))
@@ -253,7 +254,16 @@ DATASETS = {
 }
 
 
+def user(path: str, opts: Options = Options()) -> Data:
+    """Your own recordings (`stpotr.data.read_folder`: a folder or a file of BVH / C3D / npz), the
+    last 15 % of each held out for validation: the data of a fine-tuning run."""
+    return build_from(sd.read_folder(path), [], opts)
+
+
 def load(name: str, opts: Options = Options(), h36m_path: str | None = None) -> Data:
+    """A protocol's training data by name, or `user:PATH` for your own recordings."""
+    if name.startswith("user:"):
+        return user(name.removeprefix("user:"), opts)
     if name == "h36m":
         return h36m(opts, h36m_path)
     return DATASETS[name](opts)

@@ -23,9 +23,13 @@ damped per frame by `pose_prior_decay` / `traj_prior_decay` (0: held still, the 
 parameterisation; 1: constant velocity). With `residual_ramp` R > 0 the network's residual (its
 output minus the last observed frame, in metres) is scaled by min(1, (k + 1) / R) at output frame
 k: the prediction starts where the person is and the network's noise cannot move its first
-frames. Prior and ramp apply after de-normalising (and before restoring the bone lengths):
+frames. `pose_residual_scale` (s <= 1, set after training on validation data by
+training/calibrate.py, never seen by training) shrinks the pose's motion (residual and prior)
+towards the held pose: what a network trained on a few bodies predicts for a new one is worth
+only part of its word. Prior and ramp apply after de-normalising (and before restoring the bone
+lengths); for the pose (the hip: the same with s = 1 and its last position 0):
 
-    pred_k = last + ramp_k (denormalise(output_k) - last) + prior_k
+    pred_k = last + s (ramp_k (denormalise(output_k) - last) + prior_k)
 """
 
 from __future__ import annotations
@@ -112,6 +116,7 @@ class FrameConfig:
     prior_frames: int = 2
     pose_prior_frames: int = 2
     residual_ramp: int = 0
+    pose_residual_scale: float = 1.0
 
     @classmethod
     def of(cls, cfg: object) -> FrameConfig:
@@ -190,6 +195,7 @@ class Prepared:
     prior_traj: np.ndarray  # (B, N, 3)
     last_pose: np.ndarray  # (B, 1, 48): the last observed pose, model frame (the hip's is 0)
     ramp: np.ndarray | None  # (N,) the residual's scale per output frame; None: 1 everywhere
+    pose_scale: float = 1.0  # the calibrated shrinkage of the pose residual (inference only)
 
 
 def ramp(frames: int, n_out: int) -> np.ndarray | None:
@@ -212,7 +218,16 @@ def prepare(
         factors = bone_factors(pose, stats.bone_lengths)
         pose = scale_pose(pose, factors)
     dp, dt = priors(pose, traj, fc, n_out)
-    prep = Prepared(origin, cs, factors, dp, dt, pose[:, -1:].copy(), ramp(fc.residual_ramp, n_out))
+    prep = Prepared(
+        origin,
+        cs,
+        factors,
+        dp,
+        dt,
+        pose[:, -1:].copy(),
+        ramp(fc.residual_ramp, n_out),
+        fc.pose_residual_scale,
+    )
     return prep, *normalise(pose, traj, stats)
 
 
@@ -232,11 +247,11 @@ def targets(future: np.ndarray, prep: Prepared, stats: Stats) -> tuple[np.ndarra
 def finish(pose: np.ndarray, traj: np.ndarray, prep: Prepared, stats: Stats) -> np.ndarray:
     """Normalised network output (B, N, 48), (B, N, 3) -> world joints (B, N, 17, 3)."""
     p, t = denormalise(pose, traj, stats)
-    if prep.ramp is not None:
-        r = prep.ramp[None, :, None]
-        p = prep.last_pose + r * (p - prep.last_pose)
+    if prep.ramp is not None or prep.pose_scale != 1.0:
+        r = (np.ones(pose.shape[1]) if prep.ramp is None else prep.ramp)[None, :, None]
+        p = prep.last_pose + (prep.pose_scale * r) * (p - prep.last_pose)
         t = r * t
-    p, t = p + prep.prior_pose, t + prep.prior_traj
+    p, t = p + prep.pose_scale * prep.prior_pose, t + prep.prior_traj
     if prep.factors is not None:
         p = scale_pose(p, 1.0 / prep.factors)
     return to_world(p, t, prep.origin, prep.cs)

@@ -55,6 +55,7 @@ VARIANTS: dict[str, dict[str, object]] = {
         "prior_frames": 5,
         "pose_prior_frames": 3,
         "residual_ramp": 4,
+        "pose_residual_scale": 0.7,
         **ONE_LAYER,
     },
 }

@@ -56,6 +56,8 @@ def check_frame_fields(cfg: object) -> None:
     for decay, frames in (("traj_prior_decay", "prior_frames"), ("pose_prior_decay", "pose_prior_frames")):
         if getattr(cfg, decay) > 0 and not 2 <= getattr(cfg, frames) <= n_in:
             raise ValueError(f"{frames} must be in 2..n_in, got {getattr(cfg, frames)}")
+    if not 0.0 <= cfg.pose_residual_scale <= 1.0:  # type: ignore[attr-defined]
+        raise ValueError(f"pose_residual_scale must be in [0, 1], got {cfg.pose_residual_scale}")  # type: ignore[attr-defined]
     if not 0 <= cfg.residual_ramp <= cfg.n_out:  # type: ignore[attr-defined]
         raise ValueError(f"residual_ramp must be in 0..n_out, got {cfg.residual_ramp}")  # type: ignore[attr-defined]
 
@@ -90,6 +92,7 @@ class Config(JsonConfig):
     prior_frames: int = 2  # the hip's velocity: a least-squares slope over this many last frames
     pose_prior_frames: int = 2  # the pose's
     residual_ramp: int = 0  # the network's residual grows to full over this many output frames
+    pose_residual_scale: float = 1.0  # inference only: the pose residual shrunk (training/calibrate.py)
     pe_alpha: float = 10.0
     pe_beta: float = 500.0
     ln_eps: float = 1e-5

@@ -30,7 +30,7 @@ def read(path: Path) -> dict:
 
 
 def rows(paths: list[Path]) -> list[str]:
-    groups = ["in-body", "in-body, walking", "new bodies", "new bodies, walking"]
+    groups = ["in-body", "in-body, walking", "new bodies", "new bodies, walking", "new bodies, steady walks"]
     lines = [
         "| candidate | score | best step | "
         + " | ".join(f"{g}: hip / pose" for g in groups)

@@ -31,6 +31,7 @@ from torch import distributed as dist
 from torch import nn
 from tqdm import tqdm
 
+import stpotr
 from stpotr import metrics
 from stpotr.data import BONE_GROUPS, scale_bones
 from training import baselines, dataset, export, frame
@@ -263,7 +264,17 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--eval-every", type=int, default=250)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--data", default="permissive", choices=sorted(dataset.DATASETS), help="the protocol")
+    ap.add_argument(
+        "--data",
+        default="permissive",
+        help=f"the protocol ({', '.join(sorted(dataset.DATASETS))}) or user:PATH (your recordings)",
+    )
+    ap.add_argument(
+        "--init",
+        default=None,
+        metavar="WEIGHTS",
+        help="fine-tune: start from these weights (`bundled`: the default), their config and stats",
+    )
     ap.add_argument("--h36m", default=None, help="data_3d_h36m.npz for --data h36m (or $STPOTR_H36M)")
     ap.add_argument(
         "--speeds", default="1.0", help="comma-separated playback speeds of the training part (augmentation)"
@@ -283,6 +294,11 @@ def main(argv: list[str] | None = None) -> None:
     )
     ap.add_argument(
         "--walks", type=float, default=0.0, help="minutes of synthetic steered walks (training/walks.py)"
+    )
+    ap.add_argument(
+        "--walk-hold",
+        default="1.5,4",
+        help="MIN,MAX seconds each speed of a synthetic walk is held (training/walks.py)",
     )
     ap.add_argument(
         "--fit-decay",
@@ -317,10 +333,21 @@ def main(argv: list[str] | None = None) -> None:
             raise SystemExit(f"--batch {args.batch} must be divisible by the {world} processes")
     lead = rank == 0
     torch.manual_seed(args.seed)
+    if args.data not in dataset.DATASETS and not args.data.startswith("user:"):
+        raise SystemExit(f"--data {args.data}: not one of {sorted(dataset.DATASETS)} or user:PATH")
     cfg = model_config(args)
+    init = None
+    if args.init:
+        init = export.load(stpotr.Predictor.load().path if args.init == "bundled" else args.init)
+        cfg = init[0].cfg
 
     speeds = tuple(float(v) for v in args.speeds.split(","))
-    opts = dataset.Options(speeds=speeds, walk_minutes=args.walks, seed=args.seed)
+    hold = tuple(float(v) for v in args.walk_hold.split(","))
+    if len(hold) != 2 or not 0 < hold[0] <= hold[1]:
+        raise SystemExit(f"--walk-hold {args.walk_hold}: expected MIN,MAX seconds")
+    opts = dataset.Options(
+        speeds=speeds, walk_minutes=args.walks, seed=args.seed, walk_hold=(hold[0], hold[1])
+    )
     data = dataset.synthetic(args.seed) if args.synthetic else dataset.load(args.data, opts, args.h36m)
     if args.val_on:
         data = data.only_validating_on(args.val_on)
@@ -333,7 +360,8 @@ def main(argv: list[str] | None = None) -> None:
         fit = baselines.fit_damped(data.train_x, data.train_y, cfg.prior_frames)
         cfg = cfg.replace(pose_prior_decay=fit["pose_decay"], traj_prior_decay=fit["traj_decay"])
     fc = frame.FrameConfig.of(cfg)
-    stats = frame.compute_stats(data.train_x, data.train_y, fc)
+    # Fine-tuning keeps the statistics the weights were trained with (the network's units).
+    stats = init[1] if init else frame.compute_stats(data.train_x, data.train_y, fc)
     device = f"cuda:{torch.cuda.current_device()}" if torch.cuda.is_available() else "cpu"
     groups = val_groups(data)
     if lead:
@@ -346,6 +374,8 @@ def main(argv: list[str] | None = None) -> None:
         )
 
     model = (STPOTR(cfg) if isinstance(cfg, STPOTRConfig) else baselines.build(cfg)).to(device)
+    if init:
+        model.load_state_dict(init[0].state_dict())
     opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=args.weight_decay)
     run_dir = args.run_dir or Path("runs") / args.out.stem
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -443,10 +473,12 @@ def main(argv: list[str] | None = None) -> None:
         "turn": args.turn,
         "swap": args.swap,
         "walk_minutes": args.walks,
+        "walk_hold": list(opts.walk_hold),
         "walk_sources": data.walk_names,
         "new_body_recordings": data.new_body_names,
         "weights": weights,
         "val_on": args.val_on,
+        "init": args.init,
         "loss": args.loss,
         "processes": world,
         "train_recordings": data.train_names,

@@ -4,7 +4,7 @@ The permissive recordings hold about a minute of walking, from two bodies, mostl
 at one speed. `synthetic_walks` makes more from every walking body there is, deterministically
 from a seed, by the same rule `stpotr demo` uses to bend its walk (`stpotr.sim.steer_along`):
 
-- **re-timed**: the take is played at a rate that changes every 1.5-4 s (stops 0, slow 0.5-0.8,
+- **re-timed**: the take is played at a rate that changes every 1.5-4 s (`hold`; stops 0, slow 0.5-0.8,
   normal 0.8-1.2, brisk 1.2-1.5x), with 0.4-1 s ramps between; a stop freezes the body and its hip;
 - **stride**: the hip's steps are lengthened or shortened by 0.8-1.25x, so cadence and speed vary
   apart, as they do between people;
@@ -141,12 +141,18 @@ def sources_of(recs: list[sd.Recording]) -> list[WalkSource]:
     return out
 
 
-def _profile(rng: np.random.Generator, n: int, fps: float, draw, ramp: tuple[float, float]) -> np.ndarray:
-    """A piecewise-constant profile of `draw()` values held 1.5-4 s, joined by linear ramps."""
+HOLD = (1.5, 4.0)  # s: how long a speed (and a stride) is held, by default
+
+
+def _profile(
+    rng: np.random.Generator, n: int, fps: float, draw, ramp: tuple[float, float], hold_s: tuple[float, float]
+) -> np.ndarray:
+    """A piecewise-constant profile of `draw()` values held for `hold_s` seconds (uniform),
+    joined by linear ramps."""
     knots_t, knots_v = [0.0], [draw()]
     t = 0.0
     while t < n / fps:
-        hold = rng.uniform(1.5, 4.0)
+        hold = rng.uniform(*hold_s)
         r = rng.uniform(*ramp)
         knots_t += [t + hold, t + hold + r]
         knots_v += [knots_v[-1], draw()]
@@ -169,7 +175,11 @@ def _turn_rate(rng: np.random.Generator, stopped: bool) -> float:
 
 
 def synthetic_walk(
-    src: WalkSource, rng: np.random.Generator, seconds: float = WALK_SECONDS, steady: bool = False
+    src: WalkSource,
+    rng: np.random.Generator,
+    seconds: float = WALK_SECONDS,
+    steady: bool = False,
+    hold: tuple[float, float] = HOLD,
 ) -> np.ndarray | None:
     """One steered, re-timed walk (T, 17, 3) at 10 Hz from a source; None if the source is too
     short. `steady`: played as recorded, steered along gentle curves only (up to STEADY_TURN)."""
@@ -177,7 +187,7 @@ def synthetic_walk(
     if steady:
         rate = np.ones(n)
     else:
-        rate = _profile(rng, n, RATE, lambda: _rate(rng), (0.4, 1.0))
+        rate = _profile(rng, n, RATE, lambda: _rate(rng), (0.4, 1.0), hold)
     clock = np.concatenate([[0.0], np.cumsum(rate[:-1])]) / RATE  # source seconds at each output frame
     joints = src.joints
     need = int(math.ceil(clock[-1] * src.fps)) + 2
@@ -210,12 +220,15 @@ def synthetic_walk(
     heading = own[0] + np.concatenate([[0.0], np.cumsum(turn[:-1])]) / RATE
     stride = np.ones(n)
     if not steady:
-        stride = _profile(rng, n, RATE, lambda: float(rng.uniform(0.8, 1.25)), (0.5, 1.0))
+        stride = _profile(rng, n, RATE, lambda: float(rng.uniform(0.8, 1.25)), (0.5, 1.0), hold)
     return steer_along(walk, RATE, heading, stride, own=own)
 
 
-def synthetic_walks(srcs: list[WalkSource], minutes: float, seed: int) -> list[sd.Recording]:
-    """About `minutes` of steered, re-timed walks at 10 Hz, every body drawn equally often."""
+def synthetic_walks(
+    srcs: list[WalkSource], minutes: float, seed: int, hold: tuple[float, float] = HOLD
+) -> list[sd.Recording]:
+    """About `minutes` of steered, re-timed walks at 10 Hz, every body drawn equally often; each
+    speed held for `hold` seconds."""
     if not srcs:
         return []
     rng = np.random.default_rng([seed, 7919])
@@ -227,7 +240,7 @@ def synthetic_walks(srcs: list[WalkSource], minutes: float, seed: int) -> list[s
         body = bodies[int(rng.integers(len(bodies)))]
         pool = [s for s in srcs if s.body == body]
         src = pool[int(rng.integers(len(pool)))]
-        walk = synthetic_walk(src, rng)
+        walk = synthetic_walk(src, rng, hold=hold)
         if walk is None:
             continue
         total += len(walk) / RATE

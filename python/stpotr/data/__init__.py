@@ -14,6 +14,7 @@ if TYPE_CHECKING:
     from .deepmimic import load_deepmimic, read_humanoid_urdf, tile_loop
     from .fetch import default_cache_dir
     from .fetch import fetch as fetch_data
+    from .folder import read_folder
     from .h36m import H36M_TEST_SUBJECTS, H36M_TRAIN_SUBJECTS, load_h36m, split_h36m
     from .motion import Recording
     from .recordings import REGISTRY, RecordingInfo, list_recordings, load_recording, summary
@@ -66,6 +67,7 @@ _LAZY: dict[str, str] = {
     "parse_bvh": "bvh",
     "phase_count": "resample",
     "read_bvh": "bvh",
+    "read_folder": "folder",
     "read_humanoid_urdf": "deepmimic",
     "recording_stats": "checks",
     "recording_windows": "windows",
@@ -110,6 +112,7 @@ __all__ = [
     "parse_bvh",
     "phase_count",
     "read_bvh",
+    "read_folder",
     "read_humanoid_urdf",
     "recording_stats",
     "recording_windows",
