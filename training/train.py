@@ -491,10 +491,13 @@ def main(argv: list[str] | None = None) -> None:
         "val_parts": best_parts,
         "val_history": history,
         "seed": args.seed,
-        "train_seconds": round(time.time() - t0, 1),
     }
     export.save(model, stats, args.out, info)
-    print(f"best val score {best:.4f} at step {best_step}; wrote {args.out}", file=sys.stderr)
+    # The time is printed, not stored: the same command on the same machine writes the same file.
+    print(
+        f"best val score {best:.4f} at step {best_step}; {time.time() - t0:.0f} s; wrote {args.out}",
+        file=sys.stderr,
+    )
 
 
 if __name__ == "__main__":

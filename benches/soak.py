@@ -1,0 +1,106 @@
+"""Soak: a million predictions and control steps, with memory, threads and latency over time (a
+benchmark, not a test).
+
+    python benches/soak.py [--calls 1000000] [--every 50000] [--out docs/results/soak.json]
+
+Each call is one control step as a robot's loop makes it: `stpotr.predict` on a fresh 5-frame
+window (a walk with pose-estimator noise, occasionally a batch of 8 through a threads=2 Predictor),
+the goal pose and one planner step. Every `--every` calls it records the process's resident memory
+(RSS, /proc/self/status), its OS thread count (/proc/self/task) and the p50 / p99 / max of the
+interval's step latencies; flat RSS and thread counts are the pass criterion.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(1, str(Path(__file__).resolve().parent.parent))  # training/ (the synthetic walker)
+from control_step import machine  # noqa: E402
+
+from stpotr import Predictor, follow  # noqa: E402
+
+
+def rss_kb() -> int:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1])
+    return -1
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--calls", type=int, default=1_000_000)
+    ap.add_argument("--every", type=int, default=50_000)
+    ap.add_argument("--out", type=Path, default=Path("docs/results/soak.json"))
+    args = ap.parse_args()
+    from training.dataset import synthetic_walk
+
+    walk = synthetic_walk(np.random.default_rng(0), 60.0, 10.0)
+    rng = np.random.default_rng(1)
+    single = Predictor.load()
+    pair = Predictor.load(threads=2)
+    planner = follow.Planner()
+    state, cmd = follow.RobotState(float(walk[4, 0, 0]) + 1.5, float(walk[4, 0, 1]), 0.0), follow.Command()
+    samples: list[dict[str, float]] = []
+    lat: list[float] = []
+    t0 = time.time()
+    for i in range(args.calls):
+        t = 4 + i % (len(walk) - 25)
+        hist = walk[t - 4 : t + 1] + rng.normal(0.0, 0.01, (5, 17, 3))
+        start = time.perf_counter()
+        if i % 97 == 0:  # a batch on the shared 2-thread pool now and then
+            pair.predict(np.repeat(hist[None], 8, axis=0))
+        pred = single.predict(hist).joints
+        goal = follow.goal_pose(pred)
+        plan = planner.plan(state, pred, goal, cmd)
+        state = planner.drive.step(state, cmd, plan.command)[0]
+        cmd = plan.command
+        if t == 4:  # a new lap: the robot starts again beside the human
+            state, cmd = (
+                follow.RobotState(float(walk[4, 0, 0]) + 1.5, float(walk[4, 0, 1]), 0.0),
+                follow.Command(),
+            )
+        lat.append(time.perf_counter() - start)
+        if (i + 1) % args.every == 0 or i + 1 == args.calls:
+            ms = np.asarray(lat) * 1e3
+            samples.append(
+                {
+                    "calls": i + 1,
+                    "seconds": round(time.time() - t0, 1),
+                    "rss_kb": rss_kb(),
+                    "threads": len(os.listdir("/proc/self/task")),
+                    "p50_ms": round(float(np.percentile(ms, 50)), 4),
+                    "p99_ms": round(float(np.percentile(ms, 99)), 4),
+                    "max_ms": round(float(ms.max()), 3),
+                }
+            )
+            lat.clear()
+            print(samples[-1], flush=True)
+    rss = [s["rss_kb"] for s in samples]
+    threads = [s["threads"] for s in samples]
+    payload = {
+        "command": "python benches/soak.py " + " ".join(sys.argv[1:]),
+        "machine": machine(),
+        "calls": args.calls,
+        "step": "stpotr.predict (5, 17, 3) + follow.goal_pose + Planner.plan"
+        " (+ a threads=2 batch of 8 every 97th)",
+        "rss_kb_first_last_max": [rss[0], rss[-1], max(rss)],
+        "threads_first_last_max": [threads[0], threads[-1], max(threads)],
+        "samples": samples,
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(payload, indent=1) + "\n")
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
