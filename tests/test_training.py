@@ -179,7 +179,8 @@ def test_fine_tuning_on_the_users_folder_keeps_the_units_and_learns(tmp_path: Pa
     folder = tmp_path / "mine"
     folder.mkdir()
     for i in range(2):
-        np.savez(folder / f"walk{i}.npz", joints=synthetic_walk(np.random.default_rng(10 + i), 20.0), fps=30.0)
+        walk = synthetic_walk(np.random.default_rng(10 + i), 20.0)
+        np.savez(folder / f"walk{i}.npz", joints=walk, fps=30.0)
     out = tmp_path / "tuned.safetensors"
     train.main(
         ["--data", f"user:{folder}", "--init", str(base), "--out", str(out), "--run-dir", str(tmp_path / "t")]

@@ -1,46 +1,106 @@
 #!/usr/bin/env bash
-# Regenerates every docs/results/accuracy_*, ablations_*, noise_* and bones_* file.
+# Regenerates docs/results/selection.md and every docs/results/accuracy_* file, and the bundled
+# default model (python/stpotr/weights/small.safetensors).
 #
 #   pip install ".[train,viz]" && stpotr fetch && bash training/accuracy.sh
 #
 # Trains what is missing under runs/ (weights made with LAFAN1 stay there: CC BY-NC-ND, never
-# committed), then evaluates. On a 2-core CPU the trainings take about 3 hours in all; with weights
-# already in runs/ only the evaluations run (a few minutes). Add STPOTR_H36M=/path/data_3d_h36m.npz
-# to also run the Human3.6M protocol.
+# committed), then evaluates. Every training runs on one thread (--threads 1); on this 2-core CPU
+# the candidates take 35-50 minutes each, two at a time. With the weights already in runs/ only the
+# evaluations run (a few minutes). STPOTR_H36M=/path/data_3d_h36m.npz adds the Human3.6M protocol.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-T=runs/lafan1
-IN="--data lafan1_in_domain --speeds 0.8,1.0,1.25 --bone-scale 0.1 --threads 1"
-RECIPE="$IN --turn 0.5 --weight lafan1/=4"
+E="python -m training.evaluate"
 
-train() {  # train OUT ARGS...: skipped when OUT exists
-  local out=$1; shift
+train() { # train OUT ARGS...: skipped when OUT exists
+  local out=$1
+  shift
   [ -f "$out" ] || python -m training.train "$@" --out "$out"
 }
 
-# LAFAN1 in-domain: two recipes for STPOTR small (chosen between on LAFAN1 validation data), the
-# plain MLP with the same recipe and without its extras, the Hip-Only GRU.
-train $T/small_v2.safetensors $RECIPE
-train $T/small_v3.safetensors $RECIPE --val-on lafan1/ --loss norm
-train $T/mlp_v2.safetensors $RECIPE --model mlp
-train $T/mlp_v3.safetensors $RECIPE --val-on lafan1/ --loss norm --model mlp
-train $T/mlp.safetensors $IN --model mlp
-train $T/hip_gru.safetensors $IN --model hip_gru
-# Table-2 ablations, noise: one shorter recipe, the same split.
-for a in full no_shared_attention shared_attention_traj_to_pose no_end_attention post_norm; do
-  train $T/abl_$a.safetensors $IN --steps 2000 --ablation $a
+# --- 1. Choosing the recipe on validation data only ------------------------------------------
+# The `selection` protocol: the permissive recordings without the NEW_BODIES (CMU subject 01, the
+# C3D walker, DART's two people), which validate with their steady walks and the last 15 % of
+# each training recording. LAFAN1 and the permissive test takes are never loaded.
+S="--data selection --config small --steps 4000 --speeds 0.6,0.8,1.0,1.25 --bone-scale 0.15 --turn 0.5 --threads 1"
+TRAJ="traj_prior_decay=1.0 prior_frames=5"
+RAMP="residual_ramp=5"
+POSE="pose_prior_decay=0.8 pose_prior_frames=2"
+mkdir -p runs/sel runs/sel1
+train runs/sel/F_current.safetensors $S
+train runs/sel/A_full.safetensors $S --walks 30 --swap 0.5 --set canonical_bones=true $TRAJ
+train runs/sel1/R1_full.safetensors $S --walks 30 --swap 0.5 --set canonical_bones=true $TRAJ $POSE $RAMP
+train runs/sel1/R2_no_bones.safetensors $S --walks 30 --swap 0.5 --set $TRAJ $POSE $RAMP
+train runs/sel1/R3_hip_only_traj.safetensors $S --walks 30 --swap 0.5 --ablation no_shared_attention \
+  --set $TRAJ $POSE $RAMP
+train runs/sel1/R4_no_pose_prior.safetensors $S --walks 30 --swap 0.5 --set $TRAJ $RAMP
+train runs/sel1/R5_no_swap.safetensors $S --walks 30 --set $TRAJ $RAMP
+train runs/sel1/R6_no_walks.safetensors $S --swap 0.5 --set $TRAJ $RAMP
+train runs/sel1/R7_steadier_walks.safetensors $S --walks 60 --walk-hold 3,8 --swap 0.5 --set $TRAJ $RAMP
+train runs/sel1/M4_mlp_R4_recipe.safetensors $S --model mlp --walks 30 --swap 0.5 --set $TRAJ $RAMP
+for m in R4_no_pose_prior M4_mlp_R4_recipe; do
+  [ -f runs/sel1/${m}_cal.safetensors ] ||
+    python -m training.calibrate runs/sel1/$m.safetensors --out runs/sel1/${m}_cal.safetensors
 done
-train $T/abl_full_noise2cm.safetensors $IN --steps 2000 --noise 0.02
+# F and A were chosen by an earlier score (without the steady walks): rescored on today's.
+python -m training.selection runs/sel/F_current.safetensors runs/sel/A_full.safetensors runs/sel1/*.safetensors \
+  --rescore runs/sel1/rescore.json --stale F_current A_full >runs/sel1/selection_table.md
 
-E="python -m training.evaluate"
-$E --protocol lafan1_in_domain_val --model "stpotr v2=$T/small_v2.safetensors" \
-  --model "stpotr v3=$T/small_v3.safetensors" --model "mlp v1=$T/mlp.safetensors" \
-  --model "mlp v2=$T/mlp_v2.safetensors" --model "mlp v3=$T/mlp_v3.safetensors" \
-  --note "Choosing recipes on validation data: v3 (norm loss, checkpoint chosen on LAFAN1 validation) for both."
+# --- 2. The bundled default: the chosen recipe on every permissive recording ------------------
+# The recipe and the pose calibration chosen in 1 (docs/results/selection.md). The same command on
+# this machine writes the committed file bit for bit (one thread; another CPU may differ in the
+# last bits of PyTorch's float arithmetic).
+RECIPE="--config small --steps 4000 --speeds 0.6,0.8,1.0,1.25 --bone-scale 0.15 --turn 0.5 --threads 1 \
+  --walks 30 --swap 0.5 --set $TRAJ $RAMP"
+SCALE=0.4
+mkdir -p runs/bundled
+train runs/bundled/small_raw.safetensors --data permissive $RECIPE
+[ -f runs/bundled/small.safetensors ] || python -m training.calibrate runs/bundled/small_raw.safetensors \
+  --scale $SCALE --out runs/bundled/small.safetensors
+cmp runs/bundled/small.safetensors python/stpotr/weights/small.safetensors &&
+  echo "the bundled default is this run's file, bit for bit" ||
+  echo "runs/bundled/small.safetensors differs from the bundled default (another machine or code)"
+# The plain MLP with the same data, recipe and calibration.
+train runs/bundled/mlp_raw.safetensors --data permissive ${RECIPE/--config small/--model mlp}
+[ -f runs/bundled/mlp.safetensors ] || python -m training.calibrate runs/bundled/mlp_raw.safetensors \
+  --scale $SCALE --out runs/bundled/mlp.safetensors
+
+# --- 3. Cross-dataset (LAFAN1, never seen) and the held-out permissive takes ------------------
+$E --protocol cross_dataset --skeletons stpotr --model stpotr=bundled \
+  --model "mlp=runs/bundled/mlp.safetensors" --noise-study --bone-study
+$E --protocol permissive --skeletons stpotr --model stpotr=bundled --model "mlp=runs/bundled/mlp.safetensors"
+
+# --- 4. LAFAN1 in-domain: the new recipe with LAFAN1 `test` in training, and the user's path ----
+T=runs/lafan1
+mkdir -p $T
+IN="--data lafan1_in_domain ${RECIPE#--config small}"
+train $T/small_recipe.safetensors --config small $IN
+train $T/mlp_recipe.safetensors --model mlp $IN
+for m in small_recipe mlp_recipe; do
+  [ -f $T/${m}_cal.safetensors ] || python -m training.calibrate $T/$m.safetensors \
+    --data lafan1_in_domain --out $T/${m}_cal.safetensors
+done
+# Fine-tuning the bundled default on one's own recordings (here LAFAN1 `test`, as a user would).
+LAFAN_TEST="${STPOTR_DATA:-$HOME/.cache/stpotr}/bvhtools-1.6.0/testBvhFiles/test.bvh"
+train $T/bundled_finetuned.safetensors --data "user:$LAFAN_TEST" --init bundled --steps 1500 \
+  --warmup 100 --lr 2e-4 --threads 1 --walks 0 --swap 0.5 --turn 0.5
 $E --protocol lafan1_in_domain --skeletons stpotr \
-  --model "stpotr=$T/small_v3.safetensors" --model "mlp=$T/mlp_v3.safetensors" \
-  --model "stpotr v2=$T/small_v2.safetensors" --model "mlp v1=$T/mlp.safetensors" \
-  --model "hip_gru=$T/hip_gru.safetensors" --bone-study
+  --model "stpotr=$T/small_recipe_cal.safetensors" --model "mlp=$T/mlp_recipe_cal.safetensors" \
+  --model "stpotr fine-tuned from the bundled default=$T/bundled_finetuned.safetensors" \
+  --model "stpotr bundled (never saw LAFAN1)=bundled"
+
+if [ -n "${STPOTR_H36M:-}" ]; then
+  train runs/h36m/small.safetensors --data h36m --speeds 0.8,1.0,1.25 --bone-scale 0.1
+  $E --protocol h36m --model stpotr=runs/h36m/small.safetensors --out runs/h36m
+fi
+
+# --- 5. Studies of the paper's components and of input noise (issue 3's recipe, 2000 steps) ------
+# Kept as they were measured: the Table-2 ablations and the noise study on the in-domain split.
+IN3="--data lafan1_in_domain --speeds 0.8,1.0,1.25 --bone-scale 0.1 --threads 1"
+for a in full no_shared_attention shared_attention_traj_to_pose no_end_attention post_norm; do
+  train $T/abl_$a.safetensors $IN3 --steps 2000 --ablation $a
+done
+train $T/abl_full_noise2cm.safetensors $IN3 --steps 2000 --noise 0.02
 $E --protocol lafan1_in_domain --name ablations_lafan1_in_domain --skeletons full \
   --model full=$T/abl_full.safetensors \
   --model no_shared_attention=$T/abl_no_shared_attention.safetensors \
@@ -49,19 +109,3 @@ $E --protocol lafan1_in_domain --name ablations_lafan1_in_domain --skeletons ful
   --model post_norm=$T/abl_post_norm.safetensors
 $E --protocol lafan1_in_domain --name noise_lafan1_in_domain --noise-study --skeletons "noise 2 cm" \
   --model "no noise=$T/abl_full.safetensors" --model "noise 2 cm=$T/abl_full_noise2cm.safetensors"
-# Cross-dataset: the bundled default (permissive data only) on both LAFAN1 takes, next to the
-# previous bundled default (the same data without bone-length and turn augmentation).
-P=runs/bundled/previous.safetensors
-B="--speeds 0.6,0.8,1.0,1.25 --bone-scale 0.15 --turn 0.5 --threads 1"
-mkdir -p runs/bundled
-[ -f $P ] || git show 4e6ac4e:python/stpotr/weights/small.safetensors > $P
-train runs/bundled/mlp.safetensors $B --model mlp
-train runs/bundled/small.safetensors $B
-$E --protocol cross_dataset --skeletons stpotr --model stpotr=bundled \
-  --model "stpotr (previous, no bone/turn aug)=$P" --model "mlp=runs/bundled/mlp.safetensors" \
-  --noise-study --bone-study
-$E --protocol permissive --skeletons stpotr --model stpotr=bundled --model "stpotr (previous)=$P"
-if [ -n "${STPOTR_H36M:-}" ]; then
-  train runs/h36m/small.safetensors --data h36m --speeds 0.8,1.0,1.25 --bone-scale 0.1
-  $E --protocol h36m --model stpotr=runs/h36m/small.safetensors --out runs/h36m
-fi

@@ -29,24 +29,48 @@ def read(path: Path) -> dict:
     }
 
 
-def rows(paths: list[Path]) -> list[str]:
-    groups = ["in-body", "in-body, walking", "new bodies", "new bodies, walking", "new bodies, steady walks"]
+GROUPS = ["in-body", "in-body, walking", "new bodies", "new bodies, walking", "new bodies, steady walks"]
+
+
+def parts_of(info: dict, rescored: dict | None) -> tuple[float, dict]:
+    """A candidate's score and parts: as trained, or as rescored on today's validation, with a
+    calibrated pose scale applied to the pose ratios (the hip does not depend on it)."""
+    score, parts = info.get("val_score", float("nan")), info.get("val_parts", {})
+    if rescored:
+        score, parts = rescored["val_score"], rescored["val_parts"]
+    cal = info.get("calibration", {})
+    if "pose_ade_ratios" in cal:
+        i = list(cal["grid"]).index(cal["pose_residual_scale"])
+        parts = {g: dict(q) for g, q in parts.items()}
+        for g, curve in cal["pose_ade_ratios"].items():
+            parts[g]["pose_ade_ratio"] = curve[i]
+        scored = [q for q in parts.values() if q["windows"] >= 200]
+        score = sum(q["trajectory_fde_ratio"] + q["pose_ade_ratio"] for q in scored) / (2 * len(scored))
+    return score, parts
+
+
+def rows(paths: list[Path], rescored: dict[str, dict] | None = None) -> list[str]:
     lines = [
         "| candidate | score | best step | "
-        + " | ".join(f"{g}: hip / pose" for g in groups)
+        + " | ".join(f"{g}: hip / pose" for g in GROUPS)
         + " | command |",
-        "|---" * (len(groups) + 4) + "|",
+        "|---" * (len(GROUPS) + 4) + "|",
     ]
     for p in paths:
         info = read(p)["training"]
-        parts = info.get("val_parts", {})
+        score, parts = parts_of(info, (rescored or {}).get(p.stem))
         cells = []
-        for g in groups:
+        for g in GROUPS:
             q = parts.get(g)
             cells.append(f"{q['trajectory_fde_ratio']:.3f} / {q['pose_ade_ratio']:.3f}" if q else "-")
         command = info.get("command", "?").replace("python -m training.train ", "")
+        cal = info.get("calibration")
+        if cal:
+            command = (
+                f"{command}; then pose_residual_scale {cal['pose_residual_scale']} (training/calibrate.py)"
+            )
         lines.append(
-            f"| `{p.stem}` | {info.get('val_score', float('nan')):.4f} | {info.get('best_step')} | "
+            f"| `{p.stem}` | {score:.4f} | {info.get('best_step')} | "
             + " | ".join(cells)
             + f" | `{command}` |"
         )
@@ -73,11 +97,24 @@ def rescore(paths: list[Path]) -> dict[str, dict]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("weights", nargs="+", type=Path)
-    ap.add_argument("--rescore", type=Path, help="score the files on today's validation, write JSON here")
+    ap.add_argument(
+        "--rescore",
+        type=Path,
+        help="JSON of scores on today's validation (read if there; made for the --stale files)",
+    )
+    ap.add_argument(
+        "--stale", nargs="*", default=[], help="file stems scored by an older validation: rescore"
+    )
     args = ap.parse_args(argv)
+    rescored: dict[str, dict] = {}
     if args.rescore:
-        args.rescore.write_text(json.dumps(rescore(args.weights), indent=1) + "\n")
-    print("\n".join(rows(args.weights)))
+        if args.rescore.exists():
+            rescored = json.loads(args.rescore.read_text())
+        missing = [p for p in args.weights if p.stem in args.stale and p.stem not in rescored]
+        if missing:
+            rescored.update(rescore(missing))
+            args.rescore.write_text(json.dumps(rescored, indent=1) + "\n")
+    print("\n".join(rows(args.weights, rescored)))
     return 0
 
 
