@@ -128,6 +128,10 @@ def _demo_studies(args: argparse.Namespace, predictor: Predictor) -> list[tuple[
     return out
 
 
+# Where `stpotr demo` writes, relative to the current directory: never paths of the repository.
+DEMO_OUT = "stpotr-demo"
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -188,10 +192,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
     print(f"wrote {out_dir / 'follow.md'} and {out_dir / 'follow.json'}")
     if not have["png"]:
         print(f"no PNGs: matplotlib is not installed ({viz.HINT})")
-    if args.rrd and have["rrd"]:
-        rrd = viz.write_rrd(first, args.rrd)
+    rrd_path = out_dir / "follow.rrd" if args.rrd is None else args.rrd
+    if rrd_path and have["rrd"]:
+        rrd = viz.write_rrd(first, rrd_path)
         print(f"wrote {rrd} (open with: rerun {rrd})")
-    elif args.rrd:
+    elif rrd_path:
         print(f"no .rrd: rerun-sdk is not installed ({viz.HINT})")
     return 0
 
@@ -220,8 +225,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--noise", type=float, default=0.01, help="pose-estimator noise, m (Gaussian per coordinate)"
     )
     d.add_argument("--seed", type=int, default=0)
-    d.add_argument("--out", default="docs/results", help="folder for follow.md, follow.json and the PNGs")
-    d.add_argument("--rrd", default="runs/follow.rrd", help="rerun recording path ('' for none)")
+    d.add_argument(
+        "--out",
+        default=DEMO_OUT,
+        help=f"folder for follow.md, follow.json, the PNGs and follow.rrd (default: ./{DEMO_OUT}/)",
+    )
+    d.add_argument("--rrd", default=None, help="rerun recording path (default: OUT/follow.rrd; '' for none)")
     d.add_argument("--no-png", action="store_true")
     d.add_argument("--quick", action="store_true", help="only the main follow-ahead table")
     d.set_defaults(func=cmd_demo)

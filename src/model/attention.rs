@@ -2,7 +2,8 @@
 //! projections with bias, softmax over the keys, no mask. Batched: the projections run over the
 //! rows of every sample at once, the attention itself sample by sample.
 
-use crate::kernels::{gemm_packed, pack_strided_into, softmax, with_avx2, Linear};
+use crate::kernels::{gemm_packed, pack_strided_into, softmax, with_avx2};
+use crate::model::layers::Linear;
 use crate::model::Scratch;
 use crate::weights::Tensors;
 use crate::Error;

@@ -2,7 +2,8 @@
 //! convolutions with a learned dense adjacency, BatchNorm (eval: running statistics) and tanh,
 //! then the nodes flattened and projected to the model width.
 
-use crate::kernels::{add_assign, axpy, matmul, scale_shift_tanh, Act, Linear, Matrix};
+use crate::kernels::{add_assign, axpy, matmul, scale_shift_tanh, Act, Matrix};
+use crate::model::layers::Linear;
 use crate::model::Scratch;
 use crate::weights::Tensors;
 use crate::Error;

@@ -1,10 +1,84 @@
-//! Encoder and decoder layers (pre- or post-norm), their feed-forward block and LayerNorm loading.
+//! The dense layer and LayerNorm beside their loaders; encoder and decoder layers (pre- or
+//! post-norm) and their feed-forward block.
 
-use crate::kernels::{add_assign, Act, LayerNorm, Linear};
+use crate::kernels::{add_assign, layer_norm, Act, Matrix};
 use crate::model::attention::Attention;
 use crate::model::Scratch;
 use crate::weights::Tensors;
 use crate::Error;
+
+/// A dense layer `y = x W^T + b` (PyTorch's nn.Linear), W repacked from `(out, in)`.
+#[derive(Debug, Clone)]
+pub struct Linear {
+    pub d_in: usize,
+    pub d_out: usize,
+    weight: Matrix,
+    bias: Vec<f32>,
+}
+
+impl Linear {
+    /// From PyTorch's `(out, in)` weight and `(out,)` bias.
+    pub fn from_torch(weight: &[f32], bias: Vec<f32>, d_in: usize, d_out: usize) -> Linear {
+        Linear {
+            d_in,
+            d_out,
+            weight: Matrix::pack_transposed(weight, d_in, d_out),
+            bias,
+        }
+    }
+
+    /// From a row-major `(in, out)` weight (not PyTorch's layout) and `(out,)` bias.
+    pub fn from_in_out(weight: &[f32], bias: Vec<f32>, d_in: usize, d_out: usize) -> Linear {
+        Linear {
+            d_in,
+            d_out,
+            weight: Matrix::pack(weight, d_in, d_out),
+            bias,
+        }
+    }
+
+    /// `out (rows, d_out) = act(x (rows, d_in) W^T + b)`, `rows = x.len() / d_in`.
+    pub fn forward_act(&self, x: &[f32], act: Act, out: &mut [f32]) {
+        self.weight.gemm(x, Some(&self.bias), act, out);
+    }
+
+    /// `out (rows, d_out) = x (rows, d_in) W^T + b`, for the first `rows` rows of `x`.
+    pub fn forward(&self, x: &[f32], rows: usize, out: &mut [f32]) {
+        self.forward_act(
+            &x[..rows * self.d_in],
+            Act::None,
+            &mut out[..rows * self.d_out],
+        );
+    }
+
+    /// `forward` into a new `(rows, d_out)` vector.
+    pub fn apply(&self, x: &[f32], rows: usize) -> Vec<f32> {
+        let mut out = vec![0.0; rows * self.d_out];
+        self.forward(x, rows, &mut out);
+        out
+    }
+}
+
+/// LayerNorm over each row of `d` values: biased variance, statistics accumulated in f64.
+#[derive(Debug, Clone)]
+pub struct LayerNorm {
+    pub weight: Vec<f32>,
+    pub bias: Vec<f32>,
+    pub eps: f64,
+}
+
+impl LayerNorm {
+    /// `out = LN(x)` row by row; `out` and `x` have the same length.
+    pub fn forward(&self, x: &[f32], out: &mut [f32]) {
+        layer_norm(&self.weight, &self.bias, self.eps, x, out)
+    }
+
+    pub fn apply(&self, x: &[f32]) -> Vec<f32> {
+        let mut out = vec![0.0; x.len()];
+        self.forward(x, &mut out);
+        out
+    }
+}
 
 impl Linear {
     /// PyTorch's `{prefix}.weight (d_out, d_in)` and `{prefix}.bias (d_out,)`.
@@ -169,5 +243,33 @@ impl DecoderLayer {
         }
         ws.put(h);
         ws.put(a);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn linear_matches_definition() {
+        // W (out 2, in 3), b (2): y = x W^T + b.
+        let w = [1.0, 2.0, 3.0, -1.0, 0.5, 0.0];
+        let lin = Linear::from_torch(&w, vec![0.5, -0.5], 3, 2);
+        let y = lin.apply(&[1.0, 1.0, 1.0, 2.0, 0.0, -1.0], 2);
+        assert_eq!(y, vec![6.5, -1.0, -0.5, -2.5]);
+    }
+
+    /// One multiply-add per `k`, ascending, fused unless `isa` is an unfused portable path.
+    #[test]
+    fn layer_norm_normalises_each_row() {
+        let ln = LayerNorm {
+            weight: vec![1.0; 4],
+            bias: vec![0.0; 4],
+            eps: 0.0,
+        };
+        let y = ln.apply(&[1.0, 2.0, 3.0, 4.0]);
+        let mean: f32 = y.iter().sum::<f32>() / 4.0;
+        let var: f32 = y.iter().map(|v| v * v).sum::<f32>() / 4.0;
+        assert!(mean.abs() < 1e-6 && (var - 1.0).abs() < 1e-5);
     }
 }

@@ -1,4 +1,4 @@
-//! The STPOTR forward pass for one sample in the normalised model frame (`STPOTR.forward` in
+//! The STPOTR forward pass for a batch of samples in the normalised model frame (`STPOTR.forward` in
 //! `training/model.py`, eval mode, last decoder layer only).
 
 pub mod attention;
@@ -7,7 +7,8 @@ pub mod layers;
 
 use crate::config::{Norm, SharedAttention};
 use crate::frame::N_POSE;
-use crate::kernels::{add_assign, LayerNorm, Linear};
+use crate::kernels::add_assign;
+use crate::model::layers::{LayerNorm, Linear};
 use crate::weights::Tensors;
 use crate::{Config, Error};
 use attention::Attention;

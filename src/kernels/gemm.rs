@@ -1,0 +1,364 @@
+//! Weight matrices packed into panels, and the product driver that walks their register blocks
+//! (the blocks themselves are `super::simd`'s).
+
+use super::dispatch::{isa, Isa};
+use super::simd::run_block;
+
+/// Output columns per panel of a [`Matrix`]: one AVX-512 register.
+pub const NR: usize = 16;
+/// Depth of one `k` block: a 16 KiB slice of a panel, which stays in L1 while every row block of
+/// a row chunk runs down it.
+pub const KC: usize = 256;
+/// Rows per chunk: the chunk's `(MC, KC)` slice of the input stays in L2.
+const MC: usize = 96;
+
+/// What the product's epilogue applies (after the last `k` block).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Act {
+    None,
+    /// `x > 0 ? x : +0`.
+    Relu,
+}
+
+/// A weight matrix `(k, n)` (in, out), repacked at load. For each `k` block `[k0, k0 + kc)` and
+/// each panel `p` (columns `p*NR..`, zero-padded to `NR`), the `kc x NR` values are contiguous;
+/// blocks follow each other, so a batch-1 product reads the weights front to back.
+#[derive(Debug, Clone)]
+pub struct Matrix {
+    pub k: usize,
+    pub n: usize,
+    packed: crate::arena::Panels,
+}
+
+/// The accumulator's starting value in one register block.
+#[derive(Clone, Copy)]
+pub(super) enum Init {
+    Zero,
+    Bias(*const f32),
+    /// Continue from `out` (a later `k` block).
+    Out,
+}
+
+/// One register block: `rows x cols` outputs of one panel, or two adjacent ones (`w1` non-null,
+/// `cols <= 2 NR`), over one `k` block.
+#[derive(Clone, Copy)]
+pub(super) struct Block {
+    pub(super) a: *const f32,
+    pub(super) lda: usize,
+    /// The panel block (`kc x NR`, row stride `NR`), and the next panel's or null.
+    pub(super) w: *const f32,
+    pub(super) w1: *const f32,
+    /// Weights to prefetch while this block runs (the next panels), or null.
+    pub(super) pf: *const f32,
+    pub(super) kc: usize,
+    pub(super) out: *mut f32,
+    pub(super) ldo: usize,
+    pub(super) cols: usize,
+    pub(super) init: Init,
+    pub(super) relu: bool,
+}
+
+impl Matrix {
+    /// From a row-major `(k, n)` matrix (shapes are checked at load; a mismatch is a bug).
+    pub fn pack(b: &[f32], k: usize, n: usize) -> Matrix {
+        assert!(
+            k > 0 && n > 0 && b.len() == k * n,
+            "Matrix::pack: {} values for ({k}, {n})",
+            b.len()
+        );
+        Matrix::pack_with(k, n, |kk, j| b[kk * n + j])
+    }
+
+    /// From PyTorch's `(out = n, in = k)` layout, without a transposed copy.
+    pub fn pack_transposed(w: &[f32], k: usize, n: usize) -> Matrix {
+        assert!(
+            k > 0 && n > 0 && w.len() == k * n,
+            "Matrix::pack_transposed: {} values for ({n}, {k})",
+            w.len()
+        );
+        Matrix::pack_with(k, n, |kk, j| w[j * k + kk])
+    }
+
+    /// From any `(k, n)` matrix given element by element.
+    pub fn pack_with(k: usize, n: usize, get: impl Fn(usize, usize) -> f32) -> Matrix {
+        let len = k * n.div_ceil(NR) * NR;
+        let packed = crate::arena::alloc(len, |buf| {
+            let mut v = buf.iter_mut();
+            pack_each(k, n, get, |x| {
+                if let Some(slot) = v.next() {
+                    *slot = x;
+                }
+            });
+        });
+        Matrix { k, n, packed }
+    }
+
+    /// `out (m, n) = act(init + a (m, k) self)` with `init` the bias (or 0), `m = a.len() / k`.
+    pub fn gemm(&self, a: &[f32], bias: Option<&[f32]>, act: Act, out: &mut [f32]) {
+        self.gemm_on(isa(), a, bias, act, out);
+    }
+
+    /// [`Matrix::gemm`] on a given path (tests compare the paths).
+    ///
+    /// Panics if `isa` is not available on this CPU, or on mismatched lengths.
+    pub fn gemm_on(&self, isa: Isa, a: &[f32], bias: Option<&[f32]>, act: Act, out: &mut [f32]) {
+        let (k, n) = (self.k, self.n);
+        let m = a.len() / k;
+        assert!(
+            a.len() == m * k && out.len() >= m * n,
+            "Matrix::gemm: a {} / out {} for ({m}, {k}) x ({k}, {n})",
+            a.len(),
+            out.len()
+        );
+        assert!(
+            bias.is_none_or(|b| b.len() == n),
+            "Matrix::gemm: bias length"
+        );
+        assert!(Isa::available().contains(&isa), "{isa:?} not available");
+        if m == 0 {
+            return;
+        }
+        gemm_raw(isa, &self.packed, k, n, a, k, m, bias, act, out, n);
+    }
+}
+
+/// The values of a `(k, n)` matrix `get(kk, j)` in [`Matrix`]'s layout, in order, to `put`.
+#[inline(always)]
+fn pack_each(k: usize, n: usize, get: impl Fn(usize, usize) -> f32, mut put: impl FnMut(f32)) {
+    let panels = n.div_ceil(NR);
+    for k0 in (0..k).step_by(KC) {
+        let k1 = (k0 + KC).min(k);
+        for p in 0..panels {
+            for kk in k0..k1 {
+                for j in p * NR..(p + 1) * NR {
+                    put(if j < n { get(kk, j) } else { 0.0 });
+                }
+            }
+        }
+    }
+}
+
+/// [`Matrix`]'s layout of the `(k, n)` block `b[kk][j] = src[kk * ld + j]` (or, `transposed`,
+/// `src[j * ld + kk]`) of a strided matrix: the attention's per-head keys and values, packed on
+/// every call, so written as plain copies rather than through a closure.
+#[inline(always)]
+pub fn pack_strided_into(
+    src: &[f32],
+    ld: usize,
+    k: usize,
+    n: usize,
+    transposed: bool,
+    packed: &mut Vec<f32>,
+) {
+    let panels = n.div_ceil(NR);
+    packed.clear();
+    packed.resize(k * panels * NR, 0.0);
+    let mut dst = packed.chunks_exact_mut(NR);
+    for k0 in (0..k).step_by(KC) {
+        for p in 0..panels {
+            let (j0, j1) = (p * NR, ((p + 1) * NR).min(n));
+            for kk in k0..(k0 + KC).min(k) {
+                let Some(d) = dst.next() else { return };
+                if transposed {
+                    for (v, j) in d.iter_mut().zip(j0..j1) {
+                        *v = src[j * ld + kk];
+                    }
+                } else {
+                    d[..j1 - j0].copy_from_slice(&src[kk * ld + j0..kk * ld + j1]);
+                }
+            }
+        }
+    }
+}
+
+/// `out[r * ldo + c] = act(init + sum_kk a[r * lda + kk] b[kk][c])` for `r < m`, `c < n`, with
+/// `b` in [`Matrix`]'s layout ([`pack_strided_into`]; the arithmetic of [`Matrix::gemm`], on strided rows).
+#[allow(clippy::too_many_arguments)]
+pub fn gemm_packed(
+    packed: &[f32],
+    k: usize,
+    n: usize,
+    a: &[f32],
+    lda: usize,
+    m: usize,
+    out: &mut [f32],
+    ldo: usize,
+) {
+    if m == 0 {
+        return;
+    }
+    assert!(
+        lda >= k && ldo >= n && a.len() >= (m - 1) * lda + k && out.len() >= (m - 1) * ldo + n,
+        "gemm_packed: strides"
+    );
+    assert!(
+        packed.len() >= k * n.div_ceil(NR) * NR,
+        "gemm_packed: packed"
+    );
+    gemm_raw(isa(), packed, k, n, a, lda, m, None, Act::None, out, ldo);
+}
+
+/// Products smaller than this many multiply-adds run on one thread even when a split is asked
+/// for ([`crate::pool::with_crew`]): below it, handing parts over costs more than it saves.
+const SPLIT_MIN: usize = 1 << 20;
+
+/// The output of a product shared by the threads of a split, each writing its own columns.
+#[derive(Clone, Copy)]
+struct OutPtr(*mut f32);
+// SAFETY: the threads of a split write disjoint column ranges, and the caller's `&mut` borrow
+// of the output outlives them (`Crew::run` returns once every part is done).
+unsafe impl Send for OutPtr {}
+unsafe impl Sync for OutPtr {}
+
+/// The shared driver; lengths checked by the callers. Under a split, the output's panels are
+/// cut into equal ranges of panel pairs, one per thread; each output is computed exactly as on
+/// one thread.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn gemm_raw(
+    isa: Isa,
+    packed: &[f32],
+    k: usize,
+    n: usize,
+    a: &[f32],
+    lda: usize,
+    m: usize,
+    bias: Option<&[f32]>,
+    act: Act,
+    out: &mut [f32],
+    ldo: usize,
+) {
+    let panels = n.div_ceil(NR);
+    let pairs = panels.div_ceil(2);
+    let crew = crate::pool::crew().filter(|_| m * k * n >= SPLIT_MIN);
+    let parts = crew.map_or(1, |c| c.size().min(pairs));
+    let product = Product {
+        isa,
+        packed,
+        k,
+        n,
+        a,
+        lda,
+        m,
+        bias,
+        act,
+        out: OutPtr(out.as_mut_ptr()),
+        ldo,
+    };
+    let run = |part: usize| {
+        let lo = (2 * (pairs * part / parts)).min(panels);
+        let hi = (2 * (pairs * (part + 1) / parts)).min(panels);
+        // SAFETY: lengths checked by the callers; parts write disjoint columns.
+        unsafe { product.panels(lo, hi) }
+    };
+    match crew {
+        Some(crew) if parts > 1 => crew.run(parts, &run),
+        _ => run(0),
+    }
+}
+
+/// One product's operands, as [`gemm_raw`] got them.
+struct Product<'a> {
+    isa: Isa,
+    packed: &'a [f32],
+    k: usize,
+    n: usize,
+    a: &'a [f32],
+    lda: usize,
+    m: usize,
+    bias: Option<&'a [f32]>,
+    act: Act,
+    out: OutPtr,
+    ldo: usize,
+}
+
+impl Product<'_> {
+    /// Panels `p_lo..p_hi` of the product (all `k` blocks, all rows).
+    ///
+    /// # Safety
+    /// `out` must hold `(m - 1) * ldo + n` values, not written by anyone else in these columns.
+    #[inline(always)]
+    unsafe fn panels(&self, p_lo: usize, p_hi: usize) {
+        let Product {
+            isa,
+            packed,
+            k,
+            n,
+            a,
+            lda,
+            m,
+            bias,
+            act,
+            out,
+            ldo,
+        } = *self;
+        let panels = n.div_ceil(NR);
+        for k0 in (0..k).step_by(KC) {
+            let kc = (k - k0).min(KC);
+            let last = k0 + kc == k;
+            let blocks = &packed[k0 * panels * NR..];
+            for r0 in (0..m).step_by(MC) {
+                let rows = (m - r0).min(MC);
+                // AVX-512: up to 28 rows (one sample's 5, 20 or 25) in one block of one panel, so
+                // each weight is read once and the stream from memory never pauses; more rows in
+                // balanced blocks of up to 12 x 32 (two panels; a lone last panel alone), which
+                // reuse each weight from L1. (Measured, `cargo bench --bench latency`: paper batch 1
+                // 18.4 -> 16.5 ms with the tall blocks; batch 32 290 -> 345 ms had they been used
+                // there too.)
+                let (pair, max_rows) = match isa {
+                    Isa::Avx512 if rows <= 28 => (false, 28),
+                    Isa::Avx512 => (true, 12),
+                    Isa::Avx2 => (false, 6),
+                    Isa::Portable => (false, 12),
+                };
+                let nb = rows.div_ceil(max_rows);
+                let mut p = p_lo;
+                while p < p_hi {
+                    let two = pair && p + 1 < panels;
+                    let col = p * NR;
+                    let cols = (n - col).min(if two { 2 * NR } else { NR });
+                    let w = blocks[p * kc * NR..(p + 1) * kc * NR].as_ptr();
+                    let w1 = if two {
+                        blocks[(p + 1) * kc * NR..(p + 2) * kc * NR].as_ptr()
+                    } else {
+                        std::ptr::null()
+                    };
+                    // Prefetch the next panels during the first row block, so that the weights
+                    // stream while the other blocks compute.
+                    let step = if two { 2 } else { 1 };
+                    let next = blocks.as_ptr().wrapping_add((p + step) * kc * NR);
+                    let mut r = r0;
+                    for b in 0..nb {
+                        let mr = rows / nb + usize::from(b < rows % nb);
+                        let init = if k0 > 0 {
+                            Init::Out
+                        } else {
+                            match bias {
+                                Some(bias) => Init::Bias(bias[col..].as_ptr()),
+                                None => Init::Zero,
+                            }
+                        };
+                        let blk = Block {
+                            a: a[r * lda + k0..].as_ptr(),
+                            lda,
+                            w,
+                            w1,
+                            pf: if b == 0 { next } else { std::ptr::null() },
+                            kc,
+                            out: out.0.wrapping_add(r * ldo + col),
+                            ldo,
+                            cols,
+                            init,
+                            relu: last && act == Act::Relu,
+                        };
+                        // SAFETY: the block's rows, columns and depth lie inside `a`, `out`,
+                        // `bias` and the panels (checked by the callers); `isa` is available.
+                        unsafe { run_block(isa, mr, &blk) };
+                        r += mr;
+                    }
+                    p += step;
+                }
+            }
+        }
+    }
+}

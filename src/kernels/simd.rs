@@ -1,0 +1,257 @@
+//! Every `unsafe` SIMD register kernel of the products, in one file a reviewer can read alone.
+//! Each computes one register block ([`Block`]) of `out = init + a w` exactly as the portable
+//! kernel does: one fused multiply-add per `k`, in ascending `k`.
+
+use super::dispatch::Isa;
+use super::gemm::{Block, Init, NR};
+
+/// # Safety
+/// `blk` must describe memory inside live slices and `isa` must be available.
+pub(super) unsafe fn run_block(isa: Isa, mr: usize, blk: &Block) {
+    macro_rules! by_rows {
+        ($f:ident, $($n:literal)*) => {
+            match mr { $($n => $f::<$n>(blk),)* _ => unreachable!("register block of {mr} rows") }
+        };
+    }
+    match isa {
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 if !blk.w1.is_null() => by_rows!(block_avx512_pair, 1 2 3 4 5 6 7 8 9 10 11 12),
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => {
+            by_rows!(block_avx512, 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28)
+        }
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => by_rows!(block_avx2, 1 2 3 4 5 6),
+        _ => by_rows!(block_portable, 1 2 3 4 5 6 7 8 9 10 11 12),
+    }
+}
+
+/// # Safety
+/// See [`run_block`].
+unsafe fn block_portable<const MR: usize>(blk: &Block) {
+    let cols = blk.cols;
+    let mut acc = [[0.0f32; NR]; MR];
+    for (r, row) in acc.iter_mut().enumerate() {
+        let src = match blk.init {
+            Init::Zero => None,
+            Init::Bias(b) => Some(b),
+            Init::Out => Some(blk.out.add(r * blk.ldo) as *const f32),
+        };
+        if let Some(src) = src {
+            row[..cols].copy_from_slice(std::slice::from_raw_parts(src, cols));
+        }
+    }
+    for kk in 0..blk.kc {
+        let w = &*(blk.w.add(kk * NR) as *const [f32; NR]);
+        for (r, row) in acc.iter_mut().enumerate() {
+            let x = *blk.a.add(r * blk.lda + kk);
+            for (y, &wj) in row.iter_mut().zip(w) {
+                *y = if PORTABLE_FUSED {
+                    x.mul_add(wj, *y)
+                } else {
+                    *y + x * wj
+                };
+            }
+        }
+    }
+    for (r, row) in acc.iter().enumerate() {
+        let dst = std::slice::from_raw_parts_mut(blk.out.add(r * blk.ldo), cols);
+        for (d, &v) in dst.iter_mut().zip(row) {
+            *d = if blk.relu { relu(v) } else { v };
+        }
+    }
+}
+
+/// Whether the portable path fuses its multiply-adds: everywhere but on x86-64 built without
+/// FMA, where `mul_add` would be a library call (that path is only chosen on CPUs without FMA,
+/// or when forced, and its results then differ in the last bits from the SIMD paths').
+pub const PORTABLE_FUSED: bool = !cfg!(target_arch = "x86_64") || cfg!(target_feature = "fma");
+
+#[inline(always)]
+pub(super) fn relu(v: f32) -> f32 {
+    if v > 0.0 {
+        v
+    } else {
+        0.0
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+use std::arch::x86_64::*;
+
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn lanes16(c: usize) -> __mmask16 {
+    if c >= 16 {
+        0xffff
+    } else {
+        ((1u32 << c) - 1) as __mmask16
+    }
+}
+
+/// # Safety
+/// See [`run_block`]; needs AVX-512F. One panel, up to 28 rows (or the last of an odd count of
+/// panels under 12-row blocks).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn block_avx512<const MR: usize>(blk: &Block) {
+    let m0 = lanes16(blk.cols);
+    let mut acc = [_mm512_setzero_ps(); MR];
+    match blk.init {
+        Init::Zero => {}
+        Init::Bias(b) => {
+            let b0 = _mm512_maskz_loadu_ps(m0, b);
+            for a in acc.iter_mut() {
+                *a = b0;
+            }
+        }
+        Init::Out => {
+            for (r, a) in acc.iter_mut().enumerate() {
+                *a = _mm512_maskz_loadu_ps(m0, blk.out.wrapping_add(r * blk.ldo));
+            }
+        }
+    }
+    let mut w = blk.w;
+    let mut a = blk.a;
+    let mut pf = blk.pf;
+    for _ in 0..blk.kc {
+        if !blk.pf.is_null() {
+            _mm_prefetch::<_MM_HINT_T1>(pf as *const i8);
+            pf = pf.wrapping_add(NR);
+        }
+        let w0 = _mm512_loadu_ps(w);
+        for (r, acc) in acc.iter_mut().enumerate() {
+            *acc = _mm512_fmadd_ps(_mm512_set1_ps(*a.add(r * blk.lda)), w0, *acc);
+        }
+        w = w.add(NR);
+        a = a.add(1);
+    }
+    for (r, acc) in acc.iter().enumerate() {
+        // max(x, +0) returns the second operand for -0 and NaN, like `relu`.
+        let v = if blk.relu {
+            _mm512_max_ps(*acc, _mm512_setzero_ps())
+        } else {
+            *acc
+        };
+        _mm512_mask_storeu_ps(blk.out.wrapping_add(r * blk.ldo), m0, v);
+    }
+}
+
+/// # Safety
+/// See [`run_block`]; needs AVX-512F. Two adjacent panels, up to 12 rows.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn block_avx512_pair<const MR: usize>(blk: &Block) {
+    let cols = blk.cols;
+    let (m0, m1) = (lanes16(cols), lanes16(cols.saturating_sub(16)));
+    let mut acc0 = [_mm512_setzero_ps(); MR];
+    let mut acc1 = [_mm512_setzero_ps(); MR];
+    match blk.init {
+        Init::Zero => {}
+        Init::Bias(b) => {
+            let b0 = _mm512_maskz_loadu_ps(m0, b);
+            let b1 = _mm512_maskz_loadu_ps(m1, b.wrapping_add(16));
+            for r in 0..MR {
+                acc0[r] = b0;
+                acc1[r] = b1;
+            }
+        }
+        Init::Out => {
+            for r in 0..MR {
+                let o = blk.out.wrapping_add(r * blk.ldo);
+                acc0[r] = _mm512_maskz_loadu_ps(m0, o);
+                acc1[r] = _mm512_maskz_loadu_ps(m1, o.wrapping_add(16));
+            }
+        }
+    }
+    let (mut w, mut w1) = (blk.w, blk.w1);
+    let mut a = blk.a;
+    let mut pf = blk.pf;
+    for _ in 0..blk.kc {
+        if !blk.pf.is_null() {
+            _mm_prefetch::<_MM_HINT_T1>(pf as *const i8);
+            _mm_prefetch::<_MM_HINT_T1>(pf.wrapping_add(16) as *const i8);
+            pf = pf.wrapping_add(2 * NR);
+        }
+        let w0 = _mm512_loadu_ps(w);
+        let w1v = _mm512_loadu_ps(w1);
+        for r in 0..MR {
+            let x = _mm512_set1_ps(*a.add(r * blk.lda));
+            acc0[r] = _mm512_fmadd_ps(x, w0, acc0[r]);
+            acc1[r] = _mm512_fmadd_ps(x, w1v, acc1[r]);
+        }
+        w = w.add(NR);
+        w1 = w1.add(NR);
+        a = a.add(1);
+    }
+    if blk.relu {
+        let z = _mm512_setzero_ps();
+        for r in 0..MR {
+            acc0[r] = _mm512_max_ps(acc0[r], z);
+            acc1[r] = _mm512_max_ps(acc1[r], z);
+        }
+    }
+    for r in 0..MR {
+        let o = blk.out.wrapping_add(r * blk.ldo);
+        _mm512_mask_storeu_ps(o, m0, acc0[r]);
+        _mm512_mask_storeu_ps(o.wrapping_add(16), m1, acc1[r]);
+    }
+}
+
+/// # Safety
+/// See [`run_block`]; needs AVX2 and FMA. Handles at most 16 columns.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn block_avx2<const MR: usize>(blk: &Block) {
+    let cols = blk.cols;
+    let mask = |c: usize| {
+        let idx = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+        _mm256_cmpgt_epi32(_mm256_set1_epi32(c.min(8) as i32), idx)
+    };
+    let (m0, m1) = (mask(cols), mask(cols.saturating_sub(8)));
+    let mut acc0 = [_mm256_setzero_ps(); MR];
+    let mut acc1 = [_mm256_setzero_ps(); MR];
+    match blk.init {
+        Init::Zero => {}
+        Init::Bias(b) => {
+            let b0 = _mm256_maskload_ps(b, m0);
+            let b1 = _mm256_maskload_ps(b.wrapping_add(8), m1);
+            for r in 0..MR {
+                acc0[r] = b0;
+                acc1[r] = b1;
+            }
+        }
+        Init::Out => {
+            for r in 0..MR {
+                let o = blk.out.wrapping_add(r * blk.ldo);
+                acc0[r] = _mm256_maskload_ps(o, m0);
+                acc1[r] = _mm256_maskload_ps(o.wrapping_add(8), m1);
+            }
+        }
+    }
+    let mut w = blk.w;
+    let mut a = blk.a;
+    for _ in 0..blk.kc {
+        let w0 = _mm256_loadu_ps(w);
+        let w1 = _mm256_loadu_ps(w.add(8));
+        for r in 0..MR {
+            let x = _mm256_broadcast_ss(&*a.add(r * blk.lda));
+            acc0[r] = _mm256_fmadd_ps(x, w0, acc0[r]);
+            acc1[r] = _mm256_fmadd_ps(x, w1, acc1[r]);
+        }
+        w = w.add(NR);
+        a = a.add(1);
+    }
+    if blk.relu {
+        let z = _mm256_setzero_ps();
+        for r in 0..MR {
+            acc0[r] = _mm256_max_ps(acc0[r], z);
+            acc1[r] = _mm256_max_ps(acc1[r], z);
+        }
+    }
+    for r in 0..MR {
+        let o = blk.out.wrapping_add(r * blk.ldo);
+        _mm256_maskstore_ps(o, m0, acc0[r]);
+        _mm256_maskstore_ps(o.wrapping_add(8), m1, acc1[r]);
+    }
+}

@@ -1,0 +1,152 @@
+//! Products on every path against their definition, split products, the small kernels.
+
+use super::simd::relu;
+use super::*;
+
+fn reference_on(
+    isa: Isa,
+    a: &[f32],
+    b: &[f32],
+    bias: &[f32],
+    m: usize,
+    k: usize,
+    n: usize,
+) -> Vec<f32> {
+    let fused = isa != Isa::Portable || PORTABLE_FUSED;
+    let mut out = vec![0.0; m * n];
+    for r in 0..m {
+        for c in 0..n {
+            let mut acc = bias[c];
+            for kk in 0..k {
+                let (x, w) = (a[r * k + kk], b[kk * n + c]);
+                acc = if fused {
+                    x.mul_add(w, acc)
+                } else {
+                    acc + x * w
+                };
+            }
+            out[r * n + c] = acc;
+        }
+    }
+    out
+}
+
+fn values(len: usize, seed: u32) -> Vec<f32> {
+    let mut s = seed.wrapping_mul(2_654_435_761).wrapping_add(1);
+    (0..len)
+        .map(|_| {
+            s ^= s << 13;
+            s ^= s >> 17;
+            s ^= s << 5;
+            (s % 20_001) as f32 / 10_000.0 - 1.0
+        })
+        .collect()
+}
+
+/// Every path, every row count, partial panels and several `k` blocks: the same bits as one
+/// fused multiply-add per `k` in ascending order, whatever the rows are grouped with.
+#[test]
+fn gemm_is_exact_on_every_path_and_row_count() {
+    for &(k, n) in &[(3, 5), (5, 70), (KC + 37, 48), (2 * KC, 64), (17, 33)] {
+        let b = values(k * n, (k * 31 + n) as u32);
+        let bias = values(n, 7);
+        let mat = Matrix::pack(&b, k, n);
+        let a = values(120 * k, 3);
+        for &isa in Isa::available() {
+            let full = reference_on(isa, &a, &b, &bias, 120, k, n);
+            for m in [1, 2, 5, 7, 12, 13, 20, 25, 28, 29, 97, 120] {
+                let mut out = vec![f32::NAN; m * n];
+                mat.gemm_on(isa, &a[..m * k], Some(&bias), Act::None, &mut out);
+                assert!(
+                    out.iter()
+                        .zip(&full)
+                        .all(|(x, y)| x.to_bits() == y.to_bits()),
+                    "{isa:?} m {m} k {k} n {n}"
+                );
+                mat.gemm_on(isa, &a[..m * k], Some(&bias), Act::Relu, &mut out);
+                assert!(out
+                    .iter()
+                    .zip(&full)
+                    .all(|(x, y)| x.to_bits() == relu(*y).to_bits()));
+                mat.gemm_on(isa, &a[..m * k], None, Act::None, &mut out);
+                let zero = reference_on(isa, &a[..m * k], &b, &vec![0.0; n], m, k, n);
+                assert!(out
+                    .iter()
+                    .zip(&zero)
+                    .all(|(x, y)| x.to_bits() == y.to_bits()));
+            }
+        }
+    }
+}
+
+#[test]
+fn split_products_equal_one_thread_to_the_bit() {
+    // Shapes above SPLIT_MIN, with panel counts that do and do not divide among the parts.
+    for &(m, k, n) in &[(5, 512, 512), (20, 300, 200), (7, 2048, 48), (3, 700, 1000)] {
+        let b = values(k * n, (k + n) as u32);
+        let bias = values(n, 5);
+        let mat = Matrix::pack(&b, k, n);
+        let a = values(m * k, 9);
+        let mut one = vec![0.0; m * n];
+        mat.gemm(&a, Some(&bias), Act::Relu, &mut one);
+        for parts in [2, 3, 8] {
+            let pool = crate::pool::get(parts).expect("threads");
+            let mut split = vec![f32::NAN; m * n];
+            pool.install(|| {
+                crate::pool::with_crew(parts, || mat.gemm(&a, Some(&bias), Act::Relu, &mut split))
+            });
+            assert!(
+                one.iter()
+                    .zip(&split)
+                    .all(|(x, y)| x.to_bits() == y.to_bits()),
+                "m {m} k {k} n {n} parts {parts}"
+            );
+        }
+    }
+}
+
+#[test]
+fn matmul_and_transpose() {
+    let a = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]; // (2, 3)
+    let b = [1.0, 0.0, 0.0, 1.0, 1.0, 1.0]; // (3, 2)
+    let mut out = [0.0; 4];
+    matmul(&a, &b, 2, 3, 2, &mut out);
+    assert_eq!(out, [4.0, 5.0, 10.0, 11.0]);
+    assert_eq!(transpose(&a, 2, 3), vec![1.0, 4.0, 2.0, 5.0, 3.0, 6.0]);
+}
+
+#[test]
+fn exp_and_tanh_are_accurate() {
+    let mut worst = 0.0f64;
+    for i in -87_000..88_000 {
+        let x = i as f32 * 1e-3;
+        let rel = ((exp(x) as f64 - (x as f64).exp()) / (x as f64).exp()).abs();
+        worst = worst.max(rel);
+    }
+    assert!(worst < 3e-7, "exp relative error {worst}");
+    assert_eq!(exp(-200.0), 0.0);
+    assert!(exp(88.7).is_finite() && exp(89.0).is_infinite());
+    for i in -20_000..20_000 {
+        let x = i as f32 * 1e-3;
+        assert!(
+            (tanh(x) as f64 - (x as f64).tanh()).abs() < 2e-7,
+            "tanh {x}"
+        );
+    }
+    assert_eq!(tanh(0.0), 0.0);
+    assert_eq!(tanh(-50.0), -1.0);
+}
+
+#[test]
+fn softmax_rows() {
+    // Two rows of 11 (past one chunk of 8): each normalised on its own, the max subtracted.
+    let mut s: Vec<f32> = (0..22).map(|i| (i % 11) as f32 * 0.7).collect();
+    s[3] = 1000.0;
+    softmax(&mut s, 11);
+    assert!((s[3] - 1.0).abs() < 1e-6 && s[0] < 1e-30);
+    let row: Vec<f64> = (0..11).map(|i| (i as f64 * 0.7).exp()).collect();
+    let total: f64 = row.iter().sum();
+    for (i, &v) in s[11..].iter().enumerate() {
+        assert!((v as f64 - row[i] / total).abs() < 1e-6, "softmax {i}");
+    }
+}
