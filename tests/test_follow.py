@@ -159,3 +159,50 @@ def test_planner_drives_to_static_goal() -> None:
         plan = planner.plan(s, far, (2.0, 1.0, 0.5), previous=c, goal_step=1)
         s, c = planner.drive.step(s, c, plan.command)
     assert math.hypot(s.x - 2.0, s.y - 1.0) < 0.3
+
+
+def test_python_defaults_are_the_rust_defaults() -> None:
+    """One source: every default a Python caller sees is the core's `Default` (read through the
+    binding, `RobotLimits()` etc.), so none can drift."""
+    import inspect
+
+    from stpotr import sim
+
+    goal = follow.GoalConfig()
+    for fn in (follow.goal_pose, follow.heading, follow.heading_with_source):
+        for name, p in inspect.signature(fn).parameters.items():
+            if hasattr(goal, name) and p.default is not inspect.Parameter.empty and name != "mode":
+                assert p.default == getattr(goal, name), (fn.__name__, name)
+    assert inspect.signature(follow.goal_pose).parameters["mode"].default == goal.mode
+    cfg = sim.SimConfig()
+    for name in ("distance", "speed_gain", "min_distance", "max_distance"):
+        assert getattr(cfg, name) == getattr(goal, name), name
+    assert cfg.mode == goal.mode and sim.DT == goal.dt == follow.DT
+    assert cfg.limits == follow.RobotLimits() and cfg.planner == follow.PlannerConfig()
+    planner = follow.Planner()
+    assert planner.limits == follow.RobotLimits() and planner.config == follow.PlannerConfig()
+    assert planner.drive == follow.DiffDrive() and planner.dt == follow.DiffDrive().dt == follow.DT
+    assert follow.Command() == follow.Command(0.0, 0.0)
+
+
+def test_results_cross_as_named_frozen_objects() -> None:
+    planner = follow.Planner()
+    human = np.stack([skeleton(1.0 + 0.06 * k, 0.3, 0.0) for k in range(1, 21)])
+    goal = follow.goal_pose(human)
+    assert isinstance(goal, follow.Goal) and goal.step == goal.frame + 1
+    plan = planner.plan(follow.RobotState(0.0, 0.0, 0.0), human, goal)
+    assert isinstance(plan.command, follow.Command) and isinstance(plan.feasible, bool)
+    v, omega = plan
+    assert (v, omega) == (plan.v, plan.omega) == plan.command.as_tuple()
+    limits = follow.RobotLimits(v_max=0.5)
+    with pytest.raises(AttributeError):
+        limits.v_max = 1.0  # type: ignore[misc]
+    assert list(limits.as_dict()) == ["v_max", "v_min", "omega_max", "accel_max", "alpha_max", "radius"]
+    assert repr(limits).startswith("RobotLimits(v_max=0.5, v_min=-0.2,")
+    import pickle
+
+    assert pickle.loads(pickle.dumps(limits)) == limits
+    assert pickle.loads(pickle.dumps(follow.RobotState(1.0, 2.0, 0.5))) == follow.RobotState(1.0, 2.0, 0.5)
+    drive = follow.DiffDrive(limits)
+    state, cmd = drive.step(follow.RobotState(0.0, 0.0, 0.0), (0.0, 0.0), (1.0, 0.0))
+    assert cmd == drive.limit((0.0, 0.0), (1.0, 0.0)) and 0.0 < cmd.v <= 0.5 and state.x > 0.0

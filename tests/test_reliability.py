@@ -255,9 +255,9 @@ def test_finite_inputs_never_give_silent_non_finite_outputs() -> None:
     with pytest.raises(ValueError, match="v_max"):
         follow.Planner(limits=follow.RobotLimits(v_max=1e308))
     with pytest.raises(ValueError, match="command v"):
-        _core.diff_drive_step(0.0, 0.0, 0.0, 1e308, 0.0, 1e308)
+        _core.diff_drive_step((0.0, 0.0, 0.0), (1e308, 0.0), 1e308)
     with pytest.raises(ValueError, match="dt"):
-        _core.diff_drive_step(0.0, 0.0, 0.0, 1.0, 0.0, 1e308)
+        _core.diff_drive_step((0.0, 0.0, 0.0), (1.0, 0.0), 1e308)
 
 
 def test_smaller_faults() -> None:

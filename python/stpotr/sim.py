@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 import sys
 from collections.abc import Iterable, Iterator, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any, TypeVar
 
 import numpy as np
@@ -247,15 +247,18 @@ def predictions(
 # Episodes
 
 
+_GOAL = follow.GoalConfig()  # the goal placement's defaults are the Rust core's
+
+
 @dataclass(frozen=True)
 class SimConfig:
     """Goal placement, robot, planner and scenario settings shared by every method."""
 
-    distance: float = 1.5
+    distance: float = _GOAL.distance
     mode: follow.Mode | float = "ahead"
-    speed_gain: float = 0.0
-    min_distance: float = 0.5
-    max_distance: float = 4.0
+    speed_gain: float = _GOAL.speed_gain
+    min_distance: float = _GOAL.min_distance
+    max_distance: float = _GOAL.max_distance
     goal_frame: int = -1  # which predicted frame the goal sits on (-1: the last, 2 s ahead)
     start_distance: float = 1.75
     noise: float = 0.0
@@ -482,7 +485,11 @@ def run_study(
 def study_json(study: Study) -> dict[str, Any]:
     return {
         "label": study.label,
-        "config": asdict(study.config),
+        "config": {
+            f.name: v.as_dict() if hasattr(v, "as_dict") else v
+            for f in fields(study.config)
+            for v in [getattr(study.config, f.name)]
+        },
         "totals": study.totals(),
         "episodes": [
             {"scenario": e.scenario, "start": e.start, "method": e.method, "ended": e.ended, **e.summary()}

@@ -69,17 +69,22 @@ pub struct Limits {
     pub radius: f64,
 }
 
-impl Default for Limits {
+impl Limits {
     /// TurtleBot2-class values of the LBGP planner config (SPEC section 5).
+    /// The default (a `const`, so the Python bindings' defaults are this one value).
+    pub const DEFAULT: Self = Self {
+        v_max: 0.8,
+        v_min: -0.2,
+        omega_max: 1.8,
+        accel_max: 1.0,
+        alpha_max: 2.0,
+        radius: 0.2,
+    };
+}
+
+impl Default for Limits {
     fn default() -> Self {
-        Self {
-            v_max: 0.8,
-            v_min: -0.2,
-            omega_max: 1.8,
-            accel_max: 1.0,
-            alpha_max: 2.0,
-            radius: 0.2,
-        }
+        Self::DEFAULT
     }
 }
 
@@ -158,12 +163,17 @@ pub struct DiffDrive {
     pub dt: f64,
 }
 
+impl DiffDrive {
+    /// The default (a `const`, so the Python bindings' defaults are this one value).
+    pub const DEFAULT: Self = Self {
+        limits: Limits::DEFAULT,
+        dt: 0.1,
+    };
+}
+
 impl Default for DiffDrive {
     fn default() -> Self {
-        Self {
-            limits: Limits::default(),
-            dt: 0.1,
-        }
+        Self::DEFAULT
     }
 }
 

@@ -27,13 +27,18 @@ pub struct HeadingConfig {
     pub dt: f64,
 }
 
+impl HeadingConfig {
+    /// The default (a `const`, so the Python bindings' defaults are this one value).
+    pub const DEFAULT: Self = Self {
+        min_hip_width: 0.05,
+        min_speed: 0.15,
+        dt: 0.1,
+    };
+}
+
 impl Default for HeadingConfig {
     fn default() -> Self {
-        Self {
-            min_hip_width: 0.05,
-            min_speed: 0.15,
-            dt: 0.1,
-        }
+        Self::DEFAULT
     }
 }
 
@@ -140,17 +145,22 @@ pub struct GoalConfig {
     pub heading: HeadingConfig,
 }
 
+impl GoalConfig {
+    /// The default (a `const`, so the Python bindings' defaults are this one value).
+    pub const DEFAULT: Self = Self {
+        distance: 1.5,
+        speed_gain: 0.0,
+        min_distance: 0.5,
+        max_distance: 4.0,
+        mode: GoalMode::Ahead,
+        frame: None,
+        heading: HeadingConfig::DEFAULT,
+    };
+}
+
 impl Default for GoalConfig {
     fn default() -> Self {
-        Self {
-            distance: 1.5,
-            speed_gain: 0.0,
-            min_distance: 0.5,
-            max_distance: 4.0,
-            mode: GoalMode::Ahead,
-            frame: None,
-            heading: HeadingConfig::default(),
-        }
+        Self::DEFAULT
     }
 }
 

@@ -44,21 +44,26 @@ pub struct PlannerConfig {
     pub brake_candidates: bool,
 }
 
+impl PlannerConfig {
+    /// The default (a `const`, so the Python bindings' defaults are this one value).
+    pub const DEFAULT: Self = Self {
+        horizon: 20,
+        v_samples: 11,
+        omega_samples: 15,
+        min_clearance: 0.7,
+        safe_clearance: 1.0,
+        clearance_growth: 0.3,
+        w_position: 1.0,
+        w_heading: 0.2,
+        w_clearance: 4.0,
+        w_smooth: 0.05,
+        brake_candidates: true,
+    };
+}
+
 impl Default for PlannerConfig {
     fn default() -> Self {
-        Self {
-            horizon: 20,
-            v_samples: 11,
-            omega_samples: 15,
-            min_clearance: 0.7,
-            safe_clearance: 1.0,
-            clearance_growth: 0.3,
-            w_position: 1.0,
-            w_heading: 0.2,
-            w_clearance: 4.0,
-            w_smooth: 0.05,
-            brake_candidates: true,
-        }
+        Self::DEFAULT
     }
 }
 

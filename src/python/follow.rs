@@ -1,0 +1,1031 @@
+//! The follow-ahead types of `stpotr.follow`, owned here: every default is the Rust `Default`
+//! (one place), every result crosses as a frozen object with named fields, and every argument
+//! is checked once, when the object is made.
+
+use nalgebra::{Point2, Point3};
+use numpy::{PyArray2, PyReadonlyArrayDyn, PyUntypedArrayMethods};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyFloat, PyIterator, PyString, PyTuple};
+
+use super::owned;
+use crate::follow::{self, FollowError, Joints};
+
+fn follow_err(err: FollowError) -> PyErr {
+    PyValueError::new_err(err.to_string())
+}
+
+/// Python's `repr` of a float (`1.0`, `1e-05`), so reprs read as Python's dataclasses did.
+fn fmt(py: Python<'_>, v: f64) -> String {
+    PyFloat::new(py, v)
+        .repr()
+        .map(|s| s.to_string())
+        .unwrap_or_else(|_| format!("{v:?}"))
+}
+
+/// `Name(field=value, ...)` with Python's float reprs.
+fn repr(py: Python<'_>, name: &str, fields: &[(&str, f64)]) -> String {
+    let body: Vec<String> = fields
+        .iter()
+        .map(|(k, v)| format!("{k}={}", fmt(py, *v)))
+        .collect();
+    format!("{name}({})", body.join(", "))
+}
+
+fn count(what: &str, n: i64) -> PyResult<usize> {
+    usize::try_from(n).map_err(|_| PyValueError::new_err(format!("{what} must be >= 0, got {n}")))
+}
+
+// ---------------------------------------------------------------------------------------------
+// Robot state and command
+
+/// Robot pose on the ground plane: position (m) and heading `theta` (rad, 0 = facing +x).
+#[pyclass(module = "stpotr._core", name = "RobotState", frozen, eq)]
+#[derive(Clone, Copy, PartialEq)]
+pub struct PyRobotState {
+    #[pyo3(get)]
+    x: f64,
+    #[pyo3(get)]
+    y: f64,
+    #[pyo3(get)]
+    theta: f64,
+}
+
+impl PyRobotState {
+    fn rust(&self) -> follow::RobotState {
+        follow::RobotState::new(self.x, self.y, self.theta)
+    }
+
+    fn from_rust(s: follow::RobotState) -> Self {
+        Self {
+            x: s.position.x,
+            y: s.position.y,
+            theta: s.theta,
+        }
+    }
+}
+
+#[pymethods]
+impl PyRobotState {
+    #[new]
+    fn new(x: f64, y: f64, theta: f64) -> PyResult<Self> {
+        follow::RobotState::new(x, y, theta)
+            .check()
+            .map_err(follow_err)?;
+        Ok(Self { x, y, theta })
+    }
+
+    fn as_tuple(&self) -> (f64, f64, f64) {
+        (self.x, self.y, self.theta)
+    }
+
+    fn __iter__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyIterator>> {
+        PyTuple::new(py, [self.x, self.y, self.theta])?.try_iter()
+    }
+
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (f64, f64, f64))> {
+        let s = slf.get();
+        Ok((slf.get_type().into_any(), s.as_tuple()))
+    }
+
+    fn __repr__(&self, py: Python<'_>) -> String {
+        let f = [("x", self.x), ("y", self.y), ("theta", self.theta)];
+        repr(py, "RobotState", &f)
+    }
+}
+
+/// Forward speed `v` (m/s) and turn rate `omega` (rad/s, counter-clockwise positive).
+/// Unpacks as `v, omega = command`.
+#[pyclass(module = "stpotr._core", name = "Command", frozen, eq)]
+#[derive(Clone, Copy, PartialEq)]
+pub struct PyCommand {
+    #[pyo3(get)]
+    v: f64,
+    #[pyo3(get)]
+    omega: f64,
+}
+
+impl PyCommand {
+    fn from_rust(c: follow::Command) -> Self {
+        Self {
+            v: c.v,
+            omega: c.omega,
+        }
+    }
+}
+
+#[pymethods]
+impl PyCommand {
+    #[new]
+    #[pyo3(signature = (v = 0.0, omega = 0.0))]
+    fn new(v: f64, omega: f64) -> PyResult<Self> {
+        follow::Command::new(v, omega).check().map_err(follow_err)?;
+        Ok(Self { v, omega })
+    }
+
+    fn as_tuple(&self) -> (f64, f64) {
+        (self.v, self.omega)
+    }
+
+    fn __iter__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyIterator>> {
+        PyTuple::new(py, [self.v, self.omega])?.try_iter()
+    }
+
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (f64, f64))> {
+        let c = slf.get();
+        Ok((slf.get_type().into_any(), c.as_tuple()))
+    }
+
+    fn __repr__(&self, py: Python<'_>) -> String {
+        repr(py, "Command", &[("v", self.v), ("omega", self.omega)])
+    }
+}
+
+/// A `Command` or a `(v, omega)` pair, checked.
+fn command_arg(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<follow::Command> {
+    let (v, omega) = match obj.extract::<PyCommand>() {
+        Ok(c) => (c.v, c.omega),
+        Err(_) => obj.extract::<(f64, f64)>().map_err(|_| {
+            PyValueError::new_err(format!("{what} must be a Command or a (v, omega) pair"))
+        })?,
+    };
+    let cmd = follow::Command::new(v, omega);
+    cmd.check()
+        .map_err(|e| PyValueError::new_err(format!("{what}: {e}")))?;
+    Ok(cmd)
+}
+
+/// A `RobotState` or an `(x, y, theta)` triple, checked.
+fn state_arg(obj: &Bound<'_, PyAny>) -> PyResult<follow::RobotState> {
+    let s = match obj.extract::<PyRobotState>() {
+        Ok(s) => s.rust(),
+        Err(_) => {
+            let (x, y, theta) = obj.extract::<(f64, f64, f64)>().map_err(|_| {
+                PyValueError::new_err("state must be a RobotState or an (x, y, theta) triple")
+            })?;
+            follow::RobotState::new(x, y, theta)
+        }
+    };
+    s.check().map_err(follow_err)?;
+    Ok(s)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Robot limits and the drive model
+
+/// Velocity and acceleration limits and the footprint radius (TurtleBot2-class defaults of the
+/// LBGP planner config, SPEC section 5).
+#[pyclass(module = "stpotr._core", name = "RobotLimits", frozen, eq)]
+#[derive(Clone, Copy, PartialEq)]
+pub struct PyLimits {
+    inner: follow::Limits,
+}
+
+const LIMITS: follow::Limits = follow::Limits::DEFAULT;
+
+#[pymethods]
+impl PyLimits {
+    #[new]
+    #[pyo3(signature = (
+        v_max = LIMITS.v_max, v_min = LIMITS.v_min, omega_max = LIMITS.omega_max,
+        accel_max = LIMITS.accel_max, alpha_max = LIMITS.alpha_max, radius = LIMITS.radius
+    ))]
+    fn new(
+        v_max: f64,
+        v_min: f64,
+        omega_max: f64,
+        accel_max: f64,
+        alpha_max: f64,
+        radius: f64,
+    ) -> PyResult<Self> {
+        let inner = follow::Limits {
+            v_max,
+            v_min,
+            omega_max,
+            accel_max,
+            alpha_max,
+            radius,
+        };
+        inner.check().map_err(follow_err)?;
+        Ok(Self { inner })
+    }
+
+    /// m/s forward.
+    #[getter]
+    fn v_max(&self) -> f64 {
+        self.inner.v_max
+    }
+    /// m/s: fastest reverse, <= 0 (0 forbids reversing).
+    #[getter]
+    fn v_min(&self) -> f64 {
+        self.inner.v_min
+    }
+    /// rad/s either way.
+    #[getter]
+    fn omega_max(&self) -> f64 {
+        self.inner.omega_max
+    }
+    /// m/s^2.
+    #[getter]
+    fn accel_max(&self) -> f64 {
+        self.inner.accel_max
+    }
+    /// rad/s^2.
+    #[getter]
+    fn alpha_max(&self) -> f64 {
+        self.inner.alpha_max
+    }
+    /// m, footprint.
+    #[getter]
+    fn radius(&self) -> f64 {
+        self.inner.radius
+    }
+
+    /// The fields by name, in order.
+    fn as_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        for (k, v) in self.fields() {
+            d.set_item(k, v)?;
+        }
+        Ok(d)
+    }
+
+    fn __reduce__<'py>(
+        slf: &Bound<'py, Self>,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyTuple>)> {
+        let vals: Vec<f64> = slf.get().fields().iter().map(|f| f.1).collect();
+        Ok((slf.get_type().into_any(), PyTuple::new(slf.py(), vals)?))
+    }
+
+    fn __repr__(&self, py: Python<'_>) -> String {
+        repr(py, "RobotLimits", &self.fields())
+    }
+}
+
+impl PyLimits {
+    fn fields(&self) -> [(&'static str, f64); 6] {
+        let l = &self.inner;
+        [
+            ("v_max", l.v_max),
+            ("v_min", l.v_min),
+            ("omega_max", l.omega_max),
+            ("accel_max", l.accel_max),
+            ("alpha_max", l.alpha_max),
+            ("radius", l.radius),
+        ]
+    }
+}
+
+fn limits_arg(limits: Option<PyLimits>) -> follow::Limits {
+    limits.map_or(LIMITS, |l| l.inner)
+}
+
+const DT: f64 = follow::DiffDrive::DEFAULT.dt;
+
+/// The robot model: limits and control period. `step` limits the command, then moves exactly.
+#[pyclass(module = "stpotr._core", name = "DiffDrive", frozen, eq)]
+#[derive(Clone, Copy, PartialEq)]
+pub struct PyDiffDrive {
+    inner: follow::DiffDrive,
+}
+
+#[pymethods]
+impl PyDiffDrive {
+    #[new]
+    #[pyo3(signature = (limits = None, dt = DT))]
+    fn new(limits: Option<PyLimits>, dt: f64) -> PyResult<Self> {
+        let inner = follow::DiffDrive::new(limits_arg(limits), dt).map_err(follow_err)?;
+        Ok(Self { inner })
+    }
+
+    #[getter]
+    fn limits(&self) -> PyLimits {
+        PyLimits {
+            inner: self.inner.limits,
+        }
+    }
+
+    #[getter]
+    fn dt(&self) -> f64 {
+        self.inner.dt
+    }
+
+    /// The command executed when `desired` follows `previous` (velocity, acceleration limits).
+    fn limit(
+        &self,
+        previous: &Bound<'_, PyAny>,
+        desired: &Bound<'_, PyAny>,
+    ) -> PyResult<PyCommand> {
+        let c = self.inner.limit(
+            command_arg(previous, "previous")?,
+            command_arg(desired, "desired")?,
+        );
+        Ok(PyCommand::from_rust(c))
+    }
+
+    /// One control period: the new state and the command actually executed.
+    fn step(
+        &self,
+        state: &Bound<'_, PyAny>,
+        previous: &Bound<'_, PyAny>,
+        desired: &Bound<'_, PyAny>,
+    ) -> PyResult<(PyRobotState, PyCommand)> {
+        let (s, c) = self.inner.step(
+            state_arg(state)?,
+            command_arg(previous, "previous")?,
+            command_arg(desired, "desired")?,
+        );
+        let out = [s.position.x, s.position.y, s.theta];
+        follow::finite_result("step", &out).map_err(follow_err)?;
+        Ok((PyRobotState::from_rust(s), PyCommand::from_rust(c)))
+    }
+
+    fn __repr__(&self, py: Python<'_>) -> String {
+        let limits = PyLimits {
+            inner: self.inner.limits,
+        };
+        format!(
+            "DiffDrive(limits={}, dt={})",
+            limits.__repr__(py),
+            fmt(py, self.inner.dt)
+        )
+    }
+}
+
+/// The exact constant-twist update: the pose after holding `command` for `dt` (no limits).
+#[pyfunction]
+#[pyo3(signature = (state, command, dt = DT))]
+fn diff_drive_step(
+    state: &Bound<'_, PyAny>,
+    command: &Bound<'_, PyAny>,
+    dt: f64,
+) -> PyResult<PyRobotState> {
+    let state = state_arg(state)?;
+    let cmd = command_arg(command, "command")?;
+    follow::within("dt", dt, 0.0, follow::bounds::DT.1).map_err(follow_err)?;
+    let s = follow::diff_drive::exact_step(state, cmd, dt);
+    follow::finite_result("step", &[s.position.x, s.position.y, s.theta]).map_err(follow_err)?;
+    Ok(PyRobotState::from_rust(s))
+}
+
+// ---------------------------------------------------------------------------------------------
+// Heading and goal
+
+/// `(T, 17, 3)` or `(17, 3)` float64 joints -> frames.
+fn frames_from(array: &PyReadonlyArrayDyn<'_, f64>, what: &str) -> PyResult<Vec<Joints>> {
+    let shape = array.shape();
+    let ok = match shape.len() {
+        2 => shape == [follow::N_JOINTS, 3],
+        3 => shape[0] >= 1 && shape[1] == follow::N_JOINTS && shape[2] == 3,
+        _ => false,
+    };
+    if !ok {
+        return Err(PyValueError::new_err(format!(
+            "{what} must have shape (T, 17, 3) with T >= 1 or (17, 3), got {shape:?}"
+        )));
+    }
+    let data = owned(array);
+    let frames: Vec<Joints> = data
+        .chunks_exact(follow::N_JOINTS * 3)
+        .map(|f| std::array::from_fn(|j| Point3::new(f[3 * j], f[3 * j + 1], f[3 * j + 2])))
+        .collect();
+    follow::goal::check_frames(&frames).map_err(follow_err)?;
+    Ok(frames)
+}
+
+/// A Python-style index (negative counts from the end) into `len` items.
+fn py_index(index: i64, len: usize, what: &str) -> PyResult<usize> {
+    let n = len as i64;
+    let i = if index < 0 { index + n } else { index };
+    if i < 0 || i >= n {
+        return Err(PyValueError::new_err(format!(
+            "{what} {index} is out of range for {len} frames"
+        )));
+    }
+    Ok(i as usize)
+}
+
+fn source_name(source: follow::goal::HeadingSource) -> &'static str {
+    use follow::goal::HeadingSource::*;
+    match source {
+        HipLine => "hip_line",
+        Velocity => "velocity",
+        Previous => "previous",
+        Default => "default",
+    }
+}
+
+const HEADING: follow::HeadingConfig = follow::HeadingConfig::DEFAULT;
+const GOAL: follow::GoalConfig = follow::GoalConfig::DEFAULT;
+const MODES: &str = "('ahead', 'beside-left', 'beside-right')";
+
+/// Heading (rad) of `frames[index]` and the cue that gave it.
+#[pyfunction]
+#[pyo3(signature = (
+    frames, index = -1, previous = None, *, min_hip_width = HEADING.min_hip_width,
+    min_speed = HEADING.min_speed, dt = HEADING.dt
+))]
+fn follow_heading(
+    frames: PyReadonlyArrayDyn<'_, f64>,
+    index: i64,
+    previous: Option<f64>,
+    min_hip_width: f64,
+    min_speed: f64,
+    dt: f64,
+) -> PyResult<(f64, &'static str)> {
+    let frames = frames_from(&frames, "joints")?;
+    let cfg = follow::HeadingConfig {
+        min_hip_width,
+        min_speed,
+        dt,
+    };
+    cfg.check().map_err(follow_err)?;
+    if let Some(p) = previous {
+        follow::finite("previous", p).map_err(follow_err)?;
+    }
+    let i = py_index(index, frames.len(), "index")?;
+    let (h, source) = follow::heading(&frames, i, previous, &cfg);
+    Ok((h, source_name(source)))
+}
+
+/// Where the goal sits around the human and how far: `mode` is `"ahead"`, `"beside-left"`,
+/// `"beside-right"` or an angle in radians counter-clockwise from the human's heading; the
+/// distance is `clamp(distance + speed_gain * speed, min_distance, max_distance)`.
+#[pyclass(module = "stpotr._core", name = "GoalConfig", frozen, eq)]
+#[derive(Clone, Copy, PartialEq)]
+pub struct PyGoalConfig {
+    inner: follow::GoalConfig,
+    /// A Python index into the frames (resolved against each call's frames).
+    frame: i64,
+}
+
+fn mode_arg(mode: &Bound<'_, PyAny>) -> PyResult<follow::GoalMode> {
+    if let Ok(s) = mode.cast::<PyString>() {
+        return match s.to_str()? {
+            "ahead" => Ok(follow::GoalMode::Ahead),
+            "beside-left" => Ok(follow::GoalMode::BesideLeft),
+            "beside-right" => Ok(follow::GoalMode::BesideRight),
+            other => Err(PyValueError::new_err(format!(
+                "mode must be one of {MODES} or an angle in radians, got {other:?}"
+            ))),
+        };
+    }
+    let is_bool = mode.is_instance_of::<pyo3::types::PyBool>();
+    match mode.extract::<f64>() {
+        Ok(a) if !is_bool => Ok(follow::GoalMode::Angle(a)),
+        _ => Err(PyValueError::new_err(format!(
+            "mode must be one of {MODES} or an angle in radians, got {}",
+            mode.repr()?
+        ))),
+    }
+}
+
+#[pymethods]
+impl PyGoalConfig {
+    #[new]
+    #[pyo3(signature = (
+        distance = GOAL.distance, mode = None, *, frame = -1, speed_gain = GOAL.speed_gain,
+        min_distance = GOAL.min_distance, max_distance = GOAL.max_distance,
+        min_hip_width = HEADING.min_hip_width, min_speed = HEADING.min_speed, dt = HEADING.dt
+    ))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        distance: f64,
+        mode: Option<&Bound<'_, PyAny>>,
+        frame: i64,
+        speed_gain: f64,
+        min_distance: f64,
+        max_distance: f64,
+        min_hip_width: f64,
+        min_speed: f64,
+        dt: f64,
+    ) -> PyResult<Self> {
+        let inner = follow::GoalConfig {
+            distance,
+            speed_gain,
+            min_distance,
+            max_distance,
+            mode: mode.map_or(Ok(GOAL.mode), mode_arg)?,
+            frame: None,
+            heading: follow::HeadingConfig {
+                min_hip_width,
+                min_speed,
+                dt,
+            },
+        };
+        inner.check().map_err(follow_err)?;
+        Ok(Self { inner, frame })
+    }
+
+    #[getter]
+    fn distance(&self) -> f64 {
+        self.inner.distance
+    }
+    /// `"ahead"`, `"beside-left"`, `"beside-right"`, or the angle in radians.
+    #[getter]
+    fn mode<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        Ok(match self.inner.mode {
+            follow::GoalMode::Ahead => PyString::new(py, "ahead").into_any(),
+            follow::GoalMode::BesideLeft => PyString::new(py, "beside-left").into_any(),
+            follow::GoalMode::BesideRight => PyString::new(py, "beside-right").into_any(),
+            follow::GoalMode::Angle(a) => PyFloat::new(py, a).into_any(),
+        })
+    }
+    #[getter]
+    fn frame(&self) -> i64 {
+        self.frame
+    }
+    #[getter]
+    fn speed_gain(&self) -> f64 {
+        self.inner.speed_gain
+    }
+    #[getter]
+    fn min_distance(&self) -> f64 {
+        self.inner.min_distance
+    }
+    #[getter]
+    fn max_distance(&self) -> f64 {
+        self.inner.max_distance
+    }
+    #[getter]
+    fn min_hip_width(&self) -> f64 {
+        self.inner.heading.min_hip_width
+    }
+    #[getter]
+    fn min_speed(&self) -> f64 {
+        self.inner.heading.min_speed
+    }
+    #[getter]
+    fn dt(&self) -> f64 {
+        self.inner.heading.dt
+    }
+
+    fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
+        let c = &self.inner;
+        Ok(format!(
+            "GoalConfig(distance={}, mode={}, frame={}, speed_gain={}, min_distance={}, \
+             max_distance={}, min_hip_width={}, min_speed={}, dt={})",
+            fmt(py, c.distance),
+            self.mode(py)?.repr()?,
+            self.frame,
+            fmt(py, c.speed_gain),
+            fmt(py, c.min_distance),
+            fmt(py, c.max_distance),
+            fmt(py, c.heading.min_hip_width),
+            fmt(py, c.heading.min_speed),
+            fmt(py, c.heading.dt),
+        ))
+    }
+}
+
+/// A goal pose and what it was made from. `step`: the planner step the goal is meant for
+/// (1 = 0.1 s from now); `frame` indexes the frames it was computed from; `heading_source` is
+/// `hip_line`, `velocity`, `previous` or `default`.
+#[pyclass(module = "stpotr._core", name = "Goal", frozen, eq, get_all)]
+#[derive(Clone, PartialEq)]
+pub struct PyGoal {
+    x: f64,
+    y: f64,
+    theta: f64,
+    human_x: f64,
+    human_y: f64,
+    speed: f64,
+    distance: f64,
+    frame: usize,
+    step: i64,
+    heading_source: &'static str,
+}
+
+#[pymethods]
+impl PyGoal {
+    fn as_tuple(&self) -> (f64, f64, f64) {
+        (self.x, self.y, self.theta)
+    }
+
+    fn __repr__(&self, py: Python<'_>) -> String {
+        let f = [
+            ("x", self.x),
+            ("y", self.y),
+            ("theta", self.theta),
+            ("human_x", self.human_x),
+            ("human_y", self.human_y),
+            ("speed", self.speed),
+            ("distance", self.distance),
+        ];
+        let head = repr(py, "Goal", &f);
+        format!(
+            "{}, frame={}, step={}, heading_source={:?})",
+            &head[..head.len() - 1],
+            self.frame,
+            self.step,
+            self.heading_source
+        )
+    }
+}
+
+/// The goal pose around the human of `frames[config.frame]`; `step_offset` is the planner step
+/// of `frames[0]` (1 for a prediction that starts 0.1 s ahead).
+#[pyfunction]
+#[pyo3(signature = (frames, config, previous_heading = None, step_offset = 1))]
+fn follow_goal(
+    frames: PyReadonlyArrayDyn<'_, f64>,
+    config: PyGoalConfig,
+    previous_heading: Option<f64>,
+    step_offset: i64,
+) -> PyResult<PyGoal> {
+    let frames = frames_from(&frames, "joints")?;
+    let mut cfg = config.inner;
+    cfg.frame = Some(py_index(config.frame, frames.len(), "frame")?);
+    let g = follow::goal::goal_pose(&frames, &cfg, previous_heading).map_err(follow_err)?;
+    Ok(PyGoal {
+        x: g.position.x,
+        y: g.position.y,
+        theta: g.theta,
+        human_x: g.human.x,
+        human_y: g.human.y,
+        speed: g.speed,
+        distance: g.distance,
+        frame: g.frame,
+        step: g.frame as i64 + step_offset,
+        heading_source: source_name(g.heading_source),
+    })
+}
+
+// ---------------------------------------------------------------------------------------------
+// The planner
+
+/// Sampling, horizon and cost weights of the planner (see `src/follow/planner.rs`).
+#[pyclass(module = "stpotr._core", name = "PlannerConfig", frozen, eq)]
+#[derive(Clone, Copy, PartialEq)]
+pub struct PyPlannerConfig {
+    inner: follow::PlannerConfig,
+}
+
+const PLANNER: follow::PlannerConfig = follow::PlannerConfig::DEFAULT;
+
+#[pymethods]
+impl PyPlannerConfig {
+    #[new]
+    #[pyo3(signature = (
+        horizon = PLANNER.horizon as i64, v_samples = PLANNER.v_samples as i64,
+        omega_samples = PLANNER.omega_samples as i64, min_clearance = PLANNER.min_clearance,
+        safe_clearance = PLANNER.safe_clearance, clearance_growth = PLANNER.clearance_growth,
+        w_position = PLANNER.w_position, w_heading = PLANNER.w_heading,
+        w_clearance = PLANNER.w_clearance, w_smooth = PLANNER.w_smooth,
+        brake_candidates = PLANNER.brake_candidates
+    ))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        horizon: i64,
+        v_samples: i64,
+        omega_samples: i64,
+        min_clearance: f64,
+        safe_clearance: f64,
+        clearance_growth: f64,
+        w_position: f64,
+        w_heading: f64,
+        w_clearance: f64,
+        w_smooth: f64,
+        brake_candidates: bool,
+    ) -> PyResult<Self> {
+        let inner = follow::PlannerConfig {
+            horizon: count("horizon", horizon)?,
+            v_samples: count("v_samples", v_samples)?,
+            omega_samples: count("omega_samples", omega_samples)?,
+            min_clearance,
+            safe_clearance,
+            clearance_growth,
+            w_position,
+            w_heading,
+            w_clearance,
+            w_smooth,
+            brake_candidates,
+        };
+        inner.check().map_err(follow_err)?;
+        Ok(Self { inner })
+    }
+
+    /// Steps of dt: 20 is the 2 s prediction.
+    #[getter]
+    fn horizon(&self) -> usize {
+        self.inner.horizon
+    }
+    #[getter]
+    fn v_samples(&self) -> usize {
+        self.inner.v_samples
+    }
+    #[getter]
+    fn omega_samples(&self) -> usize {
+        self.inner.omega_samples
+    }
+    /// m, hard: robot centre to the human's hip at the same step.
+    #[getter]
+    fn min_clearance(&self) -> f64 {
+        self.inner.min_clearance
+    }
+    /// m, soft: penalised below this.
+    #[getter]
+    fn safe_clearance(&self) -> f64 {
+        self.inner.safe_clearance
+    }
+    /// m/s: both clearances grow with look-ahead time.
+    #[getter]
+    fn clearance_growth(&self) -> f64 {
+        self.inner.clearance_growth
+    }
+    #[getter]
+    fn w_position(&self) -> f64 {
+        self.inner.w_position
+    }
+    #[getter]
+    fn w_heading(&self) -> f64 {
+        self.inner.w_heading
+    }
+    #[getter]
+    fn w_clearance(&self) -> f64 {
+        self.inner.w_clearance
+    }
+    #[getter]
+    fn w_smooth(&self) -> f64 {
+        self.inner.w_smooth
+    }
+    #[getter]
+    fn brake_candidates(&self) -> bool {
+        self.inner.brake_candidates
+    }
+
+    /// The fields by name, in order.
+    fn as_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let c = &self.inner;
+        let d = PyDict::new(py);
+        d.set_item("horizon", c.horizon)?;
+        d.set_item("v_samples", c.v_samples)?;
+        d.set_item("omega_samples", c.omega_samples)?;
+        for (k, v) in self.floats() {
+            d.set_item(k, v)?;
+        }
+        d.set_item("brake_candidates", c.brake_candidates)?;
+        Ok(d)
+    }
+
+    fn __repr__(&self, py: Python<'_>) -> String {
+        let c = &self.inner;
+        let floats = repr(py, "", &self.floats());
+        format!(
+            "PlannerConfig(horizon={}, v_samples={}, omega_samples={}, {}, brake_candidates={})",
+            c.horizon,
+            c.v_samples,
+            c.omega_samples,
+            &floats[1..floats.len() - 1],
+            if c.brake_candidates { "True" } else { "False" }
+        )
+    }
+}
+
+impl PyPlannerConfig {
+    fn floats(&self) -> [(&'static str, f64); 7] {
+        let c = &self.inner;
+        [
+            ("min_clearance", c.min_clearance),
+            ("safe_clearance", c.safe_clearance),
+            ("clearance_growth", c.clearance_growth),
+            ("w_position", c.w_position),
+            ("w_heading", c.w_heading),
+            ("w_clearance", c.w_clearance),
+            ("w_smooth", c.w_smooth),
+        ]
+    }
+}
+
+/// The planner's choice: `command` to send now, the rollout `target` it ramps to (held for
+/// `hold` steps, then braking), its cost, the smallest predicted clearance (m), and whether it
+/// kept the hard clearance. Unpacks as `v, omega = plan`.
+#[pyclass(module = "stpotr._core", name = "Plan", frozen, eq, get_all)]
+#[derive(Clone, PartialEq)]
+pub struct PyPlan {
+    command: PyCommand,
+    target: PyCommand,
+    hold: usize,
+    cost: f64,
+    min_clearance: f64,
+    feasible: bool,
+}
+
+#[pymethods]
+impl PyPlan {
+    #[getter]
+    fn v(&self) -> f64 {
+        self.command.v
+    }
+
+    #[getter]
+    fn omega(&self) -> f64 {
+        self.command.omega
+    }
+
+    fn __iter__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyIterator>> {
+        self.command.__iter__(py)
+    }
+
+    fn __repr__(&self, py: Python<'_>) -> String {
+        format!(
+            "Plan(command={}, target={}, hold={}, cost={}, min_clearance={}, feasible={})",
+            self.command.__repr__(py),
+            self.target.__repr__(py),
+            self.hold,
+            fmt(py, self.cost),
+            fmt(py, self.min_clearance),
+            if self.feasible { "True" } else { "False" }
+        )
+    }
+}
+
+/// The predicted human for steps 1..K: `(K, 17, 3)` joints (the hip is used; every joint must
+/// be finite), `(17, 3)`, or `(K, 2)` / `(K, 3)` positions.
+fn humans_from(array: &PyReadonlyArrayDyn<'_, f64>) -> PyResult<Vec<Point2<f64>>> {
+    let shape = array.shape().to_vec();
+    let data = owned(array);
+    if let Some(i) = data.iter().position(|v| !v.is_finite()) {
+        let mut index = Vec::with_capacity(shape.len());
+        let mut rest = i;
+        for d in shape.iter().rev() {
+            index.push(rest % d);
+            rest /= d;
+        }
+        index.reverse();
+        let index: Vec<String> = index.iter().map(|i| i.to_string()).collect();
+        return Err(PyValueError::new_err(format!(
+            "predicted contains NaN or infinite values at index ({})",
+            index.join(", ")
+        )));
+    }
+    let width = match shape.as_slice() {
+        [k, j, 3] if *k >= 1 && *j == follow::N_JOINTS => follow::N_JOINTS * 3,
+        [j, 3] if *j == follow::N_JOINTS => follow::N_JOINTS * 3,
+        [k, w] if *k >= 1 && (*w == 2 || *w == 3) => *w,
+        _ => {
+            return Err(PyValueError::new_err(format!(
+                "predicted must have shape (K, 17, 3), (K, 3) or (K, 2), got {shape:?}"
+            )))
+        }
+    };
+    // The hip is joint 0: the first two values of every row.
+    Ok(data
+        .chunks_exact(width)
+        .map(|p| Point2::new(p[0], p[1]))
+        .collect())
+}
+
+/// Sampling planner: rolls out candidate commands over the horizon against the goal pose and
+/// the *time-indexed* predicted human (a moving obstacle), with a hard minimum clearance.
+/// Deterministic; immutable and shareable between threads; `plan` releases the GIL.
+#[pyclass(module = "stpotr._core", name = "Planner", frozen)]
+pub struct PyPlanner {
+    inner: follow::Planner,
+}
+
+#[pymethods]
+impl PyPlanner {
+    #[new]
+    #[pyo3(signature = (limits = None, config = None, dt = DT))]
+    fn new(limits: Option<PyLimits>, config: Option<PyPlannerConfig>, dt: f64) -> PyResult<Self> {
+        let drive = follow::DiffDrive::new(limits_arg(limits), dt).map_err(follow_err)?;
+        let config = config.map_or(PLANNER, |c| c.inner);
+        let inner = follow::Planner::new(drive, config).map_err(follow_err)?;
+        Ok(Self { inner })
+    }
+
+    #[getter]
+    fn limits(&self) -> PyLimits {
+        PyLimits {
+            inner: self.inner.drive.limits,
+        }
+    }
+
+    #[getter]
+    fn config(&self) -> PyPlannerConfig {
+        PyPlannerConfig {
+            inner: self.inner.config,
+        }
+    }
+
+    #[getter]
+    fn dt(&self) -> f64 {
+        self.inner.drive.dt
+    }
+
+    #[getter]
+    fn horizon(&self) -> usize {
+        self.inner.config.horizon
+    }
+
+    /// The robot model the planner rolls out.
+    #[getter]
+    fn drive(&self) -> PyDiffDrive {
+        PyDiffDrive {
+            inner: self.inner.drive,
+        }
+    }
+
+    /// Choose the command to send now. `predicted`: the human for steps 1..K (fewer than
+    /// `horizon` entries hold the last one). `goal`: a `Goal` (its `step` is the default
+    /// `goal_step`) or `(x, y, theta)` (default step: the horizon's end). `previous`: the
+    /// command executed in the last period.
+    #[pyo3(signature = (state, predicted, goal, previous = None, goal_step = None))]
+    fn plan(
+        &self,
+        py: Python<'_>,
+        state: &Bound<'_, PyAny>,
+        predicted: PyReadonlyArrayDyn<'_, f64>,
+        goal: &Bound<'_, PyAny>,
+        previous: Option<&Bound<'_, PyAny>>,
+        goal_step: Option<i64>,
+    ) -> PyResult<PyPlan> {
+        let humans = humans_from(&predicted)?;
+        let (g, default_step) = match goal.extract::<PyGoal>() {
+            Ok(g) => ((g.x, g.y, g.theta), g.step),
+            Err(_) => {
+                let g = goal.extract::<(f64, f64, f64)>().map_err(|_| {
+                    PyValueError::new_err("goal must be a Goal or an (x, y, theta) triple")
+                })?;
+                (g, self.inner.config.horizon as i64)
+            }
+        };
+        let step = goal_step.unwrap_or(default_step).max(1) as usize;
+        let state = state_arg(state)?;
+        let previous = match previous {
+            Some(p) => command_arg(p, "previous")?,
+            None => follow::Command::new(0.0, 0.0),
+        };
+        let planner = self.inner;
+        let p = py
+            .detach(|| planner.plan(state, previous, &humans, Point2::new(g.0, g.1), g.2, step))
+            .map_err(follow_err)?;
+        Ok(PyPlan {
+            command: PyCommand::from_rust(p.command),
+            target: PyCommand::from_rust(p.target),
+            hold: p.hold,
+            cost: p.cost,
+            min_clearance: p.min_clearance,
+            feasible: p.feasible,
+        })
+    }
+
+    /// `(horizon, 5)` rows `x, y, theta, v, omega` after each step of ramping to `target` (held
+    /// `hold` steps, default all, then braking).
+    #[pyo3(signature = (state, target, previous = None, hold = None))]
+    fn rollout<'py>(
+        &self,
+        py: Python<'py>,
+        state: &Bound<'py, PyAny>,
+        target: &Bound<'py, PyAny>,
+        previous: Option<&Bound<'py, PyAny>>,
+        hold: Option<i64>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let hold = match hold {
+            Some(h) => count("hold", h)?,
+            None => self.inner.config.horizon,
+        };
+        let previous = match previous {
+            Some(p) => command_arg(p, "previous")?,
+            None => follow::Command::new(0.0, 0.0),
+        };
+        let rows: Vec<Vec<f64>> = self
+            .inner
+            .rollout(
+                state_arg(state)?,
+                previous,
+                command_arg(target, "target")?,
+                hold,
+            )
+            .iter()
+            .map(|(s, c)| vec![s.position.x, s.position.y, s.theta, c.v, c.omega])
+            .collect();
+        PyArray2::from_vec2(py, &rows).map_err(|e| PyValueError::new_err(e.to_string()))
+    }
+
+    fn __repr__(&self, py: Python<'_>) -> String {
+        format!(
+            "Planner(limits={}, config={}, dt={})",
+            self.limits().__repr__(py),
+            self.config().__repr__(py),
+            fmt(py, self.inner.drive.dt)
+        )
+    }
+}
+
+pub fn add(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyRobotState>()?;
+    m.add_class::<PyCommand>()?;
+    m.add_class::<PyLimits>()?;
+    m.add_class::<PyDiffDrive>()?;
+    m.add_class::<PyGoalConfig>()?;
+    m.add_class::<PyGoal>()?;
+    m.add_class::<PyPlannerConfig>()?;
+    m.add_class::<PyPlan>()?;
+    m.add_class::<PyPlanner>()?;
+    m.add_function(wrap_pyfunction!(follow_heading, m)?)?;
+    m.add_function(wrap_pyfunction!(follow_goal, m)?)?;
+    m.add_function(wrap_pyfunction!(diff_drive_step, m)?)?;
+    Ok(())
+}
