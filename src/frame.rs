@@ -10,14 +10,11 @@ use serde::Deserialize;
 
 use crate::Error;
 
-pub const N_JOINTS: usize = 17;
+pub use crate::skeleton::N_JOINTS;
+use crate::skeleton::{LEFT_HIP as LHIP, PARENTS, RIGHT_HIP as RHIP};
 pub const N_POSE: usize = (N_JOINTS - 1) * 3;
 /// The pose's bones: one per joint but the hip.
 pub const N_BONES: usize = N_JOINTS - 1;
-const RHIP: usize = 1;
-const LHIP: usize = 4;
-/// Parent of each joint (the hip's own entry unused), `stpotr.data.PARENTS`.
-const PARENTS: [usize; N_JOINTS] = [0, 0, 1, 2, 0, 4, 5, 0, 7, 8, 9, 8, 11, 12, 8, 14, 15];
 /// Bounds of the statistics (model-frame metres): |mean| <= STATS_MAX, STATS_MIN_SCALE <= std
 /// (and bone length) <= STATS_MAX. A file beyond them is corrupt.
 pub const STATS_MAX: f64 = 100.0;

@@ -12,6 +12,7 @@ pub mod frame;
 pub mod kernels;
 pub mod model;
 mod pool;
+pub mod skeleton;
 pub mod weights;
 
 #[cfg(feature = "python")]
@@ -102,9 +103,9 @@ const SPLIT_BYTES: usize = 32 << 20;
 
 impl Model {
     /// Observed frames of the shipped configs (the loaded config's `n_in` is what counts).
-    pub const N_IN: usize = 5;
+    pub const N_IN: usize = skeleton::N_IN;
     /// Predicted frames of the shipped configs (the loaded config's `n_out` is what counts).
-    pub const N_OUT: usize = 20;
+    pub const N_OUT: usize = skeleton::N_OUT;
     pub const N_JOINTS: usize = N_JOINTS;
 
     /// Reads and checks a weights file (a regular file: anything else is an

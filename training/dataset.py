@@ -16,9 +16,9 @@ import numpy as np
 
 from stpotr import data as sd
 from stpotr.metrics import walking
+from stpotr.skeleton import N_IN, N_OUT, RATE
 from training import walks
 
-N_IN, N_OUT = 5, 20
 VAL_FRACTION = 0.15
 
 # Held out whole from training and validation; evaluated by `stpotr eval`. The DeepMimic walk is
@@ -109,7 +109,7 @@ class Data:
 def windows_of(joints: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
     """Every 10 Hz phase of a recording part, cut into (5 in, 20 out) windows with stride 1."""
     # make_windows skips sequences shorter than one window.
-    return sd.make_windows(sd.resample_phases(joints, fps, 10.0), N_IN, N_OUT, stride=1)
+    return sd.make_windows(sd.resample_phases(joints, fps, RATE), N_IN, N_OUT, stride=1)
 
 
 @dataclass(frozen=True)
@@ -171,7 +171,7 @@ def build_from(train: list[sd.Recording], test: list[str], opts: Options = Optio
             for speed in speeds:
                 # Played at `speed`, the same frames pass `speed` times as fast: fps x speed
                 # (skipped where that would need upsampling below 10 Hz).
-                if rec.fps * speed < 10.0:
+                if rec.fps * speed < RATE:
                     continue
                 parts[split].append(windows_of(joints, rec.fps * speed))
                 if mirror:

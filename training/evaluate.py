@@ -33,9 +33,9 @@ from safetensors import safe_open
 import stpotr
 from stpotr import data as sd
 from stpotr import metrics
+from stpotr.skeleton import N_IN, N_OUT
 from training import baselines, dataset, export, reference
 
-N_IN, N_OUT = 5, 20
 NOISE_LEVELS_M = (0.0, 0.01, 0.02, 0.05)
 BONE_VARIANTS: tuple[tuple[str, str, float], ...] = (
     ("all x0.85", "all", 0.85),

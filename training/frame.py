@@ -39,9 +39,9 @@ from typing import Any
 
 import numpy as np
 
-RHIP, LHIP = 1, 4
+from stpotr.skeleton import LHIP, PARENTS, RHIP
+
 STD_FLOOR = 1e-3  # metres: a dimension that never moves must not blow up the normalisation
-PARENTS = (-1, 0, 1, 2, 0, 4, 5, 0, 7, 8, 9, 8, 11, 12, 8, 14, 15)  # stpotr.data.PARENTS
 MIN_BONE = 1e-6  # m: a shorter bone has no length to rescale
 BONE_FACTOR_RANGE = (1.0 / 3.0, 3.0)
 

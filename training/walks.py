@@ -25,8 +25,8 @@ import numpy as np
 
 from stpotr import data as sd
 from stpotr.sim import _body_heading, steer_along
+from stpotr.skeleton import RATE
 
-RATE = 10.0  # Hz, the model's
 WALK_SECONDS = 20.0
 MIN_SECONDS = 2.5  # a shorter walk (from a short take) holds no window: dropped
 STEADY_TURN = 0.3  # rad/s: the sharpest curve of a steady walk

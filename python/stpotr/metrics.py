@@ -11,8 +11,10 @@ from typing import Any
 
 import numpy as np
 
+from .skeleton import RATE
+
 HORIZONS_S = (0.5, 1.0, 1.5, 2.0)
-FRAME_RATE = 10.0
+FRAME_RATE = RATE  # Hz (stpotr.skeleton)
 # The follow-ahead regime: windows whose observed hip moved at least this fast (ground plane, from
 # the first to the last observed frame).
 WALKING_SPEED = 0.5  # m/s

@@ -14,10 +14,11 @@ import numpy as np
 import numpy.typing as npt
 
 from . import _core
+from .skeleton import NUM_JOINTS, RATE
 
-N_JOINTS = 17
+N_JOINTS = NUM_JOINTS
 MAX_THREADS = _core.MAX_THREADS  # the Rust core's bound on `threads`
-FRAME_RATE = 10.0  # Hz: the rate of the history and of the prediction
+FRAME_RATE = RATE  # Hz: the rate of the history and of the prediction
 DEFAULT_WEIGHTS = "small.safetensors"
 
 

@@ -27,10 +27,8 @@ import numpy as np
 import numpy.typing as npt
 
 from . import follow
+from .skeleton import DT, N_IN, N_OUT, RATE
 
-N_IN, N_OUT = 5, 20
-RATE = 10.0  # Hz
-DT = 1.0 / RATE
 METHODS = ("stpotr", "no-prediction", "constant-velocity", "oracle")
 SHAPES = ("straight", "s-shape", "u-shape")
 STARTS = ("left", "right", "front", "behind")
@@ -215,25 +213,35 @@ def observations(joints: Array, noise: float, seed: int) -> Array:
     return joints + rng.normal(0.0, noise, joints.shape)
 
 
-def control_steps(n_frames: int) -> range:
-    """Frame indices t at which the robot acts: 5 frames seen, 20 true future frames left."""
-    return range(N_IN - 1, n_frames - N_OUT)
+Window = tuple[int, int]  # (n_in, n_out): the model's observed and predicted frames
+
+
+def window_of(predictor: Any | None) -> Window:
+    """The predictor's window, or the shipped configs' without one."""
+    return (predictor.n_in, predictor.n_out) if predictor is not None else (N_IN, N_OUT)
+
+
+def control_steps(n_frames: int, window: Window = (N_IN, N_OUT)) -> range:
+    """Frame indices t at which the robot acts: n_in frames seen, n_out true future frames left."""
+    n_in, n_out = window
+    return range(n_in - 1, n_frames - n_out)
 
 
 def predictions(
     method: str, truth: Array, observed: Array, predictor: Any | None, batch: int = 256
 ) -> Array | None:
-    """(steps, 20, 17, 3) predicted joints for every control step; None for no-prediction."""
-    steps = control_steps(len(truth))
+    """(steps, n_out, 17, 3) predicted joints for every control step; None for no-prediction."""
+    n_in, n_out = window = window_of(predictor)
+    steps = control_steps(len(truth), window)
     if method == "no-prediction":
         return None
     if method == "oracle":
-        return np.stack([truth[t + 1 : t + 1 + N_OUT] for t in steps])
-    hist = np.stack([observed[t - N_IN + 1 : t + 1] for t in steps])
+        return np.stack([truth[t + 1 : t + 1 + n_out] for t in steps])
+    hist = np.stack([observed[t - n_in + 1 : t + 1] for t in steps])
     if method == "constant-velocity":
         from .metrics import constant_velocity
 
-        return np.asarray(constant_velocity(hist, N_OUT), dtype=np.float64)
+        return np.asarray(constant_velocity(hist, n_out), dtype=np.float64)
     if method == "stpotr":
         if predictor is None:
             raise ValueError("method 'stpotr' needs a predictor")
@@ -341,12 +349,14 @@ def run_episode(
     observed: Array,
     planner: follow.Planner | None = None,
     headings: Array | None = None,
+    window: Window = (N_IN, N_OUT),
 ) -> Episode:
     """One episode: ``predicted`` from :func:`predictions` (None for no-prediction)."""
     truth = scenario.joints
     planner = planner or follow.Planner(cfg.limits, cfg.planner, DT)
     headings = true_headings(truth) if headings is None else headings
-    steps = control_steps(len(truth))
+    steps = control_steps(len(truth), window)
+    n_in = window[0]
     ep = Episode(scenario.name, start, method, first_frame=steps.start)
     t0 = steps.start
     state = start_state(truth[t0, 0, :2], float(headings[t0]), start, cfg.start_distance)
@@ -363,11 +373,11 @@ def run_episode(
     ep.robot.append(state.as_tuple())
     ep.human.append((float(truth[t0, 0, 0]), float(truth[t0, 0, 1]), float(headings[t0])))
     for n, t in enumerate(steps):
-        seen = observed[t - N_IN + 1 : t + 1]
+        seen = observed[t - n_in + 1 : t + 1]
         if predicted is None:
             # LBGP's naive baseline: the goal ahead of the human as seen now, the human standing still.
             goal = follow.goal_pose(
-                seen, frame=-1, previous_heading=prev_heading, step_offset=1 - N_IN, **goal_kw
+                seen, frame=-1, previous_heading=prev_heading, step_offset=1 - n_in, **goal_kw
             )
             humans: Array = seen[-1:, 0, :2]
         else:
@@ -431,6 +441,7 @@ class Study:
     predictions: dict[tuple[str, str], Array | None]  # (scenario, method) -> predicted joints
     scenarios: dict[str, Scenario] = field(default_factory=dict)
     observed: dict[str, Array] = field(default_factory=dict)  # scenario -> observed joints
+    window: Window = (N_IN, N_OUT)  # the model's (n_in, n_out)
 
     def totals(self) -> dict[str, dict[str, float]]:
         out: dict[str, dict[str, float]] = {}
@@ -461,6 +472,7 @@ def run_study(
     cfg = cfg or SimConfig()
     methods, starts = list(methods), list(starts)
     planner = follow.Planner(cfg.limits, cfg.planner, DT)
+    window = window_of(predictor)
     episodes: list[Episode] = []
     preds: dict[tuple[str, str], Array | None] = {}
     jobs = [(s, st, m) for s in scenarios for st in starts for m in methods]
@@ -477,9 +489,11 @@ def run_study(
         key = (scenario.name, method)
         if key not in preds:
             preds[key] = predictions(method, scenario.joints, observed, predictor)
-        episodes.append(run_episode(scenario, start, method, cfg, preds[key], observed, planner, headings))
+        episodes.append(
+            run_episode(scenario, start, method, cfg, preds[key], observed, planner, headings, window)
+        )
     observed_by_name = {name: obs for name, (obs, _) in cache.items()}
-    return Study(label, cfg, episodes, preds, {s.name: s for s in scenarios}, observed_by_name)
+    return Study(label, cfg, episodes, preds, {s.name: s for s in scenarios}, observed_by_name, window)
 
 
 def study_json(study: Study) -> dict[str, Any]:

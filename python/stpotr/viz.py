@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from .sim import N_IN, Study
+from .sim import DT, Study
 
 METHOD_COLOURS = {
     "stpotr": "#d62728",
@@ -122,12 +122,12 @@ def write_rrd(
             t0 = eps[0].first_frame
             for n in range(n_steps + 1):
                 t = t0 + n
-                rec.set_time("sim_time", duration=n * 0.1)
+                rec.set_time("sim_time", duration=n * DT)
                 rec.log(
                     f"{root}/human/truth",
                     rr.LineStrips3D(_bones(truth[t]), colors=[(20, 20, 20)], radii=0.012),
                 )
-                window = observed[max(0, t - N_IN + 1) : t + 1]
+                window = observed[max(0, t - study.window[0] + 1) : t + 1]
                 rec.log(
                     f"{root}/human/observed",
                     rr.LineStrips3D(

@@ -167,7 +167,7 @@ impl DiffDrive {
     /// The default (a `const`, so the Python bindings' defaults are this one value).
     pub const DEFAULT: Self = Self {
         limits: Limits::DEFAULT,
-        dt: 0.1,
+        dt: crate::skeleton::DT,
     };
 }
 

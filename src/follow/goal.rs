@@ -32,7 +32,7 @@ impl HeadingConfig {
     pub const DEFAULT: Self = Self {
         min_hip_width: 0.05,
         min_speed: 0.15,
-        dt: 0.1,
+        dt: crate::skeleton::DT,
     };
 }
 

@@ -12,11 +12,7 @@ pub use diff_drive::{Command, DiffDrive, Limits, RobotState};
 pub use goal::{heading, hip_line_heading, Goal, GoalConfig, GoalMode, HeadingConfig, Joints};
 pub use planner::{Plan, Planner, PlannerConfig};
 
-/// Joints of one frame (Human3.6M order).
-pub const N_JOINTS: usize = 17;
-pub const HIP: usize = 0;
-pub const RIGHT_HIP: usize = 1;
-pub const LEFT_HIP: usize = 4;
+pub use crate::skeleton::{HIP, LEFT_HIP, N_JOINTS, RIGHT_HIP};
 
 /// What is wrong with an argument of the follow-ahead functions.
 #[derive(thiserror::Error, Debug, Clone, PartialEq)]

@@ -9,6 +9,7 @@ use pyo3::create_exception;
 use pyo3::exceptions::{PyFileNotFoundError, PyIsADirectoryError, PyOSError, PyValueError};
 use pyo3::prelude::*;
 
+use crate::skeleton::N_JOINTS;
 use crate::{Error, Model};
 
 create_exception!(
@@ -168,7 +169,7 @@ impl PyModel {
         let shape = history.shape();
         if shape.len() != 4
             || shape[1] != cfg.n_in
-            || shape[2] != 17
+            || shape[2] != N_JOINTS
             || shape[3] != 3
             || shape[0] == 0
         {
@@ -179,7 +180,7 @@ impl PyModel {
         }
         let batch = shape[0];
         let input = owned(&history);
-        let (sample_in, sample_out) = (cfg.n_in * 17 * 3, cfg.n_out * 17 * 3);
+        let (sample_in, sample_out) = (cfg.n_in * N_JOINTS * 3, cfg.n_out * N_JOINTS * 3);
         let mut result = vec![0.0; batch * sample_out];
         let threads = self.threads;
         for (k, (hs, os)) in input
@@ -193,7 +194,7 @@ impl PyModel {
             py.check_signals()?;
         }
         PyArray::from_vec(py, result)
-            .reshape(vec![batch, cfg.n_out, 17, 3])
+            .reshape(vec![batch, cfg.n_out, N_JOINTS, 3])
             .map_err(|e| PyValueError::new_err(format!("internal: {e}")))
     }
 

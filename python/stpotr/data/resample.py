@@ -10,7 +10,9 @@ import math
 
 import numpy as np
 
-TARGET_FPS = 10.0
+from ..skeleton import RATE
+
+TARGET_FPS = RATE  # the model rate (skeleton.py)
 
 
 def phase_count(fps: float, target_fps: float = TARGET_FPS) -> int:

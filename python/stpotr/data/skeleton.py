@@ -9,30 +9,21 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-JOINT_NAMES: tuple[str, ...] = (
-    "Hip",
-    "RHip",
-    "RKnee",
-    "RFoot",
-    "LHip",
-    "LKnee",
-    "LFoot",
-    "Spine",
-    "Thorax",
-    "Neck",
-    "Head",
-    "LShoulder",
-    "LElbow",
-    "LWrist",
-    "RShoulder",
-    "RElbow",
-    "RWrist",
+from ..skeleton import (  # noqa: F401  (re-exported: the skeleton's names live in stpotr.skeleton)
+    DT,
+    FOOT_JOINTS,
+    HEAD,
+    HIP,
+    JOINT_NAMES,
+    LHIP,
+    MIRROR_PAIRS,
+    N_IN,
+    N_OUT,
+    NUM_JOINTS,
+    PARENTS,
+    RATE,
+    RHIP,
 )
-NUM_JOINTS = len(JOINT_NAMES)
-PARENTS: tuple[int, ...] = (-1, 0, 1, 2, 0, 4, 5, 0, 7, 8, 9, 8, 11, 12, 8, 14, 15)
-MIRROR_PAIRS: tuple[tuple[int, int], ...] = ((1, 4), (2, 5), (3, 6), (11, 14), (12, 15), (13, 16))
-FOOT_JOINTS: tuple[int, int] = (3, 6)
-HIP, RHIP, LHIP, HEAD = 0, 1, 4, 10
 
 
 def _mirror_permutation() -> np.ndarray:

@@ -1,0 +1,18 @@
+//! The skeleton and the rate, named once for Rust (`python/stpotr/skeleton.py` for Python): 17
+//! joints in Human3.6M order, their parents and hips; the 10 Hz rate; the window of the shipped
+//! configs (a loaded model's own `n_in` / `n_out` is what counts where there is one).
+
+/// Joints of one frame.
+pub const N_JOINTS: usize = 17;
+pub const HIP: usize = 0;
+pub const RIGHT_HIP: usize = 1;
+pub const LEFT_HIP: usize = 4;
+/// Parent of each joint (the hip's own entry unused).
+pub const PARENTS: [usize; N_JOINTS] = [0, 0, 1, 2, 0, 4, 5, 0, 7, 8, 9, 8, 11, 12, 8, 14, 15];
+/// Frames per second of every model's history and prediction.
+pub const RATE_HZ: f64 = 10.0;
+/// Seconds between frames: the prediction's spacing and the default control period.
+pub const DT: f64 = 1.0 / RATE_HZ;
+/// Observed and predicted frames of the shipped configs.
+pub const N_IN: usize = 5;
+pub const N_OUT: usize = 20;
