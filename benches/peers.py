@@ -69,35 +69,14 @@ THREADS = (1, 2)
 
 
 class InferenceNet(nn.Module):
-    """`STPOTR.forward` for inference: the last decoder layer's prediction only."""
+    """`STPOTR.infer` as a module's forward, for the exporters."""
 
     def __init__(self, model: STPOTR) -> None:
         super().__init__()
         self.m = model
 
-    def decode_last(self, branch: nn.Module, memory: Tensor, query: Tensor, last: Tensor) -> Tensor:
-        cfg = branch.cfg
-        h = query[:, None, :].expand(-1, cfg.n_out, -1) + branch.pe_dec
-        for layer in branch.decoder:
-            h = layer(h, memory)
-        y = branch.dec_norm(h) if branch.dec_norm is not None else h
-        if cfg.end_attention:
-            z = branch.end_norm(torch.cat([memory, y], dim=1))
-            y = y + branch.end_attn(z, z)[:, -cfg.n_out :]
-        return branch.head(y) + last[:, None, :]
-
     def forward(self, pose: Tensor, traj: Tensor) -> tuple[Tensor, Tensor]:
-        m = self.m
-        pose_mem, pose_q = m.pose.encode(pose)
-        traj_mem, traj_q = m.traj.encode(traj)
-        if m.cfg.shared_attention == "pose_to_traj":
-            traj_mem = traj_mem + m.shared_attn(traj_mem, m.shared_proj(pose_mem))
-        elif m.cfg.shared_attention == "traj_to_pose":
-            pose_mem = pose_mem + m.shared_attn(pose_mem, m.shared_proj(traj_mem))
-        return (
-            self.decode_last(m.pose, pose_mem, pose_q, pose[:, -1]),
-            self.decode_last(m.traj, traj_mem, traj_q, traj[:, -1]),
-        )
+        return self.m.infer(pose, traj)
 
 
 def model_inputs(model: STPOTR, stats: frame.Stats, history: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

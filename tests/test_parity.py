@@ -43,3 +43,18 @@ def test_rust_matches_pytorch(tmp_path: Path, config: str, ablation: str) -> Non
     assert err < 1e-4, f"max |rust - torch| = {err:.2e} m"
     # The model really does something: the prediction is not the last frame held still.
     assert np.abs(expected - history[:, -1:, :, :]).max() > 1e-2
+
+
+@pytest.mark.parametrize("ablation", list(ABLATIONS))
+def test_infer_is_the_last_decoder_layer(ablation: str) -> None:
+    """`STPOTR.infer` (what the peer benchmark exports) is the full forward's last output."""
+    import torch
+
+    cfg = CONFIGS["small"].replace(**ABLATIONS[ablation])
+    model = random_model(cfg, 3).eval()
+    pose, traj = torch.randn(2, cfg.n_in, 48), torch.randn(2, cfg.n_in, 3)
+    with torch.no_grad():
+        full_pose, full_traj = model(pose, traj)
+        pose_last, traj_last = model.infer(pose, traj)
+    assert len(full_pose) == cfg.dec_layers > 1
+    assert torch.equal(pose_last, full_pose[-1]) and torch.equal(traj_last, full_traj[-1])

@@ -307,13 +307,16 @@ class Branch(nn.Module):
             h = self.enc_norm(h)
         return h, e[:, -1]
 
-    def decode(self, memory: Tensor, query: Tensor, last: Tensor) -> list[Tensor]:
-        """Every decoder layer's prediction (deep supervision); the last one is the output."""
+    def decode(self, memory: Tensor, query: Tensor, last: Tensor, last_only: bool = False) -> list[Tensor]:
+        """Every decoder layer's prediction (deep supervision); the last one is the output.
+        `last_only` (inference): only the last layer's."""
         n_out = self.cfg.n_out
         h = query[:, None, :].expand(-1, n_out, -1) + self.pe_dec
         outputs = []
-        for layer in self.decoder:
+        for i, layer in enumerate(self.decoder):
             h = layer(h, memory)
+            if last_only and i < len(self.decoder) - 1:
+                continue
             y = self.dec_norm(h) if self.dec_norm is not None else h
             if self.cfg.end_attention:
                 # Self-attention over [memory; decoder output] (M + N rows), keep the last N;
@@ -340,8 +343,11 @@ class STPOTR(nn.Module):
             self.shared_proj = nn.Linear(cfg.d_traj, cfg.d_pose)
             self.shared_attn = Attention(cfg.d_pose, cfg.heads_pose, cfg.dropout)
 
-    def forward(self, pose: Tensor, traj: Tensor) -> tuple[list[Tensor], list[Tensor]]:
-        """Normalised (B, M, 48), (B, M, 3) -> per decoder layer (B, N, 48), (B, N, 3)."""
+    def forward(
+        self, pose: Tensor, traj: Tensor, last_only: bool = False
+    ) -> tuple[list[Tensor], list[Tensor]]:
+        """Normalised (B, M, 48), (B, M, 3) -> per decoder layer (B, N, 48), (B, N, 3) (only the
+        last layer's with `last_only`)."""
         pose_mem, pose_q = self.pose.encode(pose)
         traj_mem, traj_q = self.traj.encode(traj)
         if self.cfg.shared_attention == "pose_to_traj":
@@ -350,9 +356,15 @@ class STPOTR(nn.Module):
         elif self.cfg.shared_attention == "traj_to_pose":
             t = self.shared_proj(traj_mem)
             pose_mem = pose_mem + self.shared_attn(pose_mem, t)
-        pose_out = self.pose.decode(pose_mem, pose_q, pose[:, -1])
-        traj_out = self.traj.decode(traj_mem, traj_q, traj[:, -1])
+        pose_out = self.pose.decode(pose_mem, pose_q, pose[:, -1], last_only)
+        traj_out = self.traj.decode(traj_mem, traj_q, traj[:, -1], last_only)
         return pose_out, traj_out
+
+    def infer(self, pose: Tensor, traj: Tensor) -> tuple[Tensor, Tensor]:
+        """The prediction (eval mode): the last decoder layer's (B, N, 48), (B, N, 3), the others
+        not computed (what the Rust core and the peer engines run)."""
+        pose_out, traj_out = self.forward(pose, traj, last_only=True)
+        return pose_out[-1], traj_out[-1]
 
 
 def export_state(model: nn.Module) -> dict[str, Tensor]:

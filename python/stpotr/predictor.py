@@ -70,8 +70,7 @@ class Predictor:
         more a single sample's large weight products too. Results are the same, to the bit, for
         every thread count.
         """
-        if isinstance(threads, bool) or not isinstance(threads, int) or not 1 <= threads <= MAX_THREADS:
-            raise ValueError(f"threads must be an int from 1 to {MAX_THREADS}, got {threads!r}")
+        # `threads` is checked by the core (ValueError: an int from 1 to MAX_THREADS).
         if isinstance(path, str | bytes) and not path:  # Path("") would be the current directory
             raise FileNotFoundError("the weights path is empty")
         resolved = default_weights_path() if path is None else Path(path)

@@ -88,8 +88,9 @@ impl<'a, 'py> FromPyObject<'a, 'py> for Threads {
 
     fn extract(obj: pyo3::Borrowed<'a, 'py, PyAny>) -> PyResult<Self> {
         let max = crate::pool::MAX_THREADS;
+        let is_bool = obj.is_instance_of::<pyo3::types::PyBool>();
         match obj.extract::<i64>() {
-            Ok(n) if (1..=max as i64).contains(&n) => Ok(Threads(n as usize)),
+            Ok(n) if !is_bool && (1..=max as i64).contains(&n) => Ok(Threads(n as usize)),
             _ => Err(PyValueError::new_err(format!(
                 "threads must be an integer from 1 to {max}, got {}",
                 obj.repr()
