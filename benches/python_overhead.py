@@ -29,16 +29,17 @@ def per_call_us(f: Callable[[], object], n: int = 20000) -> float:
 def overheads() -> dict[str, float]:
     """Microseconds per call: the Python-side work around a stand-in model, then the real calls."""
     real = stpotr.Predictor.load()
-    fixed = real._model.predict(np.zeros((1, 5, 17, 3)))
+    frame = (real.n_in, 17, 3)
+    fixed = real._model.predict(np.zeros((1, *frame)))
 
     class StandIn:
-        n_in, n_out, threads = 5, 20, 1
+        n_in, n_out, threads = real.n_in, real.n_out, 1
 
         def predict(self, x: np.ndarray) -> np.ndarray:
             return fixed
 
     fake = sp.Predictor(StandIn(), None)  # type: ignore[arg-type]
-    h64 = np.zeros((5, 17, 3))
+    h64 = np.zeros(frame)
     h32 = h64.astype(np.float32)
     r = {
         "Predictor.predict overhead, float64 (5,17,3)": per_call_us(lambda: fake.predict(h64)),

@@ -117,10 +117,6 @@ def predict_all(method: Method, x: np.ndarray, batch: int = 512) -> np.ndarray:
     return np.concatenate([method.predict(x[i : i + batch]) for i in range(0, len(x), batch)])
 
 
-def per_frame(pred: np.ndarray, y: np.ndarray) -> dict[str, list[float]]:
-    return {k: v.mean(axis=0).tolist() for k, v in metrics.frame_errors(pred, y).items()}
-
-
 def score(
     methods: list[Method],
     x: np.ndarray,
@@ -133,11 +129,7 @@ def score(
     seen = x if x_seen is None else x_seen
     if keep is not None:
         seen, y = seen[keep], y[keep]
-    out = {}
-    for m in methods:
-        pred = predict_all(m, seen)
-        out[m.name] = {"summary": metrics.summarise(pred, y), "per_frame": per_frame(pred, y)}
-    return out
+    return metrics.score({m.name: predict_all(m, seen) for m in methods}, y)
 
 
 def targets_table(by_slice: dict[str, dict], pose_ok: dict[str, bool]) -> list[str]:

@@ -34,7 +34,8 @@ def evaluate_recording(
     out: dict[str, dict[str, dict[str, float]]] = {}
     for slice_name, keep in metrics.slices(x).items():
         if keep.any():
-            out[slice_name] = {m: metrics.summarise(p[keep], y[keep]) for m, p in methods.items()}
+            scored = metrics.score(methods, y, keep)
+            out[slice_name] = {m: r["summary"] for m, r in scored.items()}
             out[slice_name]["_windows"] = {"count": float(keep.sum())}
     return out
 

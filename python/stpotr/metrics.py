@@ -137,3 +137,21 @@ def summarise(pred: np.ndarray, true: np.ndarray) -> dict[str, float]:
             if k < per_frame.shape[0]:
                 out[f"{name}_at_{h:g}s"] = float(per_frame[k])
     return out
+
+
+def score(
+    predictions: dict[str, np.ndarray], truth: np.ndarray, keep: np.ndarray | None = None
+) -> dict[str, dict[str, Any]]:
+    """Each method's `summarise` and its mean error per predicted frame, over the windows `keep`
+    selects (all without it): the one evaluator of `stpotr eval` and the accuracy harness."""
+    if keep is not None:
+        truth = truth[keep]
+    out: dict[str, dict[str, Any]] = {}
+    for name, pred in predictions.items():
+        p = pred if keep is None else pred[keep]
+        errors = frame_errors(p, truth)
+        out[name] = {
+            "summary": summarise(p, truth),
+            "per_frame": {k: v.mean(axis=0).tolist() for k, v in errors.items()},
+        }
+    return out
