@@ -1,0 +1,48 @@
+"""How well a candidate starts where the person is, on validation data only: the hip and pose errors
+0.1 s and 0.5 s ahead on each scored validation group of a protocol, beside zero, constant and fitted
+velocity (the issue's "anchored" line, which the selection score does not weigh).
+
+    python -m training.anchoring runs/sel1/R4_no_pose_prior_cal.safetensors [--data selection]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+import torch
+
+from stpotr import metrics
+from training import dataset, export, reference, train
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("weights")
+    ap.add_argument("--data", default="selection", help="the protocol whose validation groups are scored")
+    args = ap.parse_args(argv)
+    torch.set_num_threads(1)
+    model, stats, _ = export.load(args.weights)
+    print("| group | method | hip 0.1 s (cm) | hip 0.5 s (cm) | pose 0.1 s | pose 0.5 s |")
+    print("|---|---|---|---|---|---|")
+    for name, g in train.val_groups(dataset.load(args.data)).items():
+        if len(g.x) < train.MIN_SCORED_WINDOWS:
+            continue
+        n = g.y.shape[1]
+        chunks = [reference.predict_world(model, stats, g.x[i : i + 2048]) for i in range(0, len(g.x), 2048)]
+        preds = {
+            "candidate": np.concatenate(chunks),
+            "zero velocity": metrics.zero_velocity(g.x, n),
+            "constant velocity": metrics.constant_velocity(g.x, n),
+            "fitted velocity": metrics.fitted_velocity(g.x, n),
+        }
+        for method, r in metrics.score(preds, g.y).items():
+            t, p = r["per_frame"]["trajectory"], r["per_frame"]["pose"]
+            cells = f"{100 * t[0]:.1f} | {100 * t[4]:.1f} | {p[0]:.3f} | {p[4]:.3f}"
+            print(f"| {name} ({len(g.x)}) | {method} | {cells} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
