@@ -206,3 +206,18 @@ def test_results_cross_as_named_frozen_objects() -> None:
     drive = follow.DiffDrive(limits)
     state, cmd = drive.step(follow.RobotState(0.0, 0.0, 0.0), (0.0, 0.0), (1.0, 0.0))
     assert cmd == drive.limit((0.0, 0.0), (1.0, 0.0)) and 0.0 < cmd.v <= 0.5 and state.x > 0.0
+
+
+def test_integers_beyond_64_bits_and_bools_are_refused_by_name_or_value() -> None:
+    cases = [
+        lambda: follow.PlannerConfig(horizon=2**64),
+        lambda: follow.GoalConfig(frame=2**70),
+        lambda: follow.goal_pose(np.zeros((2, 17, 3)), frame=2**70),
+        lambda: follow.goal_pose(np.zeros((2, 17, 3)), step_offset=2**63 - 1),
+        lambda: follow.Planner().rollout(follow.RobotState(0.0, 0.0, 0.0), (0.0, 0.0), hold=2**64),
+    ]
+    for make in cases:
+        with pytest.raises(ValueError, match="out of range"):
+            make()
+    with pytest.raises(TypeError, match="horizon"):
+        follow.PlannerConfig(horizon=True)

@@ -9,21 +9,14 @@ import pytest
 
 import stpotr
 from training import export
+from training.make_fixtures import FRAME_PRIORS
 from training.model import ABLATIONS, CONFIGS
 from training.reference import predict_world, random_history, random_model, random_stats
 
 # The model frame's options: the canonical frame off; canonical bones with both velocity priors.
 FRAME_CASES: dict[str, dict[str, object]] = {
     "canonical_off": {"canonical_frame": False},
-    "frame_priors": {
-        "canonical_bones": True,
-        "pose_prior_decay": 0.6,
-        "traj_prior_decay": 1.0,
-        "prior_frames": 5,
-        "pose_prior_frames": 3,
-        "residual_ramp": 4,
-        "pose_residual_scale": 0.7,
-    },
+    "frame_priors": FRAME_PRIORS,
 }
 CASES = [(c, a) for c in ("small", "paper") for a in ABLATIONS] + [("small", k) for k in FRAME_CASES]
 

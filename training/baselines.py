@@ -21,6 +21,7 @@ import torch
 from torch import Tensor, nn
 
 from stpotr import metrics
+from training.frame import FrameConfig
 from training.model import JsonConfig, check_frame_fields, positional_encoding
 
 Kind = Literal["mlp", "hip_gru"]
@@ -40,14 +41,15 @@ class BaselineConfig(JsonConfig):
     enc_layers: int = 2
     gru_hidden: int = 128
     dropout: float = 0.1
-    canonical_frame: bool = True
-    canonical_bones: bool = False  # the model-frame fields of training/model.py's Config
-    pose_prior_decay: float = 0.0
-    traj_prior_decay: float = 0.0
-    prior_frames: int = 2
-    pose_prior_frames: int = 2
-    residual_ramp: int = 0
-    pose_residual_scale: float = 1.0
+    # The model frame (training/frame.py): FrameConfig says what each field does and holds its default.
+    canonical_frame: bool = FrameConfig.canonical_frame
+    canonical_bones: bool = FrameConfig.canonical_bones
+    pose_prior_decay: float = FrameConfig.pose_prior_decay
+    traj_prior_decay: float = FrameConfig.traj_prior_decay
+    prior_frames: int = FrameConfig.prior_frames
+    pose_prior_frames: int = FrameConfig.pose_prior_frames
+    residual_ramp: int = FrameConfig.residual_ramp
+    pose_residual_scale: float = FrameConfig.pose_residual_scale
 
     def __post_init__(self) -> None:
         check_frame_fields(self)

@@ -107,16 +107,17 @@ def to_world(pose: np.ndarray, traj: np.ndarray, origin: np.ndarray, cs: np.ndar
 
 @dataclass(frozen=True)
 class FrameConfig:
-    """The model-frame fields of a model's config (STPOTR's or a baseline's)."""
+    """The model-frame fields of a model's config (STPOTR's or a baseline's), and their defaults
+    (the paper's), which both configs take from here."""
 
-    canonical_frame: bool = True
-    canonical_bones: bool = False
-    pose_prior_decay: float = 0.0
-    traj_prior_decay: float = 0.0
-    prior_frames: int = 2
-    pose_prior_frames: int = 2
-    residual_ramp: int = 0
-    pose_residual_scale: float = 1.0
+    canonical_frame: bool = True  # translate to the last observed hip, rotate the heading to +x
+    canonical_bones: bool = False  # every person seen with the training bodies' mean proportions
+    pose_prior_decay: float = 0.0  # pose: residual over its damped velocity (0: the last pose)
+    traj_prior_decay: float = 0.0  # hip: residual over its damped ground velocity (0: held still)
+    prior_frames: int = 2  # the hip's velocity: a least-squares slope over this many last frames
+    pose_prior_frames: int = 2  # the pose's
+    residual_ramp: int = 0  # the network's residual grows to full over this many output frames
+    pose_residual_scale: float = 1.0  # inference only: the pose residual shrunk (training/calibrate.py)
 
     @classmethod
     def of(cls, cfg: object) -> FrameConfig:

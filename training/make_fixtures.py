@@ -41,6 +41,18 @@ TINY = Config(
 # variant covers the layer loop).
 ONE_LAYER = {"enc_layers": 1, "dec_layers": 1}
 
+# Every model-frame option on at once: canonical bones with both velocity priors, the residual
+# ramp and the pose shrink (the fixture here, the live parity test in tests/test_parity.py).
+FRAME_PRIORS: dict[str, object] = {
+    "canonical_bones": True,
+    "pose_prior_decay": 0.6,
+    "traj_prior_decay": 1.0,
+    "prior_frames": 5,
+    "pose_prior_frames": 3,
+    "residual_ramp": 4,
+    "pose_residual_scale": 0.7,
+}
+
 VARIANTS: dict[str, dict[str, object]] = {
     "full": {},
     "no_shared_attention": {"shared_attention": "none", **ONE_LAYER},
@@ -48,16 +60,7 @@ VARIANTS: dict[str, dict[str, object]] = {
     "no_end_attention": {"end_attention": False, **ONE_LAYER},
     "post_norm": {"norm": "post", "enc_layers": 2, "dec_layers": 2},
     "no_canonical_frame": {"canonical_frame": False, **ONE_LAYER},
-    "frame_priors": {
-        "canonical_bones": True,
-        "pose_prior_decay": 0.6,
-        "traj_prior_decay": 1.0,
-        "prior_frames": 5,
-        "pose_prior_frames": 3,
-        "residual_ramp": 4,
-        "pose_residual_scale": 0.7,
-        **ONE_LAYER,
-    },
+    "frame_priors": {**FRAME_PRIORS, **ONE_LAYER},
 }
 
 

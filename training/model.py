@@ -29,6 +29,8 @@ from typing import Literal, Self
 import torch
 from torch import Tensor, nn
 
+from training.frame import FrameConfig
+
 SharedAttention = Literal["pose_to_traj", "traj_to_pose", "none"]
 Norm = Literal["pre", "post"]
 
@@ -84,15 +86,15 @@ class Config(JsonConfig):
     shared_attention: SharedAttention = "pose_to_traj"
     end_attention: bool = True
     norm: Norm = "pre"
-    canonical_frame: bool = True  # translate to the last observed hip, rotate the heading to +x
-    # The model frame's priors and bone retargeting (training/frame.py; defaults: the paper's).
-    canonical_bones: bool = False  # every person seen with the training bodies' mean proportions
-    pose_prior_decay: float = 0.0  # pose: residual over its damped velocity (0: the last pose)
-    traj_prior_decay: float = 0.0  # hip: residual over its damped ground velocity (0: held still)
-    prior_frames: int = 2  # the hip's velocity: a least-squares slope over this many last frames
-    pose_prior_frames: int = 2  # the pose's
-    residual_ramp: int = 0  # the network's residual grows to full over this many output frames
-    pose_residual_scale: float = 1.0  # inference only: the pose residual shrunk (training/calibrate.py)
+    # The model frame (training/frame.py): FrameConfig says what each field does and holds its default.
+    canonical_frame: bool = FrameConfig.canonical_frame
+    canonical_bones: bool = FrameConfig.canonical_bones
+    pose_prior_decay: float = FrameConfig.pose_prior_decay
+    traj_prior_decay: float = FrameConfig.traj_prior_decay
+    prior_frames: int = FrameConfig.prior_frames
+    pose_prior_frames: int = FrameConfig.pose_prior_frames
+    residual_ramp: int = FrameConfig.residual_ramp
+    pose_residual_scale: float = FrameConfig.pose_residual_scale
     pe_alpha: float = 10.0
     pe_beta: float = 500.0
     ln_eps: float = 1e-5

@@ -213,7 +213,7 @@ def follow_goal(
     frames: npt.NDArray[np.float64],
     config: GoalConfig,
     previous_heading: float | None = None,
-    step_offset: int = 1,
+    step_offset: int = ...,  # 1: frames[0] is the next planner step
 ) -> Goal: ...
 
 @final

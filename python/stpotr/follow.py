@@ -169,10 +169,22 @@ class Planner:
         self, limits: RobotLimits | None = None, config: PlannerConfig | None = None, dt: float = DT
     ) -> None:
         self._core = _core.Planner(limits, config, dt)
-        self.limits: RobotLimits = self._core.limits
-        self.config: PlannerConfig = self._core.config
-        self.dt: float = self._core.dt
-        self.drive: DiffDrive = self._core.drive
+
+    @property
+    def limits(self) -> RobotLimits:
+        return self._core.limits
+
+    @property
+    def config(self) -> PlannerConfig:
+        return self._core.config
+
+    @property
+    def dt(self) -> float:
+        return self._core.dt
+
+    @property
+    def drive(self) -> DiffDrive:
+        return self._core.drive
 
     def plan(
         self,

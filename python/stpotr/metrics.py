@@ -125,18 +125,26 @@ def frame_errors(pred: np.ndarray, true: np.ndarray) -> dict[str, np.ndarray]:
     return {"trajectory": traj, "pose": pose, "pose_mpjpe": mpjpe}
 
 
-def summarise(pred: np.ndarray, true: np.ndarray) -> dict[str, float]:
-    """ADE, FDE and the error at each horizon, averaged over windows, for each quantity."""
+def mean_per_frame(pred: np.ndarray, true: np.ndarray) -> dict[str, np.ndarray]:
+    """Each quantity's error per predicted frame, averaged over windows: (T,) arrays."""
+    return {k: e.reshape(-1, e.shape[-1]).mean(axis=0) for k, e in frame_errors(pred, true).items()}
+
+
+def _summary(per_frame: dict[str, np.ndarray]) -> dict[str, float]:
     out: dict[str, float] = {}
-    for name, err in frame_errors(pred, true).items():
-        per_frame = err.reshape(-1, err.shape[-1]).mean(axis=0)
-        out[f"{name}_ade"] = float(per_frame.mean())
-        out[f"{name}_fde"] = float(per_frame[-1])
+    for name, err in per_frame.items():
+        out[f"{name}_ade"] = float(err.mean())
+        out[f"{name}_fde"] = float(err[-1])
         for h in HORIZONS_S:
             k = round(h * FRAME_RATE) - 1
-            if k < per_frame.shape[0]:
-                out[f"{name}_at_{h:g}s"] = float(per_frame[k])
+            if k < err.shape[0]:
+                out[f"{name}_at_{h:g}s"] = float(err[k])
     return out
+
+
+def summarise(pred: np.ndarray, true: np.ndarray) -> dict[str, float]:
+    """ADE, FDE and the error at each horizon, averaged over windows, for each quantity."""
+    return _summary(mean_per_frame(pred, true))
 
 
 def score(
@@ -148,10 +156,7 @@ def score(
         truth = truth[keep]
     out: dict[str, dict[str, Any]] = {}
     for name, pred in predictions.items():
-        p = pred if keep is None else pred[keep]
-        errors = frame_errors(p, truth)
-        out[name] = {
-            "summary": summarise(p, truth),
-            "per_frame": {k: v.mean(axis=0).tolist() for k, v in errors.items()},
-        }
+        per_frame = mean_per_frame(pred if keep is None else pred[keep], truth)
+        lists = {k: v.tolist() for k, v in per_frame.items()}
+        out[name] = {"summary": _summary(per_frame), "per_frame": lists}
     return out

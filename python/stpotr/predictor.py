@@ -17,7 +17,6 @@ from . import _core
 from .skeleton import NUM_JOINTS, RATE
 
 N_JOINTS = NUM_JOINTS
-MAX_THREADS = _core.MAX_THREADS  # the Rust core's bound on `threads`
 FRAME_RATE = RATE  # Hz: the rate of the history and of the prediction
 DEFAULT_WEIGHTS = "small.safetensors"
 
@@ -70,7 +69,7 @@ class Predictor:
         more a single sample's large weight products too. Results are the same, to the bit, for
         every thread count.
         """
-        # `threads` is checked by the core (ValueError: an int from 1 to MAX_THREADS).
+        # `threads` is checked by the core (ValueError: an int from 1 to `_core.MAX_THREADS`).
         if isinstance(path, str | bytes) and not path:  # Path("") would be the current directory
             raise FileNotFoundError("the weights path is empty")
         resolved = default_weights_path() if path is None else Path(path)

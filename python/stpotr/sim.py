@@ -496,14 +496,15 @@ def run_study(
     return Study(label, cfg, episodes, preds, {s.name: s for s in scenarios}, observed_by_name, window)
 
 
+def _plain(value: Any) -> Any:
+    """A config field as JSON: the core's follow-ahead types by their fields."""
+    return value.as_dict() if hasattr(value, "as_dict") else value
+
+
 def study_json(study: Study) -> dict[str, Any]:
     return {
         "label": study.label,
-        "config": {
-            f.name: v.as_dict() if hasattr(v, "as_dict") else v
-            for f in fields(study.config)
-            for v in [getattr(study.config, f.name)]
-        },
+        "config": {f.name: _plain(getattr(study.config, f.name)) for f in fields(study.config)},
         "totals": study.totals(),
         "episodes": [
             {"scenario": e.scenario, "start": e.start, "method": e.method, "ended": e.ended, **e.summary()}

@@ -32,6 +32,35 @@ fn repr(py: Python<'_>, name: &str, fields: &[(&str, f64)]) -> String {
     format!("{name}({})", body.join(", "))
 }
 
+/// An integer argument: a Python int (not a bool: TypeError, named by PyO3) within i64, else a
+/// ValueError naming the value (rather than OverflowError).
+#[derive(Clone, Copy)]
+struct Int(i64);
+
+impl<'a, 'py> FromPyObject<'a, 'py> for Int {
+    type Error = PyErr;
+
+    fn extract(obj: pyo3::Borrowed<'a, 'py, PyAny>) -> PyResult<Self> {
+        if obj.is_instance_of::<pyo3::types::PyBool>() {
+            return Err(pyo3::exceptions::PyTypeError::new_err(
+                "expected an int, got a bool",
+            ));
+        }
+        match obj.extract::<i64>() {
+            Ok(n) => Ok(Int(n)),
+            Err(e) if e.is_instance_of::<pyo3::exceptions::PyOverflowError>(obj.py()) => {
+                Err(PyValueError::new_err(format!(
+                    "integer {} is out of range (at most 2**63 - 1 in size)",
+                    obj.repr()
+                        .map(|r| r.to_string())
+                        .unwrap_or_else(|_| "?".into())
+                )))
+            }
+            Err(e) => Err(e),
+        }
+    }
+}
+
 fn count(what: &str, n: i64) -> PyResult<usize> {
     usize::try_from(n).map_err(|_| PyValueError::new_err(format!("{what} must be >= 0, got {n}")))
 }
@@ -422,12 +451,12 @@ const MODES: &str = "('ahead', 'beside-left', 'beside-right')";
 /// Heading (rad) of `frames[index]` and the cue that gave it.
 #[pyfunction]
 #[pyo3(signature = (
-    frames, index = -1, previous = None, *, min_hip_width = HEADING.min_hip_width,
+    frames, index = Int(-1), previous = None, *, min_hip_width = HEADING.min_hip_width,
     min_speed = HEADING.min_speed, dt = HEADING.dt
 ))]
 fn follow_heading(
     frames: PyReadonlyArrayDyn<'_, f64>,
-    index: i64,
+    index: Int,
     previous: Option<f64>,
     min_hip_width: f64,
     min_speed: f64,
@@ -443,7 +472,7 @@ fn follow_heading(
     if let Some(p) = previous {
         follow::finite("previous", p).map_err(follow_err)?;
     }
-    let i = py_index(index, frames.len(), "index")?;
+    let i = py_index(index.0, frames.len(), "index")?;
     let (h, source) = follow::heading(&frames, i, previous, &cfg);
     Ok((h, source_name(source)))
 }
@@ -484,7 +513,7 @@ fn mode_arg(mode: &Bound<'_, PyAny>) -> PyResult<follow::GoalMode> {
 impl PyGoalConfig {
     #[new]
     #[pyo3(signature = (
-        distance = GOAL.distance, mode = None, *, frame = -1, speed_gain = GOAL.speed_gain,
+        distance = GOAL.distance, mode = None, *, frame = Int(-1), speed_gain = GOAL.speed_gain,
         min_distance = GOAL.min_distance, max_distance = GOAL.max_distance,
         min_hip_width = HEADING.min_hip_width, min_speed = HEADING.min_speed, dt = HEADING.dt
     ))]
@@ -492,7 +521,7 @@ impl PyGoalConfig {
     fn new(
         distance: f64,
         mode: Option<&Bound<'_, PyAny>>,
-        frame: i64,
+        frame: Int,
         speed_gain: f64,
         min_distance: f64,
         max_distance: f64,
@@ -514,7 +543,10 @@ impl PyGoalConfig {
             },
         };
         inner.check().map_err(follow_err)?;
-        Ok(Self { inner, frame })
+        Ok(Self {
+            inner,
+            frame: frame.0,
+        })
     }
 
     #[getter]
@@ -626,12 +658,12 @@ impl PyGoal {
 /// The goal pose around the human of `frames[config.frame]`; `step_offset` is the planner step
 /// of `frames[0]` (1 for a prediction that starts 0.1 s ahead).
 #[pyfunction]
-#[pyo3(signature = (frames, config, previous_heading = None, step_offset = 1))]
+#[pyo3(signature = (frames, config, previous_heading = None, step_offset = Int(1)))]
 fn follow_goal(
     frames: PyReadonlyArrayDyn<'_, f64>,
     config: PyGoalConfig,
     previous_heading: Option<f64>,
-    step_offset: i64,
+    step_offset: Int,
 ) -> PyResult<PyGoal> {
     let frames = frames_from(&frames, "joints")?;
     let mut cfg = config.inner;
@@ -646,7 +678,9 @@ fn follow_goal(
         speed: g.speed,
         distance: g.distance,
         frame: g.frame,
-        step: g.frame as i64 + step_offset,
+        step: (g.frame as i64)
+            .checked_add(step_offset.0)
+            .ok_or_else(|| PyValueError::new_err("step_offset is out of range"))?,
         heading_source: source_name(g.heading_source),
     })
 }
@@ -667,8 +701,8 @@ const PLANNER: follow::PlannerConfig = follow::PlannerConfig::DEFAULT;
 impl PyPlannerConfig {
     #[new]
     #[pyo3(signature = (
-        horizon = PLANNER.horizon as i64, v_samples = PLANNER.v_samples as i64,
-        omega_samples = PLANNER.omega_samples as i64, min_clearance = PLANNER.min_clearance,
+        horizon = Int(PLANNER.horizon as i64), v_samples = Int(PLANNER.v_samples as i64),
+        omega_samples = Int(PLANNER.omega_samples as i64), min_clearance = PLANNER.min_clearance,
         safe_clearance = PLANNER.safe_clearance, clearance_growth = PLANNER.clearance_growth,
         w_position = PLANNER.w_position, w_heading = PLANNER.w_heading,
         w_clearance = PLANNER.w_clearance, w_smooth = PLANNER.w_smooth,
@@ -676,9 +710,9 @@ impl PyPlannerConfig {
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
-        horizon: i64,
-        v_samples: i64,
-        omega_samples: i64,
+        horizon: Int,
+        v_samples: Int,
+        omega_samples: Int,
         min_clearance: f64,
         safe_clearance: f64,
         clearance_growth: f64,
@@ -689,9 +723,9 @@ impl PyPlannerConfig {
         brake_candidates: bool,
     ) -> PyResult<Self> {
         let inner = follow::PlannerConfig {
-            horizon: count("horizon", horizon)?,
-            v_samples: count("v_samples", v_samples)?,
-            omega_samples: count("omega_samples", omega_samples)?,
+            horizon: count("horizon", horizon.0)?,
+            v_samples: count("v_samples", v_samples.0)?,
+            omega_samples: count("omega_samples", omega_samples.0)?,
             min_clearance,
             safe_clearance,
             clearance_growth,
@@ -939,7 +973,7 @@ impl PyPlanner {
         predicted: PyReadonlyArrayDyn<'_, f64>,
         goal: &Bound<'_, PyAny>,
         previous: Option<&Bound<'_, PyAny>>,
-        goal_step: Option<i64>,
+        goal_step: Option<Int>,
     ) -> PyResult<PyPlan> {
         let humans = humans_from(&predicted)?;
         let (g, default_step) = match goal.extract::<PyGoal>() {
@@ -951,7 +985,7 @@ impl PyPlanner {
                 (g, self.inner.config.horizon as i64)
             }
         };
-        let step = goal_step.unwrap_or(default_step).max(1) as usize;
+        let step = goal_step.map_or(default_step, |s| s.0).max(1) as usize;
         let state = state_arg(state)?;
         let previous = match previous {
             Some(p) => command_arg(p, "previous")?,
@@ -980,10 +1014,10 @@ impl PyPlanner {
         state: &Bound<'py, PyAny>,
         target: &Bound<'py, PyAny>,
         previous: Option<&Bound<'py, PyAny>>,
-        hold: Option<i64>,
+        hold: Option<Int>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let hold = match hold {
-            Some(h) => count("hold", h)?,
+            Some(h) => count("hold", h.0)?,
             None => self.inner.config.horizon,
         };
         let previous = match previous {
