@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from stpotr import follow
+from stpotr import _core, follow
 
 
 def skeleton(x: float, y: float, yaw: float) -> np.ndarray:
@@ -164,16 +164,22 @@ def test_planner_drives_to_static_goal() -> None:
 def test_python_defaults_are_the_rust_defaults() -> None:
     """One source: every default a Python caller sees is the core's `Default` (read through the
     binding, `RobotLimits()` etc.), so none can drift."""
-    import inspect
 
     from stpotr import sim
 
     goal = follow.GoalConfig()
-    for fn in (follow.goal_pose, follow.heading, follow.heading_with_source):
-        for name, p in inspect.signature(fn).parameters.items():
-            if hasattr(goal, name) and p.default is not inspect.Parameter.empty and name != "mode":
-                assert p.default == getattr(goal, name), (fn.__name__, name)
-    assert inspect.signature(follow.goal_pose).parameters["mode"].default == goal.mode
+    # The functions are the core's (no Python copy of their defaults); called with every
+    # GoalConfig default spelled out they give what they give with none.
+    assert follow.goal_pose is _core.goal_pose and follow.heading is _core.heading
+    fields = ("speed_gain", "min_distance", "max_distance", "min_hip_width", "min_speed", "dt")
+    spelled = {k: getattr(goal, k) for k in fields}
+    rng = np.random.default_rng(3)
+    walk = rng.normal(scale=0.2, size=(1, 17, 3)) + np.linspace(0, 1, 8)[:, None, None] * [1.0, 0.2, 0.0]
+    assert follow.goal_pose(walk) == follow.goal_pose(
+        walk, goal.distance, goal.mode, frame=goal.frame, step_offset=1, **spelled
+    )
+    heading_kw = {k: spelled[k] for k in ("min_hip_width", "min_speed", "dt")}
+    assert follow.heading_with_source(walk) == follow.heading_with_source(walk, -1, None, **heading_kw)
     cfg = sim.SimConfig()
     for name in ("distance", "speed_gain", "min_distance", "max_distance"):
         assert getattr(cfg, name) == getattr(goal, name), name

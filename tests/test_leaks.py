@@ -7,6 +7,9 @@ window's hip height says which recording it came from.
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -83,3 +86,27 @@ def test_selection_validation_has_new_bodies_and_steady_walks(fake_recordings: N
         assert sources(groups[name][0]) and sources(groups[name][0]) <= set(dataset.NEW_BODIES)
     # The score's groups are those with enough windows to choose by.
     assert train.MIN_SCORED_WINDOWS >= 100
+
+
+def test_calibration_picks_the_scale_by_the_score_it_was_trained_with(
+    fake_recordings: None, tmp_path: Path
+) -> None:
+    from safetensors import safe_open
+
+    from tests.test_training import run
+    from training import calibrate, export
+
+    raw = run(tmp_path, "raw", "--score", "anchored")
+    out = tmp_path / "cal.safetensors"
+    assert calibrate.main([str(raw), "--out", str(out)]) == 0
+    with safe_open(str(out), framework="np") as f:
+        info = json.loads((f.metadata() or {})["training"])
+    cal = info["calibration"]
+    assert info["score"] == "anchored" and cal["validation"] == "selection"
+    i = list(cal["grid"]).index(cal["pose_residual_scale"])
+    assert cal["scores"][i] == min(cal["scores"]) == info["val_score"]
+    assert info["val_score"] == pytest.approx(train.combine(info["val_parts"], "anchored"), rel=1e-12)
+    # The stored score is the calibrated model's own (the blend of the two ends is exact to rounding).
+    model, stats, _ = export.load(out)
+    again, _ = train.validate(model, stats, train.val_groups(dataset.load("selection")), "cpu", "anchored")
+    assert again == pytest.approx(info["val_score"], rel=1e-5)

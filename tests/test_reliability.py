@@ -164,7 +164,7 @@ def test_any_memory_layout_and_byte_order_gives_the_same_bits() -> None:
     assert p.predict(x.astype(">f8")).joints.tobytes() == expected.tobytes()
     assert p.predict(x.astype(">f4")).joints.tobytes() == p.predict(x.astype("<f4")).joints.tobytes()
     frames = x[0]
-    assert _core.follow_heading(np.asfortranarray(frames)) == _core.follow_heading(frames.copy())
+    assert _core.heading(np.asfortranarray(frames)) == _core.heading(frames.copy())
 
 
 def test_an_input_changed_by_another_thread_is_never_half_read() -> None:

@@ -193,3 +193,21 @@ def test_fine_tuning_on_the_users_folder_keeps_the_units_and_learns(tmp_path: Pa
     assert meta["train_recordings"] == ["user/walk0", "user/walk1"] and meta["init"] == str(base)
     scores = [h["val"] for h in meta["val_history"]]
     assert scores[-1] < scores[0], scores
+
+
+def test_anchored_score_weighs_the_start_and_only_it() -> None:
+    # A walker at 1 m/s: constant velocity is exact. A prediction that is exact at 2 s but starts
+    # 5 cm off keeps the fde score and raises the anchored one.
+    rng = np.random.default_rng(0)
+    pose = rng.normal(scale=0.3, size=(1, 1, 17, 3))
+    t = np.arange(25, dtype=np.float64) / stpotr.skeleton.RATE
+    walk = pose + np.stack([t, 0 * t, 0 * t], -1)[None, :, None, :]
+    x, y = np.repeat(walk[:, :5], 300, 0), np.repeat(walk[:, 5:], 300, 0)
+    g = train.ValGroup(x, y, 1.0, 1.0, (0.1, 0.1), (0.1, 0.1))
+    late = y.copy()
+    late[:, :5, :, 0] += 0.05 * np.linspace(1, 0, 5)[:, None]  # the body off at the start, on by 0.5 s
+    exact = {"g": train.group_ratios(y, g)}
+    off = {"g": train.group_ratios(late, g)}
+    assert train.combine(off, "fde") == pytest.approx(train.combine(exact, "fde"), abs=1e-12)
+    assert train.combine(off, "anchored") > train.combine(exact, "anchored")
+    assert off["g"]["anchor_ratio"] == pytest.approx(np.mean([0.05 / 0.1, 0.0, 0.0, 0.0]))

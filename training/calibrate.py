@@ -7,9 +7,10 @@ A network trained on a few bodies is over-confident about a new one: the pose mo
 (its residual and the prior, what is added to the held last pose, training/frame.py) is worth
 only part of its word. The config field `pose_residual_scale` s shrinks it towards the held pose
 at inference (s = 0: zero velocity's pose); training never sees it. Without `--scale`, s is
-the value in `GRID` that minimises the mean, over the scored validation groups of a protocol
-(`--data`, default `selection`), of the pose ADE over zero velocity's. The chosen value and the
-curve are stored in the file's `training` metadata.
+the value in `GRID` that minimises the validation score the model was trained with
+(`train.combine` over the validation groups of `--data`, default `selection`). The chosen value,
+the curve and the uncalibrated score are stored in the file's `training` metadata, whose
+`val_score` / `val_parts` become the calibrated model's.
 """
 
 from __future__ import annotations
@@ -22,32 +23,31 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from stpotr import metrics
 from training import dataset, export, reference, train
 
 GRID = tuple(i / 20 for i in range(21))
 
 
-def curve(path: Path, data: str = "selection") -> dict[str, list[float]]:
-    """Per scored validation group of protocol `data`: the pose ADE ratio to zero velocity for
-    each s of GRID."""
+def curve(path: Path, data: str = "selection", score: str = "fde") -> tuple[list[float], list[dict]]:
+    """For each s of GRID: the validation score of protocol `data` (`train.combine`, the score the
+    model was trained with) and its parts."""
     model, stats, _ = export.load(path)
     groups = train.val_groups(dataset.load(data))
-    out = {}
+    ends = {}
     for name, g in groups.items():
-        if len(g.x) < train.MIN_SCORED_WINDOWS:
-            continue
-        ends = []
+        pair = []
         for s in (0.0, 1.0):
             m = type(model)(model.cfg.replace(pose_residual_scale=s))
             m.load_state_dict(model.state_dict())
-            ends.append(reference.predict_world(m, stats, g.x))
+            pair.append(reference.predict_world(m, stats, g.x))
+        ends[name] = pair
+    scores, parts = [], []
+    for s in GRID:
         # The pose part is affine in s (the hip does not depend on it): blend the two ends.
-        out[name] = [
-            metrics.summarise(ends[0] + s * (ends[1] - ends[0]), g.y)["pose_ade"] / g.zero_pose_ade
-            for s in GRID
-        ]
-    return out
+        p = {n: train.group_ratios(a + s * (b - a), groups[n]) for n, (a, b) in ends.items()}
+        scores.append(train.combine(p, score))
+        parts.append(p)
+    return scores, parts
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -61,18 +61,18 @@ def main(argv: list[str] | None = None) -> int:
     model, stats, meta = export.load(args.weights)
     info = json.loads(meta.get("training", "{}"))
     if args.scale is None:
-        c = curve(args.weights, args.data)
-        mean = np.mean([v for v in c.values()], axis=0)
-        scale = GRID[int(np.argmin(mean))]
+        scores, parts = curve(args.weights, args.data, info.get("score", "fde"))
+        i = int(np.argmin(scores))
+        scale = GRID[i]
         info["calibration"] = {
             "pose_residual_scale": scale,
             "validation": args.data,
             "grid": GRID,
-            "pose_ade_ratios": c,
+            "scores": scores,
+            "uncalibrated": {"val_score": info.get("val_score"), "val_parts": info.get("val_parts")},
         }
-        print(
-            f"pose_residual_scale {scale} (mean ratio {mean.min():.4f}; 1.0: {mean[-1]:.4f})", file=sys.stderr
-        )
+        info["val_score"], info["val_parts"] = scores[i], parts[i]
+        print(f"pose_residual_scale {scale} (score {scores[i]:.4f}; 1.0: {scores[-1]:.4f})", file=sys.stderr)
     else:
         scale = args.scale
         info["calibration"] = {"pose_residual_scale": scale, "set_by": "--scale"}

@@ -4,7 +4,8 @@
 
 Each weights file written by `training/train.py` carries its command, the validation score it was
 chosen by (`val_score`: the mean over the validation groups of the 2 s hip error over the best of
-zero, constant and fitted velocity and the pose ADE over zero velocity's) and that score's parts.
+zero, constant and fitted velocity and the pose ADE over zero velocity's; with `--score anchored`
+also the "start" ratio, the 0.1 s and 0.5 s errors over the best baseline's) and that score's parts.
 No test recording enters these numbers: the candidates are trained on the `selection` protocol,
 whose validation is the last part of each training recording and people held out whole
 (`training/dataset.py::NEW_BODIES`).
@@ -33,26 +34,17 @@ GROUPS = ["in-body", "in-body, walking", "new bodies", "new bodies, walking", "n
 
 
 def parts_of(info: dict, rescored: dict | None) -> tuple[float, dict]:
-    """A candidate's score and parts: as trained, or as rescored on today's validation, with a
-    calibrated pose scale applied to the pose ratios (the hip does not depend on it)."""
-    score, parts = info.get("val_score", float("nan")), info.get("val_parts", {})
+    """A candidate's score and parts: as trained (or calibrated: `training/calibrate.py` stores
+    the calibrated model's), or as rescored on today's validation."""
     if rescored:
-        score, parts = rescored["val_score"], rescored["val_parts"]
-    cal = info.get("calibration", {})
-    if "pose_ade_ratios" in cal:
-        i = list(cal["grid"]).index(cal["pose_residual_scale"])
-        parts = {g: dict(q) for g, q in parts.items()}
-        for g, curve in cal["pose_ade_ratios"].items():
-            parts[g]["pose_ade_ratio"] = curve[i]
-        scored = [q for q in parts.values() if q["windows"] >= 200]
-        score = sum(q["trajectory_fde_ratio"] + q["pose_ade_ratio"] for q in scored) / (2 * len(scored))
-    return score, parts
+        return rescored["val_score"], rescored["val_parts"]
+    return info.get("val_score", float("nan")), info.get("val_parts", {})
 
 
 def rows(paths: list[Path], rescored: dict[str, dict] | None = None) -> list[str]:
     lines = [
         "| candidate | score | best step | "
-        + " | ".join(f"{g}: hip / pose" for g in GROUPS)
+        + " | ".join(f"{g}: hip / pose / start" for g in GROUPS)
         + " | command |",
         "|---" * (len(GROUPS) + 4) + "|",
     ]
@@ -62,7 +54,9 @@ def rows(paths: list[Path], rescored: dict[str, dict] | None = None) -> list[str
         cells = []
         for g in GROUPS:
             q = parts.get(g)
-            cells.append(f"{q['trajectory_fde_ratio']:.3f} / {q['pose_ade_ratio']:.3f}" if q else "-")
+            start = f"{q['anchor_ratio']:.3f}" if q and "anchor_ratio" in q else "-"
+            hip_pose = f"{q['trajectory_fde_ratio']:.3f} / {q['pose_ade_ratio']:.3f}" if q else ""
+            cells.append(f"{hip_pose} / {start}" if q else "-")
         command = info.get("command", "?").replace("python -m training.train ", "")
         cal = info.get("calibration")
         if cal:
@@ -70,7 +64,7 @@ def rows(paths: list[Path], rescored: dict[str, dict] | None = None) -> list[str
                 f"{command}; then pose_residual_scale {cal['pose_residual_scale']} (training/calibrate.py)"
             )
         lines.append(
-            f"| `{p.stem}` | {score:.4f} | {info.get('best_step')} | "
+            f"| `{p.stem}` | {score:.4f} ({info.get('score', 'fde')}) | {info.get('best_step')} | "
             + " | ".join(cells)
             + f" | `{command}` |"
         )

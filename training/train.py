@@ -34,6 +34,7 @@ from tqdm import tqdm
 import stpotr
 from stpotr import metrics
 from stpotr.data import BONE_GROUPS, scale_bones
+from stpotr.skeleton import RATE
 from training import baselines, dataset, export, frame
 from training.model import ABLATIONS, CONFIGS, STPOTR
 from training.model import Config as STPOTRConfig
@@ -148,6 +149,10 @@ def loss_fn(
 
 # A validation group with fewer windows is reported but not scored (too noisy to choose by).
 MIN_SCORED_WINDOWS = 200
+# `--score anchored` also weighs how the prediction starts: the hip and pose errors this many
+# seconds ahead, each over the best simple baseline's there.
+ANCHOR_S = (0.1, 0.5)
+SCORES = ("fde", "anchored")
 
 
 @dataclass
@@ -158,33 +163,74 @@ class ValGroup:
     y: np.ndarray
     best_traj_fde: float  # the best of zero, constant and fitted velocity
     zero_pose_ade: float
+    # At each ANCHOR_S: the best baseline's hip and pose (48-norm) error.
+    best_traj_at: tuple[float, ...] = ()
+    best_pose_at: tuple[float, ...] = ()
+
+
+def anchor_frames(n_out: int) -> list[int]:
+    return [k for k in (round(t * RATE) - 1 for t in ANCHOR_S) if k < n_out]
 
 
 def val_groups(data: dataset.Data) -> dict[str, ValGroup]:
     out = {}
     for name, (x, y) in data.val_groups().items():
-        traj = [
-            metrics.summarise(f(x, y.shape[1]), y)["trajectory_fde"]
+        n = y.shape[1]
+        base = [
+            metrics.mean_per_frame(f(x, n), y)
             for f in (metrics.zero_velocity, metrics.constant_velocity, metrics.fitted_velocity)
         ]
-        zero = metrics.summarise(metrics.zero_velocity(x, y.shape[1]), y)["pose_ade"]
-        out[name] = ValGroup(x, y, min(traj), zero)
+        ks = anchor_frames(n)
+        out[name] = ValGroup(
+            x,
+            y,
+            min(float(b["trajectory"][-1]) for b in base),
+            float(base[0]["pose"].mean()),
+            tuple(min(float(b["trajectory"][k]) for b in base) for k in ks),
+            tuple(min(float(b["pose"][k]) for b in base) for k in ks),
+        )
     return out
+
+
+def group_ratios(pred: np.ndarray, g: ValGroup) -> dict[str, float]:
+    """One group's errors and ratios to the baselines (`validate`, `training/calibrate.py`)."""
+    pf = metrics.mean_per_frame(pred, g.y)
+    traj, pose = pf["trajectory"], pf["pose"]
+    ks = anchor_frames(g.y.shape[1])
+    anchor = [traj[k] / b for k, b in zip(ks, g.best_traj_at, strict=True)]
+    anchor += [pose[k] / b for k, b in zip(ks, g.best_pose_at, strict=True)]
+    return {
+        "trajectory_fde": float(traj[-1]),
+        "pose_ade": float(pose.mean()),
+        "trajectory_fde_ratio": float(traj[-1] / g.best_traj_fde),
+        "pose_ade_ratio": float(pose.mean() / g.zero_pose_ade),
+        # The mean over ANCHOR_S of the hip's and the pose's error over the best baseline's.
+        "anchor_ratio": float(np.mean(anchor)) if anchor else float("nan"),
+        "windows": len(g.x),
+    }
+
+
+def combine(parts: dict[str, dict[str, float]], score: str = "fde") -> float:
+    """The selection score from the groups' ratios: per group the 2 s hip ratio and the pose ADE
+    ratio (`fde`), plus the anchor ratio (`anchored`), averaged over the groups of at least
+    MIN_SCORED_WINDOWS windows, or all if none is that big (below 1: better than the baselines)."""
+    keys = ["trajectory_fde_ratio", "pose_ade_ratio"] + (["anchor_ratio"] if score == "anchored" else [])
+    scored = [q for q in parts.values() if q["windows"] >= MIN_SCORED_WINDOWS] or list(parts.values())
+    return float(np.mean([q[k] for q in scored for k in keys]))
 
 
 @torch.no_grad()
 def validate(
-    model: nn.Module, stats: frame.Stats, groups: dict[str, ValGroup], device: str
+    model: nn.Module,
+    stats: frame.Stats,
+    groups: dict[str, ValGroup],
+    device: str,
+    score: str = "fde",
 ) -> tuple[float, dict[str, dict[str, float]]]:
-    """The selection score and its parts. Per group (in-body / new bodies, all / walking): the 2 s
-    hip error over the best of zero, constant and fitted velocity, and the pose ADE over zero
-    velocity's, in the world frame; the score is the mean of these ratios over the groups of at
-    least MIN_SCORED_WINDOWS windows, or all if none is that big (below 1: better than the
-    baselines)."""
+    """The selection score (`combine`) and its parts (`group_ratios`), in the world frame."""
     model.eval()
     fc = frame.FrameConfig.of(model.cfg)
     parts: dict[str, dict[str, float]] = {}
-    ratios: list[tuple[bool, float, float]] = []
     for name, g in groups.items():
         preds = []
         for i in range(0, len(g.x), 2048):
@@ -196,20 +242,9 @@ def validate(
                     pose_out[-1].double().cpu().numpy(), traj_out[-1].double().cpu().numpy(), prep, stats
                 )
             )
-        s = metrics.summarise(np.concatenate(preds), g.y)
-        traj_r, pose_r = s["trajectory_fde"] / g.best_traj_fde, s["pose_ade"] / g.zero_pose_ade
-        parts[name] = {
-            "trajectory_fde": s["trajectory_fde"],
-            "pose_ade": s["pose_ade"],
-            "trajectory_fde_ratio": traj_r,
-            "pose_ade_ratio": pose_r,
-            "windows": len(g.x),
-        }
-        ratios.append((len(g.x) >= MIN_SCORED_WINDOWS, traj_r, pose_r))
+        parts[name] = group_ratios(np.concatenate(preds), g)
     model.train()
-    # Too little validation data for any group to count (tests): every group counts.
-    scored = [r for ok, *rs in ratios if ok for r in rs] or [r for _, *rs in ratios for r in rs]
-    return float(np.mean(scored)), parts
+    return combine(parts, score), parts
 
 
 def lr_at(step: int, base: float, warmup: int, total: int) -> float:
@@ -314,6 +349,12 @@ def main(argv: list[str] | None = None) -> None:
     )
     ap.add_argument(
         "--val-on", default=None, metavar="PREFIX", help="choose the checkpoint on these recordings"
+    )
+    ap.add_argument(
+        "--score",
+        default="fde",
+        choices=SCORES,
+        help="checkpoint choice: 2 s hip and pose ADE ratios (fde), plus how the start fits (anchored)",
     )
     ap.add_argument("--loss", default="mse", choices=["mse", "norm"], help="see loss_fn")
     ap.add_argument("--synthetic", action="store_true", help="train on synthetic walkers (tests only)")
@@ -433,7 +474,7 @@ def main(argv: list[str] | None = None) -> None:
         step += 1
         bar.update(1)
         if lead and (step % args.eval_every == 0 or step == stop_at):
-            v, parts = validate(model, stats, groups, device)
+            v, parts = validate(model, stats, groups, device, args.score)
             history.append({"step": step, "loss": float(loss.item()), "val": v})
             if v < best:
                 best, best_step, best_parts = v, step, parts
@@ -488,6 +529,7 @@ def main(argv: list[str] | None = None) -> None:
         "best_step": best_step,
         "damped_baseline": damped,
         "val_score": best,
+        "score": args.score,
         "val_parts": best_parts,
         "val_history": history,
         "seed": args.seed,

@@ -22,8 +22,9 @@ __all__ = [
     "WeightsError",
     "__version__",
     "diff_drive_step",
-    "follow_goal",
-    "follow_heading",
+    "goal_pose",
+    "heading",
+    "heading_with_source",
     "kernels",
 ]
 __version__: str
@@ -137,15 +138,28 @@ class DiffDrive:
 def diff_drive_step(
     state: RobotState | tuple[float, float, float], command: Command | tuple[float, float], dt: float = ...
 ) -> RobotState: ...
-def follow_heading(
-    frames: npt.NDArray[np.float64],
+def heading_with_source(
+    joints: npt.ArrayLike,
     index: int = ...,  # -1: the last frame
     previous: float | None = None,
     *,
     min_hip_width: float = ...,
     min_speed: float = ...,
     dt: float = ...,
-) -> tuple[float, str]: ...
+) -> tuple[float, str]:
+    """Heading (rad) of ``joints[index]`` and the cue that gave it (``"hip_line"``, ``"velocity"``,
+    ``"previous"``, ``"default"``)."""
+
+def heading(
+    joints: npt.ArrayLike,
+    index: int = ...,
+    previous: float | None = None,
+    *,
+    min_hip_width: float = ...,
+    min_speed: float = ...,
+    dt: float = ...,
+) -> float:
+    """Heading (rad) of the human in ``joints`` ((17, 3) or (T, 17, 3))."""
 
 @final
 class GoalConfig:
@@ -209,12 +223,22 @@ class Goal:
     def heading_source(self) -> str: ...
     def as_tuple(self) -> tuple[float, float, float]: ...
 
-def follow_goal(
-    frames: npt.NDArray[np.float64],
-    config: GoalConfig,
+def goal_pose(
+    joints: npt.ArrayLike,
+    distance: float = ...,
+    mode: str | float | None = None,  # None: "ahead"
+    *,
+    frame: int = ...,  # -1: the last frame
+    speed_gain: float = ...,
+    min_distance: float = ...,
+    max_distance: float = ...,
     previous_heading: float | None = None,
-    step_offset: int = ...,  # 1: frames[0] is the next planner step
-) -> Goal: ...
+    step_offset: int = ...,  # 1: joints[0] is the next planner step
+    min_hip_width: float = ...,
+    min_speed: float = ...,
+    dt: float = ...,
+) -> Goal:
+    """The goal pose around the human of ``joints[frame]`` ((T, 17, 3), e.g. a prediction)."""
 
 @final
 class PlannerConfig:
@@ -300,7 +324,7 @@ class Planner:
     def plan(
         self,
         state: RobotState | tuple[float, float, float],
-        predicted: npt.NDArray[np.float64],
+        predicted: npt.ArrayLike,
         goal: Goal | tuple[float, float, float],
         previous: Command | tuple[float, float] | None = None,
         goal_step: int | None = None,

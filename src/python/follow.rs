@@ -11,6 +11,23 @@ use pyo3::types::{PyDict, PyFloat, PyIterator, PyString, PyTuple};
 use super::owned;
 use crate::follow::{self, FollowError, Joints};
 
+/// Read-only Python properties over fields of a wrapped core value, one line each: `name: type =
+/// path.to.field` (a second `#[pymethods]` block of the class: pyo3's `multiple-pymethods`).
+macro_rules! getters {
+    ($ty:ty { $( $(#[doc = $doc:literal])* $name:ident : $t:ty = $($path:ident).+ ),* $(,)? }) => {
+        #[pymethods]
+        impl $ty {
+            $(
+                $(#[doc = $doc])*
+                #[getter]
+                fn $name(&self) -> $t {
+                    self.$($path).+
+                }
+            )*
+        }
+    };
+}
+
 fn follow_err(err: FollowError) -> PyErr {
     PyValueError::new_err(err.to_string())
 }
@@ -59,6 +76,35 @@ impl<'a, 'py> FromPyObject<'a, 'py> for Int {
             Err(e) => Err(e),
         }
     }
+}
+
+/// Any real array-like (list, tuple, array of any real dtype) as a float64 array; the callers
+/// check shapes and values. Complex, bool and object arrays are refused: they are not coordinates.
+fn real_array<'py>(obj: &Bound<'py, PyAny>, what: &str) -> PyResult<PyReadonlyArrayDyn<'py, f64>> {
+    if let Ok(a) = obj.extract::<PyReadonlyArrayDyn<'py, f64>>() {
+        return Ok(a);
+    }
+    let py = obj.py();
+    let np = py.import("numpy")?;
+    let raw = np.call_method1("asarray", (obj,)).map_err(|e| {
+        PyValueError::new_err(format!(
+            "{what} must be a numeric array of shape (T, 17, 3) or (17, 3): {}",
+            e.value(py)
+        ))
+    })?;
+    let dtype = raw.getattr("dtype")?;
+    let kind: String = dtype.getattr("kind")?.extract()?;
+    if !matches!(kind.as_str(), "f" | "i" | "u") {
+        return Err(PyValueError::new_err(format!(
+            "{what} must be a real numeric array, got dtype {}",
+            dtype.str()?
+        )));
+    }
+    let kwargs = PyDict::new(py);
+    kwargs.set_item("dtype", np.getattr("float64")?)?;
+    Ok(np
+        .call_method("ascontiguousarray", (raw,), Some(&kwargs))?
+        .extract()?)
 }
 
 fn count(what: &str, n: i64) -> PyResult<usize> {
@@ -212,6 +258,21 @@ pub struct PyLimits {
 
 const LIMITS: follow::Limits = follow::Limits::DEFAULT;
 
+getters!(PyLimits {
+    /// m/s forward.
+    v_max: f64 = inner.v_max,
+    /// m/s: fastest reverse, <= 0 (0 forbids reversing).
+    v_min: f64 = inner.v_min,
+    /// rad/s either way.
+    omega_max: f64 = inner.omega_max,
+    /// m/s^2.
+    accel_max: f64 = inner.accel_max,
+    /// rad/s^2.
+    alpha_max: f64 = inner.alpha_max,
+    /// m, footprint.
+    radius: f64 = inner.radius,
+});
+
 #[pymethods]
 impl PyLimits {
     #[new]
@@ -237,37 +298,6 @@ impl PyLimits {
         };
         inner.check().map_err(follow_err)?;
         Ok(Self { inner })
-    }
-
-    /// m/s forward.
-    #[getter]
-    fn v_max(&self) -> f64 {
-        self.inner.v_max
-    }
-    /// m/s: fastest reverse, <= 0 (0 forbids reversing).
-    #[getter]
-    fn v_min(&self) -> f64 {
-        self.inner.v_min
-    }
-    /// rad/s either way.
-    #[getter]
-    fn omega_max(&self) -> f64 {
-        self.inner.omega_max
-    }
-    /// m/s^2.
-    #[getter]
-    fn accel_max(&self) -> f64 {
-        self.inner.accel_max
-    }
-    /// rad/s^2.
-    #[getter]
-    fn alpha_max(&self) -> f64 {
-        self.inner.alpha_max
-    }
-    /// m, footprint.
-    #[getter]
-    fn radius(&self) -> f64 {
-        self.inner.radius
     }
 
     /// The fields by name, in order.
@@ -448,33 +478,67 @@ const HEADING: follow::HeadingConfig = follow::HeadingConfig::DEFAULT;
 const GOAL: follow::GoalConfig = follow::GoalConfig::DEFAULT;
 const MODES: &str = "('ahead', 'beside-left', 'beside-right')";
 
-/// Heading (rad) of `frames[index]` and the cue that gave it.
+fn heading_of(
+    joints: &Bound<'_, PyAny>,
+    index: Int,
+    previous: Option<f64>,
+    cfg: follow::HeadingConfig,
+) -> PyResult<(f64, follow::goal::HeadingSource)> {
+    let frames = frames_from(&real_array(joints, "joints")?, "joints")?;
+    cfg.check().map_err(follow_err)?;
+    if let Some(p) = previous {
+        follow::finite("previous", p).map_err(follow_err)?;
+    }
+    let i = py_index(index.0, frames.len(), "index")?;
+    Ok(follow::heading(&frames, i, previous, &cfg))
+}
+
+/// Heading (rad) of `joints[index]` and the cue that gave it: the right-hip -> left-hip line on
+/// the ground plane turned to face forward; when the hips are closer than `min_hip_width` on the
+/// ground, the hip's velocity into that frame (faster than `min_speed`); else `previous`; else 0.
 #[pyfunction]
 #[pyo3(signature = (
-    frames, index = Int(-1), previous = None, *, min_hip_width = HEADING.min_hip_width,
+    joints, index = Int(-1), previous = None, *, min_hip_width = HEADING.min_hip_width,
     min_speed = HEADING.min_speed, dt = HEADING.dt
 ))]
-fn follow_heading(
-    frames: PyReadonlyArrayDyn<'_, f64>,
+fn heading_with_source(
+    joints: &Bound<'_, PyAny>,
     index: Int,
     previous: Option<f64>,
     min_hip_width: f64,
     min_speed: f64,
     dt: f64,
 ) -> PyResult<(f64, &'static str)> {
-    let frames = frames_from(&frames, "joints")?;
     let cfg = follow::HeadingConfig {
         min_hip_width,
         min_speed,
         dt,
     };
-    cfg.check().map_err(follow_err)?;
-    if let Some(p) = previous {
-        follow::finite("previous", p).map_err(follow_err)?;
-    }
-    let i = py_index(index.0, frames.len(), "index")?;
-    let (h, source) = follow::heading(&frames, i, previous, &cfg);
+    let (h, source) = heading_of(joints, index, previous, cfg)?;
     Ok((h, source_name(source)))
+}
+
+/// Heading (rad) of the human in `joints` (`(17, 3)` or `(T, 17, 3)`); see
+/// `heading_with_source`.
+#[pyfunction]
+#[pyo3(signature = (
+    joints, index = Int(-1), previous = None, *, min_hip_width = HEADING.min_hip_width,
+    min_speed = HEADING.min_speed, dt = HEADING.dt
+))]
+fn heading(
+    joints: &Bound<'_, PyAny>,
+    index: Int,
+    previous: Option<f64>,
+    min_hip_width: f64,
+    min_speed: f64,
+    dt: f64,
+) -> PyResult<f64> {
+    let cfg = follow::HeadingConfig {
+        min_hip_width,
+        min_speed,
+        dt,
+    };
+    Ok(heading_of(joints, index, previous, cfg)?.0)
 }
 
 /// Where the goal sits around the human and how far: `mode` is `"ahead"`, `"beside-left"`,
@@ -508,6 +572,18 @@ fn mode_arg(mode: &Bound<'_, PyAny>) -> PyResult<follow::GoalMode> {
         ))),
     }
 }
+
+getters!(PyGoalConfig {
+    distance: f64 = inner.distance,
+    /// A Python index into the frames (negative counts from the end).
+    frame: i64 = frame,
+    speed_gain: f64 = inner.speed_gain,
+    min_distance: f64 = inner.min_distance,
+    max_distance: f64 = inner.max_distance,
+    min_hip_width: f64 = inner.heading.min_hip_width,
+    min_speed: f64 = inner.heading.min_speed,
+    dt: f64 = inner.heading.dt,
+});
 
 #[pymethods]
 impl PyGoalConfig {
@@ -549,10 +625,6 @@ impl PyGoalConfig {
         })
     }
 
-    #[getter]
-    fn distance(&self) -> f64 {
-        self.inner.distance
-    }
     /// `"ahead"`, `"beside-left"`, `"beside-right"`, or the angle in radians.
     #[getter]
     fn mode<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
@@ -563,35 +635,6 @@ impl PyGoalConfig {
             follow::GoalMode::Angle(a) => PyFloat::new(py, a).into_any(),
         })
     }
-    #[getter]
-    fn frame(&self) -> i64 {
-        self.frame
-    }
-    #[getter]
-    fn speed_gain(&self) -> f64 {
-        self.inner.speed_gain
-    }
-    #[getter]
-    fn min_distance(&self) -> f64 {
-        self.inner.min_distance
-    }
-    #[getter]
-    fn max_distance(&self) -> f64 {
-        self.inner.max_distance
-    }
-    #[getter]
-    fn min_hip_width(&self) -> f64 {
-        self.inner.heading.min_hip_width
-    }
-    #[getter]
-    fn min_speed(&self) -> f64 {
-        self.inner.heading.min_speed
-    }
-    #[getter]
-    fn dt(&self) -> f64 {
-        self.inner.heading.dt
-    }
-
     fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
         let c = &self.inner;
         Ok(format!(
@@ -655,17 +698,44 @@ impl PyGoal {
     }
 }
 
-/// The goal pose around the human of `frames[config.frame]`; `step_offset` is the planner step
-/// of `frames[0]` (1 for a prediction that starts 0.1 s ahead).
+/// The goal pose around the human of `joints[frame]` (`(T, 17, 3)`, e.g. a prediction): `mode`
+/// and the distance as in `GoalConfig`; the goal faces the human's heading. `step_offset`: the
+/// planner step of `joints[0]` (1 for a prediction that starts 0.1 s ahead; `1 - T` for an
+/// observed history whose last frame is now).
 #[pyfunction]
-#[pyo3(signature = (frames, config, previous_heading = None, step_offset = Int(1)))]
-fn follow_goal(
-    frames: PyReadonlyArrayDyn<'_, f64>,
-    config: PyGoalConfig,
+#[pyo3(signature = (
+    joints, distance = GOAL.distance, mode = None, *, frame = Int(-1),
+    speed_gain = GOAL.speed_gain, min_distance = GOAL.min_distance,
+    max_distance = GOAL.max_distance, previous_heading = None, step_offset = Int(1),
+    min_hip_width = HEADING.min_hip_width, min_speed = HEADING.min_speed, dt = HEADING.dt
+))]
+#[allow(clippy::too_many_arguments)]
+fn goal_pose(
+    joints: &Bound<'_, PyAny>,
+    distance: f64,
+    mode: Option<&Bound<'_, PyAny>>,
+    frame: Int,
+    speed_gain: f64,
+    min_distance: f64,
+    max_distance: f64,
     previous_heading: Option<f64>,
     step_offset: Int,
+    min_hip_width: f64,
+    min_speed: f64,
+    dt: f64,
 ) -> PyResult<PyGoal> {
-    let frames = frames_from(&frames, "joints")?;
+    let config = PyGoalConfig::new(
+        distance,
+        mode,
+        frame,
+        speed_gain,
+        min_distance,
+        max_distance,
+        min_hip_width,
+        min_speed,
+        dt,
+    )?;
+    let frames = frames_from(&real_array(joints, "joints")?, "joints")?;
     let mut cfg = config.inner;
     cfg.frame = Some(py_index(config.frame, frames.len(), "frame")?);
     let g = follow::goal::goal_pose(&frames, &cfg, previous_heading).map_err(follow_err)?;
@@ -696,6 +766,24 @@ pub struct PyPlannerConfig {
 }
 
 const PLANNER: follow::PlannerConfig = follow::PlannerConfig::DEFAULT;
+
+getters!(PyPlannerConfig {
+    /// Steps of dt: 20 is the 2 s prediction.
+    horizon: usize = inner.horizon,
+    v_samples: usize = inner.v_samples,
+    omega_samples: usize = inner.omega_samples,
+    /// m, hard: robot centre to the human's hip at the same step.
+    min_clearance: f64 = inner.min_clearance,
+    /// m, soft: penalised below this.
+    safe_clearance: f64 = inner.safe_clearance,
+    /// m/s: both clearances grow with look-ahead time.
+    clearance_growth: f64 = inner.clearance_growth,
+    w_position: f64 = inner.w_position,
+    w_heading: f64 = inner.w_heading,
+    w_clearance: f64 = inner.w_clearance,
+    w_smooth: f64 = inner.w_smooth,
+    brake_candidates: bool = inner.brake_candidates,
+});
 
 #[pymethods]
 impl PyPlannerConfig {
@@ -737,55 +825,6 @@ impl PyPlannerConfig {
         };
         inner.check().map_err(follow_err)?;
         Ok(Self { inner })
-    }
-
-    /// Steps of dt: 20 is the 2 s prediction.
-    #[getter]
-    fn horizon(&self) -> usize {
-        self.inner.horizon
-    }
-    #[getter]
-    fn v_samples(&self) -> usize {
-        self.inner.v_samples
-    }
-    #[getter]
-    fn omega_samples(&self) -> usize {
-        self.inner.omega_samples
-    }
-    /// m, hard: robot centre to the human's hip at the same step.
-    #[getter]
-    fn min_clearance(&self) -> f64 {
-        self.inner.min_clearance
-    }
-    /// m, soft: penalised below this.
-    #[getter]
-    fn safe_clearance(&self) -> f64 {
-        self.inner.safe_clearance
-    }
-    /// m/s: both clearances grow with look-ahead time.
-    #[getter]
-    fn clearance_growth(&self) -> f64 {
-        self.inner.clearance_growth
-    }
-    #[getter]
-    fn w_position(&self) -> f64 {
-        self.inner.w_position
-    }
-    #[getter]
-    fn w_heading(&self) -> f64 {
-        self.inner.w_heading
-    }
-    #[getter]
-    fn w_clearance(&self) -> f64 {
-        self.inner.w_clearance
-    }
-    #[getter]
-    fn w_smooth(&self) -> f64 {
-        self.inner.w_smooth
-    }
-    #[getter]
-    fn brake_candidates(&self) -> bool {
-        self.inner.brake_candidates
     }
 
     /// The fields by name, in order.
@@ -970,12 +1009,12 @@ impl PyPlanner {
         &self,
         py: Python<'_>,
         state: &Bound<'_, PyAny>,
-        predicted: PyReadonlyArrayDyn<'_, f64>,
+        predicted: &Bound<'_, PyAny>,
         goal: &Bound<'_, PyAny>,
         previous: Option<&Bound<'_, PyAny>>,
         goal_step: Option<Int>,
     ) -> PyResult<PyPlan> {
-        let humans = humans_from(&predicted)?;
+        let humans = humans_from(&real_array(predicted, "predicted")?)?;
         let (g, default_step) = match goal.extract::<PyGoal>() {
             Ok(g) => ((g.x, g.y, g.theta), g.step),
             Err(_) => {
@@ -1058,8 +1097,9 @@ pub fn add(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyPlannerConfig>()?;
     m.add_class::<PyPlan>()?;
     m.add_class::<PyPlanner>()?;
-    m.add_function(wrap_pyfunction!(follow_heading, m)?)?;
-    m.add_function(wrap_pyfunction!(follow_goal, m)?)?;
+    m.add_function(wrap_pyfunction!(heading, m)?)?;
+    m.add_function(wrap_pyfunction!(heading_with_source, m)?)?;
+    m.add_function(wrap_pyfunction!(goal_pose, m)?)?;
     m.add_function(wrap_pyfunction!(diff_drive_step, m)?)?;
     Ok(())
 }
