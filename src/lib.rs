@@ -341,17 +341,15 @@ impl Model {
         out: &[f64],
     ) -> Result<(), Error> {
         self.check_history(history, batch, threads)?;
-        let expected = batch.checked_mul(self.sample_out());
-        if expected != Some(out.len()) {
-            return Err(InputError::OutputLength {
-                found: out.len(),
-                expected: expected.unwrap_or(usize::MAX),
+        let frames = self.config.n_out;
+        check_length(out.len(), batch, self.sample_out(), |found, expected| {
+            InputError::OutputLength {
+                found,
+                expected,
                 batch,
-                frames: self.config.n_out,
+                frames,
             }
-            .into());
-        }
-        Ok(())
+        })
     }
 
     fn check_history(&self, history: &[f64], batch: usize, threads: usize) -> Result<(), Error> {
@@ -361,16 +359,15 @@ impl Model {
         if threads == 0 {
             return Err(InputError::ZeroThreads.into());
         }
-        let expected = batch.checked_mul(self.sample_in());
-        if expected != Some(history.len()) {
-            return Err(InputError::HistoryLength {
-                found: history.len(),
-                expected: expected.unwrap_or(usize::MAX),
+        let frames = self.config.n_in;
+        check_length(history.len(), batch, self.sample_in(), |found, expected| {
+            InputError::HistoryLength {
+                found,
+                expected,
                 batch,
-                frames: self.config.n_in,
+                frames,
             }
-            .into());
-        }
+        })?;
         // One pass for both checks (a NaN fails the range test too).
         let in_range = |v: &f64| v.abs() <= MAX_COORDINATE; // false for NaN too
         if let Some(i) = history.iter().position(|v| !in_range(v)) {
@@ -561,4 +558,18 @@ struct Workspace {
 
 thread_local! {
     static WORKSPACE: std::cell::RefCell<Workspace> = std::cell::RefCell::default();
+}
+
+/// `Ok` when `found` is `batch` samples of `per_sample` values, else the error `err` makes of
+/// `found` and the expected count (`usize::MAX` if that overflows).
+fn check_length(
+    found: usize,
+    batch: usize,
+    per_sample: usize,
+    err: impl FnOnce(usize, usize) -> InputError,
+) -> Result<(), Error> {
+    match batch.checked_mul(per_sample) {
+        Some(expected) if expected == found => Ok(()),
+        expected => Err(err(found, expected.unwrap_or(usize::MAX)).into()),
+    }
 }

@@ -46,6 +46,21 @@ done
 python -m training.selection runs/sel/F_current.safetensors runs/sel/A_full.safetensors runs/sel1/*.safetensors \
   --rescore runs/sel1/rescore.json --stale F_current A_full >runs/sel1/selection_table.md
 
+# 1b. Round 2 (docs/results/selection.md): the checkpoint chosen by the anchored score (the 2 s
+# ratios and the 0.1 s / 0.5 s ones), the hip prior's fit length as the axis; R4 retrained under it.
+A="$S --score anchored --walks 30 --swap 0.5"
+mkdir -p runs/sel2
+train runs/sel2/R4a.safetensors $A --set $TRAJ $RAMP
+train runs/sel2/R8a_prior2.safetensors $A --set traj_prior_decay=1.0 prior_frames=2 $RAMP
+train runs/sel2/R9a_pose_prior.safetensors $A --set $TRAJ $RAMP $POSE
+train runs/sel2/R10a_prior3.safetensors $A --set traj_prior_decay=1.0 prior_frames=3 $RAMP
+for m in R4a R8a_prior2 R9a_pose_prior R10a_prior3; do
+  [ -f runs/sel2/${m}_cal.safetensors ] ||
+    python -m training.calibrate runs/sel2/$m.safetensors --out runs/sel2/${m}_cal.safetensors
+  python -m training.anchoring runs/sel2/${m}_cal.safetensors >runs/sel2/${m}_anchoring.md
+done
+python -m training.selection runs/sel2/*.safetensors >runs/sel2/selection_table.md
+
 # --- 2. The bundled default: the chosen recipe on every permissive recording ------------------
 # The recipe and the pose calibration chosen in 1 (docs/results/selection.md). The same command on
 # this machine writes the committed file bit for bit (one thread; another CPU may differ in the

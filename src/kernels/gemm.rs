@@ -58,24 +58,24 @@ pub(super) struct Block {
     pub(super) relu: bool,
 }
 
+fn check_pack(what: &str, values: &[f32], k: usize, n: usize) {
+    assert!(
+        k > 0 && n > 0 && values.len() == k * n,
+        "Matrix::{what}: {} values for k = {k}, n = {n}",
+        values.len()
+    );
+}
+
 impl Matrix {
     /// From a row-major `(k, n)` matrix (shapes are checked at load; a mismatch is a bug).
     pub fn pack(b: &[f32], k: usize, n: usize) -> Matrix {
-        assert!(
-            k > 0 && n > 0 && b.len() == k * n,
-            "Matrix::pack: {} values for ({k}, {n})",
-            b.len()
-        );
+        check_pack("pack", b, k, n);
         Matrix::pack_with(k, n, |kk, j| b[kk * n + j])
     }
 
     /// From PyTorch's `(out = n, in = k)` layout, without a transposed copy.
     pub fn pack_transposed(w: &[f32], k: usize, n: usize) -> Matrix {
-        assert!(
-            k > 0 && n > 0 && w.len() == k * n,
-            "Matrix::pack_transposed: {} values for ({n}, {k})",
-            w.len()
-        );
+        check_pack("pack_transposed", w, k, n);
         Matrix::pack_with(k, n, |kk, j| w[j * k + kk])
     }
 

@@ -146,27 +146,14 @@ def _limb_names(
     fore: str,
     hand: str,
 ) -> tuple[str, ...]:
-    # Fills the canonical order from per-side name patterns ("{s}" = Left/Right or similar).
-    r, left = "Right", "Left"
-    return (
-        hip,
-        up.format(s=r),
-        knee.format(s=r),
-        foot.format(s=r),
-        up.format(s=left),
-        knee.format(s=left),
-        foot.format(s=left),
-        spine,
-        thorax,
-        neck,
-        head,
-        arm.format(s=left),
-        fore.format(s=left),
-        hand.format(s=left),
-        arm.format(s=r),
-        fore.format(s=r),
-        hand.format(s=r),
-    )
+    # Fills the canonical order from per-side name patterns ("{s}" = Left/Right or similar): the
+    # right leg, the left leg, the spine to the head, the left arm, the right arm.
+    def side(s: str, *patterns: str) -> tuple[str, ...]:
+        return tuple(q.format(s=s) for q in patterns)
+
+    legs = side("Right", up, knee, foot) + side("Left", up, knee, foot)
+    arms = side("Left", arm, fore, hand) + side("Right", arm, fore, hand)
+    return (hip, *legs, spine, thorax, neck, head, *arms)
 
 
 # LAFAN1 (22 joints): every canonical joint exists by name (SPEC section 4), no stand-ins.
