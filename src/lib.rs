@@ -13,6 +13,7 @@ pub mod kernels;
 pub mod model;
 mod pool;
 pub mod skeleton;
+pub mod tracker;
 pub mod weights;
 
 #[cfg(feature = "python")]

@@ -13,10 +13,18 @@ __version__ = "0.1.0"
 if TYPE_CHECKING:
     from ._core import WeightsError
     from .predictor import Prediction, Predictor, predict
+    from .tracker import Tracker, TrackerConfig
 
-__all__ = ["Prediction", "Predictor", "WeightsError", "predict", "__version__"]
+__all__ = ["Prediction", "Predictor", "Tracker", "TrackerConfig", "WeightsError", "predict", "__version__"]
 
-_LAZY = {"Prediction": "predictor", "Predictor": "predictor", "predict": "predictor", "WeightsError": "_core"}
+_LAZY = {
+    "Prediction": "predictor",
+    "Predictor": "predictor",
+    "predict": "predictor",
+    "Tracker": "tracker",
+    "TrackerConfig": "tracker",
+    "WeightsError": "_core",
+}
 
 
 def __getattr__(name: str) -> Any:

@@ -17,8 +17,11 @@ __all__ = [
     "Plan",
     "Planner",
     "PlannerConfig",
+    "Pushed",
     "RobotLimits",
     "RobotState",
+    "Tracker",
+    "TrackerConfig",
     "WeightsError",
     "__version__",
     "diff_drive_step",
@@ -275,3 +278,40 @@ class Planner:
         previous: Command | tuple[float, float] | None = None,
         hold: int | None = None,
     ) -> npt.NDArray[np.float64]: ...
+
+@final
+class TrackerConfig:
+    """How the tracker treats gaps and missing joints."""
+
+    def __new__(
+        cls, max_gap: float = ..., min_confidence: float = ..., max_missing: int = ..., hold: float = ...
+    ) -> TrackerConfig: ...
+    max_gap: Final[float]
+    min_confidence: Final[float]
+    max_missing: Final[int]
+    hold: Final[float]
+
+@final
+class Pushed:
+    """What one accepted frame did."""
+
+    restarted: Final[bool]
+    filled: Final[int]
+
+@final
+class Tracker:
+    """Frames at any rate in, the model's history out (src/tracker.rs)."""
+
+    def __new__(cls, n_in: int = ..., dt: float = ..., config: TrackerConfig | None = None) -> Tracker: ...
+    def push(self, t: float, joints: npt.ArrayLike, confidence: npt.ArrayLike | None = None) -> Pushed: ...
+    def history(self) -> npt.NDArray[np.float64]: ...
+    def reset(self) -> None: ...
+    ready: Final[bool]
+    buffered: Final[float]
+    span: Final[float]
+    last_time: Final[float | None]
+    restarts: Final[int]
+    n_in: Final[int]
+    dt: Final[float]
+    config: Final[TrackerConfig]
+    def __len__(self) -> int: ...

@@ -1,4 +1,5 @@
-//! The PyO3 bindings: the only module that knows Python (`follow.rs`: the follow-ahead types). `stpotr._core` is wrapped by
+//! The PyO3 bindings: the only module that knows Python (`follow.rs`: the follow-ahead types;
+//! `tracker.rs`: the streaming front end; `args.rs`: what they share). `stpotr._core` is wrapped by
 //! `python/stpotr/predictor.py`, which does the user-facing shape and dtype checks.
 
 use std::collections::BTreeMap;
@@ -205,7 +206,10 @@ impl PyModel {
     }
 }
 
+#[macro_use]
+mod args;
 mod follow;
+mod tracker;
 
 /// The instruction set the weight products run on: `avx512f`, `avx2+fma` or `portable` (the
 /// fastest this CPU has, or the one `STPOTR_KERNELS` names; fixed for the process).
@@ -224,5 +228,6 @@ fn core_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("MAX_THREADS", crate::pool::MAX_THREADS)?;
     m.add("MAX_COORDINATE", crate::MAX_COORDINATE)?;
     follow::add(m)?;
+    tracker::add(m)?;
     Ok(())
 }

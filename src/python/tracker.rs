@@ -1,0 +1,244 @@
+//! `stpotr._core.Tracker`: the streaming front end (`src/tracker.rs`) for Python. Wrapped by
+//! `python/stpotr/tracker.py`, which adds the model.
+
+use std::sync::Mutex;
+
+use numpy::{PyArray1, PyArray3, PyArrayMethods, PyUntypedArrayMethods};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+
+use super::args::{count, fmt, real_array, repr, Int};
+use crate::skeleton::N_JOINTS;
+use crate::tracker::{self, TrackError, FRAME};
+
+fn track_err(err: TrackError) -> PyErr {
+    PyValueError::new_err(err.to_string())
+}
+
+const DEFAULT: tracker::TrackerConfig = tracker::TrackerConfig::DEFAULT;
+
+/// How the tracker treats gaps and missing joints (see `Tracker`).
+#[pyclass(module = "stpotr._core", name = "TrackerConfig", frozen, eq)]
+#[derive(Clone, Copy, PartialEq)]
+pub struct PyTrackerConfig {
+    inner: tracker::TrackerConfig,
+}
+
+getters!(PyTrackerConfig {
+    /// s: a longer pause between two pushed frames restarts the buffer.
+    max_gap: f64 = inner.max_gap,
+    /// Joints with a confidence below this are missing.
+    min_confidence: f64 = inner.min_confidence,
+    /// A frame with more missing joints (the hip not counted) is refused.
+    max_missing: usize = inner.max_missing,
+    /// s: a missing joint seen this recently keeps its last offset to the hip.
+    hold: f64 = inner.hold,
+});
+
+#[pymethods]
+impl PyTrackerConfig {
+    #[new]
+    #[pyo3(signature = (
+        max_gap = DEFAULT.max_gap, min_confidence = DEFAULT.min_confidence,
+        max_missing = Int(DEFAULT.max_missing as i64), hold = DEFAULT.hold
+    ))]
+    fn new(max_gap: f64, min_confidence: f64, max_missing: Int, hold: f64) -> PyResult<Self> {
+        let inner = tracker::TrackerConfig {
+            max_gap,
+            min_confidence,
+            max_missing: count("max_missing", max_missing.0)?,
+            hold,
+        };
+        inner.check().map_err(track_err)?;
+        Ok(Self { inner })
+    }
+
+    fn __repr__(&self, py: Python<'_>) -> String {
+        let c = &self.inner;
+        let head = repr(
+            py,
+            "TrackerConfig",
+            &[("max_gap", c.max_gap), ("min_confidence", c.min_confidence)],
+        );
+        format!(
+            "{}, max_missing={}, hold={})",
+            &head[..head.len() - 1],
+            c.max_missing,
+            fmt(py, c.hold)
+        )
+    }
+}
+
+/// What one accepted frame did: whether a gap restarted the buffer, how many joints were filled.
+#[pyclass(module = "stpotr._core", name = "Pushed", frozen, eq)]
+#[derive(Clone, Copy, PartialEq)]
+pub struct PyPushed {
+    #[pyo3(get)]
+    restarted: bool,
+    #[pyo3(get)]
+    filled: usize,
+}
+
+#[pymethods]
+impl PyPushed {
+    fn __repr__(&self) -> String {
+        let r = if self.restarted { "True" } else { "False" };
+        format!("Pushed(restarted={r}, filled={})", self.filled)
+    }
+}
+
+/// Frames at any rate in, the model's history out (see `src/tracker.rs`). Shareable between
+/// threads (calls take turns).
+#[pyclass(module = "stpotr._core", name = "Tracker", frozen)]
+pub struct PyTracker {
+    inner: Mutex<tracker::Tracker>,
+    n_in: usize,
+}
+
+impl PyTracker {
+    /// Held only around pure-Rust work: a thread waiting here holds the GIL, so the holder must
+    /// not need it.
+    fn lock(&self) -> std::sync::MutexGuard<'_, tracker::Tracker> {
+        // No code path panics while holding the lock; a poisoned one still holds a valid state.
+        self.inner.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
+/// `(17, 3)` joints (or 51 values) as one frame.
+fn frame_arg(obj: &Bound<'_, PyAny>) -> PyResult<[f64; FRAME]> {
+    let a = real_array(obj, "joints")?;
+    if a.len() != FRAME || !(a.shape() == [N_JOINTS, 3] || a.shape() == [FRAME]) {
+        return Err(PyValueError::new_err(format!(
+            "joints must have shape (17, 3), got {:?}",
+            a.shape()
+        )));
+    }
+    let mut f = [0.0; FRAME];
+    for (d, v) in f.iter_mut().zip(a.as_array().iter()) {
+        *d = *v;
+    }
+    Ok(f)
+}
+
+fn confidence_arg(obj: &Bound<'_, PyAny>) -> PyResult<[f64; N_JOINTS]> {
+    let a = real_array(obj, "confidence")?;
+    if a.shape() != [N_JOINTS] {
+        return Err(PyValueError::new_err(format!(
+            "confidence must have shape (17,), got {:?}",
+            a.shape()
+        )));
+    }
+    let mut c = [0.0; N_JOINTS];
+    for (d, v) in c.iter_mut().zip(a.as_array().iter()) {
+        *d = *v;
+    }
+    Ok(c)
+}
+
+#[pymethods]
+impl PyTracker {
+    #[new]
+    #[pyo3(signature = (n_in = Int(crate::skeleton::N_IN as i64), dt = crate::skeleton::DT, config = None))]
+    fn new(n_in: Int, dt: f64, config: Option<PyTrackerConfig>) -> PyResult<Self> {
+        let config = config.map_or(DEFAULT, |c| c.inner);
+        let inner = tracker::Tracker::new(count("n_in", n_in.0)?, dt, config).map_err(track_err)?;
+        Ok(Self {
+            n_in: inner.n_in(),
+            inner: Mutex::new(inner),
+        })
+    }
+
+    /// Add the frame seen at `t` seconds (any clock; times must increase): `joints` (17, 3),
+    /// NaN where a joint is missing; `confidence` (17,) optional.
+    #[pyo3(signature = (t, joints, confidence = None))]
+    fn push(
+        &self,
+        t: f64,
+        joints: &Bound<'_, PyAny>,
+        confidence: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<PyPushed> {
+        let frame = frame_arg(joints)?;
+        let conf = confidence.map(confidence_arg).transpose()?;
+        let p = self
+            .lock()
+            .push(t, &frame, conf.as_ref())
+            .map_err(track_err)?;
+        Ok(PyPushed {
+            restarted: p.restarted,
+            filled: p.filled,
+        })
+    }
+
+    /// `(n_in, 17, 3)`: the last `n_in` frames on the model's grid, the newest frame last.
+    fn history<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
+        // Nothing that may call into Python (or release the GIL) runs under the lock.
+        let mut out = vec![0.0; self.n_in * FRAME];
+        self.lock().history_into(&mut out).map_err(track_err)?;
+        PyArray1::from_vec(py, out).reshape([self.n_in, N_JOINTS, 3])
+    }
+
+    /// Forget every frame.
+    fn reset(&self) {
+        self.lock().reset();
+    }
+
+    #[getter]
+    fn ready(&self) -> bool {
+        self.lock().ready()
+    }
+    /// s between the oldest and the newest buffered frame.
+    #[getter]
+    fn buffered(&self) -> f64 {
+        self.lock().buffered()
+    }
+    /// s of history the model reads: (n_in - 1) * dt.
+    #[getter]
+    fn span(&self) -> f64 {
+        self.lock().span()
+    }
+    #[getter]
+    fn last_time(&self) -> Option<f64> {
+        self.lock().last_time()
+    }
+    #[getter]
+    fn restarts(&self) -> u64 {
+        self.lock().restarts()
+    }
+    #[getter]
+    fn n_in(&self) -> usize {
+        self.lock().n_in()
+    }
+    #[getter]
+    fn dt(&self) -> f64 {
+        self.lock().dt()
+    }
+    #[getter]
+    fn config(&self) -> PyTrackerConfig {
+        PyTrackerConfig {
+            inner: *self.lock().config(),
+        }
+    }
+    fn __len__(&self) -> usize {
+        self.lock().len()
+    }
+
+    fn __repr__(&self, py: Python<'_>) -> String {
+        let (dt, len, ready) = {
+            let tr = self.lock();
+            (tr.dt(), tr.len(), tr.ready())
+        };
+        format!(
+            "Tracker(n_in={}, dt={}, frames={len}, ready={})",
+            self.n_in,
+            fmt(py, dt),
+            if ready { "True" } else { "False" }
+        )
+    }
+}
+
+pub(super) fn add(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyTrackerConfig>()?;
+    m.add_class::<PyPushed>()?;
+    m.add_class::<PyTracker>()?;
+    Ok(())
+}
