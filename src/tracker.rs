@@ -5,8 +5,9 @@
 //!
 //! Missing joints (non-finite, or a confidence below `min_confidence`) are filled when the frame
 //! is pushed, joint by joint from the hip outwards: from the same joint's offset to the hip when it
-//! was last seen (if within `hold` seconds), else its mirror image across the body (the hips'
-//! line) if the other side's joint is there, else its parent's position. A missing hip is the
+//! was last seen (if within `hold` seconds), else its mirror image across the body (the hips' or
+//! the shoulders' line) if the other side's joint is there, else a standing body's bone from its
+//! parent (turned to the body's heading, scaled to its torso when that is seen). A missing hip is the
 //! midpoint of the two hip joints when both are there; a frame without a hip, or with more than
 //! `max_missing` missing joints, is refused and leaves the buffer as it was.
 //!
@@ -23,6 +24,30 @@ pub const CAPACITY: usize = 512;
 pub const SNAP_S: f64 = 1e-6;
 /// Left/right joint pairs (hips, knees, feet, shoulders, elbows, wrists) for the mirror rule.
 const MIRROR: [(usize, usize); 6] = [(1, 4), (2, 5), (3, 6), (11, 14), (12, 15), (13, 16)];
+/// A standing body, each joint's offset from its parent (m) in the body's frame (x forward, y
+/// left, z up): a Human3.6M-sized person, the last rule for a joint never seen.
+const REST: [[f64; 3]; N_JOINTS] = [
+    [0.0, 0.0, 0.0],
+    [0.0, -0.13, 0.0],
+    [0.0, 0.0, -0.44],
+    [0.0, 0.0, -0.44],
+    [0.0, 0.13, 0.0],
+    [0.0, 0.0, -0.44],
+    [0.0, 0.0, -0.44],
+    [0.0, 0.0, 0.23],
+    [0.0, 0.0, 0.25],
+    [0.0, 0.0, 0.11],
+    [0.0, 0.0, 0.11],
+    [0.0, 0.14, 0.0],
+    [0.0, 0.0, -0.28],
+    [0.0, 0.0, -0.25],
+    [0.0, -0.14, 0.0],
+    [0.0, 0.0, -0.28],
+    [0.0, 0.0, -0.25],
+];
+/// The shoulders, for the body's left-right axis when the hips are missing.
+const RIGHT_SHOULDER: usize = 14;
+const LEFT_SHOULDER: usize = 11;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrackerConfig {
@@ -305,12 +330,26 @@ impl Tracker {
                 self.seen_at[j] = t;
             }
         }
-        // The body's left-right axis on the ground (for mirroring): right hip -> left hip.
-        let (r, l) = (at(frame, RIGHT_HIP), at(frame, LEFT_HIP));
-        let (ax, ay) = (l[0] - r[0], l[1] - r[1]);
-        let norm = (ax * ax + ay * ay).sqrt();
-        let axis = (present[RIGHT_HIP] && present[LEFT_HIP] && norm > 1e-6)
-            .then(|| [ax / norm, ay / norm]);
+        // The body's left-right axis on the ground: right hip -> left hip, else the shoulders.
+        let axis = [(RIGHT_HIP, LEFT_HIP), (RIGHT_SHOULDER, LEFT_SHOULDER)]
+            .iter()
+            .filter(|(r, l)| present[*r] && present[*l])
+            .find_map(|&(r, l)| {
+                let (r, l) = (at(frame, r), at(frame, l));
+                let (ax, ay) = (l[0] - r[0], l[1] - r[1]);
+                let norm = (ax * ax + ay * ay).sqrt();
+                (norm > 1e-6).then(|| [ax / norm, ay / norm])
+            });
+        // The standing body's size: this torso (hip to thorax) over the rest pose's.
+        let thorax = 8;
+        let scale = if present[thorax] {
+            let q = at(frame, thorax);
+            let d = ((q[0] - hip[0]).powi(2) + (q[1] - hip[1]).powi(2) + (q[2] - hip[2]).powi(2))
+                .sqrt();
+            (d / (REST[7][2] + REST[8][2])).clamp(0.5, 2.0)
+        } else {
+            1.0
+        };
         for j in 1..N_JOINTS {
             if present[j] {
                 continue;
@@ -329,7 +368,17 @@ impl Tracker {
                     hip[2] + o[2],
                 ]
             } else {
-                at(frame, PARENTS[j])
+                // The rest pose's bone from the (filled) parent: forward = the left axis turned
+                // -90 degrees; without an axis, the world's +x.
+                let [lx, ly] = axis.unwrap_or([0.0, 1.0]);
+                let (fx, fy) = (ly, -lx);
+                let r = REST[j];
+                let p = at(frame, PARENTS[j]);
+                [
+                    p[0] + scale * (r[0] * fx + r[1] * lx),
+                    p[1] + scale * (r[0] * fy + r[1] * ly),
+                    p[2] + scale * r[2],
+                ]
             };
             frame[3 * j..3 * j + 3].copy_from_slice(&v);
         }
@@ -524,7 +573,8 @@ mod tests {
         assert!((got[39] - right[0]).abs() < 1e-12);
         assert!((got[40] - hip[1] + (right[1] - hip[1])).abs() < 1e-12);
         assert!((got[41] - right[2]).abs() < 1e-12);
-        // Both wrists gone and never seen: the parent's (the elbow's) position.
+        // Both wrists gone and never seen: the rest pose's forearm down from the elbow, scaled
+        // to this torso.
         let mut tr = Tracker::new(
             5,
             0.1,
@@ -538,7 +588,12 @@ mod tests {
         f[39..42].copy_from_slice(&[f64::NAN; 3]);
         f[48..51].copy_from_slice(&[f64::NAN; 3]);
         tr.push(0.0, &f, None).unwrap();
-        assert_eq!(&tr.frame(0)[39..42], &walker(0.0)[36..39]);
+        let (got, w) = (&tr.frame(0)[39..42], walker(0.0));
+        let torso =
+            ((w[24] - w[0]).powi(2) + (w[25] - w[1]).powi(2) + (w[26] - w[2]).powi(2)).sqrt();
+        let drop = (torso / 0.48).clamp(0.5, 2.0) * 0.25;
+        assert!((got[0] - w[36]).abs() < 1e-12 && (got[1] - w[37]).abs() < 1e-12);
+        assert!((got[2] - (w[38] - drop)).abs() < 1e-12, "{got:?}");
     }
 
     #[test]
