@@ -471,6 +471,17 @@ mod tests {
         Tracker::new(5, 0.1, TrackerConfig::DEFAULT).unwrap()
     }
 
+    /// A tracker that holds nothing (`hold` 0) and a frame without the left wrist (13).
+    fn forgetful_without_left_wrist() -> (Tracker, [f64; FRAME]) {
+        let config = TrackerConfig {
+            hold: 0.0,
+            ..TrackerConfig::DEFAULT
+        };
+        let mut f = walker(0.0);
+        f[39..42].copy_from_slice(&[f64::NAN; 3]);
+        (Tracker::new(5, 0.1, config).unwrap(), f)
+    }
+
     #[test]
     fn exactly_the_models_rate_gives_the_frames_themselves() {
         let mut tr = tracker();
@@ -556,17 +567,7 @@ mod tests {
             assert!((last[39 + k] - w[39 + k]).abs() < 1e-12);
         }
         // Never seen within `hold`: the mirror of the right wrist (16) across the hips' line.
-        let mut tr = Tracker::new(
-            5,
-            0.1,
-            TrackerConfig {
-                hold: 0.0,
-                ..TrackerConfig::DEFAULT
-            },
-        )
-        .unwrap();
-        let mut f = walker(0.0);
-        f[39..42].copy_from_slice(&[f64::NAN; 3]);
+        let (mut tr, f) = forgetful_without_left_wrist();
         tr.push(0.0, &f, None).unwrap();
         let got = tr.frame(0);
         let (right, hip) = (&walker(0.0)[48..51], &walker(0.0)[0..3]);
@@ -575,17 +576,7 @@ mod tests {
         assert!((got[41] - right[2]).abs() < 1e-12);
         // Both wrists gone and never seen: the rest pose's forearm down from the elbow, scaled
         // to this torso.
-        let mut tr = Tracker::new(
-            5,
-            0.1,
-            TrackerConfig {
-                hold: 0.0,
-                ..TrackerConfig::DEFAULT
-            },
-        )
-        .unwrap();
-        let mut f = walker(0.0);
-        f[39..42].copy_from_slice(&[f64::NAN; 3]);
+        let (mut tr, mut f) = forgetful_without_left_wrist();
         f[48..51].copy_from_slice(&[f64::NAN; 3]);
         tr.push(0.0, &f, None).unwrap();
         let (got, w) = (&tr.frame(0)[39..42], walker(0.0));

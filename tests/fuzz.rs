@@ -8,6 +8,7 @@ use stpotr::follow::{
     goal::goal_pose, Command, DiffDrive, GoalConfig, GoalMode, HeadingConfig, Joints, Limits,
     Planner, PlannerConfig, RobotState,
 };
+use stpotr::tracker::{Tracker, TrackerConfig};
 use stpotr::Model;
 
 const FIXTURE: &[u8] = include_bytes!("fixtures/frame_priors.safetensors");
@@ -132,6 +133,30 @@ proptest! {
         );
         if let Ok(p) = result {
             prop_assert!([p.command.v, p.command.omega, p.cost, p.min_clearance].iter().all(|v| v.is_finite()));
+        }
+    }
+
+    #[test]
+    fn tracker_is_finite_or_an_error(
+        steps in prop::collection::vec((number(), 0.0..1.0f64, prop::collection::vec(number(), 51..=51)), 1..40),
+        dt in prop_oneof![Just(0.1), number()],
+        gap in prop_oneof![Just(0.3), number()],
+        hold in prop_oneof![Just(1.0), number()],
+    ) {
+        let config = TrackerConfig { max_gap: gap, hold, ..TrackerConfig::DEFAULT };
+        let Ok(mut tracker) = Tracker::new(5, dt, config) else { return Ok(()) };
+        let mut t = 0.0;
+        let mut out = vec![0.0; 5 * 51];
+        for (step, conf, values) in &steps {
+            // Mostly increasing times, sometimes anything.
+            t = if step.abs() < 1.0 { t + step.abs() * 0.2 } else { *step };
+            let frame: [f64; 51] = values.as_slice().try_into().unwrap();
+            let confidence = [*conf; 17];
+            let _ = tracker.push(t, &frame, Some(&confidence));
+            if tracker.history_into(&mut out).is_ok() {
+                prop_assert!(out.iter().all(|v| v.is_finite()), "{out:?}");
+                prop_assert!(tracker.len() <= stpotr::tracker::CAPACITY);
+            }
         }
     }
 }

@@ -66,7 +66,7 @@ python -m training.selection runs/sel2/*.safetensors >runs/sel2/selection_table.
 # this machine writes the committed file bit for bit (one thread; another CPU may differ in the
 # last bits of PyTorch's float arithmetic).
 RECIPE="--config small --steps 4000 --speeds 0.6,0.8,1.0,1.25 --bone-scale 0.15 --turn 0.5 --threads 1 \
-  --walks 30 --swap 0.5 --set $TRAJ $RAMP"
+  --score anchored --walks 30 --swap 0.5 --set $TRAJ $RAMP $POSE"
 SCALE=0.4
 mkdir -p runs/bundled
 train runs/bundled/small_raw.safetensors --data permissive $RECIPE
@@ -88,14 +88,18 @@ $E --protocol permissive --skeletons stpotr --model stpotr=bundled --model "mlp=
 # --- 4. LAFAN1 in-domain: the new recipe with LAFAN1 `test` in training, and the user's path ----
 T=runs/lafan1
 mkdir -p $T
-IN="--data lafan1_in_domain ${RECIPE#--config small}"
+# Measured with the previous recipe (R4, before the anchored selection): kept as it was run.
+RECIPE_R4="--config small --steps 4000 --speeds 0.6,0.8,1.0,1.25 --bone-scale 0.15 --turn 0.5 --threads 1 \
+  --walks 30 --swap 0.5 --set $TRAJ $RAMP"
+IN="--data lafan1_in_domain ${RECIPE_R4#--config small}"
 train $T/small_recipe.safetensors --config small $IN
 train $T/mlp_recipe.safetensors --model mlp $IN
 for m in small_recipe mlp_recipe; do
   [ -f $T/${m}_cal.safetensors ] || python -m training.calibrate $T/$m.safetensors \
     --data lafan1_in_domain --out $T/${m}_cal.safetensors
 done
-# Fine-tuning the bundled default on one's own recordings (here LAFAN1 `test`, as a user would).
+# Fine-tuning the bundled default on one's own recordings (here LAFAN1 `test`, as a user would);
+# the committed row was fine-tuned from the previous default (R4 recipe): rerun, it starts from today's.
 LAFAN_TEST="${STPOTR_DATA:-$HOME/.cache/stpotr}/bvhtools-1.6.0/testBvhFiles/test.bvh"
 train $T/bundled_finetuned.safetensors --data "user:$LAFAN_TEST" --init bundled --steps 1500 \
   --warmup 100 --lr 2e-4 --threads 1 --walks 0 --swap 0.5 --turn 0.5
