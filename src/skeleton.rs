@@ -7,6 +7,12 @@ pub const N_JOINTS: usize = 17;
 pub const HIP: usize = 0;
 pub const RIGHT_HIP: usize = 1;
 pub const LEFT_HIP: usize = 4;
+pub const THORAX: usize = 8;
+pub const LEFT_SHOULDER: usize = 11;
+pub const RIGHT_SHOULDER: usize = 14;
+/// Left/right joint pairs: hips, knees, feet, shoulders, elbows, wrists.
+pub const MIRROR_PAIRS: [(usize, usize); 6] =
+    [(1, 4), (2, 5), (3, 6), (11, 14), (12, 15), (13, 16)];
 /// Parent of each joint (the hip's own entry unused).
 pub const PARENTS: [usize; N_JOINTS] = [0, 0, 1, 2, 0, 4, 5, 0, 7, 8, 9, 8, 11, 12, 8, 14, 15];
 /// Frames per second of every model's history and prediction.

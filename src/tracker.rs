@@ -13,7 +13,10 @@
 //!
 //! Everything is allocated when the tracker is made: `push` and `history_into` allocate nothing.
 
-use crate::skeleton::{HIP, LEFT_HIP, N_JOINTS, PARENTS, RIGHT_HIP};
+use crate::skeleton::{
+    HIP, LEFT_HIP, LEFT_SHOULDER, MIRROR_PAIRS, N_JOINTS, PARENTS, RIGHT_HIP, RIGHT_SHOULDER,
+    THORAX,
+};
 
 /// Values in one frame.
 pub const FRAME: usize = N_JOINTS * 3;
@@ -22,8 +25,6 @@ pub const CAPACITY: usize = 512;
 /// A grid time this close to a pushed frame's time (s) takes that frame as it is: a stream at
 /// exactly the model's rate gives the same bits as the history it is made of.
 pub const SNAP_S: f64 = 1e-6;
-/// Left/right joint pairs (hips, knees, feet, shoulders, elbows, wrists) for the mirror rule.
-const MIRROR: [(usize, usize); 6] = [(1, 4), (2, 5), (3, 6), (11, 14), (12, 15), (13, 16)];
 /// A standing body, each joint's offset from its parent (m) in the body's frame (x forward, y
 /// left, z up): a Human3.6M-sized person, the last rule for a joint never seen.
 const REST: [[f64; 3]; N_JOINTS] = [
@@ -45,9 +46,6 @@ const REST: [[f64; 3]; N_JOINTS] = [
     [0.0, 0.0, -0.28],
     [0.0, 0.0, -0.25],
 ];
-/// The shoulders, for the body's left-right axis when the hips are missing.
-const RIGHT_SHOULDER: usize = 14;
-const LEFT_SHOULDER: usize = 11;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrackerConfig {
@@ -341,9 +339,8 @@ impl Tracker {
                 (norm > 1e-6).then(|| [ax / norm, ay / norm])
             });
         // The standing body's size: this torso (hip to thorax) over the rest pose's.
-        let thorax = 8;
-        let scale = if present[thorax] {
-            let q = at(frame, thorax);
+        let scale = if present[THORAX] {
+            let q = at(frame, THORAX);
             let d = ((q[0] - hip[0]).powi(2) + (q[1] - hip[1]).powi(2) + (q[2] - hip[2]).powi(2))
                 .sqrt();
             (d / (REST[7][2] + REST[8][2])).clamp(0.5, 2.0)
@@ -437,7 +434,7 @@ impl Tracker {
 }
 
 fn mirror_of(j: usize) -> Option<usize> {
-    MIRROR.iter().find_map(|&(a, b)| {
+    MIRROR_PAIRS.iter().find_map(|&(a, b)| {
         if a == j {
             Some(b)
         } else if b == j {

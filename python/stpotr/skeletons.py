@@ -1,0 +1,389 @@
+"""Skeleton adapters: a body tracker's joints, frame and units -> the model's 17 joints, z-up metres.
+
+    adapter = stpotr.skeletons.Adapter("mediapipe", up="-y", units="m")
+    joints, confidence = adapter(landmarks, visibility)    # (33, 3), (33,) -> (17, 3), (17,)
+    tracker.push(t, joints, confidence)
+
+Each format is its documented joint order (``FORMATS[name]``, names as the vendor writes them) and a
+rule per model joint (``RULES[name]``): a weighted sum of source joints (weights sum to 1; a
+missing source joint, NaN or below the confidence floor, makes the model joint missing, which the
+tracker fills). Joint by joint, the common choices:
+
+- **Hip** (pelvis): the format's pelvis / mid-hip joint, else the mean of its two hip joints.
+- **RHip, RKnee, RFoot, LHip, LKnee, LFoot**: the hips, knees and *ankles* (Human3.6M's "foot" is
+  the ankle).
+- **Spine** (mid-torso): the format's navel / mid-spine joint, else the midpoint of pelvis and
+  thorax.
+- **Thorax** (the base of the neck): the format's neck joint, else the mean of the shoulders.
+- **Neck/Nose**: the nose, else (SMPL: no face joints) the head joint.
+- **Head** (top of the head): the format's head joint when it has one at the top (Azure Kinect,
+  ZED), else the mean of the ears, else (SMPL) the head joint moved on from the neck by as much
+  again (2 head - neck).
+- **Shoulders, elbows, wrists**: the same joints.
+
+Axes and units: ``units`` ("m", "cm", "mm") scales to metres; then either ``world_from_camera``
+(a 4 x 4 homogeneous transform, metres, into a z-up world: what a robot's TF gives) or ``up``
+names the source's up axis ("+z": already z-up; "+y": a y-up frame such as OpenGL's, x right;
+"-y": a camera frame, x right, y down, z forward) and the points are turned to z-up right-handed
+(for "-y": x forward = camera z, y left = -camera x, z up = -camera y).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+from .skeleton import JOINT_NAMES, NUM_JOINTS
+
+Rule = tuple[tuple[str, float], ...]
+
+
+def _mean(*names: str) -> Rule:
+    return tuple((n, 1.0 / len(names)) for n in names)
+
+
+def _one(name: str) -> Rule:
+    return ((name, 1.0),)
+
+
+def _limbs(names: dict[str, str]) -> dict[str, Rule]:
+    """Rules of the joints every format has by name (hips, knees, ankles, arms)."""
+    return {joint: _one(source) for joint, source in names.items()}
+
+
+FORMATS: dict[str, tuple[str, ...]] = {
+    # MediaPipe Pose (BlazePose) landmarks, 33.
+    "mediapipe": (
+        "nose",
+        "left_eye_inner",
+        "left_eye",
+        "left_eye_outer",
+        "right_eye_inner",
+        "right_eye",
+        "right_eye_outer",
+        "left_ear",
+        "right_ear",
+        "mouth_left",
+        "mouth_right",
+        "left_shoulder",
+        "right_shoulder",
+        "left_elbow",
+        "right_elbow",
+        "left_wrist",
+        "right_wrist",
+        "left_pinky",
+        "right_pinky",
+        "left_index",
+        "right_index",
+        "left_thumb",
+        "right_thumb",
+        "left_hip",
+        "right_hip",
+        "left_knee",
+        "right_knee",
+        "left_ankle",
+        "right_ankle",
+        "left_heel",
+        "right_heel",
+        "left_foot_index",
+        "right_foot_index",
+    ),  # fmt: skip
+    # COCO's 17 keypoints (lifted to 3D by the user's lifter).
+    "coco17": (
+        "nose",
+        "left_eye",
+        "right_eye",
+        "left_ear",
+        "right_ear",
+        "left_shoulder",
+        "right_shoulder",
+        "left_elbow",
+        "right_elbow",
+        "left_wrist",
+        "right_wrist",
+        "left_hip",
+        "right_hip",
+        "left_knee",
+        "right_knee",
+        "left_ankle",
+        "right_ankle",
+    ),  # fmt: skip
+    # OpenPose BODY_25.
+    "openpose25": (
+        "Nose",
+        "Neck",
+        "RShoulder",
+        "RElbow",
+        "RWrist",
+        "LShoulder",
+        "LElbow",
+        "LWrist",
+        "MidHip",
+        "RHip",
+        "RKnee",
+        "RAnkle",
+        "LHip",
+        "LKnee",
+        "LAnkle",
+        "REye",
+        "LEye",
+        "REar",
+        "LEar",
+        "LBigToe",
+        "LSmallToe",
+        "LHeel",
+        "RBigToe",
+        "RSmallToe",
+        "RHeel",
+    ),  # fmt: skip
+    # Azure Kinect Body Tracking (and Orbbec's SDK for it), 32 joints.
+    "azure_kinect": (
+        "PELVIS",
+        "SPINE_NAVEL",
+        "SPINE_CHEST",
+        "NECK",
+        "CLAVICLE_LEFT",
+        "SHOULDER_LEFT",
+        "ELBOW_LEFT",
+        "WRIST_LEFT",
+        "HAND_LEFT",
+        "HANDTIP_LEFT",
+        "THUMB_LEFT",
+        "CLAVICLE_RIGHT",
+        "SHOULDER_RIGHT",
+        "ELBOW_RIGHT",
+        "WRIST_RIGHT",
+        "HAND_RIGHT",
+        "HANDTIP_RIGHT",
+        "THUMB_RIGHT",
+        "HIP_LEFT",
+        "KNEE_LEFT",
+        "ANKLE_LEFT",
+        "FOOT_LEFT",
+        "HIP_RIGHT",
+        "KNEE_RIGHT",
+        "ANKLE_RIGHT",
+        "FOOT_RIGHT",
+        "HEAD",
+        "NOSE",
+        "EYE_LEFT",
+        "EAR_LEFT",
+        "EYE_RIGHT",
+        "EAR_RIGHT",
+    ),  # fmt: skip
+    # Stereolabs ZED BODY_34 (the Azure Kinect's joints plus the heels).
+    "zed34": (
+        "PELVIS",
+        "NAVAL_SPINE",
+        "CHEST_SPINE",
+        "NECK",
+        "LEFT_CLAVICLE",
+        "LEFT_SHOULDER",
+        "LEFT_ELBOW",
+        "LEFT_WRIST",
+        "LEFT_HAND",
+        "LEFT_HANDTIP",
+        "LEFT_THUMB",
+        "RIGHT_CLAVICLE",
+        "RIGHT_SHOULDER",
+        "RIGHT_ELBOW",
+        "RIGHT_WRIST",
+        "RIGHT_HAND",
+        "RIGHT_HANDTIP",
+        "RIGHT_THUMB",
+        "LEFT_HIP",
+        "LEFT_KNEE",
+        "LEFT_ANKLE",
+        "LEFT_FOOT",
+        "RIGHT_HIP",
+        "RIGHT_KNEE",
+        "RIGHT_ANKLE",
+        "RIGHT_FOOT",
+        "HEAD",
+        "NOSE",
+        "LEFT_EYE",
+        "LEFT_EAR",
+        "RIGHT_EYE",
+        "RIGHT_EAR",
+        "LEFT_HEEL",
+        "RIGHT_HEEL",
+    ),  # fmt: skip
+    # SMPL's 24 joints; SMPL-X's first 22 are the same body joints (pass them as "smplx").
+    "smpl": (
+        "pelvis",
+        "left_hip",
+        "right_hip",
+        "spine1",
+        "left_knee",
+        "right_knee",
+        "spine2",
+        "left_ankle",
+        "right_ankle",
+        "spine3",
+        "left_foot",
+        "right_foot",
+        "neck",
+        "left_collar",
+        "right_collar",
+        "head",
+        "left_shoulder",
+        "right_shoulder",
+        "left_elbow",
+        "right_elbow",
+        "left_wrist",
+        "right_wrist",
+        "left_hand",
+        "right_hand",
+    ),  # fmt: skip
+}
+FORMATS["smplx"] = FORMATS["smpl"][:22]
+
+_SNAKE = _limbs(
+    {
+        "RHip": "right_hip", "RKnee": "right_knee", "RFoot": "right_ankle", "LHip": "left_hip",
+        "LKnee": "left_knee", "LFoot": "left_ankle", "LShoulder": "left_shoulder",
+        "LElbow": "left_elbow", "LWrist": "left_wrist", "RShoulder": "right_shoulder",
+        "RElbow": "right_elbow", "RWrist": "right_wrist",
+    }
+)  # fmt: skip
+_HIPS_SHOULDERS = ("left_hip", "right_hip", "left_shoulder", "right_shoulder")
+_FACE_FIRST = {
+    "Hip": _mean("left_hip", "right_hip"),
+    "Spine": _mean(*_HIPS_SHOULDERS),  # midway between the hips' and the shoulders' centres
+    "Thorax": _mean("left_shoulder", "right_shoulder"),
+    "Neck": _one("nose"),
+    "Head": _mean("left_ear", "right_ear"),
+}
+_KINECT = {
+    "Hip": _one("PELVIS"), "Spine": _one("SPINE_NAVEL"), "Thorax": _one("NECK"),
+    "Neck": _one("NOSE"), "Head": _one("HEAD"), "RHip": _one("HIP_RIGHT"),
+    "RKnee": _one("KNEE_RIGHT"), "RFoot": _one("ANKLE_RIGHT"), "LHip": _one("HIP_LEFT"),
+    "LKnee": _one("KNEE_LEFT"), "LFoot": _one("ANKLE_LEFT"), "LShoulder": _one("SHOULDER_LEFT"),
+    "LElbow": _one("ELBOW_LEFT"), "LWrist": _one("WRIST_LEFT"), "RShoulder": _one("SHOULDER_RIGHT"),
+    "RElbow": _one("ELBOW_RIGHT"), "RWrist": _one("WRIST_RIGHT"),
+}  # fmt: skip
+
+
+def _zed(name: str) -> str:
+    """ZED's name of an Azure Kinect joint (SIDE_PART for PART_SIDE; its spine names)."""
+    special = {"SPINE_NAVEL": "NAVAL_SPINE", "SPINE_CHEST": "CHEST_SPINE"}
+    if name in special:
+        return special[name]
+    part, _, side = name.rpartition("_")
+    return f"{side}_{part}" if side in ("LEFT", "RIGHT") else name
+
+
+RULES: dict[str, dict[str, Rule]] = {
+    "mediapipe": {**_SNAKE, **_FACE_FIRST},
+    "coco17": {**_SNAKE, **_FACE_FIRST},
+    "openpose25": {
+        "Hip": _one("MidHip"),
+        "Spine": _mean("MidHip", "Neck"),
+        "Thorax": _one("Neck"),
+        "Neck": _one("Nose"),
+        "Head": _mean("LEar", "REar"),
+        "RHip": _one("RHip"),
+        "RKnee": _one("RKnee"),
+        "RFoot": _one("RAnkle"),
+        "LHip": _one("LHip"),
+        "LKnee": _one("LKnee"),
+        "LFoot": _one("LAnkle"),
+        "LShoulder": _one("LShoulder"),
+        "LElbow": _one("LElbow"),
+        "LWrist": _one("LWrist"),
+        "RShoulder": _one("RShoulder"),
+        "RElbow": _one("RElbow"),
+        "RWrist": _one("RWrist"),
+    },  # fmt: skip
+    "azure_kinect": _KINECT,
+    "zed34": {joint: tuple((_zed(n), w) for n, w in rule) for joint, rule in _KINECT.items()},
+    "smpl": {
+        **_SNAKE,
+        "Hip": _one("pelvis"),
+        "Spine": _one("spine2"),
+        "Thorax": _one("neck"),
+        "Neck": _one("head"),
+        "Head": (("head", 2.0), ("neck", -1.0)),
+    },
+}
+RULES["smplx"] = RULES["smpl"]
+
+UP = ("+z", "+y", "-y")
+UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001}
+# Rows: the z-up world's x, y, z in the source's axes.
+_TURN = {
+    "+z": np.eye(3),
+    "+y": np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]),
+    "-y": np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]]),
+}
+
+
+@dataclass(frozen=True)
+class Adapter:
+    """Converts one format's joints (..., J, 3) and confidences (..., J) to the model's 17."""
+
+    format: str
+    up: str = "+z"
+    units: str = "m"
+    world_from_camera: npt.ArrayLike | None = None
+    min_confidence: float = 0.3  # a source joint below this is missing
+    _weights: np.ndarray = field(init=False, repr=False)
+    _needs: np.ndarray = field(init=False, repr=False)
+    _affine: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.format not in FORMATS:
+            raise ValueError(f"unknown skeleton format {self.format!r}: one of {sorted(FORMATS)}")
+        if self.up not in UP:
+            raise ValueError(f"up must be one of {UP}, got {self.up!r}")
+        if self.units not in UNITS:
+            raise ValueError(f"units must be one of {tuple(UNITS)}, got {self.units!r}")
+        names = FORMATS[self.format]
+        w = np.zeros((NUM_JOINTS, len(names)))
+        for j, joint in enumerate(JOINT_NAMES):
+            for source, weight in RULES[self.format][joint]:
+                w[j, names.index(source)] += weight
+        affine = np.eye(4)
+        affine[:3, :3] = _TURN[self.up] * UNITS[self.units]
+        if self.world_from_camera is not None:
+            m = np.asarray(self.world_from_camera, dtype=np.float64)
+            if m.shape != (4, 4) or not np.isfinite(m).all():
+                raise ValueError(f"world_from_camera must be a finite 4 x 4 matrix, got shape {m.shape}")
+            scale = np.eye(4)
+            scale[:3, :3] *= UNITS[self.units]
+            affine = m @ scale
+        object.__setattr__(self, "_weights", w)
+        object.__setattr__(self, "_needs", w != 0)
+        object.__setattr__(self, "_affine", affine)
+
+    @property
+    def joints(self) -> tuple[str, ...]:
+        """The format's joint order."""
+        return FORMATS[self.format]
+
+    def __call__(
+        self, points: npt.ArrayLike, confidence: npt.ArrayLike | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(..., J, 3) source points (and (..., J) confidences) -> (..., 17, 3) world joints and
+        (..., 17) confidences (the lowest of each rule's sources; 0 where a source is missing, and
+        those joints NaN)."""
+        p = np.asarray(points, dtype=np.float64)
+        n = len(self.joints)
+        if p.ndim < 2 or p.shape[-2:] != (n, 3):
+            raise ValueError(f"{self.format} points must have shape (..., {n}, 3), got {p.shape}")
+        c = np.ones(p.shape[:-1]) if confidence is None else np.asarray(confidence, dtype=np.float64)
+        if c.shape != p.shape[:-1]:
+            raise ValueError(f"confidence must have shape {p.shape[:-1]}, got {c.shape}")
+        ok = np.isfinite(p).all(-1) & (c >= self.min_confidence)
+        world = p @ self._affine[:3, :3].T + self._affine[:3, 3]
+        clean = np.where(ok[..., None], world, 0.0)
+        out = np.einsum("js,...sk->...jk", self._weights, clean)
+        # A model joint is as sure as its least sure source; missing if any source is.
+        conf = np.where(ok, c, 0.0)
+        joint_conf = np.where(self._needs, conf[..., None, :], np.inf).min(-1)
+        missing = ~(np.where(self._needs, ok[..., None, :], True).all(-1))
+        out[missing] = np.nan
+        joint_conf[missing] = 0.0
+        return out, joint_conf
