@@ -1,5 +1,5 @@
 """The `stpotr` command: `stpotr fetch` downloads the real recordings, `stpotr eval` scores a model,
-`stpotr demo` runs the closed-loop robot follow-ahead simulation."""
+`stpotr demo` runs the closed-loop robot follow-ahead simulation, `stpotr ros` the ROS 1 node."""
 
 from __future__ import annotations
 
@@ -202,6 +202,12 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_ros(args: argparse.Namespace) -> int:
+    from .ros import node
+
+    return node.main(["stpotr", *args.ros_args])
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="stpotr", description="Human trajectory and pose prediction.")
     sub = ap.add_subparsers(dest="command", required=True)
@@ -235,7 +241,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     d.add_argument("--no-png", action="store_true")
     d.add_argument("--quick", action="store_true", help="only the main follow-ahead table")
     d.set_defaults(func=cmd_demo)
-    args = ap.parse_args(argv)
+    r = sub.add_parser(
+        "ros",
+        help="the ROS 1 node: ~skeleton in; ~path, ~skeletons, ~goal out (stpotr.ros.node); "
+        "ROS arguments (remaps, _param:=value) pass through",
+    )
+    r.set_defaults(func=cmd_ros)
+    args, rest = ap.parse_known_args(argv)
+    if args.command == "ros":
+        args.ros_args = rest
+    elif rest:
+        ap.error(f"unrecognized arguments: {' '.join(rest)}")
     return int(args.func(args))
 
 

@@ -1,0 +1,141 @@
+"""The ROS 1 adapter of `FollowCore`: `python -m stpotr.ros` (or `stpotr ros`) runs it.
+
+Topics (private names, remap as usual: `~skeleton:=/body_tracker/poses`):
+
+- subscribes `~skeleton` (`geometry_msgs/PoseArray`): one pose per joint in the `~format`'s joint
+  order (positions only; a NaN position is a missing joint); its header's stamp is the frame's time
+  and its frame id the frame every output is in.
+- publishes `~path` (`nav_msgs/Path`): the predicted hip, each pose stamped at its predicted time
+  (0.1 ... 2.0 s after the input's stamp); `~skeletons` (`visualization_msgs/MarkerArray`): the
+  predicted skeletons 0.5, 1.0, 1.5 and 2.0 s ahead as line lists for rviz; `~goal`
+  (`geometry_msgs/PoseStamped`): the follow-ahead goal on the ground, facing the person's heading,
+  stamped at the time it is for. One message each per input frame once 0.4 s is buffered.
+
+Parameters: `~format` (`h36m`: the model's 17 joints, or a `stpotr.skeletons` format), `~up`,
+`~units` (the adapter's), `~distance` (m) and `~mode` (`ahead`, `beside-left`, `beside-right`) of
+the goal, `~weights` (a weights file; default the bundled model).
+
+ROS 1 is not a dependency of the wheel: on Debian `apt-get install ros-core python3-rospy
+python3-geometry-msgs python3-nav-msgs python3-visualization-msgs`. When rospy is not on this
+Python's path, the node looks in Debian's `/usr/lib/python3/dist-packages` (appended, so this
+Python's own packages come first).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+
+from ..predictor import Predictor
+from ..skeleton import PARENTS
+from ..skeletons import Adapter
+from .core import FollowCore, Outputs
+
+DEBIAN_DIST = "/usr/lib/python3/dist-packages"
+APT = (
+    "apt-get install ros-core python3-rospy python3-geometry-msgs python3-nav-msgs python3-visualization-msgs"
+)
+MARKED_FRAMES = (4, 9, 14, 19)  # 0.5, 1.0, 1.5, 2.0 s ahead
+BONES = [(PARENTS[j], j) for j in range(1, len(PARENTS))]
+
+
+def import_ros() -> ModuleType:
+    """rospy, from this Python's path or Debian's."""
+    try:
+        import rospy
+    except ImportError:
+        if os.path.isdir(DEBIAN_DIST) and DEBIAN_DIST not in sys.path:
+            sys.path.append(DEBIAN_DIST)
+            return import_ros()
+        raise ImportError(f"the ROS node needs ROS 1's rospy: on Debian, {APT}") from None
+    return rospy
+
+
+class RosNode:
+    """Subscribes, converts, calls the core, publishes."""
+
+    def __init__(self, core: FollowCore) -> None:
+        rospy = import_ros()
+        from geometry_msgs.msg import PoseArray, PoseStamped
+        from nav_msgs.msg import Path
+        from visualization_msgs.msg import MarkerArray
+
+        self.rospy, self.core = rospy, core
+        self.path = rospy.Publisher("~path", Path, queue_size=1)
+        self.goal = rospy.Publisher("~goal", PoseStamped, queue_size=1)
+        self.markers = rospy.Publisher("~skeletons", MarkerArray, queue_size=1)
+        self.sub = rospy.Subscriber("~skeleton", PoseArray, self.on_message, queue_size=10)
+
+    def on_message(self, msg: Any) -> None:
+        points = np.array([[p.position.x, p.position.y, p.position.z] for p in msg.poses], dtype=np.float64)
+        try:
+            out = self.core.on_skeleton(msg.header.stamp.to_sec(), points)
+        except ValueError as e:  # a message of the wrong size or format: say so, keep running
+            self.rospy.logwarn_throttle(5.0, f"stpotr: skeleton message skipped: {e}")
+            return
+        if out is not None:
+            self.publish(out, msg.header.frame_id)
+
+    def publish(self, out: Outputs, frame_id: str) -> None:
+        from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion
+        from nav_msgs.msg import Path
+        from std_msgs.msg import ColorRGBA, Header
+        from visualization_msgs.msg import Marker, MarkerArray
+
+        rospy = self.rospy
+
+        def header(t: float) -> Any:
+            return Header(stamp=rospy.Time.from_sec(t), frame_id=frame_id)
+
+        def point(p: np.ndarray) -> Any:
+            return Point(float(p[0]), float(p[1]), float(p[2]))
+
+        flat = Quaternion(0.0, 0.0, 0.0, 1.0)
+        path = Path(header=header(out.stamp))
+        path.poses = [
+            PoseStamped(header=header(t), pose=Pose(position=point(p), orientation=flat))
+            for t, p in zip(out.times, out.path, strict=True)
+        ]
+        g = out.goal
+        yaw = Quaternion(0.0, 0.0, math.sin(g.theta / 2), math.cos(g.theta / 2))
+        goal_time = out.stamp + g.step * (out.times[0] - out.stamp)
+        at_goal = Pose(position=Point(g.x, g.y, 0.0), orientation=yaw)
+        goal = PoseStamped(header=header(goal_time), pose=at_goal)
+        markers = MarkerArray()
+        for i, k in enumerate(MARKED_FRAMES):
+            m = Marker(header=header(out.times[k]), ns="stpotr", id=i, type=Marker.LINE_LIST)
+            m.action = Marker.ADD
+            m.pose.orientation = flat
+            m.scale.x = 0.02
+            m.color = ColorRGBA(0.1, 0.5, 1.0, 1.0 - 0.2 * i)
+            m.lifetime = rospy.Duration(0.5)
+            m.points = [point(out.joints[k, j]) for bone in BONES for j in bone]
+            markers.markers.append(m)
+        self.path.publish(path)
+        self.goal.publish(goal)
+        self.markers.publish(markers)
+
+
+def main(argv: list[str] | None = None) -> int:
+    rospy = import_ros()
+    rospy.init_node("stpotr", argv=argv)
+    fmt = rospy.get_param("~format", "h36m")
+    adapter = None
+    if fmt != "h36m":
+        adapter = Adapter(fmt, up=rospy.get_param("~up", "+z"), units=rospy.get_param("~units", "m"))
+    weights = rospy.get_param("~weights", "") or None
+    from .. import follow
+
+    goal = follow.GoalConfig(
+        float(rospy.get_param("~distance", follow.GoalConfig().distance)),
+        rospy.get_param("~mode", "ahead"),
+    )
+    RosNode(FollowCore(Predictor.load(weights), adapter, goal=goal))
+    rospy.loginfo(f"stpotr: following on {rospy.resolve_name('~skeleton')} ({fmt})")
+    rospy.spin()
+    return 0
