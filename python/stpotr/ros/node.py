@@ -47,7 +47,7 @@ BONES = [(PARENTS[j], j) for j in range(1, len(PARENTS))]
 def import_ros() -> ModuleType:
     """rospy, from this Python's path or Debian's."""
     try:
-        import rospy
+        import rospy  # type: ignore[import-not-found]  # ROS 1 ships no type stubs
     except ImportError:
         if os.path.isdir(DEBIAN_DIST) and DEBIAN_DIST not in sys.path:
             sys.path.append(DEBIAN_DIST)
@@ -61,9 +61,9 @@ class RosNode:
 
     def __init__(self, core: FollowCore) -> None:
         rospy = import_ros()
-        from geometry_msgs.msg import PoseArray, PoseStamped
-        from nav_msgs.msg import Path
-        from visualization_msgs.msg import MarkerArray
+        from geometry_msgs.msg import PoseArray, PoseStamped  # type: ignore[import-not-found]
+        from nav_msgs.msg import Path  # type: ignore[import-not-found]
+        from visualization_msgs.msg import MarkerArray  # type: ignore[import-not-found]
 
         self.rospy, self.core = rospy, core
         self.path = rospy.Publisher("~path", Path, queue_size=1)
@@ -82,10 +82,10 @@ class RosNode:
             self.publish(out, msg.header.frame_id)
 
     def publish(self, out: Outputs, frame_id: str) -> None:
-        from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion
-        from nav_msgs.msg import Path
-        from std_msgs.msg import ColorRGBA, Header
-        from visualization_msgs.msg import Marker, MarkerArray
+        from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion  # type: ignore[import-not-found]
+        from nav_msgs.msg import Path  # type: ignore[import-not-found]
+        from std_msgs.msg import ColorRGBA, Header  # type: ignore[import-not-found]
+        from visualization_msgs.msg import Marker, MarkerArray  # type: ignore[import-not-found]
 
         rospy = self.rospy
 
