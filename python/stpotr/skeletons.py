@@ -173,43 +173,6 @@ FORMATS: dict[str, tuple[str, ...]] = {
         "EYE_RIGHT",
         "EAR_RIGHT",
     ),  # fmt: skip
-    # Stereolabs ZED BODY_34 (the Azure Kinect's joints plus the heels).
-    "zed34": (
-        "PELVIS",
-        "NAVAL_SPINE",
-        "CHEST_SPINE",
-        "NECK",
-        "LEFT_CLAVICLE",
-        "LEFT_SHOULDER",
-        "LEFT_ELBOW",
-        "LEFT_WRIST",
-        "LEFT_HAND",
-        "LEFT_HANDTIP",
-        "LEFT_THUMB",
-        "RIGHT_CLAVICLE",
-        "RIGHT_SHOULDER",
-        "RIGHT_ELBOW",
-        "RIGHT_WRIST",
-        "RIGHT_HAND",
-        "RIGHT_HANDTIP",
-        "RIGHT_THUMB",
-        "LEFT_HIP",
-        "LEFT_KNEE",
-        "LEFT_ANKLE",
-        "LEFT_FOOT",
-        "RIGHT_HIP",
-        "RIGHT_KNEE",
-        "RIGHT_ANKLE",
-        "RIGHT_FOOT",
-        "HEAD",
-        "NOSE",
-        "LEFT_EYE",
-        "LEFT_EAR",
-        "RIGHT_EYE",
-        "RIGHT_EAR",
-        "LEFT_HEEL",
-        "RIGHT_HEEL",
-    ),  # fmt: skip
     # SMPL's 24 joints; SMPL-X's first 22 are the same body joints (pass them as "smplx").
     "smpl": (
         "pelvis",
@@ -240,6 +203,19 @@ FORMATS: dict[str, tuple[str, ...]] = {
 }
 FORMATS["smplx"] = FORMATS["smpl"][:22]
 
+
+def _zed(name: str) -> str:
+    """ZED's name of an Azure Kinect joint (SIDE_PART for PART_SIDE; its spine names)."""
+    special = {"SPINE_NAVEL": "NAVAL_SPINE", "SPINE_CHEST": "CHEST_SPINE"}
+    if name in special:
+        return special[name]
+    part, _, side = name.rpartition("_")
+    return f"{side}_{part}" if side in ("LEFT", "RIGHT") else name
+
+
+# Stereolabs ZED BODY_34: the Azure Kinect's joints in the same order, named SIDE_PART, plus the heels.
+FORMATS["zed34"] = (*map(_zed, FORMATS["azure_kinect"]), "LEFT_HEEL", "RIGHT_HEEL")
+
 _SNAKE = _limbs(
     {
         "RHip": "right_hip", "RKnee": "right_knee", "RFoot": "right_ankle", "LHip": "left_hip",
@@ -264,15 +240,6 @@ _KINECT = {
     "LElbow": _one("ELBOW_LEFT"), "LWrist": _one("WRIST_LEFT"), "RShoulder": _one("SHOULDER_RIGHT"),
     "RElbow": _one("ELBOW_RIGHT"), "RWrist": _one("WRIST_RIGHT"),
 }  # fmt: skip
-
-
-def _zed(name: str) -> str:
-    """ZED's name of an Azure Kinect joint (SIDE_PART for PART_SIDE; its spine names)."""
-    special = {"SPINE_NAVEL": "NAVAL_SPINE", "SPINE_CHEST": "CHEST_SPINE"}
-    if name in special:
-        return special[name]
-    part, _, side = name.rpartition("_")
-    return f"{side}_{part}" if side in ("LEFT", "RIGHT") else name
 
 
 RULES: dict[str, dict[str, Rule]] = {
