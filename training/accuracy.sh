@@ -54,7 +54,8 @@ train runs/sel2/R4a.safetensors $A --set $TRAJ $RAMP
 train runs/sel2/R8a_prior2.safetensors $A --set traj_prior_decay=1.0 prior_frames=2 $RAMP
 train runs/sel2/R9a_pose_prior.safetensors $A --set $TRAJ $RAMP $POSE
 train runs/sel2/R10a_prior3.safetensors $A --set traj_prior_decay=1.0 prior_frames=3 $RAMP
-for m in R4a R8a_prior2 R9a_pose_prior R10a_prior3; do
+train runs/sel2/R11a_pose_prior_prior3.safetensors $A --set traj_prior_decay=1.0 prior_frames=3 $RAMP $POSE
+for m in R4a R8a_prior2 R9a_pose_prior R10a_prior3 R11a_pose_prior_prior3; do
   [ -f runs/sel2/${m}_cal.safetensors ] ||
     python -m training.calibrate runs/sel2/$m.safetensors --out runs/sel2/${m}_cal.safetensors
   python -m training.anchoring runs/sel2/${m}_cal.safetensors >runs/sel2/${m}_anchoring.md
