@@ -46,6 +46,8 @@ const REST: [[f64; 3]; N_JOINTS] = [
     [0.0, 0.0, -0.28],
     [0.0, 0.0, -0.25],
 ];
+/// The rest pose's hip-to-thorax height (m): the spine's bone and the thorax's.
+const REST_TORSO: f64 = REST[PARENTS[THORAX]][2] + REST[THORAX][2];
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrackerConfig {
@@ -322,11 +324,9 @@ impl Tracker {
         let hip = [frame[0], frame[1], frame[2]];
         let at = |f: &[f64; FRAME], j: usize| [f[3 * j], f[3 * j + 1], f[3 * j + 2]];
         for (j, _) in present.iter().enumerate().skip(1).filter(|(_, p)| **p) {
-            {
-                let p = at(frame, j);
-                self.offset[j] = [p[0] - hip[0], p[1] - hip[1], p[2] - hip[2]];
-                self.seen_at[j] = t;
-            }
+            let p = at(frame, j);
+            self.offset[j] = [p[0] - hip[0], p[1] - hip[1], p[2] - hip[2]];
+            self.seen_at[j] = t;
         }
         // The body's left-right axis on the ground: right hip -> left hip, else the shoulders.
         let axis = [(RIGHT_HIP, LEFT_HIP), (RIGHT_SHOULDER, LEFT_SHOULDER)]
@@ -343,7 +343,7 @@ impl Tracker {
             let q = at(frame, THORAX);
             let d = ((q[0] - hip[0]).powi(2) + (q[1] - hip[1]).powi(2) + (q[2] - hip[2]).powi(2))
                 .sqrt();
-            (d / (REST[7][2] + REST[8][2])).clamp(0.5, 2.0)
+            (d / REST_TORSO).clamp(0.5, 2.0)
         } else {
             1.0
         };

@@ -24,8 +24,11 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
     model, stats, _ = export.load(args.weights)
-    print("| group | method | hip 0.1 s (cm) | hip 0.5 s (cm) | pose 0.1 s | pose 0.5 s |")
-    print("|---|---|---|---|---|---|")
+    # The start the anchored score weighs (train.ANCHOR_S).
+    hips = " | ".join(f"hip {t:g} s (cm)" for t in train.ANCHOR_S)
+    poses = " | ".join(f"pose {t:g} s" for t in train.ANCHOR_S)
+    print(f"| group | method | {hips} | {poses} |")
+    print("|---" * (2 + 2 * len(train.ANCHOR_S)) + "|")
     for name, g in train.val_groups(dataset.load(args.data)).items():
         if len(g.x) < train.MIN_SCORED_WINDOWS:
             continue
@@ -39,7 +42,8 @@ def main(argv: list[str] | None = None) -> int:
         }
         for method, r in metrics.score(preds, g.y).items():
             t, p = r["per_frame"]["trajectory"], r["per_frame"]["pose"]
-            cells = f"{100 * t[0]:.1f} | {100 * t[4]:.1f} | {p[0]:.3f} | {p[4]:.3f}"
+            ks = train.anchor_frames(n)
+            cells = " | ".join([f"{100 * t[k]:.1f}" for k in ks] + [f"{p[k]:.3f}" for k in ks])
             print(f"| {name} ({len(g.x)}) | {method} | {cells} |")
     return 0
 

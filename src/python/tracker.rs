@@ -92,7 +92,6 @@ impl PyPushed {
 #[pyclass(module = "stpotr._core", name = "Tracker", frozen)]
 pub struct PyTracker {
     inner: Mutex<tracker::Tracker>,
-    n_in: usize,
 }
 
 impl PyTracker {
@@ -104,35 +103,25 @@ impl PyTracker {
     }
 }
 
-/// `(17, 3)` joints (or 51 values) as one frame.
-fn frame_arg(obj: &Bound<'_, PyAny>) -> PyResult<[f64; FRAME]> {
-    let a = real_array(obj, "joints")?;
-    if a.len() != FRAME || !(a.shape() == [N_JOINTS, 3] || a.shape() == [FRAME]) {
+/// A real array-like of one of `shapes` (`shown` in the error) as `N` float64 values.
+fn fixed<const N: usize>(
+    obj: &Bound<'_, PyAny>,
+    what: &str,
+    shapes: &[&[usize]],
+    shown: &str,
+) -> PyResult<[f64; N]> {
+    let a = real_array(obj, what)?;
+    if !shapes.contains(&a.shape()) {
         return Err(PyValueError::new_err(format!(
-            "joints must have shape (17, 3), got {:?}",
+            "{what} must have shape {shown}, got {:?}",
             a.shape()
         )));
     }
-    let mut f = [0.0; FRAME];
-    for (d, v) in f.iter_mut().zip(a.as_array().iter()) {
+    let mut out = [0.0; N];
+    for (d, v) in out.iter_mut().zip(a.as_array().iter()) {
         *d = *v;
     }
-    Ok(f)
-}
-
-fn confidence_arg(obj: &Bound<'_, PyAny>) -> PyResult<[f64; N_JOINTS]> {
-    let a = real_array(obj, "confidence")?;
-    if a.shape() != [N_JOINTS] {
-        return Err(PyValueError::new_err(format!(
-            "confidence must have shape (17,), got {:?}",
-            a.shape()
-        )));
-    }
-    let mut c = [0.0; N_JOINTS];
-    for (d, v) in c.iter_mut().zip(a.as_array().iter()) {
-        *d = *v;
-    }
-    Ok(c)
+    Ok(out)
 }
 
 #[pymethods]
@@ -143,7 +132,6 @@ impl PyTracker {
         let config = config.map_or(DEFAULT, |c| c.inner);
         let inner = tracker::Tracker::new(count("n_in", n_in.0)?, dt, config).map_err(track_err)?;
         Ok(Self {
-            n_in: inner.n_in(),
             inner: Mutex::new(inner),
         })
     }
@@ -157,8 +145,10 @@ impl PyTracker {
         joints: &Bound<'_, PyAny>,
         confidence: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<PyPushed> {
-        let frame = frame_arg(joints)?;
-        let conf = confidence.map(confidence_arg).transpose()?;
+        let frame = fixed::<FRAME>(joints, "joints", &[&[N_JOINTS, 3], &[FRAME]], "(17, 3)")?;
+        let conf = confidence
+            .map(|c| fixed::<N_JOINTS>(c, "confidence", &[&[N_JOINTS]], "(17,)"))
+            .transpose()?;
         let p = self
             .lock()
             .push(t, &frame, conf.as_ref())
@@ -172,9 +162,10 @@ impl PyTracker {
     /// `(n_in, 17, 3)`: the last `n_in` frames on the model's grid, the newest frame last.
     fn history<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
         // Nothing that may call into Python (or release the GIL) runs under the lock.
-        let mut out = vec![0.0; self.n_in * FRAME];
+        let n_in = self.lock().n_in();
+        let mut out = vec![0.0; n_in * FRAME];
         self.lock().history_into(&mut out).map_err(track_err)?;
-        PyArray1::from_vec(py, out).reshape([self.n_in, N_JOINTS, 3])
+        PyArray1::from_vec(py, out).reshape([n_in, N_JOINTS, 3])
     }
 
     /// Forget every frame.
@@ -223,13 +214,12 @@ impl PyTracker {
     }
 
     fn __repr__(&self, py: Python<'_>) -> String {
-        let (dt, len, ready) = {
+        let (n_in, dt, len, ready) = {
             let tr = self.lock();
-            (tr.dt(), tr.len(), tr.ready())
+            (tr.n_in(), tr.dt(), tr.len(), tr.ready())
         };
         format!(
-            "Tracker(n_in={}, dt={}, frames={len}, ready={})",
-            self.n_in,
+            "Tracker(n_in={n_in}, dt={}, frames={len}, ready={})",
             fmt(py, dt),
             if ready { "True" } else { "False" }
         )
