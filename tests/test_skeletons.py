@@ -123,3 +123,9 @@ def test_bad_arguments_say_what_is_wrong() -> None:
         skeletons.Adapter("coco17")(np.zeros((18, 3)))
     with pytest.raises(ValueError, match="confidence must have shape"):
         skeletons.Adapter("coco17")(np.zeros((17, 3)), np.ones(3))
+    with pytest.raises(ValueError, match="min_confidence"):
+        skeletons.Adapter("coco17", min_confidence=float("nan"))
+    # Finite input never comes out non-finite: it raises instead.
+    with pytest.raises(ValueError, match="overflow"):
+        huge = skeletons.Adapter("coco17", world_from_camera=np.diag([1e300, 1e300, 1e300, 1.0]))
+        huge(np.full((17, 3), 1e10))

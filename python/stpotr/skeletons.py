@@ -307,6 +307,8 @@ class Adapter:
             raise ValueError(f"up must be one of {UP}, got {self.up!r}")
         if self.units not in UNITS:
             raise ValueError(f"units must be one of {tuple(UNITS)}, got {self.units!r}")
+        if not 0.0 <= self.min_confidence <= 1.0:  # NaN fails too
+            raise ValueError(f"min_confidence must be in [0, 1], got {self.min_confidence!r}")
         names = FORMATS[self.format]
         w = np.zeros((NUM_JOINTS, len(names)))
         for j, joint in enumerate(JOINT_NAMES):
@@ -344,13 +346,16 @@ class Adapter:
         if c.shape != p.shape[:-1]:
             raise ValueError(f"confidence must have shape {p.shape[:-1]}, got {c.shape}")
         ok = np.isfinite(p).all(-1) & (c >= self.min_confidence)
-        world = p @ self._affine[:3, :3].T + self._affine[:3, 3]
-        clean = np.where(ok[..., None], world, 0.0)
-        out = np.einsum("js,...sk->...jk", self._weights, clean)
+        with np.errstate(over="ignore", invalid="ignore"):  # an overflow is raised below
+            world = p @ self._affine[:3, :3].T + self._affine[:3, 3]
+            clean = np.where(ok[..., None], world, 0.0)
+            out = np.einsum("js,...sk->...jk", self._weights, clean)
         # A model joint is as sure as its least sure source; missing if any source is.
         conf = np.where(ok, c, 0.0)
         joint_conf = np.where(self._needs, conf[..., None, :], np.inf).min(-1)
         missing = ~(np.where(self._needs, ok[..., None, :], True).all(-1))
         out[missing] = np.nan
         joint_conf[missing] = 0.0
+        if not np.isfinite(out[~missing]).all():
+            raise ValueError(f"{self.format} points overflow after the units and frame transform")
         return out, joint_conf
