@@ -72,10 +72,51 @@ pub struct Config {
     /// validation data, `training/calibrate.py`). Absent in older files: 1.
     #[serde(default = "one")]
     pub pose_residual_scale: f64,
+    /// Per-output-frame weights of the prediction's terms, fitted on validation data after
+    /// training (`training/calibrate.py`); they replace the ramp, the prior gains and
+    /// `pose_residual_scale`. Absent in older and uncalibrated files.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gains: Option<Gains>,
     pub pe_alpha: f64,
     pub pe_beta: f64,
     pub ln_eps: f64,
     pub bn_eps: f64,
+}
+
+/// One weight per output frame for each term of the prediction (`training/frame.py`):
+///
+/// ```text
+/// pose_k = last + pose_residual_k (output_k - last) + pose_prior_k v_pose
+/// hip_k = hip_residual_k output_k + hip_prior_k v_hip + hip_last_k v_last
+/// ```
+///
+/// `v_pose` / `v_hip`: the least-squares velocities over `pose_prior_frames` / `prior_frames`
+/// observed frames; `v_last`: the hip's over the last observed interval (ground plane for both).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Gains {
+    pub pose_residual: Vec<f64>,
+    pub pose_prior: Vec<f64>,
+    pub hip_residual: Vec<f64>,
+    pub hip_prior: Vec<f64>,
+    pub hip_last: Vec<f64>,
+}
+
+/// A gain beyond this is refused: a velocity weighed by more than a few times the frames it
+/// travels is no calibration (the fitted ones are at most ~1.2 x the frame's number).
+pub const MAX_GAIN: f64 = 1e3;
+
+impl Gains {
+    /// The rows with their names, in the file's order.
+    pub fn rows(&self) -> [(&'static str, &[f64]); 5] {
+        [
+            ("pose_residual", &self.pose_residual),
+            ("pose_prior", &self.pose_prior),
+            ("hip_residual", &self.hip_residual),
+            ("hip_prior", &self.hip_prior),
+            ("hip_last", &self.hip_last),
+        ]
+    }
 }
 
 fn default_prior_frames() -> usize {
@@ -193,6 +234,33 @@ impl Config {
                 self.residual_ramp, self.n_out
             ));
         }
+        if let Some(gains) = &self.gains {
+            for (name, row) in gains.rows() {
+                if row.len() != self.n_out {
+                    return bad(format!(
+                        "gains.{name} has {} values, expected {} (n_out)",
+                        row.len(),
+                        self.n_out
+                    ));
+                }
+                if let Some(g) = row.iter().find(|g| !(g.is_finite() && g.abs() <= MAX_GAIN)) {
+                    return bad(format!(
+                        "gains.{name} holds {g}, expected finite values within +-{MAX_GAIN}"
+                    ));
+                }
+            }
+            for (name, frames) in [
+                ("prior_frames", self.prior_frames),
+                ("pose_prior_frames", self.pose_prior_frames),
+            ] {
+                if !(2..=self.n_in).contains(&frames) {
+                    return bad(format!(
+                        "{name} is {frames}, expected 2..={} (n_in) with gains",
+                        self.n_in
+                    ));
+                }
+            }
+        }
         if !(0.0..1.0).contains(&self.dropout) {
             return bad(format!(
                 "dropout is {}, expected 0 <= dropout < 1",
@@ -257,6 +325,46 @@ mod tests {
             let err = Config::from_json(&text).unwrap_err().to_string();
             assert!(err.contains(bad.1), "{err}");
         }
+    }
+
+    fn gains_json(n: usize, last: &str) -> String {
+        let row = vec!["0.5"; n].join(", ");
+        format!(
+            "\"gains\": {{\"pose_residual\": [{row}], \"pose_prior\": [{row}], \
+             \"hip_residual\": [{row}], \"hip_prior\": [{row}], \"hip_last\": [{last}]}}, \
+             \"prior_frames\": 5, \"name\""
+        )
+    }
+
+    #[test]
+    fn gains_are_optional_round_trip_and_are_checked() {
+        assert!(Config::from_json(SMALL).unwrap().gains.is_none());
+        assert!(!Config::from_json(SMALL)
+            .unwrap()
+            .to_json()
+            .contains("gains"));
+        let row = vec!["1.5"; 20].join(", ");
+        let cfg = Config::from_json(&SMALL.replace("\"name\"", &gains_json(20, &row))).unwrap();
+        let gains = cfg.gains.as_ref().unwrap();
+        assert_eq!((gains.pose_prior[3], gains.hip_last[19]), (0.5, 1.5));
+        assert_eq!(Config::from_json(&cfg.to_json()).unwrap(), cfg);
+        let short = vec!["1.5"; 19].join(", ");
+        let huge = format!("{row}, 1e9").replacen("1.5, ", "", 1);
+        for (last, expected) in [
+            (short.as_str(), "gains.hip_last has 19 values"),
+            (huge.as_str(), "gains.hip_last holds 1000000000"),
+        ] {
+            let text = SMALL.replace("\"name\"", &gains_json(20, last));
+            let err = Config::from_json(&text).unwrap_err().to_string();
+            assert!(err.contains(expected), "{err}");
+        }
+        // The velocities the gains weigh need at least two observed frames.
+        let text = SMALL.replace(
+            "\"name\"",
+            &gains_json(20, &row).replace("\"prior_frames\": 5", "\"prior_frames\": 1"),
+        );
+        let err = Config::from_json(&text).unwrap_err().to_string();
+        assert!(err.contains("prior_frames is 1"), "{err}");
     }
 
     #[test]

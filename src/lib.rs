@@ -46,6 +46,9 @@ pub struct Model {
     /// The network residual's scale per output frame, hip and pose (empty: 1 everywhere).
     traj_ramp: Vec<f64>,
     pose_ramp: Vec<f64>,
+    /// Frames of the last observed interval's hip velocity each output frame travels (empty: none;
+    /// only calibrated gains have it).
+    last_gain: Vec<f64>,
 }
 
 /// History coordinates beyond this (metres, either sign) are refused: far beyond any world frame
@@ -204,11 +207,23 @@ impl Model {
                 .collect()
         };
         let (traj_ramp, pose_ramp) = (ramp(1.0), ramp(cfg.pose_residual_scale));
+        // Calibrated gains replace all of the above (config.rs, training/frame.py).
+        let (pose_gain, traj_gain, traj_ramp, pose_ramp, last_gain) = match &cfg.gains {
+            Some(g) => (
+                g.pose_prior.clone(),
+                g.hip_prior.clone(),
+                g.hip_residual.clone(),
+                g.pose_residual.clone(),
+                g.hip_last.clone(),
+            ),
+            None => (pose_gain, traj_gain, traj_ramp, pose_ramp, Vec::new()),
+        };
         Ok(Model {
             pose_gain,
             traj_gain,
             traj_ramp,
             pose_ramp,
+            last_gain,
             config: file.config,
             metadata: file.metadata,
             stats: file.stats,
@@ -455,6 +470,7 @@ impl Model {
                 factors: None,
                 pose_v: [0.0; N_POSE],
                 traj_v: [0.0; 3],
+                last_v: [0.0; 3],
                 last_pose: [0.0; N_POSE],
             };
             if let (true, Some(lengths)) = (self.config.canonical_bones, &s.bone_lengths) {
@@ -470,6 +486,10 @@ impl Model {
             if !self.traj_gain.is_empty() {
                 frame::slope(traj, self.config.prior_frames, &mut prep.traj_v);
                 prep.traj_v[2] = 0.0; // the ground plane only (training/frame.py)
+            }
+            if !self.last_gain.is_empty() {
+                frame::slope(traj, 2, &mut prep.last_v);
+                prep.last_v[2] = 0.0;
             }
             frame::normalise(pose, &s.pose_mean, &s.pose_std);
             frame::normalise(traj, &s.traj_mean, &s.traj_std);
@@ -520,6 +540,11 @@ impl Model {
                     *x += v * g;
                 }
             }
+            for (row, g) in traj.chunks_exact_mut(3).zip(&self.last_gain) {
+                for (x, v) in row.iter_mut().zip(&prep.last_v) {
+                    *x += v * g;
+                }
+            }
             if let Some(f) = &prep.factors {
                 frame::scale_pose(pose, f, true);
             }
@@ -539,6 +564,8 @@ struct Prepared {
     factors: Option<[f64; N_BONES]>,
     pose_v: [f64; N_POSE],
     traj_v: [f64; 3],
+    /// The hip's ground velocity over the last observed interval (calibrated gains only).
+    last_v: [f64; 3],
     /// The last observed pose, model frame (bones scaled): the base of the residual ramp.
     last_pose: [f64; N_POSE],
 }

@@ -8,7 +8,7 @@ use safetensors::tensor::TensorView;
 use safetensors::{Dtype, SafeTensors};
 use stpotr::{Error, InputError, Model};
 
-const VARIANTS: [&str; 7] = [
+const VARIANTS: [&str; 8] = [
     "full",
     "no_shared_attention",
     "traj_to_pose",
@@ -16,6 +16,7 @@ const VARIANTS: [&str; 7] = [
     "post_norm",
     "no_canonical_frame",
     "frame_priors",
+    "frame_gains",
 ];
 const TOLERANCE: f64 = 1e-4;
 const SAMPLE_IN: usize = 5 * 17 * 3;

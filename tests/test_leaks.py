@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from stpotr import data as sd
-from training import dataset, train
+from training import dataset, frame, train
 from training.frame import FrameConfig, compute_stats
 
 NAMES = list(sd.REGISTRY)
@@ -110,3 +110,81 @@ def test_calibration_picks_the_scale_by_the_score_it_was_trained_with(
     model, stats, _ = export.load(out)
     again, _ = train.validate(model, stats, train.val_groups(dataset.load("selection")), "cpu", "anchored")
     assert again == pytest.approx(info["val_score"], rel=1e-5)
+
+
+def test_gain_calibration_scores_cross_fitted_and_the_core_predicts_the_same(
+    fake_recordings: None, tmp_path: Path
+) -> None:
+    from safetensors import safe_open
+
+    import stpotr
+    from tests.test_training import run
+    from training import calibrate, export, reference
+
+    raw = run(tmp_path, "raw", "--score", "anchored")
+    out, copy = tmp_path / "gains.safetensors", tmp_path / "copy.safetensors"
+    assert calibrate.main([str(raw), "--gains", "--out", str(out)]) == 0
+    with safe_open(str(out), framework="np") as f:
+        info = json.loads((f.metadata() or {})["training"])
+    cal = info["calibration"]
+    assert cal["validation"] == "selection" and cal["smooth"] in calibrate.SMOOTH_GRID
+    assert info["val_score"] == min(cal["smooth_scores"].values())
+    assert info["val_score"] == pytest.approx(train.combine(info["val_parts"], "anchored"), rel=1e-12)
+    # The fitted score is the file's own: the affine combination of the terms is exact to rounding.
+    model, stats, _ = export.load(out)
+    groups = train.val_groups(dataset.load("selection"))
+    again, _ = train.validate(model, stats, groups, "cpu", "anchored")
+    assert again == pytest.approx(cal["fitted_score"], rel=1e-5)
+    # The Rust core applies the same gains.
+    x = next(iter(groups.values())).x[:8]
+    got = stpotr.Predictor.load(out).predict(x).joints
+    assert np.abs(got - reference.predict_world(model, stats, x)).max() < 1e-4
+    # --gains-from carries them to another model of the recipe.
+    assert calibrate.main([str(raw), "--gains-from", str(out), "--out", str(copy)]) == 0
+    assert export.load(copy)[0].cfg.gains == model.cfg.gains
+
+
+@pytest.mark.parametrize("smooth", [0.0, 10.0])
+def test_gain_fit_recovers_gains_that_made_the_targets(smooth: float) -> None:
+    """Targets built from known gains (linear in the frame, so smoothing costs nothing) and
+    random terms: the least squares fit finds them again."""
+    from training import calibrate
+
+    rng = np.random.default_rng(0)
+    n, b = 20, 64
+    k = np.arange(n, dtype=np.float64)
+    truth = {
+        "pose_residual": 0.2 + 0.01 * k,
+        "pose_prior": 0.9 - 0.02 * k,
+        "hip_residual": 0.1 + 0.05 * k,
+        "hip_prior": 0.5 * k,
+        "hip_last": 1.0 + 0.1 * k,
+    }
+    terms = {t: rng.normal(0, 1, (b, n, 17, 3)) for t in (None, *calibrate.TERMS)}
+    # A hip term moves every joint with the hip; a pose term moves the joints, not the hip.
+    for t in calibrate.TERMS:
+        d = terms[t] - terms[None]
+        d[:, :, 1:] = d[:, :, :1] if t.startswith("hip") else d[:, :, 1:]
+        if t.startswith("pose"):
+            d[:, :, 0] = 0.0
+        terms[t] = terms[None] + d
+    y = calibrate.combine_terms(terms, truth)
+    eqs = [calibrate.normal_equations(terms, y, np.ones(b, dtype=bool))]
+    got = calibrate.solve(eqs, n, smooth)
+    for t in calibrate.TERMS:
+        np.testing.assert_allclose(got[t], truth[t], atol=1e-4)  # the 1e-9 ridge
+    # And they make the targets again.
+    assert np.abs(calibrate.combine_terms(terms, got) - y).max() < 1e-3
+
+
+def test_gains_are_checked() -> None:
+    with pytest.raises(ValueError, match="one value per output frame"):
+        frame.Gains((1.0,) * 20, (1.0,) * 20, (1.0,) * 20, (1.0,) * 20, (1.0,) * 19)
+    with pytest.raises(ValueError, match="finite"):
+        frame.Gains((np.nan,) * 2, (1.0,) * 2, (1.0,) * 2, (1.0,) * 2, (1.0,) * 2)
+    from training.model import SMALL
+
+    with pytest.raises(ValueError, match="gains need 20 frames"):
+        SMALL.replace(gains=frame.Gains(*([(1.0,) * 3] * 5)))
+    with pytest.raises(ValueError, match="prior_frames"):
+        SMALL.replace(gains=frame.Gains(*([(1.0,) * 20] * 5)), prior_frames=1)

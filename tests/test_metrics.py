@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from stpotr import metrics
 
@@ -69,3 +70,29 @@ def test_fitted_and_damped_baselines() -> None:
     slow[..., :2] = 0.0
     fast[..., 0] = t[:, 0, 0][None, :, None] * 0.06  # 0.6 m/s
     assert list(metrics.walking(np.concatenate([slow, fast])[:, :5])) == [False, True]
+
+
+def test_velocity_blend_holds_the_simple_baselines_as_special_cases() -> None:
+    rng = np.random.default_rng(3)
+    x = rng.normal(0, 0.3, (6, 5, 17, 3))
+    x[..., 0, 2] = 1.0  # the hip at one height: the blend moves it on the ground plane only
+    n = 20
+    steps = np.arange(1.0, n + 1)
+    zero = {t: np.zeros(n) for t in metrics.BLEND_TERMS}
+    np.testing.assert_array_equal(metrics.velocity_blend(x, n, **zero), metrics.zero_velocity(x, n))
+    cv = {**zero, "pose_last": steps, "hip_last": steps}
+    np.testing.assert_allclose(
+        metrics.velocity_blend(x, n, **cv), metrics.constant_velocity(x, n), atol=1e-12
+    )
+    fit = {**zero, "pose_fit": steps, "hip_fit": steps}
+    np.testing.assert_allclose(metrics.velocity_blend(x, n, **fit), metrics.fitted_velocity(x, n), atol=1e-12)
+    # Halving the hip's gains halves its travel and leaves the pose alone.
+    half = metrics.velocity_blend(x, n, **{**cv, "hip_last": steps / 2})
+    full = metrics.velocity_blend(x, n, **cv)
+    hip0 = x[:, -1:, 0]
+    np.testing.assert_allclose(half[:, :, 0] - hip0, (full[:, :, 0] - hip0) / 2, atol=1e-12)
+    np.testing.assert_allclose(half - half[:, :, :1], full - full[:, :, :1], atol=1e-12)
+    with pytest.raises(ValueError, match="needs the gains"):
+        metrics.velocity_blend(x, n, pose_last=steps)
+    with pytest.raises(ValueError, match="must have 20 values"):
+        metrics.velocity_blend(x, n, **{**zero, "hip_fit": steps[:3]})

@@ -9,14 +9,16 @@ import pytest
 
 import stpotr
 from training import export
-from training.make_fixtures import FRAME_PRIORS
+from training.make_fixtures import FRAME_GAINS, FRAME_PRIORS
 from training.model import ABLATIONS, CONFIGS
 from training.reference import predict_world, random_history, random_model, random_stats
 
-# The model frame's options: the canonical frame off; canonical bones with both velocity priors.
+# The model frame's options: the canonical frame off; canonical bones with both velocity priors;
+# the same with calibrated per-frame gains.
 FRAME_CASES: dict[str, dict[str, object]] = {
     "canonical_off": {"canonical_frame": False},
     "frame_priors": FRAME_PRIORS,
+    "frame_gains": FRAME_GAINS,
 }
 CASES = [(c, a) for c in ("small", "paper") for a in ABLATIONS] + [("small", k) for k in FRAME_CASES]
 

@@ -75,12 +75,22 @@ def test_config_round_trips_through_rust(random_small: Path) -> None:
     from training.model import SMALL
 
     predictor = stpotr.Predictor.load(random_small)
-    assert json.loads(predictor.metadata["config"]) == dataclasses.asdict(SMALL)
-    assert json.loads(predictor._model.config_json) == dataclasses.asdict(SMALL)
+    # Uncalibrated: every field but `gains`, which such files leave out (their schema predates it).
+    fields = {k: v for k, v in dataclasses.asdict(SMALL).items() if k != "gains"}
+    assert json.loads(predictor.metadata["config"]) == fields
+    assert json.loads(predictor._model.config_json) == fields
     for config in CONFIGS.values():
         for changes in ABLATIONS.values():
             cfg = config.replace(**changes)
             assert type(cfg).from_json(cfg.to_json()) == cfg
+    # Calibrated: the gains survive both round trips.
+    from training.make_fixtures import GAINS
+
+    cfg = SMALL.replace(prior_frames=5, gains=GAINS)
+    assert type(cfg).from_json(cfg.to_json()) == cfg
+    fixture = Path(__file__).parent / "fixtures" / "frame_gains.safetensors"
+    rust = json.loads(stpotr.Predictor.load(fixture)._model.config_json)["gains"]
+    assert rust == {k: list(v) for k, v in dataclasses.asdict(GAINS).items()}
 
 
 def test_baselines_train_export_and_stay_out_of_the_rust_core(tmp_path: Path) -> None:

@@ -62,24 +62,49 @@ for m in R4a R8a_prior2 R9a_pose_prior R10a_prior3 R11a_pose_prior_prior3; do
 done
 python -m training.selection runs/sel2/*.safetensors >runs/sel2/selection_table.md
 
+# 1c. Round 3: per-frame gains fitted on validation (calibrate.py --gains, cross-fitted score) for
+# every round-2 candidate, and a second seed of the three best; the recipe with the best mean
+# over both seeds is chosen (docs/results/selection.md).
+mkdir -p runs/sel3
+for m in R4a R8a_prior2 R9a_pose_prior R10a_prior3 R11a_pose_prior_prior3; do
+  [ -f runs/sel3/${m}_gains.safetensors ] ||
+    python -m training.calibrate runs/sel2/$m.safetensors --gains --out runs/sel3/${m}_gains.safetensors
+done
+train runs/sel3/R4a_s1.safetensors $A --seed 1 --set $TRAJ $RAMP
+train runs/sel3/R9a_pose_prior_s1.safetensors $A --seed 1 --set $TRAJ $RAMP $POSE
+train runs/sel3/R11a_pose_prior_prior3_s1.safetensors $A --seed 1 --set traj_prior_decay=1.0 prior_frames=3 $RAMP $POSE
+for m in R4a_s1 R9a_pose_prior_s1 R11a_pose_prior_prior3_s1; do
+  [ -f runs/sel3/${m}_gains.safetensors ] ||
+    python -m training.calibrate runs/sel3/$m.safetensors --gains --out runs/sel3/${m}_gains.safetensors
+  [ -f runs/sel3/${m}_cal.safetensors ] ||
+    python -m training.calibrate runs/sel3/$m.safetensors --out runs/sel3/${m}_cal.safetensors
+done
+for m in runs/sel3/*_gains.safetensors; do
+  python -m training.anchoring $m >${m%.safetensors}_anchoring.md
+done
+python -m training.selection runs/sel3/*.safetensors >runs/sel3/selection_table.md
+
 # --- 2. The bundled default: the chosen recipe on every permissive recording ------------------
-# The recipe and the pose calibration chosen in 1 (docs/results/selection.md). The same command on
-# this machine writes the committed file bit for bit (one thread; another CPU may differ in the
-# last bits of PyTorch's float arithmetic).
+# The recipe and the calibration chosen in 1c (docs/results/selection.md): R4a, with the gains
+# fitted on its selection twin's validation (the default trains on those people too). The same
+# command on this machine writes the committed file bit for bit (one thread; another CPU may
+# differ in the last bits of PyTorch's float arithmetic).
 RECIPE="--config small --steps 4000 --speeds 0.6,0.8,1.0,1.25 --bone-scale 0.15 --turn 0.5 --threads 1 \
-  --score anchored --walks 30 --swap 0.5 --set $TRAJ $RAMP $POSE"
-SCALE=0.4
+  --score anchored --walks 30 --swap 0.5 --set $TRAJ $RAMP"
 mkdir -p runs/bundled
 train runs/bundled/small_raw.safetensors --data permissive $RECIPE
 [ -f runs/bundled/small.safetensors ] || python -m training.calibrate runs/bundled/small_raw.safetensors \
-  --scale $SCALE --out runs/bundled/small.safetensors
+  --gains-from runs/sel3/R4a_gains.safetensors --out runs/bundled/small.safetensors
 cmp runs/bundled/small.safetensors python/stpotr/weights/small.safetensors &&
   echo "the bundled default is this run's file, bit for bit" ||
   echo "runs/bundled/small.safetensors differs from the bundled default (another machine or code)"
-# The plain MLP with the same data, recipe and calibration.
+# The plain MLP with the same data, recipe and calibration (its gains from its own selection twin).
+train runs/sel3/M4a_mlp.safetensors $A --model mlp --set $TRAJ $RAMP
+[ -f runs/sel3/M4a_mlp_gains.safetensors ] ||
+  python -m training.calibrate runs/sel3/M4a_mlp.safetensors --gains --out runs/sel3/M4a_mlp_gains.safetensors
 train runs/bundled/mlp_raw.safetensors --data permissive ${RECIPE/--config small/--model mlp}
 [ -f runs/bundled/mlp.safetensors ] || python -m training.calibrate runs/bundled/mlp_raw.safetensors \
-  --scale $SCALE --out runs/bundled/mlp.safetensors
+  --gains-from runs/sel3/M4a_mlp_gains.safetensors --out runs/bundled/mlp.safetensors
 
 # --- 3. Cross-dataset (LAFAN1, never seen) and the held-out permissive takes ------------------
 $E --protocol cross_dataset --skeletons stpotr --model stpotr=bundled \

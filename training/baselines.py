@@ -21,7 +21,7 @@ import torch
 from torch import Tensor, nn
 
 from stpotr import metrics
-from training.frame import FrameConfig
+from training.frame import FrameConfig, Gains
 from training.model import JsonConfig, check_frame_fields, positional_encoding
 
 Kind = Literal["mlp", "hip_gru"]
@@ -50,6 +50,7 @@ class BaselineConfig(JsonConfig):
     pose_prior_frames: int = FrameConfig.pose_prior_frames
     residual_ramp: int = FrameConfig.residual_ramp
     pose_residual_scale: float = FrameConfig.pose_residual_scale
+    gains: Gains | None = FrameConfig.gains
 
     def __post_init__(self) -> None:
         check_frame_fields(self)

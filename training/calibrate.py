@@ -11,11 +11,24 @@ the value in `GRID` that minimises the validation score the model was trained wi
 (`train.combine` over the validation groups of `--data`, default `selection`). The chosen value,
 the curve and the uncalibrated score are stored in the file's `training` metadata, whose
 `val_score` / `val_parts` become the calibrated model's.
+
+    python -m training.calibrate runs/sel/x.safetensors --gains --out runs/sel/x_gains.safetensors
+    python -m training.calibrate runs/bundled/raw.safetensors --gains-from runs/sel/x_gains.safetensors ...
+
+`--gains` fits per output frame the weight of each term of the prediction (`frame.Gains`: the
+network's pose and hip residuals, the pose's and hip's prior velocities, and the hip's velocity over
+the last observed interval, constant velocity's) by weighted least squares on the validation
+groups: each group's squared errors over the best of zero and constant velocity's at that frame,
+so that every group counts alike, as in the score. The score stored is cross-fitted (each half of
+every group predicted with gains fitted on the other half), the gains kept are fitted on all of it.
+`--gains-from` copies the gains of another file (a model of the same recipe fitted on validation
+data that this one trained on).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -23,7 +36,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from training import dataset, export, reference, train
+from stpotr import metrics
+from training import dataset, export, frame, reference, train
 
 GRID = tuple(i / 20 for i in range(21))
 
@@ -50,16 +64,206 @@ def curve(path: Path, data: str = "selection", score: str = "fde") -> tuple[list
     return scores, parts
 
 
+# The smoothness penalty's grid (`solve`), chosen by the cross-fitted score.
+SMOOTH_GRID = (0.0, 0.1, 1.0, 10.0, 100.0, 1000.0)
+TERMS = ("pose_residual", "pose_prior", "hip_residual", "hip_prior", "hip_last")
+# Which terms move the hip-relative pose and which the hip (every joint with it): the model's,
+# and the velocity blend baseline's (`stpotr.metrics.velocity_blend`).
+Parts = dict[str, tuple[str, ...]]
+MODEL_PARTS: Parts = {"pose": TERMS[:2], "hip": TERMS[2:]}
+BLEND_PARTS: Parts = {"pose": metrics.BLEND_TERMS[:2], "hip": metrics.BLEND_TERMS[2:]}
+Terms = dict[str | None, np.ndarray]  # each term alone (None: the held last frame), (B, N, 17, 3)
+
+
+def unit_gains(n_out: int, term: str | None, names: tuple[str, ...] = TERMS) -> dict[str, np.ndarray]:
+    """Gains that keep only `term` (weight 1 in every frame; None: no term, the held last frame)."""
+    return {t: np.full(n_out, 1.0 if t == term else 0.0) for t in names}
+
+
+@torch.no_grad()
+def model_terms(model: torch.nn.Module, stats: frame.Stats, x: np.ndarray) -> Terms:
+    """World predictions (B, N, 17, 3) with each term alone (`unit_gains`); the prediction is affine
+    in the gains, so any gains' prediction is held + sum_t g_t (alone_t - held)."""
+    n_out = model.cfg.n_out
+    fc = dataclasses.replace(frame.FrameConfig.of(model.cfg), gains=frame.Gains(**unit_gains(n_out, None)))
+    out: dict[str | None, list[np.ndarray]] = {t: [] for t in (None, *TERMS)}
+    for i in range(0, len(x), 2048):
+        prep, px, tx = frame.prepare(x[i : i + 2048], fc, stats, n_out)
+        pose_out, traj_out = model(torch.from_numpy(px).float(), torch.from_numpy(tx).float())
+        po, to = pose_out[-1].double().numpy(), traj_out[-1].double().numpy()
+        for t in out:
+            prep.gains = frame.Gains(**unit_gains(n_out, t))
+            out[t].append(frame.finish(po, to, prep, stats))
+    return {t: np.concatenate(v) for t, v in out.items()}
+
+
+def blend_terms(x: np.ndarray, n_out: int) -> Terms:
+    """The velocity blend's terms alone, as `model_terms`."""
+    names = metrics.BLEND_TERMS
+    out: Terms = {None: metrics.zero_velocity(x, n_out)}
+    out.update({t: metrics.velocity_blend(x, n_out, **unit_gains(n_out, t, names)) for t in names})
+    return out
+
+
+def split(world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World joints (B, N, 17, 3) -> hip (B, N, 3) and hip-relative pose (B, N, 48)."""
+    return world[:, :, 0], (world[:, :, 1:] - world[:, :, :1]).reshape(*world.shape[:2], -1)
+
+
+Equations = dict[str, tuple[np.ndarray, np.ndarray]]
+
+
+def normal_equations(terms: Terms, y: np.ndarray, rows: np.ndarray, parts: Parts = MODEL_PARTS) -> Equations:
+    """Per part (hip, pose) and output frame, the weighted normal equations (A, b) of the gains
+    over the windows `rows`; each window weighed by 1 / (its group's windows x the best of zero
+    and constant velocity's mean squared error there). `terms` holds a "hip_last" term."""
+    n = y.shape[1]
+    (h0, p0), (hy, py) = split(terms[None][rows]), split(y[rows])
+    cv_hip = h0 + (np.arange(n) + 1.0)[None, :, None] * (split(terms["hip_last"][rows])[0] - h0)
+    out = {}
+    for part, base, target in (("pose", p0, py), ("hip", h0, hy)):
+        which = 0 if part == "hip" else 1
+        basis = np.stack([split(terms[t][rows])[which] - base for t in parts[part]], -1)  # (B, N, D, T)
+        r = target - base
+        mse = (r**2).sum(-1).mean(0)  # the held frame (zero velocity)
+        if part == "hip":
+            mse = np.minimum(mse, ((hy - cv_hip) ** 2).sum(-1).mean(0))
+        w = 1.0 / (len(r) * np.maximum(mse, 1e-12))  # (N,)
+        a = np.einsum("bndt,bnds->nts", basis, basis) * w[:, None, None]
+        b = np.einsum("bndt,bnd->nt", basis, r) * w[:, None]
+        out[part] = (a, b)
+    return out
+
+
+def solve(
+    eqs: list[Equations], n_out: int, smooth: float, parts: Parts = MODEL_PARTS
+) -> dict[str, np.ndarray]:
+    """The gains that minimise the summed weighted squared errors of `eqs` (one per group) plus
+    `smooth` x (the mean diagonal of the equations) x the squared second differences of every
+    term's gains over the frames: a prediction whose terms' weights jump from frame to frame
+    jerks, and neighbouring frames carry nearly the same information."""
+    g: dict[str, np.ndarray] = {}
+    d2 = np.diff(np.eye(n_out), 2, axis=0)  # (N - 2, N)
+    for part, names in parts.items():
+        a = sum(e[part][0] for e in eqs)  # (N, T, T)
+        b = sum(e[part][1] for e in eqs)  # (N, T)
+        t = len(names)
+        big = np.zeros((n_out * t, n_out * t))  # unknowns ordered (term, frame)
+        for k in range(n_out):
+            big[k::n_out, k::n_out] = a[k]
+        diag = float(np.mean(np.diagonal(big)))
+        big += 1e-9 * diag * np.eye(len(big))  # terms that coincide (2-frame priors) split alike
+        for i in range(t):
+            big[i * n_out : (i + 1) * n_out, i * n_out : (i + 1) * n_out] += smooth * diag * d2.T @ d2
+        x = np.linalg.solve(big, b.T.reshape(-1)).reshape(t, n_out)
+        g.update({name: x[i] for i, name in enumerate(names)})
+    return g
+
+
+def combine_terms(
+    terms: Terms, gains: dict[str, np.ndarray], rows: np.ndarray | slice = slice(None)
+) -> np.ndarray:
+    """The prediction of `gains` from the terms alone (affine: held + sum_t g_t (alone_t - held))."""
+    held = terms[None][rows]
+    pred = held.copy()
+    for t, g in gains.items():
+        pred += np.asarray(g)[None, :, None, None] * (terms[t][rows] - held)
+    return pred
+
+
+def fit(
+    terms: dict[str, Terms], groups: dict[str, train.ValGroup], parts: Parts, score: str
+) -> tuple[dict[str, np.ndarray], dict]:
+    """Gains by least squares on the validation groups (those the score counts), the smoothness
+    chosen on the cross-fitted score: each half of every group predicted with gains fitted on the
+    other half. Returns the gains fitted on all of it and the report."""
+    scored = [n for n, g in groups.items() if len(g.x) >= train.MIN_SCORED_WINDOWS] or list(groups)
+    n_out = next(iter(groups.values())).y.shape[1]
+    halves = {n: np.arange(len(g.x)) < len(g.x) // 2 for n, g in groups.items()}
+    eqs = {
+        h: [normal_equations(terms[n], groups[n].y, halves[n] == h, parts) for n in scored]
+        for h in (True, False)
+    }
+    curve = []
+    for smooth in SMOOTH_GRID:
+        fold = {h: solve(eqs[h], n_out, smooth, parts) for h in (True, False)}
+        cross = {}
+        for n, g in groups.items():
+            pred = np.empty_like(terms[n][None])
+            for h in (True, False):  # each half predicted by the other half's gains
+                rows = halves[n] == h
+                pred[rows] = combine_terms(terms[n], fold[not h], rows)
+            cross[n] = train.group_ratios(pred, g)
+        curve.append((train.combine(cross, score), smooth, cross))
+        print(f"smooth {smooth}: cross-fitted score {curve[-1][0]:.4f}", file=sys.stderr)
+    best, smooth, cross = min(curve, key=lambda c: c[0])
+    full = solve(eqs[True] + eqs[False], n_out, smooth, parts)
+    fitted = {n: train.group_ratios(combine_terms(terms[n], full), g) for n, g in groups.items()}
+    report = {
+        "val_score": best,
+        "val_parts": cross,
+        "smooth": smooth,
+        "smooth_scores": {str(c[1]): c[0] for c in curve},
+        "fitted_score": train.combine(fitted, score),
+    }
+    return full, report
+
+
+def fit_gains(path: Path, data: str, score: str) -> tuple[frame.Gains, dict, dict]:
+    """The model's gains (`fit`) on the validation groups of `data` and their report; and the
+    velocity blend baseline's, fitted the same way on the same windows."""
+    model, stats, _ = export.load(path)
+    groups = train.val_groups(dataset.load(data))
+    terms = {n: model_terms(model, stats, g.x) for n, g in groups.items()}
+    gains, report = fit(terms, groups, MODEL_PARTS, score)
+    n_out = model.cfg.n_out
+    blend, blend_report = fit(
+        {n: blend_terms(g.x, n_out) for n, g in groups.items()}, groups, BLEND_PARTS, score
+    )
+    baseline = {"gains": {k: [float(v) for v in g] for k, g in blend.items()}, "validation": data}
+    baseline.update({k: blend_report[k] for k in ("val_score", "smooth", "fitted_score")})
+    return frame.Gains(**gains), report, baseline
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("weights", type=Path)
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--scale", type=float, default=None, help="set s instead of fitting it")
     ap.add_argument("--data", default="selection", help="the protocol whose validation s is fitted on")
+    ap.add_argument("--gains", action="store_true", help="fit per-frame gains instead of s")
+    ap.add_argument("--gains-from", type=Path, default=None, help="copy the gains of this file")
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
     model, stats, meta = export.load(args.weights)
     info = json.loads(meta.get("training", "{}"))
+    if args.gains or args.gains_from:
+        if args.gains_from:
+            source = export.load(args.gains_from)[0].cfg.gains
+            if source is None:
+                raise SystemExit(f"{args.gains_from} has no gains")
+            gains, cal = source, {"gains_from": str(args.gains_from)}
+            source_info = json.loads(export.load(args.gains_from)[2].get("training", "{}"))
+            if "velocity_blend" in source_info:
+                info["velocity_blend"] = source_info["velocity_blend"]
+        else:
+            gains, report, info["velocity_blend"] = fit_gains(
+                args.weights, args.data, info.get("score", "fde")
+            )
+            cal = {"gains": "least squares per output frame", "validation": args.data}
+            cal.update({k: report[k] for k in ("fitted_score", "smooth", "smooth_scores")})
+            cal["uncalibrated"] = {"val_score": info.get("val_score"), "val_parts": info.get("val_parts")}
+            info["val_score"], info["val_parts"] = report["val_score"], report["val_parts"]
+            print(
+                f"gains: cross-fitted score {report['val_score']:.4f}, fitted {report['fitted_score']:.4f}",
+                file=sys.stderr,
+            )
+        info["calibration"] = {**cal, **dataclasses.asdict(gains)}
+        calibrated = type(model)(model.cfg.replace(gains=gains, pose_residual_scale=1.0))
+        calibrated.load_state_dict(model.state_dict())
+        export.save(calibrated.eval(), stats, args.out, info)
+        print(f"wrote {args.out}", file=sys.stderr)
+        return 0
     if args.scale is None:
         scores, parts = curve(args.weights, args.data, info.get("score", "fde"))
         i = int(np.argmin(scores))

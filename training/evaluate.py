@@ -79,27 +79,37 @@ def load_method(name: str, spec: str) -> Method:
     return Method(name, lambda x: predictor.predict(x).joints, source)
 
 
-def builtin_methods(damped: dict[str, Any] | None = None, damped_source: str = "") -> list[Method]:
-    """The simple baselines of every table (`stpotr.metrics.baselines`); the damped velocity when
-    its fitted parameters are given."""
+def builtin_methods(
+    damped: dict[str, Any] | None = None,
+    damped_source: str = "",
+    blend: dict[str, Any] | None = None,
+    blend_source: str = "",
+) -> list[Method]:
+    """The simple baselines of every table (`stpotr.metrics.baselines`); the damped velocity and
+    the velocity blend when their fitted parameters are given."""
     out = []
-    for name in metrics.baselines(np.zeros((1, N_IN, 17, 3)), N_OUT, damped):
-        source = metrics.BASELINE_SOURCES[name] + (
-            f" ({damped_source}: {damped})" if name == metrics.DAMPED else ""
-        )
+    gains = blend["gains"] if blend else None
+    notes = {metrics.DAMPED: f" ({damped_source}: {damped})", metrics.BLEND: f" ({blend_source})"}
+    for name in metrics.baselines(np.zeros((1, N_IN, 17, 3)), N_OUT, damped, gains):
+        source = metrics.BASELINE_SOURCES[name] + notes.get(name, "")
         out.append(
-            Method(name, lambda x, name=name: metrics.baselines(x, N_OUT, damped)[name], source)  # type: ignore[misc]
+            Method(name, lambda x, name=name: metrics.baselines(x, N_OUT, damped, gains)[name], source)  # type: ignore[misc]
         )
     return out
+
+
+def training_info(spec: str) -> tuple[dict[str, Any], Path]:
+    """The `training` metadata of a weights file (`bundled`: the default) and its path."""
+    path = stpotr.Predictor.load().path if spec == "bundled" else Path(spec)
+    with safe_open(str(path), framework="np") as f:
+        return json.loads((f.metadata() or {}).get("training", "{}")), path
 
 
 def damped_params(methods_specs: list[str], protocol: str) -> tuple[dict[str, Any], str]:
     """The damped baseline's parameters: fitted on the training windows of the first weights file
     that stores them (train.py does), else fitted here on the protocol's training data."""
     for spec in methods_specs:
-        path = stpotr.Predictor.load().path if spec == "bundled" else Path(spec)
-        with safe_open(str(path), framework="np") as f:
-            training = json.loads((f.metadata() or {}).get("training", "{}"))
+        training, path = training_info(spec)
         if training.get("damped_baseline"):
             return training["damped_baseline"], f"fitted on the training windows of `{path.name}`"
     train = {"cross_dataset": "permissive", "lafan1_in_domain_val": "lafan1_in_domain"}.get(
@@ -107,6 +117,17 @@ def damped_params(methods_specs: list[str], protocol: str) -> tuple[dict[str, An
     )
     data = dataset.load(train)
     return baselines.fit_damped(data.train_x, data.train_y), f"fitted on the `{train}` training windows"
+
+
+def blend_params(methods_specs: list[str]) -> tuple[dict[str, Any] | None, str]:
+    """The velocity blend's gains from the first weights file that stores them (calibrate.py
+    `--gains` fits them beside the model's, on the same validation windows), else none."""
+    for spec in methods_specs:
+        training, path = training_info(spec)
+        if training.get("velocity_blend"):
+            blend = training["velocity_blend"]
+            return blend, f"fitted on the `{blend['validation']}` validation windows, stored in `{path.name}`"
+    return None, ""
 
 
 def windows(recordings: list[sd.Recording]) -> tuple[np.ndarray, np.ndarray]:
@@ -324,7 +345,7 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f"--model {item!r}: expected NAME=SPEC")
         specs.append((name, spec))
     damped, damped_source = damped_params([spec for _, spec in specs], args.protocol)
-    methods = builtin_methods(damped, damped_source)
+    methods = builtin_methods(damped, damped_source, *blend_params([spec for _, spec in specs]))
     methods += [load_method(name, spec) for name, spec in specs]
     pose_ok = {m.name: m.pose for m in methods}
     sets = dataset.test_sets(args.protocol, args.h36m)

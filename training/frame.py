@@ -30,6 +30,13 @@ only part of its word. Prior and ramp apply after de-normalising (and before res
 lengths); for the pose (the hip: the same with s = 1 and its last position 0):
 
     pred_k = last + s (ramp_k (denormalise(output_k) - last) + prior_k)
+
+`gains` (a `Gains`, also fitted after training by training/calibrate.py) replaces the ramp, the
+prior's gains and s by one fitted number per output frame and term, and adds the hip's velocity
+over the last observed interval (constant velocity's) as a third term of the hip:
+
+    pose_k = last + pose_residual_k (denormalise(output_k) - last) + pose_prior_k v_pose
+    hip_k = hip_residual_k denormalise(output_k) + hip_prior_k v_hip + hip_last_k v_last
 """
 
 from __future__ import annotations
@@ -106,6 +113,39 @@ def to_world(pose: np.ndarray, traj: np.ndarray, origin: np.ndarray, cs: np.ndar
 
 
 @dataclass(frozen=True)
+class Gains:
+    """Per output frame, the weight of each term of the prediction (the module's docstring),
+    fitted on validation data after training (training/calibrate.py); inference only."""
+
+    pose_residual: tuple[float, ...]
+    pose_prior: tuple[float, ...]
+    hip_residual: tuple[float, ...]
+    hip_prior: tuple[float, ...]
+    hip_last: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        for name in self.__dataclass_fields__:
+            values = tuple(float(v) for v in getattr(self, name))
+            if not all(np.isfinite(values)):
+                raise ValueError(f"gains.{name} must be finite")
+            object.__setattr__(self, name, values)
+        if len({len(getattr(self, n)) for n in self.__dataclass_fields__}) != 1:
+            raise ValueError("every gains row needs one value per output frame")
+
+    def __len__(self) -> int:
+        return len(self.pose_residual)
+
+    @classmethod
+    def coerce(cls, value: Gains | dict[str, Any] | None) -> Gains | None:
+        """A config field's value as read back from JSON (a dict) or given (a Gains or None)."""
+        return cls(**value) if isinstance(value, dict) else value
+
+    def column(self, name: str) -> np.ndarray:
+        """One row as (1, N, 1), to broadcast over (B, N, D)."""
+        return np.asarray(getattr(self, name))[None, :, None]
+
+
+@dataclass(frozen=True)
 class FrameConfig:
     """The model-frame fields of a model's config (STPOTR's or a baseline's), and their defaults
     (the paper's), which both configs take from here."""
@@ -118,6 +158,7 @@ class FrameConfig:
     pose_prior_frames: int = 2  # the pose's
     residual_ramp: int = 0  # the network's residual grows to full over this many output frames
     pose_residual_scale: float = 1.0  # inference only: the pose residual shrunk (training/calibrate.py)
+    gains: Gains | None = None  # inference only: per-frame gains in place of the three above
 
     @classmethod
     def of(cls, cfg: object) -> FrameConfig:
@@ -197,6 +238,8 @@ class Prepared:
     last_pose: np.ndarray  # (B, 1, 48): the last observed pose, model frame (the hip's is 0)
     ramp: np.ndarray | None  # (N,) the residual's scale per output frame; None: 1 everywhere
     pose_scale: float = 1.0  # the calibrated shrinkage of the pose residual (inference only)
+    gains: Gains | None = None  # per-frame gains (inference only) and the velocities they weigh
+    velocities: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # v_pose, v_hip, v_last
 
 
 def ramp(frames: int, n_out: int) -> np.ndarray | None:
@@ -219,6 +262,13 @@ def prepare(
         factors = bone_factors(pose, stats.bone_lengths)
         pose = scale_pose(pose, factors)
     dp, dt = priors(pose, traj, fc, n_out)
+    velocities = None
+    if fc.gains is not None:
+        if len(fc.gains) != n_out:
+            raise ValueError(f"gains have {len(fc.gains)} frames, the model predicts {n_out}")
+        velocities = (slope(pose, fc.pose_prior_frames), slope(traj, fc.prior_frames), slope(traj, 2))
+        for v in velocities[1:]:
+            v[:, 2] = 0.0  # the ground plane only, as the prior's
     prep = Prepared(
         origin,
         cs,
@@ -228,12 +278,16 @@ def prepare(
         pose[:, -1:].copy(),
         ramp(fc.residual_ramp, n_out),
         fc.pose_residual_scale,
+        fc.gains,
+        velocities,
     )
     return prep, *normalise(pose, traj, stats)
 
 
 def targets(future: np.ndarray, prep: Prepared, stats: Stats) -> tuple[np.ndarray, np.ndarray]:
     """World future (B, N, 17, 3) -> the normalised targets of the network (training)."""
+    if prep.gains is not None:
+        raise ValueError("gains are fitted after training: train without them")
     pose, traj = to_model(future, prep.origin, prep.cs)
     if prep.factors is not None:
         pose = scale_pose(pose, prep.factors)
@@ -248,11 +302,18 @@ def targets(future: np.ndarray, prep: Prepared, stats: Stats) -> tuple[np.ndarra
 def finish(pose: np.ndarray, traj: np.ndarray, prep: Prepared, stats: Stats) -> np.ndarray:
     """Normalised network output (B, N, 48), (B, N, 3) -> world joints (B, N, 17, 3)."""
     p, t = denormalise(pose, traj, stats)
-    if prep.ramp is not None or prep.pose_scale != 1.0:
-        r = (np.ones(pose.shape[1]) if prep.ramp is None else prep.ramp)[None, :, None]
-        p = prep.last_pose + (prep.pose_scale * r) * (p - prep.last_pose)
-        t = r * t
-    p, t = p + prep.pose_scale * prep.prior_pose, t + prep.prior_traj
+    if prep.gains is not None and prep.velocities is not None:
+        g, (v_pose, v_hip, v_last) = prep.gains, prep.velocities
+        p = prep.last_pose + g.column("pose_residual") * (p - prep.last_pose)
+        p = p + g.column("pose_prior") * v_pose[:, None]
+        t = g.column("hip_residual") * t + g.column("hip_prior") * v_hip[:, None]
+        t = t + g.column("hip_last") * v_last[:, None]
+    else:
+        if prep.ramp is not None or prep.pose_scale != 1.0:
+            r = (np.ones(pose.shape[1]) if prep.ramp is None else prep.ramp)[None, :, None]
+            p = prep.last_pose + (prep.pose_scale * r) * (p - prep.last_pose)
+            t = r * t
+        p, t = p + prep.pose_scale * prep.prior_pose, t + prep.prior_traj
     if prep.factors is not None:
         p = scale_pose(p, 1.0 / prep.factors)
     return to_world(p, t, prep.origin, prep.cs)

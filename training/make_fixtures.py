@@ -19,6 +19,7 @@ import numpy as np
 from safetensors.numpy import save_file
 
 from training.export import save
+from training.frame import Gains
 from training.model import PAPER, SMALL, Config
 from training.reference import predict_world, random_history, random_model, random_stats
 
@@ -53,6 +54,18 @@ FRAME_PRIORS: dict[str, object] = {
     "pose_residual_scale": 0.7,
 }
 
+# Calibrated per-frame gains (training/calibrate.py) over canonical bones and both priors: smooth,
+# in the fitted gains' ranges, none of them trivial.
+_K = np.arange(1.0, 21.0)
+GAINS = Gains(
+    pose_residual=0.1 + 0.02 * _K,
+    pose_prior=0.9 - 0.01 * _K,
+    hip_residual=np.minimum(1.0, 0.15 * _K),
+    hip_prior=0.75 * _K - 0.5,
+    hip_last=1.0 + 0.2 * _K,
+)
+FRAME_GAINS: dict[str, object] = {**FRAME_PRIORS, "gains": GAINS}
+
 VARIANTS: dict[str, dict[str, object]] = {
     "full": {},
     "no_shared_attention": {"shared_attention": "none", **ONE_LAYER},
@@ -61,6 +74,7 @@ VARIANTS: dict[str, dict[str, object]] = {
     "post_norm": {"norm": "post", "enc_layers": 2, "dec_layers": 2},
     "no_canonical_frame": {"canonical_frame": False, **ONE_LAYER},
     "frame_priors": {**FRAME_PRIORS, **ONE_LAYER},
+    "frame_gains": {**FRAME_GAINS, **ONE_LAYER},
 }
 
 

@@ -29,7 +29,7 @@ from typing import Literal, Self
 import torch
 from torch import Tensor, nn
 
-from training.frame import FrameConfig
+from training.frame import FrameConfig, Gains
 
 SharedAttention = Literal["pose_to_traj", "traj_to_pose", "none"]
 Norm = Literal["pre", "post"]
@@ -39,7 +39,10 @@ class JsonConfig:
     """JSON round trip and `replace` for the frozen config dataclasses (stored in weights files)."""
 
     def to_json(self) -> str:
-        return json.dumps(dataclasses.asdict(self), sort_keys=True)  # type: ignore[call-overload]
+        d = dataclasses.asdict(self)  # type: ignore[call-overload]
+        if d.get("gains", ()) is None:
+            del d["gains"]  # uncalibrated files keep the schema they had before gains existed
+        return json.dumps(d, sort_keys=True)
 
     @classmethod
     def from_json(cls, text: str) -> Self:
@@ -62,6 +65,14 @@ def check_frame_fields(cfg: object) -> None:
         raise ValueError(f"pose_residual_scale must be in [0, 1], got {cfg.pose_residual_scale}")  # type: ignore[attr-defined]
     if not 0 <= cfg.residual_ramp <= cfg.n_out:  # type: ignore[attr-defined]
         raise ValueError(f"residual_ramp must be in 0..n_out, got {cfg.residual_ramp}")  # type: ignore[attr-defined]
+    gains = Gains.coerce(cfg.gains)  # type: ignore[attr-defined]
+    object.__setattr__(cfg, "gains", gains)  # JSON gives a dict; frozen configs hold a Gains
+    if gains is not None:
+        if len(gains) != cfg.n_out:  # type: ignore[attr-defined]
+            raise ValueError(f"gains need {cfg.n_out} frames, got {len(gains)}")  # type: ignore[attr-defined]
+        for frames in ("prior_frames", "pose_prior_frames"):
+            if not 2 <= getattr(cfg, frames) <= n_in:
+                raise ValueError(f"{frames} must be in 2..n_in with gains, got {getattr(cfg, frames)}")
 
 
 @dataclass(frozen=True)
@@ -95,6 +106,7 @@ class Config(JsonConfig):
     pose_prior_frames: int = FrameConfig.pose_prior_frames
     residual_ramp: int = FrameConfig.residual_ramp
     pose_residual_scale: float = FrameConfig.pose_residual_scale
+    gains: Gains | None = FrameConfig.gains
     pe_alpha: float = 10.0
     pe_beta: float = 500.0
     ln_eps: float = 1e-5

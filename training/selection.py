@@ -8,7 +8,8 @@ zero, constant and fitted velocity and the pose ADE over zero velocity's; with `
 also the "start" ratio, the 0.1 s and 0.5 s errors over the best baseline's) and that score's parts.
 No test recording enters these numbers: the candidates are trained on the `selection` protocol,
 whose validation is the last part of each training recording and people held out whole
-(`training/dataset.py::NEW_BODIES`).
+(`training/dataset.py::NEW_BODIES`). A file calibrated with per-frame gains carries their
+cross-fitted score (`training/calibrate.py`).
 """
 
 from __future__ import annotations
@@ -59,7 +60,11 @@ def rows(paths: list[Path], rescored: dict[str, dict] | None = None) -> list[str
             cells.append(f"{hip_pose} / {start}" if q else "-")
         command = info.get("command", "?").replace("python -m training.train ", "")
         cal = info.get("calibration")
-        if cal:
+        if cal and "gains" in cal:
+            command = (
+                f"{command}; then per-frame gains (training/calibrate.py --gains, smooth {cal['smooth']})"
+            )
+        elif cal:
             command = (
                 f"{command}; then pose_residual_scale {cal['pose_residual_scale']} (training/calibrate.py)"
             )

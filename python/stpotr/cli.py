@@ -20,8 +20,8 @@ def evaluate_recording(
     predictor: Predictor, name: str, batch: int = 256
 ) -> dict[str, dict[str, dict[str, float]]]:
     """Every 10 Hz phase, every window (stride 1): the model against the baselines of
-    `stpotr.metrics` (the damped one with the parameters stored in the weights, fitted on their
-    training data), on all windows and on the walking ones."""
+    `stpotr.metrics` (the damped one and the velocity blend with the parameters stored in the
+    weights, fitted on their training / validation data), on all windows and on the walking ones."""
     from . import data
 
     n_in, n_out = predictor.n_in, predictor.n_out
@@ -29,8 +29,9 @@ def evaluate_recording(
     if len(x) == 0:
         raise ValueError(f"{name} is shorter than one {n_in + n_out}-frame window at 10 Hz")
     pred = np.concatenate([predictor.predict(x[i : i + batch]).joints for i in range(0, len(x), batch)])
-    damped = json.loads(predictor.metadata.get("training", "{}")).get("damped_baseline")
-    methods = {"stpotr": pred, **metrics.baselines(x, n_out, damped)}
+    training = json.loads(predictor.metadata.get("training", "{}"))
+    blend = training.get("velocity_blend", {}).get("gains")
+    methods = {"stpotr": pred, **metrics.baselines(x, n_out, training.get("damped_baseline"), blend)}
     out: dict[str, dict[str, dict[str, float]]] = {}
     for slice_name, keep in metrics.slices(x).items():
         if keep.any():

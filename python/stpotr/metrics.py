@@ -86,13 +86,43 @@ def damped_velocity(
 
 
 DAMPED = "damped velocity (fitted)"
+BLEND = "velocity blend (fitted)"
+BLEND_TERMS = ("pose_last", "pose_fit", "hip_last", "hip_fit")
+
+
+def velocity_blend(history: np.ndarray, n_out: int, **gains: Any) -> np.ndarray:
+    """The last observed frame moved on by per-output-frame weighted velocities (`BLEND_TERMS`,
+    each (n_out,) frames of velocity): the hip-relative pose's and the hip's (ground plane), each
+    over the last observed interval (`*_last`, constant velocity's) and by least squares over all
+    observed frames (`*_fit`). Zero, constant and fitted velocity are special cases; the weights,
+    fitted on validation data like the model's own gains (`training/calibrate.py`), make it the
+    strongest linear extrapolation of the history."""
+    if set(gains) != set(BLEND_TERMS):
+        raise ValueError(f"velocity_blend needs the gains {BLEND_TERMS}, got {sorted(gains)}")
+    out = np.repeat(history[..., -1:, :, :], n_out, axis=-3)
+    for name in BLEND_TERMS:
+        g = np.asarray(gains[name], dtype=np.float64)
+        if g.shape != (n_out,):
+            raise ValueError(f"gains {name!r} must have {n_out} values, got shape {g.shape}")
+        v = slope(history, 2 if name.endswith("_last") else history.shape[-3])[..., None, :, :]
+        if name.startswith("hip"):
+            step = np.repeat(v[..., :1, :], v.shape[-2], axis=-2)  # every joint moves with the hip
+            step[..., 2] = 0.0
+        else:
+            step = v - v[..., :1, :]
+        out = out + g.reshape(-1, 1, 1) * step
+    return np.asarray(out)
 
 
 def baselines(
-    history: np.ndarray, n_out: int = 20, damped: dict[str, Any] | None = None
+    history: np.ndarray,
+    n_out: int = 20,
+    damped: dict[str, Any] | None = None,
+    blend: dict[str, Any] | None = None,
 ) -> dict[str, np.ndarray]:
     """The simple predictors every table holds: zero, constant (last interval) and fitted velocity,
-    and, given its fitted parameters (`damped_velocity`'s keywords), the damped velocity."""
+    and, given their fitted parameters, the damped velocity (`damped_velocity`'s keywords) and
+    the velocity blend (`velocity_blend`'s gains)."""
     out = {
         "zero velocity": zero_velocity(history, n_out),
         "constant velocity": constant_velocity(history, n_out),
@@ -100,6 +130,8 @@ def baselines(
     }
     if damped:
         out[DAMPED] = damped_velocity(history, n_out, **damped)
+    if blend:
+        out[BLEND] = velocity_blend(history, n_out, **blend)
     return out
 
 
@@ -108,6 +140,8 @@ BASELINE_SOURCES = {
     "constant velocity": "every joint keeps the velocity of the last observed interval",
     "fitted velocity": "every joint keeps its least-squares velocity over the 5 observed frames",
     DAMPED: "hip and pose velocities damped per frame, decays and fit lengths fitted on the training data",
+    BLEND: "per output frame, weighted last-interval and least-squares velocities of hip and pose,"
+    " the weights fitted on validation data like the model's gains",
 }
 
 
