@@ -111,27 +111,23 @@ $E --protocol cross_dataset --skeletons stpotr --model stpotr=bundled \
   --model "mlp=runs/bundled/mlp.safetensors" --noise-study --bone-study
 $E --protocol permissive --skeletons stpotr --model stpotr=bundled --model "mlp=runs/bundled/mlp.safetensors"
 
-# --- 4. LAFAN1 in-domain: the new recipe with LAFAN1 `test` in training, and the user's path ----
+# --- 4. LAFAN1 in-domain: the chosen recipe with LAFAN1 `test` in training, and the user's path ----
 T=runs/lafan1
 mkdir -p $T
-# Measured with the previous recipe (R4, before the anchored selection): kept as it was run.
-RECIPE_R4="--config small --steps 4000 --speeds 0.6,0.8,1.0,1.25 --bone-scale 0.15 --turn 0.5 --threads 1 \
-  --walks 30 --swap 0.5 --set $TRAJ $RAMP"
-IN="--data lafan1_in_domain ${RECIPE_R4#--config small}"
-train $T/small_recipe.safetensors --config small $IN
-train $T/mlp_recipe.safetensors --model mlp $IN
-for m in small_recipe mlp_recipe; do
-  [ -f $T/${m}_cal.safetensors ] || python -m training.calibrate $T/$m.safetensors \
-    --data lafan1_in_domain --out $T/${m}_cal.safetensors
+IN="--data lafan1_in_domain ${RECIPE#--config small}"
+train $T/small_r4a.safetensors --config small $IN
+train $T/mlp_r4a.safetensors --model mlp $IN
+for m in small_r4a mlp_r4a; do
+  [ -f $T/${m}_gains.safetensors ] || python -m training.calibrate $T/$m.safetensors \
+    --data lafan1_in_domain --gains --out $T/${m}_gains.safetensors
 done
-# Fine-tuning the bundled default on one's own recordings (here LAFAN1 `test`, as a user would);
-# the committed row was fine-tuned from the previous default (R4 recipe): rerun, it starts from today's.
+# Fine-tuning the bundled default on one's own recordings (here LAFAN1 `test`, as a user would).
 LAFAN_TEST="${STPOTR_DATA:-$HOME/.cache/stpotr}/bvhtools-1.6.0/testBvhFiles/test.bvh"
-train $T/bundled_finetuned.safetensors --data "user:$LAFAN_TEST" --init bundled --steps 1500 \
+train $T/bundled_r4a_finetuned.safetensors --data "user:$LAFAN_TEST" --init bundled --steps 1500 \
   --warmup 100 --lr 2e-4 --threads 1 --walks 0 --swap 0.5 --turn 0.5
 $E --protocol lafan1_in_domain --skeletons stpotr \
-  --model "stpotr=$T/small_recipe_cal.safetensors" --model "mlp=$T/mlp_recipe_cal.safetensors" \
-  --model "stpotr fine-tuned from the bundled default=$T/bundled_finetuned.safetensors" \
+  --model "stpotr=$T/small_r4a_gains.safetensors" --model "mlp=$T/mlp_r4a_gains.safetensors" \
+  --model "stpotr fine-tuned from the bundled default=$T/bundled_r4a_finetuned.safetensors" \
   --model "stpotr bundled (never saw LAFAN1)=bundled"
 
 if [ -n "${STPOTR_H36M:-}" ]; then

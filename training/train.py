@@ -17,6 +17,7 @@ DDP averages the gradients, so the run matches a single process up to BatchNorm 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import shlex
@@ -400,7 +401,9 @@ def main(argv: list[str] | None = None) -> None:
     if args.fit_decay:
         fit = baselines.fit_damped(data.train_x, data.train_y, cfg.prior_frames)
         cfg = cfg.replace(pose_prior_decay=fit["pose_decay"], traj_prior_decay=fit["traj_decay"])
-    fc = frame.FrameConfig.of(cfg)
+    # The targets never see calibrated gains (inference only): fine-tuning a calibrated model trains
+    # its network as it was trained, and the gains stay in its config for validation and export.
+    fc = dataclasses.replace(frame.FrameConfig.of(cfg), gains=None)
     # Fine-tuning keeps the statistics the weights were trained with (the network's units).
     stats = init[1] if init else frame.compute_stats(data.train_x, data.train_y, fc)
     device = f"cuda:{torch.cuda.current_device()}" if torch.cuda.is_available() else "cpu"
