@@ -134,12 +134,81 @@ def _demo_studies(args: argparse.Namespace, predictor: Predictor) -> list[tuple[
 DEMO_OUT = "stpotr-demo"
 
 
+def cmd_demo_real(args: argparse.Namespace, predictor: Predictor) -> int:
+    """`stpotr demo --real`: follow-ahead on people's own paths (`stpotr.real_paths`)."""
+    from pathlib import Path
+
+    from . import real_paths, viz
+
+    studies = real_paths.run(predictor, seed=args.seed)
+    out_dir = Path(args.out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    first = studies[0].study
+    sources = [sc.source for sc in first.scenarios.values()]
+    model_name = "the bundled default" if args.weights is None else f"`{args.weights}`"
+    md = [
+        "# Follow-ahead on people's own paths (`stpotr demo --real`)",
+        "",
+        f"Made by `stpotr demo` (command line: `{' '.join(sys.argv[1:]) or 'demo --real'}`).",
+        "",
+        f"Model: {model_name}. {len(sources)} episodes of {real_paths.EPISODE_S:g} s of control, each "
+        "a recording's own path at 1x, unbent, where the hip walks (>= 0.5 m/s over 1 s) at least "
+        f"half the time (`stpotr.real_paths.episodes_from`): {'; '.join(sources)}. Four robot starts "
+        f"each. Robot: {first.config.limits} (`real_paths.FAST_BASE`, a base that keeps up with a "
+        f"brisk walker). Planner: {first.config.planner}. Observation noise: Gaussian per coordinate, "
+        "one draw per episode shared by every method. Methods: `stpotr`, `no-prediction` (LBGP's "
+        "naive baseline), `constant-velocity`, `fitted-velocity` (least squares over the 5 observed "
+        "frames), `oracle` (the true future).",
+        "",
+        "## Totals",
+        "",
+        real_paths.totals_table(studies),
+        "",
+        "## Where the reward is lost (`real_paths.loss_split`)",
+        "",
+        "The ideal: the true future executed perfectly (the robot at every step exactly where the "
+        "goal made 1.9 s earlier put it). Through the planner: the oracle's goals through the "
+        "planner lose the planner's share; STPOTR's through the same planner lose the prediction's "
+        "share on top. Executed literally: STPOTR's goals with a perfect tracker. Steps from the "
+        "20th of every episode on (the first a perfect robot can reach); sums over episodes and "
+        "starts.",
+        "",
+        real_paths.split_table(studies),
+        "",
+    ]
+    for rs in studies:
+        md += [f"### per recording, noise {rs.noise * 100:g} cm", "", real_paths.by_recording(rs.study), ""]
+    payload = {"model": "bundled (small.safetensors)" if args.weights is None else str(args.weights)}
+    payload["studies"] = [real_paths.study_json(rs) for rs in studies]  # type: ignore[assignment]
+    have = viz.available()
+    drawn = real_paths.drawable(first)
+    if have["png"] and not args.no_png and drawn.episodes:
+        png = viz.plot_study(drawn, out_dir / "follow_real_topview.png")
+        md += [
+            "Top view of the permissive episodes without noise (LAFAN1's stay undrawn):",
+            "",
+            f"![real]({png.name})",
+            "",
+        ]
+        print(f"wrote {png}")
+    (out_dir / "follow_real.md").write_text("\n".join(md) + "\n")
+    (out_dir / "follow_real.json").write_text(json.dumps(payload, indent=1, default=str) + "\n")
+    print("\n".join(md[md.index("## Totals") : md.index("## Totals") + 3]))
+    print(f"wrote {out_dir / 'follow_real.md'} and {out_dir / 'follow_real.json'}")
+    rrd_path = out_dir / "follow_real.rrd" if args.rrd is None else args.rrd
+    if rrd_path and have["rrd"] and drawn.episodes:
+        print(f"wrote {viz.write_rrd(drawn, rrd_path)} (open with: rerun {rrd_path})")
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from . import sim, viz
 
     predictor = Predictor.load(args.weights, threads=args.threads)
+    if args.real:
+        return cmd_demo_real(args, predictor)
     studies = _demo_studies(args, predictor)
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -241,6 +310,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     d.add_argument("--rrd", default=None, help="rerun recording path (default: OUT/follow.rrd; '' for none)")
     d.add_argument("--no-png", action="store_true")
     d.add_argument("--quick", action="store_true", help="only the main follow-ahead table")
+    d.add_argument(
+        "--real",
+        action="store_true",
+        help="people's own recorded paths at 1x (both LAFAN1 takes and the held-out permissive walk), "
+        "a fast base, 0 / 1 / 3 cm noise: follow_real.md / .json",
+    )
     d.set_defaults(func=cmd_demo)
     r = sub.add_parser(
         "ros",

@@ -37,6 +37,7 @@ START_BEARING = {"front": 0.0, "left": 90.0, "behind": 180.0, "right": -90.0}
 COLLISION_DISTANCE = 0.3  # m, SPEC section 5
 END_DISTANCE = 5.0  # m: the episode ends when the robot is farther than this
 COLLISION_PENALTY = -0.5
+NEAR_MISS_DISTANCE = 0.5  # m: closer than this is a near miss (reported, not penalised)
 
 Array = npt.NDArray[np.float64]
 T = TypeVar("T")
@@ -242,13 +243,17 @@ def predictions(
         from .metrics import constant_velocity
 
         return np.asarray(constant_velocity(hist, n_out), dtype=np.float64)
+    if method == "fitted-velocity":
+        from .metrics import fitted_velocity
+
+        return np.asarray(fitted_velocity(hist, n_out), dtype=np.float64)
     if method == "stpotr":
         if predictor is None:
             raise ValueError("method 'stpotr' needs a predictor")
         return np.concatenate(
             [predictor.predict(hist[i : i + batch]).joints for i in range(0, len(hist), batch)]
         )
-    raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    raise ValueError(f"method must be one of {(*METHODS, 'fitted-velocity')}, got {method!r}")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -290,6 +295,7 @@ class Episode:
     rewards: list[float] = field(default_factory=list)
     distance: list[float] = field(default_factory=list)
     bearing: list[float] = field(default_factory=list)  # deg, from the wanted bearing
+    behind: list[bool] = field(default_factory=list)  # the robot behind the human's shoulders' line
     robot: list[tuple[float, float, float]] = field(default_factory=list)
     human: list[tuple[float, float, float]] = field(default_factory=list)  # x, y, heading
     goals: list[tuple[float, float, float]] = field(default_factory=list)
@@ -317,6 +323,10 @@ class Episode:
             "min_distance": float(d.min()) if len(d) else math.nan,
             "collisions": float(self.collided),
             "infeasible_steps": float(self.infeasible_steps),
+            "near_misses": float(np.sum(d < NEAR_MISS_DISTANCE)) if len(d) else 0.0,
+            "behind": float(np.mean(self.behind)) if self.behind else 0.0,
+            **{f"distance_p{q}": float(np.percentile(d, q)) if len(d) else math.nan for q in (10, 50, 90)},
+            **{f"bearing_abs_p{q}": float(np.percentile(b, q)) if len(b) else math.nan for q in (50, 90)},
         }
 
 
@@ -338,6 +348,32 @@ def start_state(human_xy: Array, heading: float, start: str, distance: float) ->
     return follow.RobotState(
         float(human_xy[0] + distance * math.cos(a)), float(human_xy[1] + distance * math.sin(a)), heading
     )
+
+
+def goal_at(
+    cfg: SimConfig,
+    observed: Array,
+    predicted: Array | None,
+    n: int,
+    t: int,
+    n_in: int,
+    previous_heading: float | None,
+) -> tuple[follow.Goal, Array]:
+    """The goal of control step ``n`` (frame ``t``) and the human positions the planner avoids."""
+    kw: dict[str, Any] = dict(
+        distance=cfg.distance,
+        mode=cfg.mode,
+        speed_gain=cfg.speed_gain,
+        min_distance=cfg.min_distance,
+        max_distance=cfg.max_distance,
+        previous_heading=previous_heading,
+    )
+    if predicted is None:
+        # LBGP's naive baseline: the goal ahead of the human as seen now, the human standing still.
+        seen = observed[t - n_in + 1 : t + 1]
+        return follow.goal_pose(seen, frame=-1, step_offset=1 - n_in, **kw), seen[-1:, 0, :2]
+    goal = follow.goal_pose(predicted[n], frame=cfg.goal_frame, **kw)
+    return goal, predicted[n][:, 0, :2]
 
 
 def run_episode(
@@ -363,28 +399,10 @@ def run_episode(
     cmd = follow.Command()
     prev_heading: float | None = None
     offset = cfg.bearing_offset_deg()
-    goal_kw: dict[str, Any] = dict(
-        distance=cfg.distance,
-        mode=cfg.mode,
-        speed_gain=cfg.speed_gain,
-        min_distance=cfg.min_distance,
-        max_distance=cfg.max_distance,
-    )
     ep.robot.append(state.as_tuple())
     ep.human.append((float(truth[t0, 0, 0]), float(truth[t0, 0, 1]), float(headings[t0])))
     for n, t in enumerate(steps):
-        seen = observed[t - n_in + 1 : t + 1]
-        if predicted is None:
-            # LBGP's naive baseline: the goal ahead of the human as seen now, the human standing still.
-            goal = follow.goal_pose(
-                seen, frame=-1, previous_heading=prev_heading, step_offset=1 - n_in, **goal_kw
-            )
-            humans: Array = seen[-1:, 0, :2]
-        else:
-            goal = follow.goal_pose(
-                predicted[n], frame=cfg.goal_frame, previous_heading=prev_heading, **goal_kw
-            )
-            humans = predicted[n][:, 0, :2]
+        goal, humans = goal_at(cfg, observed, predicted, n, t, n_in, prev_heading)
         prev_heading = goal.theta
         plan = planner.plan(state, humans, goal, previous=cmd)
         ep.infeasible_steps += not plan.feasible
@@ -397,6 +415,7 @@ def run_episode(
         ep.rewards.append(lbgp_reward(d, bearing))
         ep.distance.append(d)
         ep.bearing.append(bearing)
+        ep.behind.append(dx * math.cos(hh) + dy * math.sin(hh) < 0.0)  # behind the shoulders' line
         ep.robot.append(state.as_tuple())
         ep.human.append((hx, hy, hh))
         ep.goals.append(goal.as_tuple())
@@ -456,6 +475,8 @@ class Study:
                 "bearing_abs_mean": float(np.mean([x["bearing_abs_mean"] for x in s])),
                 "time_in_zone": float(np.mean([x["time_in_zone"] for x in s])),
                 "infeasible_steps": float(sum(x["infeasible_steps"] for x in s)),
+                "near_misses": float(sum(x["near_misses"] for x in s)),
+                "behind": float(np.mean([x["behind"] for x in s])),
             }
         return out
 
@@ -577,6 +598,7 @@ __all__ = [
     "Study",
     "control_steps",
     "episode_details",
+    "goal_at",
     "in_zone",
     "lbgp_reward",
     "markdown_table",

@@ -1,0 +1,76 @@
+"""Follow-ahead on recorded paths (`stpotr.real_paths`): episodes, metrics and the loss split."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+import stpotr
+from stpotr import real_paths, sim
+from training.dataset import synthetic_walk
+
+
+def straight_walk(speed: float, seconds: float = 6.0) -> np.ndarray:
+    """A rigid body walking along +x at `speed` m/s, 10 Hz."""
+    rng = np.random.default_rng(0)
+    body = rng.normal(0, 0.2, (17, 3)) + np.array([0.0, 0.0, 1.0])
+    body[1], body[4] = body[0] + [0.0, -0.1, 0.0], body[0] + [0.0, 0.1, 0.0]  # right, left hip
+    t = np.arange(round(seconds * 10)) / 10.0
+    return body[None] + np.stack([speed * t, 0 * t, 0 * t], -1)[:, None, :]
+
+
+def test_walking_share_counts_the_frames_that_walk() -> None:
+    assert real_paths.walking_share(straight_walk(1.0)) == 1.0
+    assert real_paths.walking_share(straight_walk(0.2)) == 0.0
+    half = np.concatenate([straight_walk(0.0, 3.0), straight_walk(1.0, 3.0)])
+    assert 0.3 < real_paths.walking_share(half) < 0.6
+
+
+@pytest.fixture(scope="module")
+def study() -> sim.Study:
+    walk = sim.synthetic_scenario(synthetic_walk(np.random.default_rng(4), 8.0), "synthetic#0")
+    cfg = replace(sim.SimConfig(), limits=real_paths.FAST_BASE)
+    return sim.run_study(
+        [walk], real_paths.METHODS, ("front", "left"), cfg, stpotr.Predictor.load(), show_progress=False
+    )
+
+
+def test_a_perfect_robot_on_the_true_future_earns_the_most_reward(study: sim.Study) -> None:
+    scenario = next(iter(study.scenarios.values()))
+    ideal, steps = real_paths.perfect_tracking_reward(scenario, "oracle", study, 19)
+    assert steps == len(sim.control_steps(len(scenario.joints))) - 19
+    # Always 1.5 m ahead, on the heading: the reward's maximum (1 per step) but where the
+    # walker's heading turns between the goal's making and now.
+    assert ideal > 0.9 * steps
+    literal, _ = real_paths.perfect_tracking_reward(scenario, "constant-velocity", study, 19)
+    assert literal < ideal
+
+
+def test_the_loss_split_adds_up(study: sim.Study) -> None:
+    s = real_paths.loss_split(study)
+    assert s["planner_loss"] + s["prediction_loss_through_planner"] == pytest.approx(s["ideal"] - s["stpotr"])
+    assert s["prediction_loss_literally"] == pytest.approx(s["ideal"] - s["stpotr_executed_literally"])
+    # Each planner episode's reward from step 19 on, summed: the split's STPOTR total.
+    eps = [e for e in study.episodes if e.method == "stpotr"]
+    assert s["stpotr"] == pytest.approx(
+        sum(sum(e.rewards[19:]) + (sim.COLLISION_PENALTY if e.collided else 0.0) for e in eps)
+    )
+
+
+def test_episode_metrics_and_what_may_be_drawn(study: sim.Study) -> None:
+    for e in study.episodes:
+        s = e.summary()
+        assert s["distance_p10"] <= s["distance_p50"] <= s["distance_p90"]
+        assert 0.0 <= s["behind"] <= 1.0 and s["near_misses"] == float(np.sum(np.asarray(e.distance) < 0.5))
+        assert len(e.behind) == len(e.distance)
+    assert real_paths.drawable(study).episodes == []  # "synthetic" is not a permissive recording
+    renamed = replace(study, scenarios={"deepmimic/x#0": next(iter(study.scenarios.values()))})
+    renamed = replace(renamed, episodes=[replace(e, scenario="deepmimic/x#0") for e in study.episodes])
+    assert len(real_paths.drawable(renamed).episodes) == len(study.episodes)
+
+
+def test_the_real_study_needs_walking() -> None:
+    with pytest.raises(ValueError, match="no episode"):
+        real_paths.run(stpotr.Predictor.load(), recordings=(), noises=(0.0,))
