@@ -8,6 +8,7 @@ import dataclasses
 import json
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -134,23 +135,25 @@ def _demo_studies(args: argparse.Namespace, predictor: Predictor) -> list[tuple[
 DEMO_OUT = "stpotr-demo"
 
 
+def _demo_header(args: argparse.Namespace, title: str) -> tuple[Path, str, list[str]]:
+    """The output folder (made), the model's name and the Markdown title lines of a demo file."""
+    out_dir = Path(args.out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    model_name = "the bundled default" if args.weights is None else f"`{args.weights}`"
+    line = " ".join(sys.argv[1:]) or "demo"
+    return out_dir, model_name, [f"# {title}", "", f"Made by `stpotr demo` (command line: `{line}`).", ""]
+
+
 def cmd_demo_real(args: argparse.Namespace, predictor: Predictor) -> int:
     """`stpotr demo --real`: follow-ahead on people's own paths (`stpotr.real_paths`)."""
-    from pathlib import Path
 
     from . import real_paths, viz
 
     studies = real_paths.run(predictor, seed=args.seed)
-    out_dir = Path(args.out)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir, model_name, md = _demo_header(args, "Follow-ahead on people's own paths (`stpotr demo --real`)")
     first = studies[0].study
     sources = [sc.source for sc in first.scenarios.values()]
-    model_name = "the bundled default" if args.weights is None else f"`{args.weights}`"
-    md = [
-        "# Follow-ahead on people's own paths (`stpotr demo --real`)",
-        "",
-        f"Made by `stpotr demo` (command line: `{' '.join(sys.argv[1:]) or 'demo --real'}`).",
-        "",
+    md += [
         f"Model: {model_name}. {len(sources)} episodes of {real_paths.EPISODE_S:g} s of control, each "
         "a recording's own path at 1x, unbent, where the hip walks (>= 0.5 m/s over 1 s) at least "
         f"half the time (`stpotr.real_paths.episodes_from`): {'; '.join(sources)}. Four robot starts "
@@ -202,7 +205,6 @@ def cmd_demo_real(args: argparse.Namespace, predictor: Predictor) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from pathlib import Path
 
     from . import sim, viz
 
@@ -210,17 +212,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if args.real:
         return cmd_demo_real(args, predictor)
     studies = _demo_studies(args, predictor)
-    out_dir = Path(args.out)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir, model_name, md = _demo_header(args, "Follow-ahead in closed loop (`stpotr demo`)")
     have = viz.available()
     first = studies[0][1]
     scenario_sources = sorted({s.source for s in first.scenarios.values()})
-    model_name = "the bundled default" if args.weights is None else f"`{args.weights}`"
-    md = [
-        "# Follow-ahead in closed loop (`stpotr demo`)",
-        "",
-        f"Made by `stpotr demo` (command line: `{' '.join(sys.argv[1:]) or 'demo'}`).",
-        "",
+    md += [
         f"Model: {model_name}. Human: {'; '.join(scenario_sources)}. Pose-estimator noise: "
         f"{args.noise} m (Gaussian, per coordinate, the same draw for every method; the second table "
         f"has none). Robot: {first.config.limits}. Planner: {first.config.planner}.",
