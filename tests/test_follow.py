@@ -227,3 +227,17 @@ def test_integers_beyond_64_bits_and_bools_are_refused_by_name_or_value() -> Non
             make()
     with pytest.raises(TypeError, match="horizon"):
         follow.PlannerConfig(horizon=True)
+
+
+def test_goal_config_places_the_goal_as_goal_pose_does_on_its_own_frame() -> None:
+    rng = np.random.default_rng(5)
+    joints = rng.normal(0, 0.3, (20, 17, 3)) + np.linspace(0, 2, 20)[:, None, None] * np.array([1.0, 0, 0])
+    cfg = follow.GoalConfig(1.2, "beside-left", frame=7, speed_gain=0.5, max_distance=3.0)
+    got = cfg.goal(joints, 0.3)
+    want = follow.goal_pose(
+        joints, 1.2, "beside-left", frame=7, speed_gain=0.5, max_distance=3.0, previous_heading=0.3
+    )
+    assert got == want and got.frame == 7 and got.step == 8
+    assert cfg.goal(joints, step_offset=-4).step == 3
+    with pytest.raises(ValueError, match="frame"):
+        follow.GoalConfig(frame=30).goal(joints)

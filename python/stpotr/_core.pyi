@@ -172,6 +172,9 @@ class GoalConfig:
     min_hip_width: Final[float]
     min_speed: Final[float]
     dt: Final[float]
+    def goal(
+        self, joints: npt.ArrayLike, previous_heading: float | None = None, *, step_offset: int = ...
+    ) -> Goal: ...
 
 @final
 class Goal:

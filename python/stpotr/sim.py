@@ -279,6 +279,17 @@ class SimConfig:
     limits: follow.RobotLimits = field(default_factory=follow.RobotLimits)
     planner: follow.PlannerConfig = field(default_factory=follow.PlannerConfig)
 
+    def goal_config(self, frame: int) -> follow.GoalConfig:
+        """The core's goal placement with these settings, on predicted frame ``frame``."""
+        return follow.GoalConfig(
+            self.distance,
+            self.mode,
+            frame=frame,
+            speed_gain=self.speed_gain,
+            min_distance=self.min_distance,
+            max_distance=self.max_distance,
+        )
+
     def bearing_offset_deg(self) -> float:
         """The bearing the goal mode wants: the reward measures theta from it."""
         m = self.mode
@@ -360,20 +371,12 @@ def goal_at(
     previous_heading: float | None,
 ) -> tuple[follow.Goal, Array]:
     """The goal of control step ``n`` (frame ``t``) and the human positions the planner avoids."""
-    kw: dict[str, Any] = dict(
-        distance=cfg.distance,
-        mode=cfg.mode,
-        speed_gain=cfg.speed_gain,
-        min_distance=cfg.min_distance,
-        max_distance=cfg.max_distance,
-        previous_heading=previous_heading,
-    )
     if predicted is None:
         # LBGP's naive baseline: the goal ahead of the human as seen now, the human standing still.
         seen = observed[t - n_in + 1 : t + 1]
-        return follow.goal_pose(seen, frame=-1, step_offset=1 - n_in, **kw), seen[-1:, 0, :2]
-    goal = follow.goal_pose(predicted[n], frame=cfg.goal_frame, **kw)
-    return goal, predicted[n][:, 0, :2]
+        goal = cfg.goal_config(-1).goal(seen, previous_heading, step_offset=1 - n_in)
+        return goal, seen[-1:, 0, :2]
+    return cfg.goal_config(cfg.goal_frame).goal(predicted[n], previous_heading), predicted[n][:, 0, :2]
 
 
 def run_episode(

@@ -640,24 +640,39 @@ fn goal_pose(
         min_speed,
         dt,
     )?;
-    let frames = frames_from(&real_array(joints, "joints")?, "joints")?;
-    let mut cfg = config.inner;
-    cfg.frame = Some(py_index(config.frame, frames.len(), "frame")?);
-    let g = follow::goal::goal_pose(&frames, &cfg, previous_heading).map_err(follow_err)?;
-    Ok(PyGoal {
-        x: g.position.x,
-        y: g.position.y,
-        theta: g.theta,
-        human_x: g.human.x,
-        human_y: g.human.y,
-        speed: g.speed,
-        distance: g.distance,
-        frame: g.frame,
-        step: (g.frame as i64)
-            .checked_add(step_offset.0)
-            .ok_or_else(|| PyValueError::new_err("step_offset is out of range"))?,
-        heading_source: source_name(g.heading_source),
-    })
+    config.goal(joints, previous_heading, step_offset)
+}
+
+#[pymethods]
+impl PyGoalConfig {
+    /// The goal pose around the human of `joints[self.frame]` (`goal_pose` with this config's
+    /// fields): what a control loop calls with its prediction every step.
+    #[pyo3(signature = (joints, previous_heading = None, *, step_offset = Int(1)))]
+    fn goal(
+        &self,
+        joints: &Bound<'_, PyAny>,
+        previous_heading: Option<f64>,
+        step_offset: Int,
+    ) -> PyResult<PyGoal> {
+        let frames = frames_from(&real_array(joints, "joints")?, "joints")?;
+        let mut cfg = self.inner;
+        cfg.frame = Some(py_index(self.frame, frames.len(), "frame")?);
+        let g = follow::goal::goal_pose(&frames, &cfg, previous_heading).map_err(follow_err)?;
+        Ok(PyGoal {
+            x: g.position.x,
+            y: g.position.y,
+            theta: g.theta,
+            human_x: g.human.x,
+            human_y: g.human.y,
+            speed: g.speed,
+            distance: g.distance,
+            frame: g.frame,
+            step: (g.frame as i64)
+                .checked_add(step_offset.0)
+                .ok_or_else(|| PyValueError::new_err("step_offset is out of range"))?,
+            heading_source: source_name(g.heading_source),
+        })
+    }
 }
 
 // ---------------------------------------------------------------------------------------------

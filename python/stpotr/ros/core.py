@@ -70,16 +70,5 @@ class FollowCore:
         if not self.tracker.ready:
             return None
         p = self.tracker.predict()
-        g = self.goal
-        goal = follow.goal_pose(
-            p.joints,
-            g.distance,
-            g.mode,
-            speed_gain=g.speed_gain,
-            min_distance=g.min_distance,
-            max_distance=g.max_distance,
-            min_hip_width=g.min_hip_width,
-            min_speed=g.min_speed,
-            dt=g.dt,
-        )
+        goal = self.goal.goal(p.joints)
         return Outputs(stamp, stamp + p.times, p.joints, goal)
