@@ -44,6 +44,10 @@ def test_the_core_predicts_once_ready_and_stamps_in_the_future() -> None:
     lost = walker(0.1)
     lost[[0, 1]] = np.nan
     assert core.on_skeleton(100.1, lost) is None and core.refused == 1
+    # A malformed frame is a bug upstream, not a hard frame: it raises and is not counted.
+    with pytest.raises(ValueError, match="shape"):
+        core.on_skeleton(100.2, walker(0.2)[:10])
+    assert core.refused == 1
 
 
 def test_the_core_takes_a_format_through_its_adapter() -> None:

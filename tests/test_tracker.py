@@ -66,8 +66,9 @@ def test_bad_streams_raise_value_errors_that_say_why() -> None:
         tracker.push(1.0, f)
     with pytest.raises(ValueError, match="not finite"):
         tracker.push(float("nan"), f)
-    with pytest.raises(ValueError, match=r"shape \(17, 3\)"):
+    with pytest.raises(ValueError, match=r"shape \(17, 3\)") as bad_shape:
         tracker.push(1.1, f[:16])
+    assert not isinstance(bad_shape.value, stpotr.FrameRefused)  # malformed is not refused
     with pytest.raises(ValueError, match="real numeric"):
         tracker.push(1.1, f.astype(complex))
     with pytest.raises(ValueError, match=r"confidence must have shape \(17,\)"):
@@ -101,12 +102,13 @@ def test_missing_joints_are_filled_and_refusals_are_the_documented_ones() -> Non
     assert np.abs(h[-1, 13] - frames[-1, 13]).max() < 0.15
     hip_gone = frames[-1].copy()
     hip_gone[[0, 1]] = np.nan
-    with pytest.raises(ValueError, match="hip is missing"):
+    with pytest.raises(stpotr.FrameRefused, match="hip is missing"):
         tracker.push(1.0, hip_gone)
     legs_and_arm = frames[-1].copy()
     legs_and_arm[[1, 2, 3, 4, 5, 6, 11, 12, 13]] = np.nan
-    with pytest.raises(ValueError, match="9 joints missing"):
+    with pytest.raises(stpotr.FrameRefused, match="9 joints missing"):
         tracker.push(1.0, legs_and_arm)
+    assert issubclass(stpotr.FrameRefused, ValueError)
 
 
 @settings(max_examples=60, deadline=None)
@@ -119,7 +121,7 @@ def test_any_missing_pattern_predicts_finite_or_is_a_documented_refusal(masks: l
         f[np.asarray(mask)] = np.nan
         try:
             tracker.push(k * DT, f)
-        except ValueError as e:
+        except stpotr.FrameRefused as e:
             assert "hip is missing" in str(e) or "joints missing" in str(e), e
     if tracker.ready:
         assert np.isfinite(tracker.predict().joints).all()

@@ -11,11 +11,20 @@ from typing import TYPE_CHECKING, Any
 __version__ = "0.1.0"
 
 if TYPE_CHECKING:
-    from ._core import WeightsError
+    from ._core import FrameRefused, WeightsError
     from .predictor import Prediction, Predictor, predict
     from .tracker import Tracker, TrackerConfig
 
-__all__ = ["Prediction", "Predictor", "Tracker", "TrackerConfig", "WeightsError", "predict", "__version__"]
+__all__ = [
+    "FrameRefused",
+    "Prediction",
+    "Predictor",
+    "Tracker",
+    "TrackerConfig",
+    "WeightsError",
+    "predict",
+    "__version__",
+]
 
 _LAZY = {
     "Prediction": "predictor",
@@ -24,6 +33,7 @@ _LAZY = {
     "Tracker": "tracker",
     "TrackerConfig": "tracker",
     "WeightsError": "_core",
+    "FrameRefused": "_core",
 }
 
 

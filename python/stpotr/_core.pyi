@@ -12,6 +12,7 @@ __all__ = [
     "Model",
     "Command",
     "DiffDrive",
+    "FrameRefused",
     "Goal",
     "GoalConfig",
     "Plan",
@@ -39,6 +40,10 @@ def kernels() -> str:
 
 class WeightsError(ValueError):
     """The weights file is not a valid stpotr model (truncated, corrupt, or not matching its config)."""
+
+class FrameRefused(ValueError):
+    """A tracker refused a frame it cannot use (the hip lost, too many joints missing, coordinates
+    out of range); the buffer is as it was."""
 
 @final
 class Model:

@@ -12,20 +12,21 @@ the rules): the history is interpolated between the frames around each 0.1 s gri
 extrapolated; a stream at exactly 10 Hz gives the frames themselves, so the same bits as
 ``stpotr.predict`` on them. Timestamps that do not increase raise ``ValueError``; a pause longer
 than ``max_gap`` restarts the buffer (``push`` returns ``Pushed(restarted=True, ...)``). A frame
-whose hip cannot be found, or with more than ``max_missing`` missing joints, is refused with
-``ValueError`` and leaves the buffer as it was.
+whose hip cannot be found, with more than ``max_missing`` missing joints or with coordinates out
+of range is refused with ``stpotr.FrameRefused`` (a ``ValueError``) and leaves the buffer as it
+was; input of the wrong shape or type raises a plain ``ValueError``.
 """
 
 from __future__ import annotations
 
 import numpy.typing as npt
 
-from ._core import Pushed, TrackerConfig
+from ._core import FrameRefused, Pushed, TrackerConfig
 from ._core import Tracker as _CoreTracker
 from .predictor import Prediction, Predictor, default_predictor
 from .skeleton import DT
 
-__all__ = ["Pushed", "Tracker", "TrackerConfig"]
+__all__ = ["FrameRefused", "Pushed", "Tracker", "TrackerConfig"]
 
 
 class Tracker:

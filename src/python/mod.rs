@@ -20,6 +20,13 @@ create_exception!(
     "The weights file is not a valid stpotr model (truncated, corrupt, or not matching its config)."
 );
 
+create_exception!(
+    _core,
+    FrameRefused,
+    PyValueError,
+    "A tracker refused a frame it cannot use (the hip lost, too many joints missing, coordinates out of range); the buffer is as it was."
+);
+
 /// An input error of a slice of the batch, renumbered to the whole batch.
 fn offset_batch(err: Error, offset: usize) -> Error {
     use crate::InputError as E;
@@ -224,6 +231,7 @@ fn core_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyModel>()?;
     m.add_function(wrap_pyfunction!(kernels, m)?)?;
     m.add("WeightsError", m.py().get_type::<WeightsError>())?;
+    m.add("FrameRefused", m.py().get_type::<FrameRefused>())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("MAX_THREADS", crate::pool::MAX_THREADS)?;
     m.add("MAX_COORDINATE", crate::MAX_COORDINATE)?;

@@ -12,7 +12,12 @@ use crate::skeleton::N_JOINTS;
 use crate::tracker::{self, TrackError, FRAME};
 
 fn track_err(err: TrackError) -> PyErr {
-    PyValueError::new_err(err.to_string())
+    match err {
+        TrackError::HipMissing { .. }
+        | TrackError::TooManyMissing { .. }
+        | TrackError::OutOfRange { .. } => super::FrameRefused::new_err(err.to_string()),
+        _ => PyValueError::new_err(err.to_string()),
+    }
 }
 
 const DEFAULT: tracker::TrackerConfig = tracker::TrackerConfig::DEFAULT;

@@ -12,7 +12,7 @@ import numpy.typing as npt
 from .. import follow
 from ..predictor import Predictor
 from ..skeletons import Adapter
-from ..tracker import Tracker, TrackerConfig
+from ..tracker import FrameRefused, Tracker, TrackerConfig
 
 
 @dataclass(frozen=True)
@@ -36,8 +36,9 @@ class FollowCore:
     `on_skeleton(stamp, points, confidence)` takes one frame in the adapter's joint order (or the
     model's 17 joints without an adapter) and returns `Outputs` once the tracker is ready, else
     None. A refused frame (the hip lost, too many joints missing: `stpotr.Tracker`) returns None
-    too and is counted in `refused`; timestamps that go backwards restart the tracker (a bag
-    played again, a clock reset) and are counted in `restarts`.
+    too and is counted in `refused`; a malformed one (wrong shape or type) raises `ValueError`, as
+    it is a bug upstream, not a hard frame; timestamps that go backwards restart the tracker (a
+    bag played again, a clock reset) and are counted in `restarts`.
     """
 
     def __init__(
@@ -64,7 +65,7 @@ class FollowCore:
             self.restarts += 1
         try:
             self.tracker.push(stamp, points, confidence)
-        except ValueError:
+        except FrameRefused:  # a frame the tracker cannot use; a malformed one raises ValueError
             self.refused += 1
             return None
         if not self.tracker.ready:
