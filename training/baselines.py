@@ -21,14 +21,16 @@ import torch
 from torch import Tensor, nn
 
 from stpotr import metrics
-from training.frame import FrameConfig, Gains
+from training.frame import FrameConfig
 from training.model import JsonConfig, check_frame_fields, positional_encoding
 
 Kind = Literal["mlp", "hip_gru"]
 
 
 @dataclass(frozen=True)
-class BaselineConfig(JsonConfig):
+class BaselineConfig(FrameConfig, JsonConfig):
+    """A learned baseline's config; the model-frame fields are `FrameConfig`'s, as STPOTR's."""
+
     kind: Kind = "mlp"
     name: str = "mlp"
     n_in: int = 5
@@ -41,16 +43,6 @@ class BaselineConfig(JsonConfig):
     enc_layers: int = 2
     gru_hidden: int = 128
     dropout: float = 0.1
-    # The model frame (training/frame.py): FrameConfig says what each field does and holds its default.
-    canonical_frame: bool = FrameConfig.canonical_frame
-    canonical_bones: bool = FrameConfig.canonical_bones
-    pose_prior_decay: float = FrameConfig.pose_prior_decay
-    traj_prior_decay: float = FrameConfig.traj_prior_decay
-    prior_frames: int = FrameConfig.prior_frames
-    pose_prior_frames: int = FrameConfig.pose_prior_frames
-    residual_ramp: int = FrameConfig.residual_ramp
-    pose_residual_scale: float = FrameConfig.pose_residual_scale
-    gains: Gains | None = FrameConfig.gains
 
     def __post_init__(self) -> None:
         check_frame_fields(self)

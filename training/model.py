@@ -76,8 +76,9 @@ def check_frame_fields(cfg: object) -> None:
 
 
 @dataclass(frozen=True)
-class Config(JsonConfig):
-    """Everything that fixes the weights' shapes and the forward pass (serialised into the weights file)."""
+class Config(FrameConfig, JsonConfig):
+    """Everything that fixes the weights' shapes and the forward pass (serialised into the weights
+    file); the model-frame fields and their defaults are `FrameConfig`'s (training/frame.py)."""
 
     name: str = "small"
     n_in: int = 5  # observed frames (M)
@@ -97,16 +98,6 @@ class Config(JsonConfig):
     shared_attention: SharedAttention = "pose_to_traj"
     end_attention: bool = True
     norm: Norm = "pre"
-    # The model frame (training/frame.py): FrameConfig says what each field does and holds its default.
-    canonical_frame: bool = FrameConfig.canonical_frame
-    canonical_bones: bool = FrameConfig.canonical_bones
-    pose_prior_decay: float = FrameConfig.pose_prior_decay
-    traj_prior_decay: float = FrameConfig.traj_prior_decay
-    prior_frames: int = FrameConfig.prior_frames
-    pose_prior_frames: int = FrameConfig.pose_prior_frames
-    residual_ramp: int = FrameConfig.residual_ramp
-    pose_residual_scale: float = FrameConfig.pose_residual_scale
-    gains: Gains | None = FrameConfig.gains
     pe_alpha: float = 10.0
     pe_beta: float = 500.0
     ln_eps: float = 1e-5
