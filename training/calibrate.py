@@ -239,11 +239,11 @@ def main(argv: list[str] | None = None) -> int:
     info = json.loads(meta.get("training", "{}"))
     if args.gains or args.gains_from:
         if args.gains_from:
-            source = export.load(args.gains_from)[0].cfg.gains
-            if source is None:
+            source_model, _, source_meta = export.load(args.gains_from)
+            if source_model.cfg.gains is None:
                 raise SystemExit(f"{args.gains_from} has no gains")
-            gains, cal = source, {"gains_from": str(args.gains_from)}
-            source_info = json.loads(export.load(args.gains_from)[2].get("training", "{}"))
+            gains, cal = source_model.cfg.gains, {"gains_from": str(args.gains_from)}
+            source_info = json.loads(source_meta.get("training", "{}"))
             if "velocity_blend" in source_info:
                 info["velocity_blend"] = source_info["velocity_blend"]
         else:

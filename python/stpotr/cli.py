@@ -181,8 +181,10 @@ def cmd_demo_real(args: argparse.Namespace, predictor: Predictor) -> int:
     ]
     for rs in studies:
         md += [f"### per recording, noise {rs.noise * 100:g} cm", "", real_paths.by_recording(rs.study), ""]
-    payload = {"model": "bundled (small.safetensors)" if args.weights is None else str(args.weights)}
-    payload["studies"] = [real_paths.study_json(rs) for rs in studies]  # type: ignore[assignment]
+    payload: dict[str, Any] = {
+        "model": "bundled (small.safetensors)" if args.weights is None else str(args.weights),
+        "studies": [real_paths.study_json(rs) for rs in studies],
+    }
     have = viz.available()
     drawn = real_paths.drawable(first)
     if have["png"] and not args.no_png and drawn.episodes:

@@ -100,11 +100,12 @@ def velocity_blend(history: np.ndarray, n_out: int, **gains: Any) -> np.ndarray:
     if set(gains) != set(BLEND_TERMS):
         raise ValueError(f"velocity_blend needs the gains {BLEND_TERMS}, got {sorted(gains)}")
     out = np.repeat(history[..., -1:, :, :], n_out, axis=-3)
+    velocity = {"last": slope(history, 2), "fit": slope(history, history.shape[-3])}
     for name in BLEND_TERMS:
         g = np.asarray(gains[name], dtype=np.float64)
         if g.shape != (n_out,):
             raise ValueError(f"gains {name!r} must have {n_out} values, got shape {g.shape}")
-        v = slope(history, 2 if name.endswith("_last") else history.shape[-3])[..., None, :, :]
+        v = velocity[name.split("_")[1]][..., None, :, :]
         if name.startswith("hip"):
             step = np.repeat(v[..., :1, :], v.shape[-2], axis=-2)  # every joint moves with the hip
             step[..., 2] = 0.0

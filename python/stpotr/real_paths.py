@@ -116,9 +116,7 @@ def perfect_tracking_reward(
             continue
         g = goals[n - (n_out - 1)]
         hx, hy, hh = float(truth[t + 1, 0, 0]), float(truth[t + 1, 0, 1]), float(headings[t + 1])
-        dx, dy = g.x - hx, g.y - hy
-        bearing = sim.wrap_deg(math.degrees(math.atan2(dy, dx) - hh) - offset)
-        total += sim.lbgp_reward(math.hypot(dx, dy), bearing)
+        total += sim.lbgp_reward(*sim.distance_bearing(g.x - hx, g.y - hy, hh, offset))
         count += 1
     return total, count
 

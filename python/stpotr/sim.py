@@ -78,6 +78,12 @@ def wrap_deg(a: float) -> float:
     return (a + 180.0) % 360.0 - 180.0
 
 
+def distance_bearing(dx: float, dy: float, heading: float, offset_deg: float) -> tuple[float, float]:
+    """The robot's distance (m) from the human at offset (dx, dy) and its bearing (deg) from the
+    wanted one (`offset_deg` from the human's heading, rad): what the reward scores."""
+    return math.hypot(dx, dy), wrap_deg(math.degrees(math.atan2(dy, dx) - heading) - offset_deg)
+
+
 # ---------------------------------------------------------------------------------------------
 # Human paths from real motion capture
 
@@ -413,8 +419,7 @@ def run_episode(
         # Score against the truth at t + 1, after the robot has moved.
         hx, hy, hh = float(truth[t + 1, 0, 0]), float(truth[t + 1, 0, 1]), float(headings[t + 1])
         dx, dy = state.x - hx, state.y - hy
-        d = math.hypot(dx, dy)
-        bearing = wrap_deg(math.degrees(math.atan2(dy, dx) - hh) - offset)
+        d, bearing = distance_bearing(dx, dy, hh, offset)
         ep.rewards.append(lbgp_reward(d, bearing))
         ep.distance.append(d)
         ep.bearing.append(bearing)
@@ -600,6 +605,7 @@ __all__ = [
     "SimConfig",
     "Study",
     "control_steps",
+    "distance_bearing",
     "episode_details",
     "goal_at",
     "in_zone",
