@@ -1,11 +1,13 @@
 //! Latency harness: times single `predict` calls (batch 1, 1 thread, and a few other cases) and
 //! prints p50, p99 and max.
 //!
-//!     cargo bench --bench latency [-- small|paper ...] [--iters N] [--batch1] [--gap MS] [--json]
+//!     cargo bench --bench latency [-- small|paper ...] [--iters N] [--batch1] [--gap MS]
+//!         [--precision f32,bf16,f16] [--json]
 //!
 //! `--batch1` runs only batch 1, 1 thread; `--gap MS` sleeps that long before each call (100: a
-//! 10 Hz control loop, whose caches and cores cool in between); `--json` adds one `JSON {...}`
-//! line per case (read by `benches/peers.py`).
+//! 10 Hz control loop, whose caches and cores cool in between); `--precision` the weight
+//! precisions to time (default f32); `--json` adds one `JSON {...}` line per case (read by
+//! `benches/peers.py`).
 //!
 //! Weights: see `benches/common.rs` ($STPOTR_BENCH_DIR, default /tmp/stpotr-paper).
 
@@ -28,9 +30,16 @@ fn main() {
     let json = args.iter().any(|a| a == "--json");
     let batch1 = args.iter().any(|a| a == "--batch1");
     let mut names = Vec::new();
+    let mut precisions = vec![stpotr::Precision::F32];
     let mut it = args.iter();
     while let Some(a) = it.next() {
-        if a == "--iters" {
+        if a == "--precision" {
+            let list = it.next().map_or("", String::as_str);
+            precisions = list
+                .split(',')
+                .map(|p| stpotr::Precision::from_name(p).expect("--precision f32,bf16,f16"))
+                .collect();
+        } else if a == "--iters" {
             iters = it.next().and_then(|v| v.parse::<usize>().ok());
         } else if a == "--gap" {
             gap = it.next().and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
@@ -43,11 +52,15 @@ fn main() {
     }
     println!("kernels: {}", stpotr::kernels::isa().name());
     println!(
-        "{:<6} {:>5} {:>7} {:>6} {:>10} {:>10} {:>10} {:>12}",
-        "model", "batch", "threads", "iters", "p50 ms", "p99 ms", "max ms", "samples/s"
+        "{:<6} {:>5} {:>5} {:>7} {:>6} {:>10} {:>10} {:>10} {:>12}",
+        "model", "prec", "batch", "threads", "iters", "p50 ms", "p99 ms", "max ms", "samples/s"
     );
-    for name in &names {
-        let (model, pool) = common::model(name, 64);
+    for (name, precision) in names
+        .iter()
+        .flat_map(|n| precisions.iter().map(move |p| (n, *p)))
+    {
+        let prec = precision.name();
+        let (model, pool) = common::model_at(name, 64, precision);
         let sample = model.n_in() * 17 * 3;
         let all: &[(usize, usize)] = &[(1, 1), (1, 2), (8, 1), (32, 1), (32, 2)];
         let cases = if batch1 { &all[..1] } else { all };
@@ -75,14 +88,15 @@ fn main() {
             times.sort_by(f64::total_cmp);
             let p50 = percentile(&times, 0.5);
             println!(
-                "{name:<6} {batch:>5} {threads:>7} {n:>6} {p50:>10.4} {:>10.4} {:>10.4} {:>12.0}",
+                "{name:<6} {prec:>5} {batch:>5} {threads:>7} {n:>6} {p50:>10.4} {:>10.4} {:>10.4} {:>12.0}",
                 percentile(&times, 0.99),
                 times[times.len() - 1],
                 batch as f64 / (p50 * 1e-3)
             );
             if json {
                 println!(
-                    "JSON {{\"model\": \"{name}\", \"batch\": {batch}, \"threads\": {threads}, \
+                    "JSON {{\"model\": \"{name}\", \"precision\": \"{prec}\", \"batch\": {batch}, \
+                     \"threads\": {threads}, \
                      \"iters\": {n}, \"p50_ms\": {p50}, \"p99_ms\": {}, \"max_ms\": {}, \
                      \"kernels\": \"{}\"}}",
                     percentile(&times, 0.99),

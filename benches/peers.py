@@ -173,9 +173,12 @@ def make_engines(
     traj: np.ndarray,
     history: np.ndarray,
     compiled: dict[int, Any],
+    precisions: list[str],
 ) -> dict[str, Callable[[], Any]]:
     """name -> a zero-argument call running one batch (world history for stpotr, model frame
-    inputs for the others). Outputs are returned for the agreement check."""
+    inputs for the others). Outputs are returned for the agreement check. stpotr runs at every
+    precision asked for ("stpotr f16", ...); onnxruntime also runs its own reduced-precision
+    model (weights quantised to int8 per channel, `quantize_dynamic`)."""
     import onnxruntime as ort
     import tract
 
@@ -187,6 +190,10 @@ def make_engines(
     core = predictor._model  # noqa: SLF001  (the raw binding, for the Python overhead)
     engines["stpotr"] = lambda: predictor.predict(history).joints
     engines["stpotr._core"] = lambda: core.predict(history.reshape(batch, *history.shape[-3:]))
+    for precision in precisions:
+        if precision != "f32":
+            reduced = stpotr.Predictor.load(weights, threads=threads, precision=precision)  # type: ignore[arg-type]
+            engines[f"stpotr {precision}"] = lambda p=reduced: p.predict(history).joints
     tp, tt = torch.from_numpy(pose), torch.from_numpy(traj)
 
     def eager() -> Any:
@@ -221,6 +228,13 @@ def make_engines(
     sess = ort.InferenceSession(str(onnx_path), so, providers=["CPUExecutionProvider"])
     feeds = {"pose": pose, "traj": traj}
     engines["onnxruntime"] = lambda: sess.run(None, feeds)
+    int8_path = onnx_dir / f"{name}-b{batch}-int8.onnx"
+    if not int8_path.exists():
+        from onnxruntime.quantization import QuantType, quantize_dynamic
+
+        quantize_dynamic(str(onnx_path), str(int8_path), per_channel=True, weight_type=QuantType.QInt8)
+    sess8 = ort.InferenceSession(str(int8_path), so, providers=["CPUExecutionProvider"])
+    engines["onnxruntime int8"] = lambda: sess8.run(None, feeds)
     if threads == 1:  # tract's Python wheel runs on one thread
         model = tract.onnx().load(str(onnx_path))
         model.set_input_fact(0, f"{batch},{pose.shape[1]},{pose.shape[2]},f32")
@@ -239,29 +253,37 @@ def as_network_output(out: Any) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------
 
 
-def rust_latency(models: list[str]) -> dict[str, dict[str, Any]]:
-    """Batch-1, 1-thread Rust latency from the criterion-free harness (same run, same machine)."""
+def rust_latency(models: list[str], precisions: list[str], gap: float = 0.0) -> dict[str, dict[str, Any]]:
+    """Batch-1, 1-thread Rust latency from the criterion-free harness (same run, same machine),
+    keyed `model` (f32) and `model precision`; `gap` ms of idle before each call."""
     cmd = ["cargo", "bench", "-q", "--bench", "latency", "--", *models, "--batch1", "--json"]
+    cmd += ["--precision", ",".join(precisions), "--gap", str(gap)]
     out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env={**os.environ})
     rows = {}
     for line in out.stdout.splitlines():
         if line.startswith("JSON "):
             row = json.loads(line[5:])
-            rows[row["model"]] = row
+            prec = row.get("precision", "f32")
+            rows[row["model"] if prec == "f32" else f"{row['model']} {prec}"] = row
     return rows
 
 
 def interleaved(engines: dict[str, Callable[[], Any]], seconds: float, gap: float) -> dict[str, list[float]]:
     """Round-robin calls; `gap` seconds of idle before each, so that an engine's worker threads
     still spinning after its call (onnxruntime's and OpenMP's do) do not take the next engine's
-    cores."""
+    cores. Each round starts one engine later, so every engine follows every other equally often
+    (in a fixed order the first engine always ran after onnxruntime, whose threads can outlast the
+    gap: that made `stpotr` at 2 threads look slower than `stpotr._core`, issue 15)."""
     for fn in engines.values():  # warm-up
         for _ in range(3):
             fn()
     times: dict[str, list[float]] = {k: [] for k in engines}
-    start = time.perf_counter()
+    items = list(engines.items())
+    start, rounds = time.perf_counter(), 0
     while time.perf_counter() - start < seconds or min(len(v) for v in times.values()) < 8:
-        for k, fn in engines.items():
+        order = items[rounds % len(items) :] + items[: rounds % len(items)]
+        rounds += 1
+        for k, fn in order:
             time.sleep(gap)
             t = time.perf_counter()
             fn()
@@ -288,6 +310,7 @@ def alone(fn: Callable[[], Any], seconds: float, period: float = 0.0) -> list[fl
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--models", default="small,paper")
+    parser.add_argument("--precisions", default="f32,bf16,f16", help="stpotr's weight precisions")
     parser.add_argument("--seconds", type=float, default=4.0, help="per (model, batch, threads) case")
     parser.add_argument("--gap", type=float, default=0.002, help="idle seconds before each timed call")
     parser.add_argument(
@@ -303,9 +326,18 @@ def main() -> None:
     directory = ensure(args.dir or bench_dir())
     info = machine()
     print("machine:", info, flush=True)
-    rust = rust_latency(models)
+    precisions = args.precisions.split(",")
+    rust = rust_latency(models, precisions)
     print("rust latency harness:", rust, flush=True)
-    results: dict[str, Any] = {"machine": info, "rust_latency": rust, "models": {}}
+    # The bundled model's size at 10 Hz: each call finds the weights cold.
+    rust_10hz = rust_latency(["small"], precisions, gap=100.0) if "small" in models else {}
+    print("rust latency harness at 10 Hz:", rust_10hz, flush=True)
+    results: dict[str, Any] = {
+        "machine": info,
+        "rust_latency": rust,
+        "rust_latency_10hz": rust_10hz,
+        "models": {},
+    }
     onnx_dir = Path(tempfile.mkdtemp(prefix="stpotr-onnx-"))
     for name in models:
         weights = directory / f"{name}.safetensors"
@@ -340,6 +372,7 @@ def main() -> None:
                     traj,
                     history[0] if batch == 1 else history,
                     compiled,
+                    precisions,
                 )
                 errors = {}
                 for k, fn in engines.items():
@@ -423,6 +456,18 @@ def targets(r: dict[str, Any]) -> list[str]:
     def row(target: str, measured: str, met: bool) -> None:
         out.append(f"| {target} | {measured} | {'yes' if met else 'no'} |")
 
+    for engine in sorted({c["engine"] for c in r["models"].get("paper", {}).get("cases", [])}):
+        if engine.startswith("stpotr "):  # a reduced precision (issue 15), against the f32 peers
+            st16 = case(r, "paper", engine, 1, 1)
+            for peer, bound in (("onnxruntime", 0.5), ("torch eager", 0.25)):
+                p = case(r, "paper", peer, 1, 1)
+                if st16 and p:
+                    ratio = st16["p50_ms"] / p["p50_ms"]
+                    row(
+                        f"paper b1 1 thread: {engine} p50 <= {bound}x {peer} (f32)",
+                        f"{ratio:.2f}x ({st16['p50_ms']:.1f} / {p['p50_ms']:.1f} ms)",
+                        ratio <= bound,
+                    )
     st = case(r, "paper", "stpotr", 1, 1)
     for peer, bound in (("onnxruntime", 0.5), ("torch eager", 0.25)):
         p = case(r, "paper", peer, 1, 1)
@@ -538,6 +583,14 @@ def markdown(r: dict[str, Any]) -> str:
                 f"max {row['max_ms']:.3f} ms "
                 f"({row['iters']} calls, kernels {row['kernels']}){extra}"
             )
+        lines.append("")
+    if r.get("rust_latency_10hz"):
+        lines += ["## The bundled model's size at 10 Hz (latency harness, `--gap 100`: cold caches)", ""]
+        lines += [
+            f"- {name}: p50 {row['p50_ms']:.3f} ms, p99 {row['p99_ms']:.3f} ms, max {row['max_ms']:.3f} ms "
+            f"({row['iters']} calls)"
+            for name, row in r["rust_latency_10hz"].items()
+        ]
         lines.append("")
     over = r.get("python_overhead_us", {})
     if over:

@@ -8,6 +8,8 @@
 use std::cell::RefCell;
 use std::sync::Arc;
 
+use crate::kernels::Precision;
+
 /// Floats per chunk (64 MB), unless one matrix needs more. Untouched pages of a chunk are never
 /// made resident, so a small model pays for what it uses (rounded up to one 2 MB page).
 const CHUNK: usize = 16 << 20;
@@ -75,10 +77,13 @@ impl std::fmt::Debug for Panels {
     }
 }
 
-/// The chunk being filled by this thread's load, and how much of it is used.
+/// The chunk being filled by this thread's load, and how much of it is used; the precision the
+/// load packs its matrices at, and the first weight that precision could not hold.
 struct Builder {
     chunk: Option<Arc<Chunk>>,
     used: usize,
+    precision: Precision,
+    out_of_range: Option<f32>,
 }
 
 thread_local! {
@@ -97,13 +102,36 @@ fn with_builder<R>(builder: Option<Builder>, f: impl FnOnce() -> R) -> R {
     f()
 }
 
-/// Runs `f` (a model load) with every matrix it packs placed in shared chunks.
-pub fn with_arena<R>(f: impl FnOnce() -> R) -> R {
+/// Runs `f` (a model load) with every matrix it packs placed in shared chunks, at `precision`;
+/// `Err(x)`: the first weight `x` that `precision` cannot hold (float16 beyond 65504).
+pub fn with_arena<R>(precision: Precision, f: impl FnOnce() -> R) -> Result<R, f32> {
     let builder = Builder {
         chunk: None,
         used: 0,
+        precision,
+        out_of_range: None,
     };
-    with_builder(Some(builder), f)
+    with_builder(Some(builder), || {
+        let r = f();
+        match BUILDER.with(|b| b.borrow().as_ref().and_then(|b| b.out_of_range)) {
+            Some(x) => Err(x),
+            None => Ok(r),
+        }
+    })
+}
+
+/// The precision matrices are packed at now: the running load's, f32 outside one.
+pub fn precision() -> Precision {
+    BUILDER.with(|b| b.borrow().as_ref().map_or(Precision::F32, |b| b.precision))
+}
+
+/// Records that the running load met a weight its precision cannot hold.
+pub fn out_of_range(x: f32) {
+    BUILDER.with(|b| {
+        if let Some(b) = b.borrow_mut().as_mut() {
+            b.out_of_range.get_or_insert(x);
+        }
+    });
 }
 
 /// Runs `f` (inside a load) with the matrices it packs in `Vec`s: for temporaries, which would

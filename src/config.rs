@@ -95,10 +95,15 @@ pub struct Config {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Gains {
+    /// Of the network's pose residual.
     pub pose_residual: Vec<f64>,
+    /// Of the pose's least-squares velocity.
     pub pose_prior: Vec<f64>,
+    /// Of the network's hip residual.
     pub hip_residual: Vec<f64>,
+    /// Of the hip's least-squares velocity.
     pub hip_prior: Vec<f64>,
+    /// Of the hip's last-interval velocity (constant velocity's).
     pub hip_last: Vec<f64>,
 }
 
@@ -369,41 +374,22 @@ mod tests {
 
     #[test]
     fn rejects_unknown_missing_and_invalid() {
-        let unknown = SMALL.replace("\"name\"", "\"colour\": 1, \"name\"");
-        assert!(Config::from_json(&unknown)
-            .unwrap_err()
-            .to_string()
-            .contains("colour"));
-        let missing = SMALL.replace("\"d_traj\": 32,", "");
-        assert!(Config::from_json(&missing)
-            .unwrap_err()
-            .to_string()
-            .contains("d_traj"));
-        let heads = SMALL.replace("\"heads_pose\": 4", "\"heads_pose\": 3");
-        assert!(Config::from_json(&heads)
-            .unwrap_err()
-            .to_string()
-            .contains("heads_pose"));
-        let joints = SMALL.replace("\"n_joints\": 17", "\"n_joints\": 18");
-        assert!(Config::from_json(&joints)
-            .unwrap_err()
-            .to_string()
-            .contains("n_joints"));
-        let zero = SMALL.replace("\"enc_layers\": 2", "\"enc_layers\": 0");
-        assert!(Config::from_json(&zero)
-            .unwrap_err()
-            .to_string()
-            .contains("enc_layers"));
-        let mode = SMALL.replace("pose_to_traj", "both");
-        assert!(Config::from_json(&mode)
-            .unwrap_err()
-            .to_string()
-            .contains("both"));
-        let norm = SMALL.replace("\"pre\"", "\"middle\"");
-        assert!(Config::from_json(&norm)
-            .unwrap_err()
-            .to_string()
-            .contains("middle"));
+        // (text replaced, its replacement, a word the error must name)
+        let cases = [
+            ("\"name\"", "\"colour\": 1, \"name\"", "colour"),
+            ("\"d_traj\": 32,", "", "d_traj"),
+            ("\"heads_pose\": 4", "\"heads_pose\": 3", "heads_pose"),
+            ("\"n_joints\": 17", "\"n_joints\": 18", "n_joints"),
+            ("\"enc_layers\": 2", "\"enc_layers\": 0", "enc_layers"),
+            ("pose_to_traj", "both", "both"),
+            ("\"pre\"", "\"middle\"", "middle"),
+        ];
+        for (from, to, word) in cases {
+            let text = SMALL.replace(from, to);
+            assert_ne!(text, SMALL, "{from} is not in the config");
+            let err = Config::from_json(&text).unwrap_err().to_string();
+            assert!(err.contains(word), "{word}: {err}");
+        }
         assert!(Config::from_json("not json").is_err());
     }
 }

@@ -65,6 +65,9 @@ pub enum Error {
         rule: String,
     },
 
+    #[error("a weight ({value:e}) is beyond the range of {precision}: load at another precision")]
+    Precision { precision: &'static str, value: f32 },
+
     /// A bad argument to `predict` / `predict_into` (the weights are fine).
     #[error(transparent)]
     Input(#[from] InputError),
@@ -79,20 +82,12 @@ pub enum InputError {
     #[error("threads must be at least 1")]
     ZeroThreads,
 
+    /// `buffer`: "history" or "output buffer".
     #[error(
-        "history has {found} values, expected {expected} (batch {batch} x {frames} frames x 17 joints x 3)"
+        "{buffer} has {found} values, expected {expected} (batch {batch} x {frames} frames x 17 joints x 3)"
     )]
-    HistoryLength {
-        found: usize,
-        expected: usize,
-        batch: usize,
-        frames: usize,
-    },
-
-    #[error(
-        "output buffer has {found} values, expected {expected} (batch {batch} x {frames} frames x 17 joints x 3)"
-    )]
-    OutputLength {
+    Length {
+        buffer: &'static str,
         found: usize,
         expected: usize,
         batch: usize,

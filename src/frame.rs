@@ -307,14 +307,20 @@ mod tests {
             .collect()
     }
 
+    /// The frame of a 5-frame history and the history in it (pose, trajectory).
+    fn in_model_frame(h: &[f64], canonical: bool) -> (Frame, Vec<f64>, Vec<f64>) {
+        let f = Frame::from_history(h, canonical);
+        let mut pose = vec![0.0; 5 * N_POSE];
+        let mut traj = vec![0.0; 5 * 3];
+        f.to_model(h, &mut pose, &mut traj);
+        (f, pose, traj)
+    }
+
     #[test]
     fn round_trip_is_identity() {
         for (seed, canonical) in [(1, true), (2, false), (3, true)] {
             let h = history(seed, 5);
-            let f = Frame::from_history(&h, canonical);
-            let mut pose = vec![0.0; 5 * N_POSE];
-            let mut traj = vec![0.0; 5 * 3];
-            f.to_model(&h, &mut pose, &mut traj);
+            let (f, mut pose, mut traj) = in_model_frame(&h, canonical);
             let stats = Stats {
                 pose_mean: (0..48).map(|i| i as f64 * 0.01).collect(),
                 pose_std: (0..48).map(|i| 0.1 + i as f64 * 0.01).collect(),
@@ -337,10 +343,7 @@ mod tests {
     #[test]
     fn last_hip_is_origin() {
         let h = history(7, 5);
-        let f = Frame::from_history(&h, true);
-        let mut pose = vec![0.0; 5 * N_POSE];
-        let mut traj = vec![0.0; 15];
-        f.to_model(&h, &mut pose, &mut traj);
+        let (_, _, traj) = in_model_frame(&h, true);
         assert_eq!(&traj[12..15], &[0.0, 0.0, 0.0]);
     }
 
@@ -384,10 +387,7 @@ mod tests {
     #[test]
     fn canonical_bones_round_trip_and_give_the_canonical_lengths() {
         let h = history(11, 5);
-        let f = Frame::from_history(&h, true);
-        let mut pose = vec![0.0; 5 * N_POSE];
-        let mut traj = vec![0.0; 15];
-        f.to_model(&h, &mut pose, &mut traj);
+        let (_, pose, _) = in_model_frame(&h, true);
         let canonical: Vec<f64> = (0..N_BONES).map(|j| 0.1 + 0.02 * j as f64).collect();
         let factors = bone_factors(&pose, &canonical);
         let mut scaled = pose.clone();

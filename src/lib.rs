@@ -4,6 +4,18 @@
 //! predict 20 future frames of a 17-joint skeleton from 5 observed ones, in the world frame.
 //! `training/model.py`, `training/frame.py` and `training/reference.py` are the specification.
 
+/// `impl Default` for types whose default is their `const DEFAULT` (a `const`, so the Python
+/// bindings name the same values in their signatures).
+macro_rules! default_is_const {
+    ($ty:ty) => {
+        impl Default for $ty {
+            fn default() -> Self {
+                Self::DEFAULT
+            }
+        }
+    };
+}
+
 mod arena;
 pub mod config;
 pub mod error;
@@ -25,7 +37,9 @@ use std::path::Path;
 pub use config::{Config, Norm, SharedAttention};
 pub use error::{Error, InputError};
 pub use frame::Stats;
+pub use kernels::Precision;
 
+use config::Gains;
 use frame::{Frame, N_BONES, N_JOINTS, N_POSE};
 use model::Network;
 use weights::WeightsFile;
@@ -40,15 +54,51 @@ pub struct Model {
     /// Whether a prediction with fewer samples than threads splits its weight products over the
     /// spare threads: only for models whose weights stream from memory (see [`SPLIT_BYTES`]).
     split_products: bool,
-    /// Frames of velocity each output frame's pose and hip priors travel (empty: no prior).
-    pose_gain: Vec<f64>,
-    traj_gain: Vec<f64>,
-    /// The network residual's scale per output frame, hip and pose (empty: 1 everywhere).
-    traj_ramp: Vec<f64>,
-    pose_ramp: Vec<f64>,
-    /// Frames of the last observed interval's hip velocity each output frame travels (empty: none;
-    /// only calibrated gains have it).
-    last_gain: Vec<f64>,
+    /// The weight of each term of the prediction per output frame ([`frame_gains`]).
+    gains: Gains,
+    /// How the weight matrices are stored.
+    precision: Precision,
+}
+
+/// The config's calibrated gains, else those its decays, ramp and scale give. An empty row: the
+/// residuals at weight 1 everywhere; no prior, no last-interval velocity.
+fn frame_gains(cfg: &Config) -> Gains {
+    if let Some(g) = &cfg.gains {
+        return g.clone();
+    }
+    let prior = |decay: f64| {
+        if decay > 0.0 {
+            frame::prior_gain(decay, cfg.n_out)
+        } else {
+            Vec::new()
+        }
+    };
+    let ramp = |scale: f64| -> Vec<f64> {
+        if cfg.residual_ramp == 0 && scale == 1.0 {
+            return Vec::new();
+        }
+        (0..cfg.n_out)
+            .map(|k| {
+                let r = if cfg.residual_ramp == 0 {
+                    1.0
+                } else {
+                    ((k + 1) as f64 / cfg.residual_ramp as f64).min(1.0)
+                };
+                scale * r
+            })
+            .collect()
+    };
+    Gains {
+        pose_residual: ramp(cfg.pose_residual_scale),
+        // The calibrated scale shrinks the pose's prior with its residual (training/frame.py).
+        pose_prior: prior(cfg.pose_prior_decay)
+            .into_iter()
+            .map(|g| cfg.pose_residual_scale * g)
+            .collect(),
+        hip_residual: ramp(1.0),
+        hip_prior: prior(cfg.traj_prior_decay),
+        hip_last: Vec::new(),
+    }
 }
 
 /// History coordinates beyond this (metres, either sign) are refused: far beyond any world frame
@@ -119,6 +169,12 @@ impl Model {
     /// the model's size; such a file must not be truncated by another process while it loads (the
     /// read would fault). Once loaded, the model holds no reference to the file.
     pub fn load(path: impl AsRef<Path>) -> Result<Model, Error> {
+        Model::load_with(path, Precision::F32)
+    }
+
+    /// [`Model::load`] with the weight matrices stored at `precision` (16 bits: half the bytes
+    /// each prediction reads; the products still accumulate in f32).
+    pub fn load_with(path: impl AsRef<Path>, precision: Precision) -> Result<Model, Error> {
         let path = path.as_ref();
         let io = |source| Error::Io {
             path: path.to_path_buf(),
@@ -132,7 +188,7 @@ impl Model {
             std::io::Read::read_to_end(&mut std::io::Read::take(&file, READ_BYTES + 1), &mut bytes)
                 .map_err(io)?;
             if bytes.len() as u64 <= READ_BYTES {
-                return Model::from_parsed(&bytes, None);
+                return Model::from_parsed(&bytes, None, precision);
             }
         }
         // SAFETY: the map is read-only and private to this call; the bytes are only read, and
@@ -160,70 +216,40 @@ impl Model {
             #[cfg(not(unix))]
             let _ = (data, base);
         };
-        Model::from_parsed(&map, Some(&release))
+        Model::from_parsed(&map, Some(&release), precision)
     }
 
     /// Parses and checks the bytes of a weights file: any malformed input is an `Err`.
     pub fn from_bytes(bytes: &[u8]) -> Result<Model, Error> {
-        Model::from_parsed(bytes, None)
+        Model::from_bytes_with(bytes, Precision::F32)
     }
 
-    fn from_parsed(bytes: &[u8], release: Option<weights::Release<'_>>) -> Result<Model, Error> {
+    /// [`Model::from_bytes`] at a weight precision (see [`Model::load_with`]).
+    pub fn from_bytes_with(bytes: &[u8], precision: Precision) -> Result<Model, Error> {
+        Model::from_parsed(bytes, None, precision)
+    }
+
+    fn from_parsed(
+        bytes: &[u8],
+        release: Option<weights::Release<'_>>,
+        precision: Precision,
+    ) -> Result<Model, Error> {
         let mut file = WeightsFile::parse(bytes)?;
         file.tensors.release = release;
-        let net = arena::with_arena(|| Network::load(file.tensors, &file.config))?;
+        let net = arena::with_arena(precision, || Network::load(file.tensors, &file.config))
+            .map_err(|x| Error::Precision {
+                precision: precision.name(),
+                value: x,
+            })??;
         let cfg = &file.config;
         if cfg.canonical_bones && file.stats.bone_lengths.is_none() {
             return Err(Error::Stats(
                 "canonical_bones needs bone_lengths in the stats".to_string(),
             ));
         }
-        let gain = |decay: f64| {
-            if decay > 0.0 {
-                frame::prior_gain(decay, cfg.n_out)
-            } else {
-                Vec::new()
-            }
-        };
-        // The calibrated scale shrinks the pose's prior with its residual (training/frame.py).
-        let pose_gain = gain(cfg.pose_prior_decay)
-            .into_iter()
-            .map(|g| cfg.pose_residual_scale * g)
-            .collect();
-        let traj_gain = gain(cfg.traj_prior_decay);
-        let ramp = |scale: f64| -> Vec<f64> {
-            if cfg.residual_ramp == 0 && scale == 1.0 {
-                return Vec::new();
-            }
-            (0..cfg.n_out)
-                .map(|k| {
-                    let r = if cfg.residual_ramp == 0 {
-                        1.0
-                    } else {
-                        ((k + 1) as f64 / cfg.residual_ramp as f64).min(1.0)
-                    };
-                    scale * r
-                })
-                .collect()
-        };
-        let (traj_ramp, pose_ramp) = (ramp(1.0), ramp(cfg.pose_residual_scale));
-        // Calibrated gains replace all of the above (config.rs, training/frame.py).
-        let (pose_gain, traj_gain, traj_ramp, pose_ramp, last_gain) = match &cfg.gains {
-            Some(g) => (
-                g.pose_prior.clone(),
-                g.hip_prior.clone(),
-                g.hip_residual.clone(),
-                g.pose_residual.clone(),
-                g.hip_last.clone(),
-            ),
-            None => (pose_gain, traj_gain, traj_ramp, pose_ramp, Vec::new()),
-        };
         Ok(Model {
-            pose_gain,
-            traj_gain,
-            traj_ramp,
-            pose_ramp,
-            last_gain,
+            precision,
+            gains: frame_gains(cfg),
             config: file.config,
             metadata: file.metadata,
             stats: file.stats,
@@ -234,6 +260,11 @@ impl Model {
 
     pub fn config(&self) -> &Config {
         &self.config
+    }
+
+    /// How the weight matrices are stored ([`Model::load_with`]).
+    pub fn precision(&self) -> Precision {
+        self.precision
     }
 
     /// The file's raw metadata strings (`format`, `format_version`, `config`, `stats`, `training`).
@@ -357,15 +388,7 @@ impl Model {
         out: &[f64],
     ) -> Result<(), Error> {
         self.check_history(history, batch, threads)?;
-        let frames = self.config.n_out;
-        check_length(out.len(), batch, self.sample_out(), |found, expected| {
-            InputError::OutputLength {
-                found,
-                expected,
-                batch,
-                frames,
-            }
-        })
+        check_length("output buffer", out.len(), batch, self.config.n_out)
     }
 
     fn check_history(&self, history: &[f64], batch: usize, threads: usize) -> Result<(), Error> {
@@ -375,15 +398,7 @@ impl Model {
         if threads == 0 {
             return Err(InputError::ZeroThreads.into());
         }
-        let frames = self.config.n_in;
-        check_length(history.len(), batch, self.sample_in(), |found, expected| {
-            InputError::HistoryLength {
-                found,
-                expected,
-                batch,
-                frames,
-            }
-        })?;
+        check_length("history", history.len(), batch, self.config.n_in)?;
         // One pass for both checks (a NaN fails the range test too).
         let in_range = |v: &f64| v.abs() <= MAX_COORDINATE; // false for NaN too
         if let Some(i) = history.iter().position(|v| !in_range(v)) {
@@ -480,14 +495,14 @@ impl Model {
             }
             prep.last_pose
                 .copy_from_slice(&pose[(n_in - 1) * N_POSE..n_in * N_POSE]);
-            if !self.pose_gain.is_empty() {
+            if !self.gains.pose_prior.is_empty() {
                 frame::slope(pose, self.config.pose_prior_frames, &mut prep.pose_v);
             }
-            if !self.traj_gain.is_empty() {
+            if !self.gains.hip_prior.is_empty() {
                 frame::slope(traj, self.config.prior_frames, &mut prep.traj_v);
                 prep.traj_v[2] = 0.0; // the ground plane only (training/frame.py)
             }
-            if !self.last_gain.is_empty() {
+            if !self.gains.hip_last.is_empty() {
                 frame::slope(traj, 2, &mut prep.last_v);
                 prep.last_v[2] = 0.0;
             }
@@ -520,31 +535,19 @@ impl Model {
             }
             frame::denormalise(pose, &s.pose_mean, &s.pose_std);
             frame::denormalise(traj, &s.traj_mean, &s.traj_std);
-            for (row, &r) in pose.chunks_exact_mut(N_POSE).zip(&self.pose_ramp) {
+            for (row, &r) in pose.chunks_exact_mut(N_POSE).zip(&self.gains.pose_residual) {
                 for (x, last) in row.iter_mut().zip(&prep.last_pose) {
                     *x = last + r * (*x - last);
                 }
             }
-            for (row, &r) in traj.chunks_exact_mut(3).zip(&self.traj_ramp) {
+            for (row, &r) in traj.chunks_exact_mut(3).zip(&self.gains.hip_residual) {
                 for x in row {
                     *x *= r;
                 }
             }
-            for (row, g) in pose.chunks_exact_mut(N_POSE).zip(&self.pose_gain) {
-                for (x, v) in row.iter_mut().zip(&prep.pose_v) {
-                    *x += v * g;
-                }
-            }
-            for (row, g) in traj.chunks_exact_mut(3).zip(&self.traj_gain) {
-                for (x, v) in row.iter_mut().zip(&prep.traj_v) {
-                    *x += v * g;
-                }
-            }
-            for (row, g) in traj.chunks_exact_mut(3).zip(&self.last_gain) {
-                for (x, v) in row.iter_mut().zip(&prep.last_v) {
-                    *x += v * g;
-                }
-            }
+            add_velocity(pose, &self.gains.pose_prior, &prep.pose_v);
+            add_velocity(traj, &self.gains.hip_prior, &prep.traj_v);
+            add_velocity(traj, &self.gains.hip_last, &prep.last_v);
             if let Some(f) = &prep.factors {
                 frame::scale_pose(pose, f, true);
             }
@@ -590,14 +593,31 @@ thread_local! {
 
 /// `Ok` when `found` is `batch` samples of `per_sample` values, else the error `err` makes of
 /// `found` and the expected count (`usize::MAX` if that overflows).
+/// Row `k` of `rows` (frames of `v.len()` values) += `gains[k] v`, for the frames `gains` has.
+fn add_velocity(rows: &mut [f64], gains: &[f64], v: &[f64]) {
+    for (row, g) in rows.chunks_exact_mut(v.len()).zip(gains) {
+        for (x, v) in row.iter_mut().zip(v) {
+            *x += v * g;
+        }
+    }
+}
+
+/// `found` values where `batch` samples of `frames` frames of every joint's `(x, y, z)` belong.
 fn check_length(
+    buffer: &'static str,
     found: usize,
     batch: usize,
-    per_sample: usize,
-    err: impl FnOnce(usize, usize) -> InputError,
+    frames: usize,
 ) -> Result<(), Error> {
-    match batch.checked_mul(per_sample) {
+    match batch.checked_mul(frames * N_JOINTS * 3) {
         Some(expected) if expected == found => Ok(()),
-        expected => Err(err(found, expected.unwrap_or(usize::MAX)).into()),
+        expected => Err(InputError::Length {
+            buffer,
+            found,
+            expected: expected.unwrap_or(usize::MAX),
+            batch,
+            frames,
+        }
+        .into()),
     }
 }

@@ -100,11 +100,7 @@ impl TrackerConfig {
     }
 }
 
-impl Default for TrackerConfig {
-    fn default() -> Self {
-        Self::DEFAULT
-    }
-}
+default_is_const!(TrackerConfig);
 
 #[derive(thiserror::Error, Debug, Clone, PartialEq)]
 pub enum TrackError {

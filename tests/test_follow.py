@@ -209,6 +209,14 @@ def test_results_cross_as_named_frozen_objects() -> None:
 
     assert pickle.loads(pickle.dumps(limits)) == limits
     assert pickle.loads(pickle.dumps(follow.RobotState(1.0, 2.0, 0.5))) == follow.RobotState(1.0, 2.0, 0.5)
+    # Every config class pickles and lists its fields, the constructor's arguments in order.
+    for config in (
+        follow.PlannerConfig(horizon=12, brake_candidates=False),
+        _core.TrackerConfig(max_missing=3),
+    ):
+        assert pickle.loads(pickle.dumps(config)) == config
+        assert type(config)(**config.as_dict()) == config
+        assert repr(config).startswith(type(config).__name__ + "(" + next(iter(config.as_dict())) + "=")
     drive = follow.DiffDrive(limits)
     state, cmd = drive.step(follow.RobotState(0.0, 0.0, 0.0), (0.0, 0.0), (1.0, 0.0))
     assert cmd == drive.limit((0.0, 0.0), (1.0, 0.0)) and 0.0 < cmd.v <= 0.5 and state.x > 0.0

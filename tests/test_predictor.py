@@ -46,16 +46,15 @@ def test_float32_input_is_accepted(bundled: stpotr.Predictor, history: np.ndarra
     assert a.tobytes() == b.tobytes()
 
 
-def test_deterministic_across_calls_threads_and_batch_position(random_small: Path) -> None:
+@pytest.mark.parametrize("precision", ["f32", "bf16", "f16"])
+def test_deterministic_across_calls_threads_and_batch_position(random_small: Path, precision: str) -> None:
     history = random_history(9, 5)
-    one = stpotr.Predictor.load(random_small, threads=1)
+    one = stpotr.Predictor.load(random_small, threads=1, precision=precision)  # type: ignore[arg-type]
     ref = one.predict(history).joints
     assert one.predict(history).joints.tobytes() == ref.tobytes()
     for threads in (2, 3, 8):
-        assert (
-            stpotr.Predictor.load(random_small, threads=threads).predict(history).joints.tobytes()
-            == ref.tobytes()
-        )
+        p = stpotr.Predictor.load(random_small, threads=threads, precision=precision)  # type: ignore[arg-type]
+        assert p.predict(history).joints.tobytes() == ref.tobytes()
     for i in range(len(history)):
         alone = one.predict(history[i]).joints
         assert alone.tobytes() == ref[i].tobytes(), f"sample {i} differs alone vs in a batch"
@@ -211,6 +210,40 @@ def test_bad_thread_count(threads: object) -> None:
         stpotr.Predictor.load(threads=threads)  # type: ignore[arg-type]
 
 
+def test_sixteen_bit_weights_move_the_prediction_by_their_rounding(history: np.ndarray) -> None:
+    f32 = stpotr.Predictor.load()
+    assert f32.precision == "f32" and stpotr.Predictor.load(precision="f32").predict(
+        history
+    ).joints.tobytes() == (f32.predict(history).joints.tobytes())
+    ref = f32.predict(history).joints
+    # float16 keeps 11 significant bits, bfloat16 8: the bundled model moves by well under a
+    # millimetre and a few millimetres (docs/results/precision.md measures every held-out window).
+    for precision, bound in (("f16", 1e-3), ("bf16", 1e-2)):
+        p = stpotr.Predictor.load(precision=precision)  # type: ignore[arg-type]
+        assert p.precision == precision and precision in repr(p)
+        dev = np.linalg.norm(p.predict(history).joints - ref, axis=-1)
+        assert 0.0 < dev.max() < bound, (precision, dev.max())
+    with pytest.raises(ValueError, match="precision must be"):
+        stpotr.Predictor.load(precision="f64")  # type: ignore[arg-type]
+
+
+def test_float16_refuses_weights_beyond_its_range(tmp_path: Path, random_small: Path) -> None:
+    from safetensors import safe_open
+    from safetensors.numpy import load_file, save_file
+
+    tensors = load_file(str(random_small))
+    with safe_open(str(random_small), "np") as f:
+        meta = f.metadata()
+    name = next(n for n in tensors if n.endswith("ffn.up.weight"))
+    tensors[name] = tensors[name].copy()
+    tensors[name].flat[3] = 1e5
+    path = tmp_path / "big.safetensors"
+    save_file(tensors, str(path), metadata=meta)
+    with pytest.raises(ValueError, match="beyond the range of f16"):
+        stpotr.Predictor.load(path, precision="f16")
+    assert stpotr.Predictor.load(path, precision="bf16").precision == "bf16"
+
+
 def test_from_bytes_matches_load(random_small: Path, history: np.ndarray) -> None:
     a = _core.Model.from_bytes(random_small.read_bytes()).predict(history)
     b = _core.Model.load(str(random_small)).predict(history)
@@ -245,7 +278,8 @@ def test_every_simd_kernel_path_gives_the_same_bits(tmp_path: Path) -> None:
     script = (
         "import sys, numpy as np, stpotr; from stpotr import _core\n"
         f"h = np.load({str(tmp_path / 'h.npy')!r})\n"
-        "p = stpotr.Predictor.load().predict(h).joints\n"
+        "load = stpotr.Predictor.load\n"
+        "p = np.stack([load(precision=q).predict(h).joints for q in ('f32', 'bf16', 'f16')])\n"
         "np.save(sys.argv[1], p); print(_core.kernels())\n"
     )
     outs = {}

@@ -24,7 +24,7 @@ import numpy as np
 
 import stpotr
 from stpotr import metrics
-from stpotr.data import load_recording
+from stpotr.data import at_frames, load_recording
 from stpotr.skeleton import DT
 from training.dataset import PERMISSIVE_TEST
 
@@ -43,10 +43,7 @@ def sampler(joints: np.ndarray, fps: float):
     """The recording (T, 17, 3) at any times (s), linearly interpolated."""
 
     def at(times: np.ndarray) -> np.ndarray:
-        f = np.clip(np.asarray(times) * fps, 0, len(joints) - 1)
-        i = np.minimum(np.floor(f).astype(int), len(joints) - 2)
-        w = (f - i)[:, None, None]
-        return joints[i] * (1 - w) + joints[i + 1] * w
+        return at_frames(joints, np.asarray(times) * fps, snap=0.0)
 
     return at
 

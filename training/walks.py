@@ -198,10 +198,7 @@ def synthetic_walk(
         if keep < MIN_SECONDS * RATE:
             return None
         n, rate, clock = keep, rate[:keep], clock[:keep]
-    f = clock * src.fps
-    lo = np.floor(f).astype(int)
-    w = (f - lo)[:, None, None]
-    walk = joints[lo] * (1 - w) + joints[lo + 1] * w
+    walk = sd.at_frames(joints, clock * src.fps, snap=0.0)
     own = _body_heading(walk, RATE)
     # Turn rates per stretch (a stop can turn on the spot), integrated into the facing to follow.
     stopped = rate < 0.05

@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use std::process::Command;
 
 use safetensors::SafeTensors;
-use stpotr::Model;
+use stpotr::{Model, Precision};
 
 pub fn bench_dir() -> PathBuf {
     std::env::var_os("STPOTR_BENCH_DIR")
@@ -16,7 +16,13 @@ pub fn bench_dir() -> PathBuf {
 }
 
 /// Loads `name` (`small` or `paper`) and a pool of `count` world histories built from its io file.
+#[allow(dead_code)] // each bench compiles this module; `latency` uses `model_at` only
 pub fn model(name: &str, count: usize) -> (Model, Vec<f64>) {
+    model_at(name, count, Precision::F32)
+}
+
+/// [`model`] with its weight matrices stored at `precision`.
+pub fn model_at(name: &str, count: usize, precision: Precision) -> (Model, Vec<f64>) {
     let dir = bench_dir();
     let weights = dir.join(format!("{name}.safetensors"));
     if !weights.exists() {
@@ -29,7 +35,7 @@ pub fn model(name: &str, count: usize) -> (Model, Vec<f64>) {
             .expect("run python benches/make_weights.py");
         assert!(status.success(), "benches/make_weights.py failed");
     }
-    let model = Model::load(&weights).expect("load bench weights");
+    let model = Model::load_with(&weights, precision).expect("load bench weights");
     let bytes = std::fs::read(dir.join(format!("{name}.io.safetensors"))).expect("io file");
     let st = SafeTensors::deserialize(&bytes).expect("io file");
     let h = st.tensor("history").expect("history");

@@ -1,7 +1,7 @@
 """Type stubs for the Rust extension `stpotr._core` (checked with mypy.stubtest)."""
 
 from collections.abc import Iterator
-from typing import Final, final
+from typing import Final, Literal, TypeAlias, final
 
 import numpy as np
 import numpy.typing as npt
@@ -45,20 +45,24 @@ class FrameRefused(ValueError):
     """A tracker refused a frame it cannot use (the hip lost, too many joints missing, coordinates
     out of range); the buffer is as it was."""
 
+_Precision: TypeAlias = Literal["f32", "bf16", "f16"]
+
 @final
 class Model:
     """A loaded model: immutable, shareable between threads."""
 
+    # threads: 1 .. MAX_THREADS, default 1.
     @staticmethod
-    def load(path: str, threads: int = ...) -> Model: ...  # threads: 1 .. MAX_THREADS, default 1
+    def load(path: str, threads: int = ..., precision: _Precision = "f32") -> Model: ...
     @staticmethod
-    def from_bytes(data: bytes, threads: int = ...) -> Model: ...  # default 1
+    def from_bytes(data: bytes, threads: int = ..., precision: _Precision = "f32") -> Model: ...
     threads: Final[int]
+    precision: Final[_Precision]
     n_in: Final[int]
     n_out: Final[int]
     config_json: Final[str]
     metadata: Final[dict[str, str]]
-    def predict(self, history: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]: ...
+    def predict(self, history: npt.ArrayLike) -> npt.NDArray[np.float64]: ...
 
 # Follow-ahead (src/follow, bound in src/python/follow.rs), re-exported by stpotr.follow. Every
 # default is the Rust `Default` (written `...` here; `RobotLimits()` etc. show the values).
@@ -244,6 +248,7 @@ class PlannerConfig:
     w_smooth: Final[float]
     brake_candidates: Final[bool]
     def as_dict(self) -> dict[str, float | int | bool]: ...
+    def __reduce__(self) -> tuple[type[PlannerConfig], tuple[float | int | bool, ...]]: ...
 
 @final
 class Plan:
@@ -298,6 +303,8 @@ class TrackerConfig:
     min_confidence: Final[float]
     max_missing: Final[int]
     hold: Final[float]
+    def as_dict(self) -> dict[str, float | int]: ...
+    def __reduce__(self) -> tuple[type[TrackerConfig], tuple[float | int, ...]]: ...
 
 @final
 class Pushed:

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from .skeleton import RATE
+from .skeleton import N_OUT, RATE
 
 HORIZONS_S = (0.5, 1.0, 1.5, 2.0)
 FRAME_RATE = RATE  # Hz (stpotr.skeleton)
@@ -27,13 +27,13 @@ def walking(history: np.ndarray, rate: float = FRAME_RATE, speed: float = WALKIN
     return np.asarray(np.linalg.norm(hip[:, -1] - hip[:, 0], axis=-1) / seconds >= speed)
 
 
-def zero_velocity(history: np.ndarray, n_out: int = 20) -> np.ndarray:
+def zero_velocity(history: np.ndarray, n_out: int = N_OUT) -> np.ndarray:
     """The last observed frame, held still."""
     last = history[..., -1:, :, :]
     return np.repeat(last, n_out, axis=-3)
 
 
-def constant_velocity(history: np.ndarray, n_out: int = 20) -> np.ndarray:
+def constant_velocity(history: np.ndarray, n_out: int = N_OUT) -> np.ndarray:
     """Every joint keeps the velocity between the last two observed frames."""
     last = history[..., -1:, :, :]
     vel = last - history[..., -2:-1, :, :]
@@ -50,7 +50,7 @@ def slope(history: np.ndarray, frames: int) -> np.ndarray:
     return np.asarray((tau[:, None, None] * centred).sum(axis=-3) / float((tau * tau).sum()))
 
 
-def fitted_velocity(history: np.ndarray, n_out: int = 20) -> np.ndarray:
+def fitted_velocity(history: np.ndarray, n_out: int = N_OUT) -> np.ndarray:
     """Every joint moves on from its last observed position at its velocity fitted by least
     squares over all observed frames."""
     vel = slope(history, history.shape[-3])[..., None, :, :]
@@ -117,7 +117,7 @@ def velocity_blend(history: np.ndarray, n_out: int, **gains: Any) -> np.ndarray:
 
 def baselines(
     history: np.ndarray,
-    n_out: int = 20,
+    n_out: int = N_OUT,
     damped: dict[str, Any] | None = None,
     blend: dict[str, Any] | None = None,
 ) -> dict[str, np.ndarray]:

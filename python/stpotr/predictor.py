@@ -8,15 +8,15 @@ import threading
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
 
 from . import _core
-from .skeleton import NUM_JOINTS, RATE
+from .skeleton import RATE
 
-N_JOINTS = NUM_JOINTS
+Precision = Literal["f32", "bf16", "f16"]
 FRAME_RATE = RATE  # Hz: the rate of the history and of the prediction
 DEFAULT_WEIGHTS = "small.safetensors"
 
@@ -58,26 +58,41 @@ class Predictor:
         self.n_out: int = model.n_out
         self._times = np.arange(1, self.n_out + 1, dtype=np.float64) / FRAME_RATE
         self._times.setflags(write=False)
-        self._frame_shape = (self.n_in, N_JOINTS, 3)
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str] | None = None, *, threads: int = 1) -> Predictor:
+    def load(
+        cls,
+        path: str | os.PathLike[str] | None = None,
+        *,
+        threads: int = 1,
+        precision: Precision = "f32",
+    ) -> Predictor:
         """Load a weights file; `None` loads the bundled default model.
 
         `threads > 1` runs predictions on a pool of that many threads, started on first use and
         kept for the process: a batch's samples are split over them, and for models of 32 MB and
         more a single sample's large weight products too. Results are the same, to the bit, for
         every thread count.
+
+        `precision` stores the weight matrices as f32 (the default), bfloat16 or float16: 16 bits
+        halve the bytes each prediction reads (faster where memory is slow), the products still
+        add in f32, and the prediction moves by the weights' rounding (docs/results/precision.md).
+        Each precision is deterministic like f32.
         """
         # `threads` is checked by the core (ValueError: an int from 1 to `_core.MAX_THREADS`).
         if isinstance(path, str | bytes) and not path:  # Path("") would be the current directory
             raise FileNotFoundError("the weights path is empty")
         resolved = default_weights_path() if path is None else Path(path)
-        return cls(_core.Model.load(str(resolved), threads=threads), resolved)
+        return cls(_core.Model.load(str(resolved), threads=threads, precision=precision), resolved)
 
     @property
     def threads(self) -> int:
         return self._model.threads
+
+    @property
+    def precision(self) -> Precision:
+        """How the weight matrices are stored: "f32", "bf16" or "f16"."""
+        return self._model.precision
 
     @property
     def metadata(self) -> dict[str, str]:
@@ -93,21 +108,11 @@ class Predictor:
 
         history: (5, 17, 3) or (B, 5, 17, 3) joints in metres, z up, 10 Hz, float32 or float64.
         """
-        x = np.asarray(history)
-        if x.dtype.kind != "f" or x.dtype.itemsize not in (4, 8):  # either byte order
-            raise TypeError(f"history must be float32 or float64, got dtype {x.dtype}")
-        single = x.ndim == 3
-        if x.shape[-3:] != self._frame_shape or x.ndim > 4 or x.size == 0:
-            raise ValueError(
-                f"history must have shape ({self.n_in}, {N_JOINTS}, 3) or (B, {self.n_in}, {N_JOINTS}, 3), "
-                f"got {x.shape}"
-            )
-        batch = x[None] if single else x
-        joints = self._model.predict(np.ascontiguousarray(batch, dtype=np.float64))
-        return Prediction(joints[0] if single else joints, self._times)
+        # The core checks the shape and dtype (and every value), once.
+        return Prediction(self._model.predict(history), self._times)
 
     def __repr__(self) -> str:
-        return f"Predictor(path={str(self.path)!r}, threads={self.threads})"
+        return f"Predictor(path={str(self.path)!r}, threads={self.threads}, precision={self.precision!r})"
 
 
 _default: Predictor | None = None

@@ -53,63 +53,26 @@ def _limbs(names: dict[str, str]) -> dict[str, Rule]:
     return {joint: _one(source) for joint, source in names.items()}
 
 
+def _sides(*parts: str, each: bool = True) -> tuple[str, ...]:
+    """`left_{part}`, `right_{part}` for each part in turn (`each=False`: every left one first)."""
+    if each:
+        return tuple(f"{side}_{p}" for p in parts for side in ("left", "right"))
+    return tuple(f"{side}_{p}" for side in ("left", "right") for p in parts)
+
+
 FORMATS: dict[str, tuple[str, ...]] = {
     # MediaPipe Pose (BlazePose) landmarks, 33.
     "mediapipe": (
         "nose",
-        "left_eye_inner",
-        "left_eye",
-        "left_eye_outer",
-        "right_eye_inner",
-        "right_eye",
-        "right_eye_outer",
-        "left_ear",
-        "right_ear",
+        *_sides("eye_inner", "eye", "eye_outer", each=False),
+        *_sides("ear"),
         "mouth_left",
         "mouth_right",
-        "left_shoulder",
-        "right_shoulder",
-        "left_elbow",
-        "right_elbow",
-        "left_wrist",
-        "right_wrist",
-        "left_pinky",
-        "right_pinky",
-        "left_index",
-        "right_index",
-        "left_thumb",
-        "right_thumb",
-        "left_hip",
-        "right_hip",
-        "left_knee",
-        "right_knee",
-        "left_ankle",
-        "right_ankle",
-        "left_heel",
-        "right_heel",
-        "left_foot_index",
-        "right_foot_index",
-    ),  # fmt: skip
+        *_sides("shoulder", "elbow", "wrist", "pinky", "index", "thumb"),
+        *_sides("hip", "knee", "ankle", "heel", "foot_index"),
+    ),
     # COCO's 17 keypoints (lifted to 3D by the user's lifter).
-    "coco17": (
-        "nose",
-        "left_eye",
-        "right_eye",
-        "left_ear",
-        "right_ear",
-        "left_shoulder",
-        "right_shoulder",
-        "left_elbow",
-        "right_elbow",
-        "left_wrist",
-        "right_wrist",
-        "left_hip",
-        "right_hip",
-        "left_knee",
-        "right_knee",
-        "left_ankle",
-        "right_ankle",
-    ),  # fmt: skip
+    "coco17": ("nose", *_sides("eye", "ear", "shoulder", "elbow", "wrist", "hip", "knee", "ankle")),
     # OpenPose BODY_25.
     "openpose25": (
         "Nose",

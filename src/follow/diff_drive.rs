@@ -82,11 +82,7 @@ impl Limits {
     };
 }
 
-impl Default for Limits {
-    fn default() -> Self {
-        Self::DEFAULT
-    }
-}
+default_is_const!(Limits);
 
 impl Limits {
     pub fn check(&self) -> Result<(), FollowError> {
@@ -171,11 +167,7 @@ impl DiffDrive {
     };
 }
 
-impl Default for DiffDrive {
-    fn default() -> Self {
-        Self::DEFAULT
-    }
-}
+default_is_const!(DiffDrive);
 
 impl DiffDrive {
     pub fn new(limits: Limits, dt: f64) -> Result<Self, FollowError> {

@@ -36,11 +36,7 @@ impl HeadingConfig {
     };
 }
 
-impl Default for HeadingConfig {
-    fn default() -> Self {
-        Self::DEFAULT
-    }
-}
+default_is_const!(HeadingConfig);
 
 impl HeadingConfig {
     pub fn check(&self) -> Result<(), FollowError> {
@@ -158,11 +154,7 @@ impl GoalConfig {
     };
 }
 
-impl Default for GoalConfig {
-    fn default() -> Self {
-        Self::DEFAULT
-    }
-}
+default_is_const!(GoalConfig);
 
 impl GoalConfig {
     pub fn check(&self) -> Result<(), FollowError> {

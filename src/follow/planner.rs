@@ -61,11 +61,7 @@ impl PlannerConfig {
     };
 }
 
-impl Default for PlannerConfig {
-    fn default() -> Self {
-        Self::DEFAULT
-    }
-}
+default_is_const!(PlannerConfig);
 
 impl PlannerConfig {
     pub fn check(&self) -> Result<(), FollowError> {

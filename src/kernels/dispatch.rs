@@ -7,7 +7,7 @@ use std::sync::OnceLock;
 pub enum Isa {
     /// Plain Rust with `f32::mul_add` (vectorised by the compiler where the target allows).
     Portable,
-    /// x86-64 AVX2 with FMA: register blocks of up to 6 rows x 16 columns.
+    /// x86-64 AVX2 with FMA (and F16C): register blocks of up to 6 rows x 16 columns.
     Avx2,
     /// x86-64 AVX-512F: register blocks of up to 28 rows x 16 columns, or for more rows 12 x 32
     /// (two panels); the next panels prefetched into L2 while the first row block runs.
@@ -25,13 +25,14 @@ impl Isa {
         let mut v = vec![Isa::Portable];
         #[cfg(target_arch = "x86_64")]
         {
-            if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            // F16C (float16 loads) came with every AVX2 CPU.
+            let avx2 = std::is_x86_feature_detected!("avx2")
+                && std::is_x86_feature_detected!("fma")
+                && std::is_x86_feature_detected!("f16c");
+            if avx2 {
                 v.push(Isa::Avx2);
             }
-            if std::is_x86_feature_detected!("avx512f")
-                && std::is_x86_feature_detected!("avx2")
-                && std::is_x86_feature_detected!("fma")
-            {
+            if std::is_x86_feature_detected!("avx512f") && avx2 {
                 v.push(Isa::Avx512);
             }
         }

@@ -12,6 +12,79 @@ pub const KC: usize = 256;
 /// Rows per chunk: the chunk's `(MC, KC)` slice of the input stays in L2.
 const MC: usize = 96;
 
+/// How a [`Matrix`]'s weights are stored: f32, or 16 bits that the register kernels widen to
+/// f32. Every bfloat16 and float16 value is an f32, so a 16-bit product is exactly the f32
+/// product of the rounded weights, with the same determinism on every path.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Precision {
+    #[default]
+    F32,
+    /// bfloat16: f32's range, 8 significant bits.
+    Bf16,
+    /// IEEE float16: 11 significant bits, magnitudes up to 65504.
+    F16,
+}
+
+impl Precision {
+    pub const ALL: [Precision; 3] = [Precision::F32, Precision::Bf16, Precision::F16];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Precision::F32 => "f32",
+            Precision::Bf16 => "bf16",
+            Precision::F16 => "f16",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<Precision> {
+        Precision::ALL.into_iter().find(|p| p.name() == name)
+    }
+
+    /// Bytes per stored weight.
+    pub fn bytes(self) -> usize {
+        match self {
+            Precision::F32 => 4,
+            Precision::Bf16 | Precision::F16 => 2,
+        }
+    }
+
+    /// The 16-bit pattern of `x` rounded to nearest (ties to even); `None` for f32, or where a
+    /// finite `x` has no finite float16.
+    pub fn bits16(self, x: f32) -> Option<u16> {
+        match self {
+            Precision::F32 => None,
+            Precision::Bf16 => Some(half::bf16::from_f32(x).to_bits()),
+            Precision::F16 => {
+                let h = half::f16::from_f32(x);
+                (h.is_finite() || !x.is_finite()).then_some(h.to_bits())
+            }
+        }
+    }
+
+    /// `x` as this precision stores it, widened back to f32 (`None`: out of float16's range).
+    pub fn round(self, x: f32) -> Option<f32> {
+        match self {
+            Precision::F32 => Some(x),
+            Precision::Bf16 => self.bits16(x).map(|b| half::bf16::from_bits(b).to_f32()),
+            Precision::F16 => self.bits16(x).map(|b| half::f16::from_bits(b).to_f32()),
+        }
+    }
+
+    /// The kernels' const parameter.
+    pub(super) fn code(self) -> u8 {
+        match self {
+            Precision::F32 => F32,
+            Precision::Bf16 => BF16,
+            Precision::F16 => F16,
+        }
+    }
+}
+
+/// [`Precision`] as the register kernels' const generic parameter.
+pub(super) const F32: u8 = 0;
+pub(super) const BF16: u8 = 1;
+pub(super) const F16: u8 = 2;
+
 /// What the product's epilogue applies (after the last `k` block).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Act {
@@ -27,7 +100,37 @@ pub enum Act {
 pub struct Matrix {
     pub k: usize,
     pub n: usize,
+    precision: Precision,
+    /// f32 slots; a 16-bit matrix packs two weights in each.
     packed: crate::arena::Panels,
+}
+
+/// A borrowed `(k, n)` right-hand operand in [`Matrix`]'s layout: a [`Matrix`]'s own panels or
+/// the f32 ones [`pack_strided_into`] wrote.
+#[derive(Clone, Copy)]
+pub struct PackedRef<'a> {
+    /// f32 slots (two weights in each at 16 bits).
+    pub panels: &'a [f32],
+    pub precision: Precision,
+    pub k: usize,
+    pub n: usize,
+}
+
+impl<'a> PackedRef<'a> {
+    /// f32 panels.
+    pub fn new(panels: &'a [f32], k: usize, n: usize) -> Self {
+        PackedRef {
+            panels,
+            precision: Precision::F32,
+            k,
+            n,
+        }
+    }
+
+    /// How many weights the panels hold.
+    fn weights(&self) -> usize {
+        self.panels.len() * 4 / self.precision.bytes()
+    }
 }
 
 /// The accumulator's starting value in one register block.
@@ -45,11 +148,12 @@ pub(super) enum Init {
 pub(super) struct Block {
     pub(super) a: *const f32,
     pub(super) lda: usize,
-    /// The panel block (`kc x NR`, row stride `NR`), and the next panel's or null.
-    pub(super) w: *const f32,
-    pub(super) w1: *const f32,
+    /// The panel block (`kc x NR` weights of the product's precision, row stride `NR`), and the
+    /// next panel's or null.
+    pub(super) w: *const u8,
+    pub(super) w1: *const u8,
     /// Weights to prefetch while this block runs (the next panels), or null.
-    pub(super) pf: *const f32,
+    pub(super) pf: *const u8,
     pub(super) kc: usize,
     pub(super) out: *mut f32,
     pub(super) ldo: usize,
@@ -79,18 +183,44 @@ impl Matrix {
         Matrix::pack_with(k, n, |kk, j| w[j * k + kk])
     }
 
-    /// From any `(k, n)` matrix given element by element.
+    /// From any `(k, n)` matrix given element by element, at the running load's precision
+    /// ([`crate::arena::precision`]: f32 outside a load).
     pub fn pack_with(k: usize, n: usize, get: impl Fn(usize, usize) -> f32) -> Matrix {
         let len = k * n.div_ceil(NR) * NR;
-        let packed = crate::arena::alloc(len, |buf| {
-            let mut v = buf.iter_mut();
-            pack_each(k, n, get, |x| {
-                if let Some(slot) = v.next() {
-                    *slot = x;
-                }
-            });
-        });
-        Matrix { k, n, packed }
+        let precision = crate::arena::precision();
+        let packed = match precision {
+            Precision::F32 => crate::arena::alloc(len, |buf| {
+                let mut v = buf.iter_mut();
+                pack_each(k, n, get, |x| {
+                    if let Some(slot) = v.next() {
+                        *slot = x;
+                    }
+                });
+            }),
+            _ => crate::arena::alloc(len.div_ceil(2), |buf| {
+                let halves: &mut [u16] = bytemuck::cast_slice_mut(buf);
+                let mut v = halves.iter_mut();
+                pack_each(k, n, get, |x| {
+                    let bits = precision.bits16(x).unwrap_or_else(|| {
+                        crate::arena::out_of_range(x);
+                        0
+                    });
+                    if let Some(slot) = v.next() {
+                        *slot = bits;
+                    }
+                });
+            }),
+        };
+        Matrix {
+            k,
+            n,
+            precision,
+            packed,
+        }
+    }
+
+    pub fn precision(&self) -> Precision {
+        self.precision
     }
 
     /// `out (m, n) = act(init + a (m, k) self)` with `init` the bias (or 0), `m = a.len() / k`.
@@ -118,7 +248,22 @@ impl Matrix {
         if m == 0 {
             return;
         }
-        gemm_raw(isa, &self.packed, k, n, a, k, m, bias, act, out, n);
+        gemm_raw(
+            isa,
+            PackedRef {
+                panels: &self.packed,
+                precision: self.precision,
+                k,
+                n,
+            },
+            a,
+            k,
+            m,
+            bias,
+            act,
+            out,
+            n,
+        );
     }
 }
 
@@ -174,16 +319,8 @@ pub fn pack_strided_into(
 /// `out[r * ldo + c] = act(init + sum_kk a[r * lda + kk] b[kk][c])` for `r < m`, `c < n`, with
 /// `b` in [`Matrix`]'s layout ([`pack_strided_into`]; the arithmetic of [`Matrix::gemm`], on strided rows).
 #[allow(clippy::too_many_arguments)]
-pub fn gemm_packed(
-    packed: &[f32],
-    k: usize,
-    n: usize,
-    a: &[f32],
-    lda: usize,
-    m: usize,
-    out: &mut [f32],
-    ldo: usize,
-) {
+pub fn gemm_packed(b: PackedRef<'_>, a: &[f32], lda: usize, m: usize, out: &mut [f32], ldo: usize) {
+    let (k, n) = (b.k, b.n);
     if m == 0 {
         return;
     }
@@ -192,10 +329,10 @@ pub fn gemm_packed(
         "gemm_packed: strides"
     );
     assert!(
-        packed.len() >= k * n.div_ceil(NR) * NR,
+        b.weights() >= k * n.div_ceil(NR) * NR,
         "gemm_packed: packed"
     );
-    gemm_raw(isa(), packed, k, n, a, lda, m, None, Act::None, out, ldo);
+    gemm_raw(isa(), b, a, lda, m, None, Act::None, out, ldo);
 }
 
 /// Products smaller than this many multiply-adds run on one thread even when a split is asked
@@ -217,9 +354,7 @@ unsafe impl Sync for OutPtr {}
 #[inline(always)]
 fn gemm_raw(
     isa: Isa,
-    packed: &[f32],
-    k: usize,
-    n: usize,
+    b: PackedRef<'_>,
     a: &[f32],
     lda: usize,
     m: usize,
@@ -228,15 +363,13 @@ fn gemm_raw(
     out: &mut [f32],
     ldo: usize,
 ) {
-    let panels = n.div_ceil(NR);
+    let panels = b.n.div_ceil(NR);
     let pairs = panels.div_ceil(2);
-    let crew = crate::pool::crew().filter(|_| m * k * n >= SPLIT_MIN);
+    let crew = crate::pool::crew().filter(|_| m * b.k * b.n >= SPLIT_MIN);
     let parts = crew.map_or(1, |c| c.size().min(pairs));
     let product = Product {
         isa,
-        packed,
-        k,
-        n,
+        b,
         a,
         lda,
         m,
@@ -260,9 +393,7 @@ fn gemm_raw(
 /// One product's operands, as [`gemm_raw`] got them.
 struct Product<'a> {
     isa: Isa,
-    packed: &'a [f32],
-    k: usize,
-    n: usize,
+    b: PackedRef<'a>,
     a: &'a [f32],
     lda: usize,
     m: usize,
@@ -281,9 +412,13 @@ impl Product<'_> {
     unsafe fn panels(&self, p_lo: usize, p_hi: usize) {
         let Product {
             isa,
-            packed,
-            k,
-            n,
+            b:
+                PackedRef {
+                    panels,
+                    precision,
+                    k,
+                    n,
+                },
             a,
             lda,
             m,
@@ -292,11 +427,13 @@ impl Product<'_> {
             out,
             ldo,
         } = *self;
+        let (base, es) = (panels.as_ptr() as *const u8, precision.bytes());
         let panels = n.div_ceil(NR);
         for k0 in (0..k).step_by(KC) {
             let kc = (k - k0).min(KC);
             let last = k0 + kc == k;
-            let blocks = &packed[k0 * panels * NR..];
+            // Weight `i` of this k block is `es` bytes at `blocks + i * es`.
+            let blocks = base.wrapping_add(k0 * panels * NR * es);
             for r0 in (0..m).step_by(MC) {
                 let rows = (m - r0).min(MC);
                 // AVX-512: up to 28 rows (one sample's 5, 20 or 25) in one block of one panel, so
@@ -317,16 +454,16 @@ impl Product<'_> {
                     let two = pair && p + 1 < panels;
                     let col = p * NR;
                     let cols = (n - col).min(if two { 2 * NR } else { NR });
-                    let w = blocks[p * kc * NR..(p + 1) * kc * NR].as_ptr();
+                    let w = blocks.wrapping_add(p * kc * NR * es);
                     let w1 = if two {
-                        blocks[(p + 1) * kc * NR..(p + 2) * kc * NR].as_ptr()
+                        blocks.wrapping_add((p + 1) * kc * NR * es)
                     } else {
                         std::ptr::null()
                     };
                     // Prefetch the next panels during the first row block, so that the weights
                     // stream while the other blocks compute.
                     let step = if two { 2 } else { 1 };
-                    let next = blocks.as_ptr().wrapping_add((p + step) * kc * NR);
+                    let next = blocks.wrapping_add((p + step) * kc * NR * es);
                     let mut r = r0;
                     for b in 0..nb {
                         let mr = rows / nb + usize::from(b < rows % nb);
@@ -353,7 +490,7 @@ impl Product<'_> {
                         };
                         // SAFETY: the block's rows, columns and depth lie inside `a`, `out`,
                         // `bias` and the panels (checked by the callers); `isa` is available.
-                        unsafe { run_block(isa, mr, &blk) };
+                        unsafe { run_block(isa, precision, mr, &blk) };
                         r += mr;
                     }
                     p += step;

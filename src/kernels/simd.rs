@@ -1,16 +1,38 @@
 //! Every `unsafe` SIMD register kernel of the products, in one file a reviewer can read alone.
 //! Each computes one register block ([`Block`]) of `out = init + a w` exactly as the portable
-//! kernel does: one fused multiply-add per `k`, in ascending `k`.
+//! kernel does: one fused multiply-add per `k`, in ascending `k`. Each is generic over the
+//! weights' storage `P` ([`F32`], [`BF16`], [`F16`]): 16-bit weights are widened to f32 exactly
+//! as they are loaded, so the arithmetic is the f32 kernel's on the rounded weights.
 
 use super::dispatch::Isa;
-use super::gemm::{Block, Init, NR};
+use super::gemm::{Block, Init, Precision, BF16, F16, F32, NR};
+
+/// Bytes per stored weight of storage `P`.
+const fn size_of<const P: u8>() -> usize {
+    if P == F32 {
+        4
+    } else {
+        2
+    }
+}
 
 /// # Safety
 /// `blk` must describe memory inside live slices and `isa` must be available.
-pub(super) unsafe fn run_block(isa: Isa, mr: usize, blk: &Block) {
+pub(super) unsafe fn run_block(isa: Isa, precision: Precision, mr: usize, blk: &Block) {
+    match precision.code() {
+        F32 => run_block_of::<F32>(isa, mr, blk),
+        BF16 => run_block_of::<BF16>(isa, mr, blk),
+        _ => run_block_of::<F16>(isa, mr, blk),
+    }
+}
+
+/// # Safety
+/// See [`run_block`].
+#[inline(always)]
+unsafe fn run_block_of<const P: u8>(isa: Isa, mr: usize, blk: &Block) {
     macro_rules! by_rows {
         ($f:ident, $($n:literal)*) => {
-            match mr { $($n => $f::<$n>(blk),)* _ => unreachable!("register block of {mr} rows") }
+            match mr { $($n => $f::<$n, P>(blk),)* _ => unreachable!("register block of {mr} rows") }
         };
     }
     match isa {
@@ -28,7 +50,7 @@ pub(super) unsafe fn run_block(isa: Isa, mr: usize, blk: &Block) {
 
 /// # Safety
 /// See [`run_block`].
-unsafe fn block_portable<const MR: usize>(blk: &Block) {
+unsafe fn block_portable<const MR: usize, const P: u8>(blk: &Block) {
     let cols = blk.cols;
     let mut acc = [[0.0f32; NR]; MR];
     for (r, row) in acc.iter_mut().enumerate() {
@@ -42,10 +64,10 @@ unsafe fn block_portable<const MR: usize>(blk: &Block) {
         }
     }
     for kk in 0..blk.kc {
-        let w = &*(blk.w.add(kk * NR) as *const [f32; NR]);
+        let w = weights_portable::<P>(blk.w.add(kk * NR * size_of::<P>()));
         for (r, row) in acc.iter_mut().enumerate() {
             let x = *blk.a.add(r * blk.lda + kk);
-            for (y, &wj) in row.iter_mut().zip(w) {
+            for (y, &wj) in row.iter_mut().zip(&w) {
                 *y = if PORTABLE_FUSED {
                     x.mul_add(wj, *y)
                 } else {
@@ -60,6 +82,23 @@ unsafe fn block_portable<const MR: usize>(blk: &Block) {
             *d = if blk.relu { relu(v) } else { v };
         }
     }
+}
+
+/// # Safety
+/// `w` must point at `NR` weights of storage `P`.
+#[inline(always)]
+unsafe fn weights_portable<const P: u8>(w: *const u8) -> [f32; NR] {
+    if P == F32 {
+        return std::ptr::read_unaligned(w as *const [f32; NR]);
+    }
+    let bits = std::ptr::read_unaligned(w as *const [u16; NR]);
+    bits.map(|b| {
+        if P == BF16 {
+            f32::from_bits((b as u32) << 16)
+        } else {
+            half::f16::from_bits(b).to_f32()
+        }
+    })
 }
 
 /// Whether the portable path fuses its multiply-adds: everywhere but on x86-64 built without
@@ -89,12 +128,30 @@ fn lanes16(c: usize) -> __mmask16 {
     }
 }
 
+/// The `NR` weights at `w` of storage `P`, as f32.
+///
+/// # Safety
+/// `w` must point at `NR` weights; needs AVX-512F.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+#[inline]
+unsafe fn weights_avx512<const P: u8>(w: *const u8) -> __m512 {
+    match P {
+        F32 => _mm512_loadu_ps(w as *const f32),
+        BF16 => {
+            let h = _mm512_cvtepu16_epi32(_mm256_loadu_si256(w as *const __m256i));
+            _mm512_castsi512_ps(_mm512_slli_epi32::<16>(h))
+        }
+        _ => _mm512_cvtph_ps(_mm256_loadu_si256(w as *const __m256i)),
+    }
+}
+
 /// # Safety
 /// See [`run_block`]; needs AVX-512F. One panel, up to 28 rows (or the last of an odd count of
 /// panels under 12-row blocks).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-unsafe fn block_avx512<const MR: usize>(blk: &Block) {
+unsafe fn block_avx512<const MR: usize, const P: u8>(blk: &Block) {
     let m0 = lanes16(blk.cols);
     let mut acc = [_mm512_setzero_ps(); MR];
     match blk.init {
@@ -114,16 +171,17 @@ unsafe fn block_avx512<const MR: usize>(blk: &Block) {
     let mut w = blk.w;
     let mut a = blk.a;
     let mut pf = blk.pf;
+    let step = NR * size_of::<P>();
     for _ in 0..blk.kc {
         if !blk.pf.is_null() {
             _mm_prefetch::<_MM_HINT_T1>(pf as *const i8);
-            pf = pf.wrapping_add(NR);
+            pf = pf.wrapping_add(step);
         }
-        let w0 = _mm512_loadu_ps(w);
+        let w0 = weights_avx512::<P>(w);
         for (r, acc) in acc.iter_mut().enumerate() {
             *acc = _mm512_fmadd_ps(_mm512_set1_ps(*a.add(r * blk.lda)), w0, *acc);
         }
-        w = w.add(NR);
+        w = w.add(step);
         a = a.add(1);
     }
     for (r, acc) in acc.iter().enumerate() {
@@ -141,7 +199,7 @@ unsafe fn block_avx512<const MR: usize>(blk: &Block) {
 /// See [`run_block`]; needs AVX-512F. Two adjacent panels, up to 12 rows.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-unsafe fn block_avx512_pair<const MR: usize>(blk: &Block) {
+unsafe fn block_avx512_pair<const MR: usize, const P: u8>(blk: &Block) {
     let cols = blk.cols;
     let (m0, m1) = (lanes16(cols), lanes16(cols.saturating_sub(16)));
     let mut acc0 = [_mm512_setzero_ps(); MR];
@@ -167,21 +225,22 @@ unsafe fn block_avx512_pair<const MR: usize>(blk: &Block) {
     let (mut w, mut w1) = (blk.w, blk.w1);
     let mut a = blk.a;
     let mut pf = blk.pf;
+    let step = NR * size_of::<P>();
     for _ in 0..blk.kc {
         if !blk.pf.is_null() {
             _mm_prefetch::<_MM_HINT_T1>(pf as *const i8);
-            _mm_prefetch::<_MM_HINT_T1>(pf.wrapping_add(16) as *const i8);
-            pf = pf.wrapping_add(2 * NR);
+            _mm_prefetch::<_MM_HINT_T1>(pf.wrapping_add(step) as *const i8);
+            pf = pf.wrapping_add(2 * step);
         }
-        let w0 = _mm512_loadu_ps(w);
-        let w1v = _mm512_loadu_ps(w1);
+        let w0 = weights_avx512::<P>(w);
+        let w1v = weights_avx512::<P>(w1);
         for r in 0..MR {
             let x = _mm512_set1_ps(*a.add(r * blk.lda));
             acc0[r] = _mm512_fmadd_ps(x, w0, acc0[r]);
             acc1[r] = _mm512_fmadd_ps(x, w1v, acc1[r]);
         }
-        w = w.add(NR);
-        w1 = w1.add(NR);
+        w = w.add(step);
+        w1 = w1.add(step);
         a = a.add(1);
     }
     if blk.relu {
@@ -198,11 +257,29 @@ unsafe fn block_avx512_pair<const MR: usize>(blk: &Block) {
     }
 }
 
+/// The 8 weights at `w` of storage `P`, as f32.
+///
 /// # Safety
-/// See [`run_block`]; needs AVX2 and FMA. Handles at most 16 columns.
+/// `w` must point at 8 weights; needs AVX2 and F16C.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn block_avx2<const MR: usize>(blk: &Block) {
+#[target_feature(enable = "avx2,f16c")]
+#[inline]
+unsafe fn weights_avx2<const P: u8>(w: *const u8) -> __m256 {
+    match P {
+        F32 => _mm256_loadu_ps(w as *const f32),
+        BF16 => {
+            let h = _mm256_cvtepu16_epi32(_mm_loadu_si128(w as *const __m128i));
+            _mm256_castsi256_ps(_mm256_slli_epi32::<16>(h))
+        }
+        _ => _mm256_cvtph_ps(_mm_loadu_si128(w as *const __m128i)),
+    }
+}
+
+/// # Safety
+/// See [`run_block`]; needs AVX2, FMA and F16C. Handles at most 16 columns.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma,f16c")]
+unsafe fn block_avx2<const MR: usize, const P: u8>(blk: &Block) {
     let cols = blk.cols;
     let mask = |c: usize| {
         let idx = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
@@ -231,15 +308,16 @@ unsafe fn block_avx2<const MR: usize>(blk: &Block) {
     }
     let mut w = blk.w;
     let mut a = blk.a;
+    let es = size_of::<P>();
     for _ in 0..blk.kc {
-        let w0 = _mm256_loadu_ps(w);
-        let w1 = _mm256_loadu_ps(w.add(8));
+        let w0 = weights_avx2::<P>(w);
+        let w1 = weights_avx2::<P>(w.add(8 * es));
         for r in 0..MR {
             let x = _mm256_broadcast_ss(&*a.add(r * blk.lda));
             acc0[r] = _mm256_fmadd_ps(x, w0, acc0[r]);
             acc1[r] = _mm256_fmadd_ps(x, w1, acc1[r]);
         }
-        w = w.add(NR);
+        w = w.add(NR * es);
         a = a.add(1);
     }
     if blk.relu {

@@ -150,3 +150,48 @@ fn softmax_rows() {
         assert!((v as f64 - row[i] / total).abs() < 1e-6, "softmax {i}");
     }
 }
+
+/// 16-bit weights on every path, every row count (both AVX-512 block shapes), partial panels
+/// and several `k` blocks: the same bits as the f32 product of the rounded weights.
+#[test]
+fn sixteen_bit_weights_are_the_f32_product_of_the_rounded_weights() {
+    for precision in [Precision::Bf16, Precision::F16] {
+        for &(k, n) in &[(3, 5), (5, 70), (KC + 37, 48), (17, 33)] {
+            let b = values(k * n, (k * 17 + n) as u32);
+            let rounded: Vec<f32> = b.iter().map(|&x| precision.round(x).unwrap()).collect();
+            assert!(
+                rounded.iter().zip(&b).any(|(r, x)| r != x),
+                "nothing was rounded"
+            );
+            let bias = values(n, 5);
+            let mat = crate::arena::with_arena(precision, || Matrix::pack(&b, k, n)).unwrap();
+            assert_eq!(mat.precision(), precision);
+            let a = values(40 * k, 9);
+            for &isa in Isa::available() {
+                let want = reference_on(isa, &a, &rounded, &bias, 40, k, n);
+                for m in [1, 5, 13, 28, 29, 40] {
+                    let mut out = vec![f32::NAN; m * n];
+                    mat.gemm_on(isa, &a[..m * k], Some(&bias), Act::None, &mut out);
+                    assert!(
+                        out.iter()
+                            .zip(&want)
+                            .all(|(x, y)| x.to_bits() == y.to_bits()),
+                        "{precision:?} {isa:?} k {k} n {n} m {m}"
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn float16_refuses_weights_beyond_its_range() {
+    let b = [1.0, -70_000.0, 2.0, 1e6];
+    let err = crate::arena::with_arena(Precision::F16, || Matrix::pack(&b, 2, 2)).unwrap_err();
+    assert_eq!(err, -70_000.0);
+    let ok = crate::arena::with_arena(Precision::Bf16, || Matrix::pack(&b, 2, 2));
+    assert!(ok.is_ok());
+    assert_eq!(Precision::F16.round(65_504.0), Some(65_504.0));
+    assert_eq!(Precision::from_name("bf16"), Some(Precision::Bf16));
+    assert_eq!(Precision::from_name("f64"), None);
+}

@@ -2,7 +2,7 @@
 //! projections with bias, softmax over the keys, no mask. Batched: the projections run over the
 //! rows of every sample at once, the attention itself sample by sample.
 
-use crate::kernels::{gemm_packed, pack_strided_into, softmax, with_avx2};
+use crate::kernels::{gemm_packed, pack_strided_into, softmax, with_avx2, PackedRef};
 use crate::model::layers::Linear;
 use crate::model::Scratch;
 use crate::weights::Tensors;
@@ -96,11 +96,18 @@ fn attend(
         let c0 = h * dh;
         // scores (tq, tk) = q_h (tq, dh) k_h^T (dh, tk)
         pack_strided_into(&k[c0..], d, dh, tk, true, packed);
-        gemm_packed(packed, dh, tk, &q[c0..], d, tq, scores, tk);
+        gemm_packed(PackedRef::new(packed, dh, tk), &q[c0..], d, tq, scores, tk);
         scale_softmax(scores, tk, scale);
         // y_h (tq, dh) = scores (tq, tk) v_h (tk, dh)
         pack_strided_into(&v[c0..], d, tk, dh, false, packed);
-        gemm_packed(packed, tk, dh, scores, tk, tq, &mut y[c0..], d);
+        gemm_packed(
+            PackedRef::new(packed, tk, dh),
+            scores,
+            tk,
+            tq,
+            &mut y[c0..],
+            d,
+        );
     }
 }
 

@@ -8,6 +8,14 @@ use crate::model::Scratch;
 use crate::weights::Tensors;
 use crate::Error;
 
+/// `n` nodes, `d_in` features in and `d_out` out of a graph convolution.
+#[derive(Debug, Clone, Copy)]
+pub struct GraphShape {
+    pub n: usize,
+    pub d_in: usize,
+    pub d_out: usize,
+}
+
 /// `out = A (H W)`: adjacency `(n, n)`, weight `(d_in, d_out)`, no bias.
 #[derive(Debug, Clone)]
 pub struct GraphConv {
@@ -18,13 +26,8 @@ pub struct GraphConv {
 }
 
 impl GraphConv {
-    pub fn load(
-        t: &mut Tensors,
-        prefix: &str,
-        n: usize,
-        d_in: usize,
-        d_out: usize,
-    ) -> Result<Self, Error> {
+    pub fn load(t: &mut Tensors, prefix: &str, s: GraphShape) -> Result<Self, Error> {
+        let GraphShape { n, d_in, d_out } = s;
         let adjacency = t.take(&format!("{prefix}.adjacency"), &[n, n])?;
         let weight = t.take(&format!("{prefix}.weight"), &[d_in, d_out])?;
         Ok(GraphConv {
@@ -58,15 +61,9 @@ pub struct GraphBlock {
 }
 
 impl GraphBlock {
-    pub fn load(
-        t: &mut Tensors,
-        prefix: &str,
-        n: usize,
-        d_in: usize,
-        d_out: usize,
-        bn_eps: f64,
-    ) -> Result<Self, Error> {
-        let gc = GraphConv::load(t, &format!("{prefix}.gc"), n, d_in, d_out)?;
+    pub fn load(t: &mut Tensors, prefix: &str, s: GraphShape, bn_eps: f64) -> Result<Self, Error> {
+        let gc = GraphConv::load(t, &format!("{prefix}.gc"), s)?;
+        let (n, d_out) = (s.n, s.d_out);
         let shape = [n * d_out];
         let weight = t.take(&format!("{prefix}.bn.weight"), &shape)?;
         let bias = t.take(&format!("{prefix}.bn.bias"), &shape)?;
@@ -128,9 +125,17 @@ impl Embedding {
         d: usize,
         bn_eps: f64,
     ) -> Result<Self, Error> {
-        let inp = GraphBlock::load(t, &format!("{prefix}.inp"), n, 3, hidden, bn_eps)?;
-        let res1 = GraphBlock::load(t, &format!("{prefix}.res1"), n, hidden, hidden, bn_eps)?;
-        let res2 = GraphBlock::load(t, &format!("{prefix}.res2"), n, hidden, hidden, bn_eps)?;
+        let block = |t: &mut Tensors, name: &str, d_in: usize| {
+            let s = GraphShape {
+                n,
+                d_in,
+                d_out: hidden,
+            };
+            GraphBlock::load(t, &format!("{prefix}.{name}"), s, bn_eps)
+        };
+        let inp = block(t, "inp", 3)?;
+        let res1 = block(t, "res1", hidden)?;
+        let res2 = block(t, "res2", hidden)?;
         let adjacency = t.take(&format!("{prefix}.out.adjacency"), &[n, n])?;
         let w = t.take(&format!("{prefix}.out.weight"), &[hidden, d])?;
         let p = t.take(&format!("{prefix}.proj.weight"), &[d, n * d])?;

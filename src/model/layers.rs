@@ -159,25 +159,12 @@ impl EncoderLayer {
 
     /// `x (b * rows, d)`, updated in place (`rows` per sample).
     pub fn forward(&self, x: &mut [f32], rows: usize, ws: &mut Scratch) {
-        let mut h = ws.get(x.len());
-        let mut a = ws.get(x.len());
-        if self.pre_norm {
-            self.norm1.forward(x, &mut h);
-            self.self_attn.forward(&h, rows, &h, rows, &mut a, ws);
-            add_assign(x, &a);
-            self.norm2.forward(x, &mut h);
-            self.ffn.forward(&h, &mut a, ws);
-            add_assign(x, &a);
-        } else {
-            self.self_attn.forward(x, rows, x, rows, &mut a, ws);
-            add_assign(x, &a);
-            self.norm1.forward(x, &mut h);
-            self.ffn.forward(&h, &mut a, ws);
-            add_assign(&mut h, &a);
-            self.norm2.forward(&h, x);
-        }
-        ws.put(h);
-        ws.put(a);
+        residual(self.pre_norm, &self.norm1, x, ws, |h, a, ws| {
+            self.self_attn.forward(h, rows, h, rows, a, ws)
+        });
+        residual(self.pre_norm, &self.norm2, x, ws, |h, a, ws| {
+            self.ffn.forward(h, a, ws)
+        });
     }
 }
 
@@ -215,35 +202,41 @@ impl DecoderLayer {
         mem_rows: usize,
         ws: &mut Scratch,
     ) {
-        let mut h = ws.get(x.len());
-        let mut a = ws.get(x.len());
-        if self.pre_norm {
-            self.norm1.forward(x, &mut h);
-            self.self_attn.forward(&h, rows, &h, rows, &mut a, ws);
-            add_assign(x, &a);
-            self.norm2.forward(x, &mut h);
-            self.cross_attn
-                .forward(&h, rows, memory, mem_rows, &mut a, ws);
-            add_assign(x, &a);
-            self.norm3.forward(x, &mut h);
-            self.ffn.forward(&h, &mut a, ws);
-            add_assign(x, &a);
-        } else {
-            self.self_attn.forward(x, rows, x, rows, &mut a, ws);
-            add_assign(x, &a);
-            self.norm1.forward(x, &mut h);
-            self.cross_attn
-                .forward(&h, rows, memory, mem_rows, &mut a, ws);
-            add_assign(&mut h, &a);
-            self.norm2.forward(&h, x);
-            self.ffn.forward(x, &mut a, ws);
-            add_assign(x, &a);
-            self.norm3.forward(x, &mut h);
-            x.copy_from_slice(&h);
-        }
-        ws.put(h);
-        ws.put(a);
+        residual(self.pre_norm, &self.norm1, x, ws, |h, a, ws| {
+            self.self_attn.forward(h, rows, h, rows, a, ws)
+        });
+        residual(self.pre_norm, &self.norm2, x, ws, |h, a, ws| {
+            self.cross_attn.forward(h, rows, memory, mem_rows, a, ws)
+        });
+        residual(self.pre_norm, &self.norm3, x, ws, |h, a, ws| {
+            self.ffn.forward(h, a, ws)
+        });
     }
+}
+
+/// One residual sub-layer on `x` in place: `x + f(norm(x))` (pre-norm) or `norm(x + f(x))`
+/// (post-norm, PyTorch's default), `f(input, output, scratch)` writing all of `output`.
+fn residual(
+    pre_norm: bool,
+    norm: &LayerNorm,
+    x: &mut [f32],
+    ws: &mut Scratch,
+    f: impl FnOnce(&[f32], &mut [f32], &mut Scratch),
+) {
+    let mut h = ws.get(x.len());
+    let mut a = ws.get(x.len());
+    if pre_norm {
+        norm.forward(x, &mut h);
+        f(&h, &mut a, ws);
+        add_assign(x, &a);
+    } else {
+        f(x, &mut a, ws);
+        add_assign(x, &a);
+        norm.forward(x, &mut h);
+        x.copy_from_slice(&h);
+    }
+    ws.put(h);
+    ws.put(a);
 }
 
 #[cfg(test)]

@@ -22,6 +22,119 @@ macro_rules! getters {
     };
 }
 
+/// A frozen Python class over a `Copy` core config whose fields are listed once, here: a
+/// constructor whose defaults are the core's `DEFAULT` (checked by its `check`, errors through
+/// `$err`), a getter per field, `as_dict`, pickling, and a repr in Python's style.
+macro_rules! config_class {
+    (
+        $(#[doc = $cdoc:literal])*
+        $py:ident = $name:literal over $inner:ty, errors $err:path {
+            $( $(#[doc = $doc:literal])* $field:ident : $t:ty ),* $(,)?
+        }
+    ) => {
+        $(#[doc = $cdoc])*
+        #[pyclass(module = "stpotr._core", name = $name, frozen, eq)]
+        #[derive(Clone, Copy, PartialEq)]
+        pub struct $py {
+            inner: $inner,
+        }
+
+        impl From<$inner> for $py {
+            fn from(inner: $inner) -> Self {
+                Self { inner }
+            }
+        }
+
+        #[pymethods]
+        impl $py {
+            #[new]
+            #[pyo3(signature = ($($field = <$t as $crate::python::args::Field>::arg(<$inner>::DEFAULT.$field)),*))]
+            #[allow(clippy::too_many_arguments)]
+            fn new($($field: <$t as $crate::python::args::Field>::Arg),*) -> PyResult<Self> {
+                // Starts from DEFAULT only for the syntax: the list names every field.
+                let mut inner = <$inner>::DEFAULT;
+                $(inner.$field = <$t as $crate::python::args::Field>::take(stringify!($field), $field)?;)*
+                inner.check().map_err($err)?;
+                Ok(Self { inner })
+            }
+
+            $(
+                $(#[doc = $doc])*
+                #[getter]
+                fn $field(&self) -> $t {
+                    self.inner.$field
+                }
+            )*
+
+            /// The fields by name, in order.
+            fn as_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+                let d = pyo3::types::PyDict::new(py);
+                $(d.set_item(stringify!($field), self.inner.$field)?;)*
+                Ok(d)
+            }
+
+            fn __reduce__<'py>(
+                slf: &Bound<'py, Self>,
+            ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, pyo3::types::PyTuple>)> {
+                let (py, c) = (slf.py(), slf.get().inner);
+                let values = [$(c.$field.into_pyobject(py)?.to_owned().into_any()),*];
+                Ok((slf.get_type().into_any(), pyo3::types::PyTuple::new(py, values)?))
+            }
+
+            fn __repr__(&self, py: Python<'_>) -> String {
+                let c = &self.inner;
+                let parts = [$(format!("{}={}", stringify!($field), $crate::python::args::Field::repr(&c.$field, py))),*];
+                format!("{}({})", $name, parts.join(", "))
+            }
+        }
+    };
+}
+
+/// A config field's Python side: the argument type, its conversion and its repr.
+pub(super) trait Field: Copy {
+    type Arg;
+    fn arg(self) -> Self::Arg;
+    fn take(name: &str, arg: Self::Arg) -> PyResult<Self>;
+    fn repr(&self, py: Python<'_>) -> String;
+}
+
+/// Fields that cross as themselves, with their repr.
+macro_rules! plain_field {
+    ($($t:ty => $repr:expr),*) => {$(
+        impl Field for $t {
+            type Arg = $t;
+            fn arg(self) -> $t {
+                self
+            }
+            fn take(_: &str, arg: $t) -> PyResult<$t> {
+                Ok(arg)
+            }
+            fn repr(&self, py: Python<'_>) -> String {
+                ($repr)(*self, py)
+            }
+        }
+    )*};
+}
+
+plain_field!(
+    f64 => |v: f64, py| fmt(py, v),
+    bool => |v: bool, _| (if v { "True" } else { "False" }).to_string()
+);
+
+/// Counts arrive as Python ints (a ValueError below zero).
+impl Field for usize {
+    type Arg = Int;
+    fn arg(self) -> Int {
+        Int(self as i64)
+    }
+    fn take(name: &str, arg: Int) -> PyResult<usize> {
+        count(name, arg.0)
+    }
+    fn repr(&self, _: Python<'_>) -> String {
+        self.to_string()
+    }
+}
+
 /// Python's `repr` of a float (`1.0`, `1e-05`), so reprs read as Python's dataclasses did.
 pub(super) fn fmt(py: Python<'_>, v: f64) -> String {
     PyFloat::new(py, v)

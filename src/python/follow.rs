@@ -6,7 +6,7 @@ use nalgebra::{Point2, Point3};
 use numpy::{PyArray2, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyFloat, PyIterator, PyString, PyTuple};
+use pyo3::types::{PyFloat, PyIterator, PyString, PyTuple};
 
 use super::args::{count, fmt, real_array, repr, Int};
 use super::owned;
@@ -153,92 +153,26 @@ fn state_arg(obj: &Bound<'_, PyAny>) -> PyResult<follow::RobotState> {
 // ---------------------------------------------------------------------------------------------
 // Robot limits and the drive model
 
-/// Velocity and acceleration limits and the footprint radius (TurtleBot2-class defaults of the
-/// LBGP planner config, SPEC section 5).
-#[pyclass(module = "stpotr._core", name = "RobotLimits", frozen, eq)]
-#[derive(Clone, Copy, PartialEq)]
-pub struct PyLimits {
-    inner: follow::Limits,
-}
+config_class!(
+    /// Velocity and acceleration limits and the footprint radius (TurtleBot2-class defaults of the
+    /// LBGP planner config, SPEC section 5).
+    PyLimits = "RobotLimits" over follow::Limits, errors follow_err {
+        /// m/s forward.
+        v_max: f64,
+        /// m/s: fastest reverse, <= 0 (0 forbids reversing).
+        v_min: f64,
+        /// rad/s either way.
+        omega_max: f64,
+        /// m/s^2.
+        accel_max: f64,
+        /// rad/s^2.
+        alpha_max: f64,
+        /// m, footprint.
+        radius: f64,
+    }
+);
 
 const LIMITS: follow::Limits = follow::Limits::DEFAULT;
-
-getters!(PyLimits {
-    /// m/s forward.
-    v_max: f64 = inner.v_max,
-    /// m/s: fastest reverse, <= 0 (0 forbids reversing).
-    v_min: f64 = inner.v_min,
-    /// rad/s either way.
-    omega_max: f64 = inner.omega_max,
-    /// m/s^2.
-    accel_max: f64 = inner.accel_max,
-    /// rad/s^2.
-    alpha_max: f64 = inner.alpha_max,
-    /// m, footprint.
-    radius: f64 = inner.radius,
-});
-
-#[pymethods]
-impl PyLimits {
-    #[new]
-    #[pyo3(signature = (
-        v_max = LIMITS.v_max, v_min = LIMITS.v_min, omega_max = LIMITS.omega_max,
-        accel_max = LIMITS.accel_max, alpha_max = LIMITS.alpha_max, radius = LIMITS.radius
-    ))]
-    fn new(
-        v_max: f64,
-        v_min: f64,
-        omega_max: f64,
-        accel_max: f64,
-        alpha_max: f64,
-        radius: f64,
-    ) -> PyResult<Self> {
-        let inner = follow::Limits {
-            v_max,
-            v_min,
-            omega_max,
-            accel_max,
-            alpha_max,
-            radius,
-        };
-        inner.check().map_err(follow_err)?;
-        Ok(Self { inner })
-    }
-
-    /// The fields by name, in order.
-    fn as_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let d = PyDict::new(py);
-        for (k, v) in self.fields() {
-            d.set_item(k, v)?;
-        }
-        Ok(d)
-    }
-
-    fn __reduce__<'py>(
-        slf: &Bound<'py, Self>,
-    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyTuple>)> {
-        let vals: Vec<f64> = slf.get().fields().iter().map(|f| f.1).collect();
-        Ok((slf.get_type().into_any(), PyTuple::new(slf.py(), vals)?))
-    }
-
-    fn __repr__(&self, py: Python<'_>) -> String {
-        repr(py, "RobotLimits", &self.fields())
-    }
-}
-
-impl PyLimits {
-    fn fields(&self) -> [(&'static str, f64); 6] {
-        let l = &self.inner;
-        [
-            ("v_max", l.v_max),
-            ("v_min", l.v_min),
-            ("omega_max", l.omega_max),
-            ("accel_max", l.accel_max),
-            ("alpha_max", l.alpha_max),
-            ("radius", l.radius),
-        ]
-    }
-}
 
 fn limits_arg(limits: Option<PyLimits>) -> follow::Limits {
     limits.map_or(LIMITS, |l| l.inner)
@@ -264,9 +198,7 @@ impl PyDiffDrive {
 
     #[getter]
     fn limits(&self) -> PyLimits {
-        PyLimits {
-            inner: self.inner.limits,
-        }
+        self.inner.limits.into()
     }
 
     #[getter]
@@ -305,9 +237,7 @@ impl PyDiffDrive {
     }
 
     fn __repr__(&self, py: Python<'_>) -> String {
-        let limits = PyLimits {
-            inner: self.inner.limits,
-        };
+        let limits = PyLimits::from(self.inner.limits);
         format!(
             "DiffDrive(limits={}, dt={})",
             limits.__repr__(py),
@@ -398,53 +328,47 @@ fn heading_of(
     Ok(follow::heading(&frames, i, previous, &cfg))
 }
 
-/// Heading (rad) of `joints[index]` and the cue that gave it: the right-hip -> left-hip line on
-/// the ground plane turned to face forward; when the hips are closer than `min_hip_width` on the
-/// ground, the hip's velocity into that frame (faster than `min_speed`); else `previous`; else 0.
-#[pyfunction]
-#[pyo3(signature = (
-    joints, index = Int(-1), previous = None, *, min_hip_width = HEADING.min_hip_width,
-    min_speed = HEADING.min_speed, dt = HEADING.dt
-))]
-fn heading_with_source(
-    joints: &Bound<'_, PyAny>,
-    index: Int,
-    previous: Option<f64>,
-    min_hip_width: f64,
-    min_speed: f64,
-    dt: f64,
-) -> PyResult<(f64, &'static str)> {
-    let cfg = follow::HeadingConfig {
-        min_hip_width,
-        min_speed,
-        dt,
+/// `heading` and `heading_with_source`: one signature, two results.
+macro_rules! heading_fn {
+    ($(#[doc = $doc:literal])* $name:ident -> $ret:ty, |$h:ident, $source:ident| $out:expr) => {
+        $(#[doc = $doc])*
+        #[pyfunction]
+        #[pyo3(signature = (
+            joints, index = Int(-1), previous = None, *, min_hip_width = HEADING.min_hip_width,
+            min_speed = HEADING.min_speed, dt = HEADING.dt
+        ))]
+        fn $name(
+            joints: &Bound<'_, PyAny>,
+            index: Int,
+            previous: Option<f64>,
+            min_hip_width: f64,
+            min_speed: f64,
+            dt: f64,
+        ) -> PyResult<$ret> {
+            let cfg = follow::HeadingConfig {
+                min_hip_width,
+                min_speed,
+                dt,
+            };
+            let ($h, $source) = heading_of(joints, index, previous, cfg)?;
+            Ok($out)
+        }
     };
-    let (h, source) = heading_of(joints, index, previous, cfg)?;
-    Ok((h, source_name(source)))
 }
 
-/// Heading (rad) of the human in `joints` (`(17, 3)` or `(T, 17, 3)`); see
-/// `heading_with_source`.
-#[pyfunction]
-#[pyo3(signature = (
-    joints, index = Int(-1), previous = None, *, min_hip_width = HEADING.min_hip_width,
-    min_speed = HEADING.min_speed, dt = HEADING.dt
-))]
-fn heading(
-    joints: &Bound<'_, PyAny>,
-    index: Int,
-    previous: Option<f64>,
-    min_hip_width: f64,
-    min_speed: f64,
-    dt: f64,
-) -> PyResult<f64> {
-    let cfg = follow::HeadingConfig {
-        min_hip_width,
-        min_speed,
-        dt,
-    };
-    Ok(heading_of(joints, index, previous, cfg)?.0)
-}
+heading_fn!(
+    /// Heading (rad) of `joints[index]` and the cue that gave it: the right-hip -> left-hip line
+    /// on the ground plane turned to face forward; when the hips are closer than `min_hip_width`
+    /// on the ground, the hip's velocity into that frame (faster than `min_speed`); else
+    /// `previous`; else 0.
+    heading_with_source -> (f64, &'static str), |h, source| (h, source_name(source))
+);
+
+heading_fn!(
+    /// Heading (rad) of the human in `joints` (`(17, 3)` or `(T, 17, 3)`); see
+    /// `heading_with_source`.
+    heading -> f64, |h, _source| h
+);
 
 /// Where the goal sits around the human and how far: `mode` is `"ahead"`, `"beside-left"`,
 /// `"beside-right"` or an angle in radians counter-clockwise from the human's heading; the
@@ -492,44 +416,6 @@ getters!(PyGoalConfig {
 
 #[pymethods]
 impl PyGoalConfig {
-    #[new]
-    #[pyo3(signature = (
-        distance = GOAL.distance, mode = None, *, frame = Int(-1), speed_gain = GOAL.speed_gain,
-        min_distance = GOAL.min_distance, max_distance = GOAL.max_distance,
-        min_hip_width = HEADING.min_hip_width, min_speed = HEADING.min_speed, dt = HEADING.dt
-    ))]
-    #[allow(clippy::too_many_arguments)]
-    fn new(
-        distance: f64,
-        mode: Option<&Bound<'_, PyAny>>,
-        frame: Int,
-        speed_gain: f64,
-        min_distance: f64,
-        max_distance: f64,
-        min_hip_width: f64,
-        min_speed: f64,
-        dt: f64,
-    ) -> PyResult<Self> {
-        let inner = follow::GoalConfig {
-            distance,
-            speed_gain,
-            min_distance,
-            max_distance,
-            mode: mode.map_or(Ok(GOAL.mode), mode_arg)?,
-            frame: None,
-            heading: follow::HeadingConfig {
-                min_hip_width,
-                min_speed,
-                dt,
-            },
-        };
-        inner.check().map_err(follow_err)?;
-        Ok(Self {
-            inner,
-            frame: frame.0,
-        })
-    }
-
     /// `"ahead"`, `"beside-left"`, `"beside-right"`, or the angle in radians.
     #[getter]
     fn mode<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
@@ -603,44 +489,86 @@ impl PyGoal {
     }
 }
 
-/// The goal pose around the human of `joints[frame]` (`(T, 17, 3)`, e.g. a prediction): `mode`
-/// and the distance as in `GoalConfig`; the goal faces the human's heading. `step_offset`: the
-/// planner step of `joints[0]` (1 for a prediction that starts 0.1 s ahead; `1 - T` for an
-/// observed history whose last frame is now).
-#[pyfunction]
-#[pyo3(signature = (
-    joints, distance = GOAL.distance, mode = None, *, frame = Int(-1),
-    speed_gain = GOAL.speed_gain, min_distance = GOAL.min_distance,
-    max_distance = GOAL.max_distance, previous_heading = None, step_offset = Int(1),
-    min_hip_width = HEADING.min_hip_width, min_speed = HEADING.min_speed, dt = HEADING.dt
-))]
-#[allow(clippy::too_many_arguments)]
-fn goal_pose(
-    joints: &Bound<'_, PyAny>,
-    distance: f64,
-    mode: Option<&Bound<'_, PyAny>>,
-    frame: Int,
-    speed_gain: f64,
-    min_distance: f64,
-    max_distance: f64,
-    previous_heading: Option<f64>,
-    step_offset: Int,
-    min_hip_width: f64,
-    min_speed: f64,
-    dt: f64,
-) -> PyResult<PyGoal> {
-    let config = PyGoalConfig::new(
-        distance,
-        mode,
-        frame,
-        speed_gain,
-        min_distance,
-        max_distance,
-        min_hip_width,
-        min_speed,
-        dt,
-    )?;
-    config.goal(joints, previous_heading, step_offset)
+/// `GoalConfig`'s constructor and `goal_pose`, which takes the same arguments: one list, `$p`,
+/// after `distance` and `mode`.
+macro_rules! goal_config_args {
+    ($($p:ident : $t:ty = $d:expr),* $(,)?) => {
+        #[pymethods]
+        impl PyGoalConfig {
+            #[new]
+            #[pyo3(signature = (distance = GOAL.distance, mode = None, *, $($p = $d),*))]
+            #[allow(clippy::too_many_arguments)]
+            fn new(distance: f64, mode: Option<&Bound<'_, PyAny>>, $($p: $t),*) -> PyResult<Self> {
+                Self::make(distance, mode, $($p),*)
+            }
+        }
+
+        /// The goal pose around the human of `joints[frame]` (`(T, 17, 3)`, e.g. a prediction):
+        /// `mode` and the distance as in `GoalConfig`; the goal faces the human's heading.
+        /// `step_offset`: the planner step of `joints[0]` (1 for a prediction that starts 0.1 s
+        /// ahead; `1 - T` for an observed history whose last frame is now).
+        #[pyfunction]
+        #[pyo3(signature = (
+            joints, distance = GOAL.distance, mode = None, *, previous_heading = None,
+            step_offset = Int(1), $($p = $d),*
+        ))]
+        #[allow(clippy::too_many_arguments)]
+        fn goal_pose(
+            joints: &Bound<'_, PyAny>,
+            distance: f64,
+            mode: Option<&Bound<'_, PyAny>>,
+            previous_heading: Option<f64>,
+            step_offset: Int,
+            $($p: $t),*
+        ) -> PyResult<PyGoal> {
+            let config = PyGoalConfig::make(distance, mode, $($p),*)?;
+            config.goal(joints, previous_heading, step_offset)
+        }
+    };
+}
+
+goal_config_args!(
+    frame: Int = Int(-1),
+    speed_gain: f64 = GOAL.speed_gain,
+    min_distance: f64 = GOAL.min_distance,
+    max_distance: f64 = GOAL.max_distance,
+    min_hip_width: f64 = HEADING.min_hip_width,
+    min_speed: f64 = HEADING.min_speed,
+    dt: f64 = HEADING.dt,
+);
+
+impl PyGoalConfig {
+    #[allow(clippy::too_many_arguments)]
+    fn make(
+        distance: f64,
+        mode: Option<&Bound<'_, PyAny>>,
+        frame: Int,
+        speed_gain: f64,
+        min_distance: f64,
+        max_distance: f64,
+        min_hip_width: f64,
+        min_speed: f64,
+        dt: f64,
+    ) -> PyResult<Self> {
+        let inner = follow::GoalConfig {
+            distance,
+            speed_gain,
+            min_distance,
+            max_distance,
+            mode: mode.map_or(Ok(GOAL.mode), mode_arg)?,
+            frame: None,
+            heading: follow::HeadingConfig {
+                min_hip_width,
+                min_speed,
+                dt,
+            },
+        };
+        inner.check().map_err(follow_err)?;
+        Ok(Self {
+            inner,
+            frame: frame.0,
+        })
+    }
 }
 
 #[pymethods]
@@ -678,117 +606,28 @@ impl PyGoalConfig {
 // ---------------------------------------------------------------------------------------------
 // The planner
 
-/// Sampling, horizon and cost weights of the planner (see `src/follow/planner.rs`).
-#[pyclass(module = "stpotr._core", name = "PlannerConfig", frozen, eq)]
-#[derive(Clone, Copy, PartialEq)]
-pub struct PyPlannerConfig {
-    inner: follow::PlannerConfig,
-}
-
-const PLANNER: follow::PlannerConfig = follow::PlannerConfig::DEFAULT;
-
-getters!(PyPlannerConfig {
-    /// Steps of dt: 20 is the 2 s prediction.
-    horizon: usize = inner.horizon,
-    v_samples: usize = inner.v_samples,
-    omega_samples: usize = inner.omega_samples,
-    /// m, hard: robot centre to the human's hip at the same step.
-    min_clearance: f64 = inner.min_clearance,
-    /// m, soft: penalised below this.
-    safe_clearance: f64 = inner.safe_clearance,
-    /// m/s: both clearances grow with look-ahead time.
-    clearance_growth: f64 = inner.clearance_growth,
-    w_position: f64 = inner.w_position,
-    w_heading: f64 = inner.w_heading,
-    w_clearance: f64 = inner.w_clearance,
-    w_smooth: f64 = inner.w_smooth,
-    brake_candidates: bool = inner.brake_candidates,
-});
-
-#[pymethods]
-impl PyPlannerConfig {
-    #[new]
-    #[pyo3(signature = (
-        horizon = Int(PLANNER.horizon as i64), v_samples = Int(PLANNER.v_samples as i64),
-        omega_samples = Int(PLANNER.omega_samples as i64), min_clearance = PLANNER.min_clearance,
-        safe_clearance = PLANNER.safe_clearance, clearance_growth = PLANNER.clearance_growth,
-        w_position = PLANNER.w_position, w_heading = PLANNER.w_heading,
-        w_clearance = PLANNER.w_clearance, w_smooth = PLANNER.w_smooth,
-        brake_candidates = PLANNER.brake_candidates
-    ))]
-    #[allow(clippy::too_many_arguments)]
-    fn new(
-        horizon: Int,
-        v_samples: Int,
-        omega_samples: Int,
+config_class!(
+    /// Sampling, horizon and cost weights of the planner (see `src/follow/planner.rs`).
+    PyPlannerConfig = "PlannerConfig" over follow::PlannerConfig, errors follow_err {
+        /// Steps of dt: 20 is the 2 s prediction.
+        horizon: usize,
+        v_samples: usize,
+        omega_samples: usize,
+        /// m, hard: robot centre to the human's hip at the same step.
         min_clearance: f64,
+        /// m, soft: penalised below this.
         safe_clearance: f64,
+        /// m/s: both clearances grow with look-ahead time.
         clearance_growth: f64,
         w_position: f64,
         w_heading: f64,
         w_clearance: f64,
         w_smooth: f64,
         brake_candidates: bool,
-    ) -> PyResult<Self> {
-        let inner = follow::PlannerConfig {
-            horizon: count("horizon", horizon.0)?,
-            v_samples: count("v_samples", v_samples.0)?,
-            omega_samples: count("omega_samples", omega_samples.0)?,
-            min_clearance,
-            safe_clearance,
-            clearance_growth,
-            w_position,
-            w_heading,
-            w_clearance,
-            w_smooth,
-            brake_candidates,
-        };
-        inner.check().map_err(follow_err)?;
-        Ok(Self { inner })
     }
+);
 
-    /// The fields by name, in order.
-    fn as_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let c = &self.inner;
-        let d = PyDict::new(py);
-        d.set_item("horizon", c.horizon)?;
-        d.set_item("v_samples", c.v_samples)?;
-        d.set_item("omega_samples", c.omega_samples)?;
-        for (k, v) in self.floats() {
-            d.set_item(k, v)?;
-        }
-        d.set_item("brake_candidates", c.brake_candidates)?;
-        Ok(d)
-    }
-
-    fn __repr__(&self, py: Python<'_>) -> String {
-        let c = &self.inner;
-        let floats = repr(py, "", &self.floats());
-        format!(
-            "PlannerConfig(horizon={}, v_samples={}, omega_samples={}, {}, brake_candidates={})",
-            c.horizon,
-            c.v_samples,
-            c.omega_samples,
-            &floats[1..floats.len() - 1],
-            if c.brake_candidates { "True" } else { "False" }
-        )
-    }
-}
-
-impl PyPlannerConfig {
-    fn floats(&self) -> [(&'static str, f64); 7] {
-        let c = &self.inner;
-        [
-            ("min_clearance", c.min_clearance),
-            ("safe_clearance", c.safe_clearance),
-            ("clearance_growth", c.clearance_growth),
-            ("w_position", c.w_position),
-            ("w_heading", c.w_heading),
-            ("w_clearance", c.w_clearance),
-            ("w_smooth", c.w_smooth),
-        ]
-    }
-}
+const PLANNER: follow::PlannerConfig = follow::PlannerConfig::DEFAULT;
 
 /// The planner's choice: `command` to send now, the rollout `target` it ramps to (held for
 /// `hold` steps, then braking), its cost, the smallest predicted clearance (m), and whether it
@@ -890,16 +729,12 @@ impl PyPlanner {
 
     #[getter]
     fn limits(&self) -> PyLimits {
-        PyLimits {
-            inner: self.inner.drive.limits,
-        }
+        self.inner.drive.limits.into()
     }
 
     #[getter]
     fn config(&self) -> PyPlannerConfig {
-        PyPlannerConfig {
-            inner: self.inner.config,
-        }
+        self.inner.config.into()
     }
 
     #[getter]

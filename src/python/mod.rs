@@ -1,6 +1,6 @@
 //! The PyO3 bindings: the only module that knows Python (`follow.rs`: the follow-ahead types;
 //! `tracker.rs`: the streaming front end; `args.rs`: what they share). `stpotr._core` is wrapped by
-//! `python/stpotr/predictor.py`, which does the user-facing shape and dtype checks.
+//! `python/stpotr/predictor.py`; `Model.predict` checks Python's input, once.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -119,24 +119,79 @@ fn owned<D: numpy::ndarray::Dimension>(array: &numpy::PyReadonlyArray<'_, f64, D
     array.as_array().iter().copied().collect()
 }
 
+fn precision_arg(name: &str) -> PyResult<crate::Precision> {
+    crate::Precision::from_name(name).ok_or_else(|| {
+        PyValueError::new_err(format!(
+            "precision must be 'f32', 'bf16' or 'f16', got {name:?}"
+        ))
+    })
+}
+
+/// `obj` as a float64 array when it is a float32 or float64 array-like (a TypeError naming the
+/// dtype otherwise: integers, booleans and objects are not coordinates).
+fn float_array<'py>(obj: &Bound<'py, PyAny>) -> PyResult<PyReadonlyArrayDyn<'py, f64>> {
+    if let Ok(a) = obj.extract::<PyReadonlyArrayDyn<'py, f64>>() {
+        return Ok(a);
+    }
+    let np = obj.py().import("numpy")?;
+    let x = np.call_method1("asarray", (obj,))?;
+    let dtype = x.getattr("dtype")?;
+    let kind: String = dtype.getattr("kind")?.extract()?;
+    let size: usize = dtype.getattr("itemsize")?.extract()?;
+    if kind != "f" || !(size == 4 || size == 8) {
+        return Err(pyo3::exceptions::PyTypeError::new_err(format!(
+            "history must be float32 or float64, got dtype {}",
+            dtype.str()?
+        )));
+    }
+    Ok(np.call_method1("asarray", (x, "float64"))?.extract()?)
+}
+
+/// A shape as Python writes a tuple: `(5, 17, 3)`, `(3,)`, `()`.
+fn py_shape(shape: &[usize]) -> String {
+    match shape {
+        [n] => format!("({n},)"),
+        _ => {
+            let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
+            format!("({})", dims.join(", "))
+        }
+    }
+}
+
 #[pymethods]
 impl PyModel {
-    /// Load a `.safetensors` weights file.
+    /// Load a `.safetensors` weights file, its weight matrices stored at `precision` (`"f32"`,
+    /// `"bf16"` or `"f16"`).
     #[staticmethod]
-    #[pyo3(signature = (path, threads = Threads(1)))]
-    fn load(py: Python<'_>, path: PathBuf, threads: Threads) -> PyResult<Self> {
-        let threads = threads.0;
-        let inner = py.detach(|| Model::load(&path)).map_err(to_py)?;
+    #[pyo3(signature = (path, threads = Threads(1), precision = "f32"))]
+    fn load(py: Python<'_>, path: PathBuf, threads: Threads, precision: &str) -> PyResult<Self> {
+        let (threads, precision) = (threads.0, precision_arg(precision)?);
+        let inner = py
+            .detach(|| Model::load_with(&path, precision))
+            .map_err(to_py)?;
         Ok(Self { inner, threads })
     }
 
-    /// Load a model from the bytes of a `.safetensors` file.
+    /// Load a model from the bytes of a `.safetensors` file (see `load`).
     #[staticmethod]
-    #[pyo3(signature = (data, threads = Threads(1)))]
-    fn from_bytes(py: Python<'_>, data: &[u8], threads: Threads) -> PyResult<Self> {
-        let threads = threads.0;
-        let inner = py.detach(|| Model::from_bytes(data)).map_err(to_py)?;
+    #[pyo3(signature = (data, threads = Threads(1), precision = "f32"))]
+    fn from_bytes(
+        py: Python<'_>,
+        data: &[u8],
+        threads: Threads,
+        precision: &str,
+    ) -> PyResult<Self> {
+        let (threads, precision) = (threads.0, precision_arg(precision)?);
+        let inner = py
+            .detach(|| Model::from_bytes_with(data, precision))
+            .map_err(to_py)?;
         Ok(Self { inner, threads })
+    }
+
+    /// How the weight matrices are stored: `"f32"`, `"bf16"` or `"f16"`.
+    #[getter]
+    fn precision(&self) -> &'static str {
+        self.inner.precision().name()
     }
 
     #[getter]
@@ -166,28 +221,28 @@ impl PyModel {
         self.inner.metadata().clone()
     }
 
-    /// World-frame history `(B, n_in, 17, 3)` float64 (any layout: it is copied) -> predicted
-    /// joints `(B, n_out, 17, 3)`. The GIL is released while Rust computes, and taken back every
-    /// INTERRUPT_SAMPLES samples to check for Ctrl-C.
+    /// World-frame history `(n_in, 17, 3)` or `(B, n_in, 17, 3)`, float32 or float64 (any
+    /// layout: it is copied) -> predicted joints `(n_out, 17, 3)` or `(B, n_out, 17, 3)`. The one
+    /// place Python's input is checked. The GIL is released while Rust computes, and taken back
+    /// every INTERRUPT_SAMPLES samples to check for Ctrl-C.
     fn predict<'py>(
         &self,
         py: Python<'py>,
-        history: PyReadonlyArrayDyn<'py, f64>,
+        history: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
         let cfg = self.inner.config();
+        let history = float_array(history)?;
         let shape = history.shape();
-        if shape.len() != 4
-            || shape[1] != cfg.n_in
-            || shape[2] != N_JOINTS
-            || shape[3] != 3
-            || shape[0] == 0
-        {
+        let single = shape.len() == 3;
+        let frame_ok = shape.len() >= 3 && shape[shape.len() - 3..] == [cfg.n_in, N_JOINTS, 3];
+        if !frame_ok || shape.len() > 4 || history.len() == 0 {
             return Err(PyValueError::new_err(format!(
-                "history must have shape (B, {}, 17, 3) with B >= 1, got {:?}",
-                cfg.n_in, shape
+                "history must have shape ({n}, 17, 3) or (B, {n}, 17, 3), got {}",
+                py_shape(shape),
+                n = cfg.n_in,
             )));
         }
-        let batch = shape[0];
+        let batch = if single { 1 } else { shape[0] };
         let input = owned(&history);
         let (sample_in, sample_out) = (cfg.n_in * N_JOINTS * 3, cfg.n_out * N_JOINTS * 3);
         let mut result = vec![0.0; batch * sample_out];
@@ -202,8 +257,13 @@ impl PyModel {
                 .map_err(|e| to_py(offset_batch(e, k * INTERRUPT_SAMPLES)))?;
             py.check_signals()?;
         }
+        let out_shape = if single {
+            vec![cfg.n_out, N_JOINTS, 3]
+        } else {
+            vec![batch, cfg.n_out, N_JOINTS, 3]
+        };
         PyArray::from_vec(py, result)
-            .reshape(vec![batch, cfg.n_out, N_JOINTS, 3])
+            .reshape(out_shape)
             .map_err(|e| PyValueError::new_err(format!("internal: {e}")))
     }
 

@@ -7,7 +7,7 @@ use numpy::{PyArray1, PyArray3, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
-use super::args::{count, fmt, real_array, repr, Int};
+use super::args::{count, fmt, real_array, Int};
 use crate::skeleton::N_JOINTS;
 use crate::tracker::{self, TrackError, FRAME};
 
@@ -22,57 +22,19 @@ fn track_err(err: TrackError) -> PyErr {
 
 const DEFAULT: tracker::TrackerConfig = tracker::TrackerConfig::DEFAULT;
 
-/// How the tracker treats gaps and missing joints (see `Tracker`).
-#[pyclass(module = "stpotr._core", name = "TrackerConfig", frozen, eq)]
-#[derive(Clone, Copy, PartialEq)]
-pub struct PyTrackerConfig {
-    inner: tracker::TrackerConfig,
-}
-
-getters!(PyTrackerConfig {
-    /// s: a longer pause between two pushed frames restarts the buffer.
-    max_gap: f64 = inner.max_gap,
-    /// Joints with a confidence below this are missing.
-    min_confidence: f64 = inner.min_confidence,
-    /// A frame with more missing joints (the hip not counted) is refused.
-    max_missing: usize = inner.max_missing,
-    /// s: a missing joint seen this recently keeps its last offset to the hip.
-    hold: f64 = inner.hold,
-});
-
-#[pymethods]
-impl PyTrackerConfig {
-    #[new]
-    #[pyo3(signature = (
-        max_gap = DEFAULT.max_gap, min_confidence = DEFAULT.min_confidence,
-        max_missing = Int(DEFAULT.max_missing as i64), hold = DEFAULT.hold
-    ))]
-    fn new(max_gap: f64, min_confidence: f64, max_missing: Int, hold: f64) -> PyResult<Self> {
-        let inner = tracker::TrackerConfig {
-            max_gap,
-            min_confidence,
-            max_missing: count("max_missing", max_missing.0)?,
-            hold,
-        };
-        inner.check().map_err(track_err)?;
-        Ok(Self { inner })
+config_class!(
+    /// How the tracker treats gaps and missing joints (see `Tracker`).
+    PyTrackerConfig = "TrackerConfig" over tracker::TrackerConfig, errors track_err {
+        /// s: a longer pause between two pushed frames restarts the buffer.
+        max_gap: f64,
+        /// Joints with a confidence below this are missing.
+        min_confidence: f64,
+        /// A frame with more missing joints (the hip not counted) is refused.
+        max_missing: usize,
+        /// s: a missing joint seen this recently keeps its last offset to the hip.
+        hold: f64,
     }
-
-    fn __repr__(&self, py: Python<'_>) -> String {
-        let c = &self.inner;
-        let head = repr(
-            py,
-            "TrackerConfig",
-            &[("max_gap", c.max_gap), ("min_confidence", c.min_confidence)],
-        );
-        format!(
-            "{}, max_missing={}, hold={})",
-            &head[..head.len() - 1],
-            c.max_missing,
-            fmt(py, c.hold)
-        )
-    }
-}
+);
 
 /// What one accepted frame did: whether a gap restarted the buffer, how many joints were filled.
 #[pyclass(module = "stpotr._core", name = "Pushed", frozen, eq)]
@@ -179,40 +141,8 @@ impl PyTracker {
     }
 
     #[getter]
-    fn ready(&self) -> bool {
-        self.lock().ready()
-    }
-    /// s between the oldest and the newest buffered frame.
-    #[getter]
-    fn buffered(&self) -> f64 {
-        self.lock().buffered()
-    }
-    /// s of history the model reads: (n_in - 1) * dt.
-    #[getter]
-    fn span(&self) -> f64 {
-        self.lock().span()
-    }
-    #[getter]
-    fn last_time(&self) -> Option<f64> {
-        self.lock().last_time()
-    }
-    #[getter]
-    fn restarts(&self) -> u64 {
-        self.lock().restarts()
-    }
-    #[getter]
-    fn n_in(&self) -> usize {
-        self.lock().n_in()
-    }
-    #[getter]
-    fn dt(&self) -> f64 {
-        self.lock().dt()
-    }
-    #[getter]
     fn config(&self) -> PyTrackerConfig {
-        PyTrackerConfig {
-            inner: *self.lock().config(),
-        }
+        PyTrackerConfig::from(*self.lock().config())
     }
     fn __len__(&self) -> usize {
         self.lock().len()
@@ -230,6 +160,34 @@ impl PyTracker {
         )
     }
 }
+
+/// Getters that read the locked tracker's method of the same name.
+macro_rules! locked_getters {
+    ($( $(#[doc = $doc:literal])* $name:ident : $t:ty ),* $(,)?) => {
+        #[pymethods]
+        impl PyTracker {
+            $(
+                $(#[doc = $doc])*
+                #[getter]
+                fn $name(&self) -> $t {
+                    self.lock().$name()
+                }
+            )*
+        }
+    };
+}
+
+locked_getters!(
+    ready: bool,
+    /// s between the oldest and the newest buffered frame.
+    buffered: f64,
+    /// s of history the model reads: (n_in - 1) * dt.
+    span: f64,
+    last_time: Option<f64>,
+    restarts: u64,
+    n_in: usize,
+    dt: f64,
+);
 
 pub(super) fn add(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyTrackerConfig>()?;

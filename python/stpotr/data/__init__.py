@@ -18,7 +18,7 @@ if TYPE_CHECKING:
     from .h36m import H36M_TEST_SUBJECTS, H36M_TRAIN_SUBJECTS, load_h36m, split_h36m
     from .motion import Recording
     from .recordings import REGISTRY, RecordingInfo, list_recordings, load_recording, summary
-    from .resample import TARGET_FPS, phase_count, resample_phases
+    from .resample import TARGET_FPS, at_frames, phase_count, resample_phases
     from .skeleton import (
         BONE_GROUPS,
         JOINT_NAMES,
@@ -66,6 +66,7 @@ _LAZY: dict[str, str] = {
     "mirror": "skeleton",
     "parse_bvh": "bvh",
     "phase_count": "resample",
+    "at_frames": "resample",
     "read_bvh": "bvh",
     "read_folder": "folder",
     "read_humanoid_urdf": "deepmimic",
@@ -97,6 +98,7 @@ __all__ = [
     "Recording",
     "RecordingInfo",
     "RecordingStats",
+    "at_frames",
     "bvh_recording",
     "default_cache_dir",
     "fetch_data",

@@ -33,20 +33,15 @@ from .skeleton import DEEPMIMIC_MAP, y_up_to_z_up
 URDF_SCALE = 0.25  # pybullet loads humanoid.urdf with globalScaling=0.25 (SPEC section 4)
 
 # (joint, first column, kind) in row order; "sphere" = 4 quaternion values, "revolute" = 1 angle.
+# Each side's leg and arm take 14 columns: hip, knee, ankle, shoulder, elbow.
+_LIMB = (("hip", 0, "sphere"), ("knee", 4, "revolute"), ("ankle", 5, "sphere"),
+         ("shoulder", 9, "sphere"), ("elbow", 13, "revolute"))  # fmt: skip
 _LAYOUT: tuple[tuple[str, int, str], ...] = (
     ("chest", 8, "sphere"),
     ("neck", 12, "sphere"),
-    ("right_hip", 16, "sphere"),
-    ("right_knee", 20, "revolute"),
-    ("right_ankle", 21, "sphere"),
-    ("right_shoulder", 25, "sphere"),
-    ("right_elbow", 29, "revolute"),
-    ("left_hip", 30, "sphere"),
-    ("left_knee", 34, "revolute"),
-    ("left_ankle", 35, "sphere"),
-    ("left_shoulder", 39, "sphere"),
-    ("left_elbow", 43, "revolute"),
-)
+    *((f"{side}_{joint}", start + offset, kind)
+      for side, start in (("right", 16), ("left", 30)) for joint, offset, kind in _LIMB),
+)  # fmt: skip
 ROW_LENGTH = 44
 
 

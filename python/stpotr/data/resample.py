@@ -53,9 +53,17 @@ def resample_phases(joints: np.ndarray, fps: float, target_fps: float = TARGET_F
             out.append(joints[:0])
             continue
         count = int(math.floor((duration - t0) * target_fps + 1e-9)) + 1
-        src = (t0 + np.arange(count) / target_fps) * fps  # fractional source frame index
-        lo = np.clip(np.floor(src + 1e-9).astype(int), 0, joints.shape[0] - 1)
-        hi = np.minimum(lo + 1, joints.shape[0] - 1)
-        w = (src - lo).reshape((-1,) + (1,) * (joints.ndim - 1))
-        out.append(joints[lo] * (1.0 - w) + joints[hi] * w)
+        out.append(at_frames(joints, (t0 + np.arange(count) / target_fps) * fps))
     return out
+
+
+def at_frames(joints: np.ndarray, frames: np.ndarray, snap: float = 1e-9) -> np.ndarray:
+    """A (T, ...) array at fractional frame indices (clipped to the take), linearly interpolated
+    between the two neighbouring frames. An index less than `snap` below an integer counts as that
+    frame (resampling's clock; the training walks and the tracker study were made with 0)."""
+    last = joints.shape[0] - 1
+    f = np.clip(np.asarray(frames, dtype=np.float64), 0, last)
+    lo = np.clip(np.floor(f + snap).astype(int), 0, last)
+    hi = np.minimum(lo + 1, last)
+    w = (f - lo).reshape((-1,) + (1,) * (joints.ndim - 1))
+    return joints[lo] * (1.0 - w) + joints[hi] * w

@@ -134,20 +134,21 @@ class JointMap:
 
 
 def _limb_names(
-    hip: str,
-    up: str,
-    knee: str,
-    foot: str,
-    spine: str,
-    thorax: str,
-    neck: str,
-    head: str,
-    arm: str,
-    fore: str,
-    hand: str,
+    hip: str = "Hips",
+    up: str = "{s}UpLeg",
+    knee: str = "{s}Leg",
+    foot: str = "{s}Foot",
+    spine: str = "Spine",
+    thorax: str = "Spine2",
+    neck: str = "Neck",
+    head: str = "Head",
+    arm: str = "{s}Arm",
+    fore: str = "{s}ForeArm",
+    hand: str = "{s}Hand",
 ) -> tuple[str, ...]:
     # Fills the canonical order from per-side name patterns ("{s}" = Left/Right or similar): the
-    # right leg, the left leg, the spine to the head, the left arm, the right arm.
+    # right leg, the left leg, the spine to the head, the left arm, the right arm. The defaults
+    # are LAFAN1's names, which most other sources share.
     def side(s: str, *patterns: str) -> tuple[str, ...]:
         return tuple(q.format(s=s) for q in patterns)
 
@@ -159,19 +160,7 @@ def _limb_names(
 # LAFAN1 (22 joints): every canonical joint exists by name (SPEC section 4), no stand-ins.
 LAFAN1_MAP = JointMap(
     "lafan1",
-    _limb_names(
-        "Hips",
-        "{s}UpLeg",
-        "{s}Leg",
-        "{s}Foot",
-        "Spine",
-        "Spine2",
-        "Neck",
-        "Head",
-        "{s}Arm",
-        "{s}ForeArm",
-        "{s}Hand",
-    ),
+    _limb_names(),
 )
 
 # CMU cgspeed (31 joints): Hips, LowerBack (at the hips), Spine, Spine1, Neck (at Spine1), Neck1, Head.
@@ -180,19 +169,7 @@ LAFAN1_MAP = JointMap(
 # There is no Spine2: the topmost spine joint Spine1 (at shoulder height) stands in for Thorax.
 CMU_MAP = JointMap(
     "cmu",
-    _limb_names(
-        "LeftUpLeg+RightUpLeg",
-        "{s}UpLeg",
-        "{s}Leg",
-        "{s}Foot",
-        "Spine",
-        "Spine1",
-        "Neck1",
-        "Head",
-        "{s}Arm",
-        "{s}ForeArm",
-        "{s}Hand",
-    ),
+    _limb_names(hip="LeftUpLeg+RightUpLeg", thorax="Spine1", neck="Neck1"),
     nearest={
         "Hip": "midpoint of LeftUpLeg and RightUpLeg (the Hips root is 10 cm higher)",
         "Thorax": "Spine1 (no Spine2 in CMU)",
@@ -206,17 +183,14 @@ CMU_MAP = JointMap(
 BOXING_MAP = JointMap(
     "boxing",
     _limb_names(
-        "Hips",
-        "{s}Hip",
-        "{s}Knee",
-        "{s}Ankle",
-        "Ab",
-        "Chest",
-        "Neck",
-        "Head",
-        "{s}Shoulder",
-        "{s}Elbow",
-        "{s}Wrist",
+        up="{s}Hip",
+        knee="{s}Knee",
+        foot="{s}Ankle",
+        spine="Ab",
+        thorax="Chest",
+        arm="{s}Shoulder",
+        fore="{s}Elbow",
+        hand="{s}Wrist",
     ),
     nearest={"Spine": "Ab (8 cm above the hips)", "Thorax": "Chest (31 cm above the hips)"},
 )
@@ -257,18 +231,6 @@ DEEPMIMIC_MAP = JointMap(
 # arms and legs by LAFAN1-style names. No Spine2: Spine1 (the upper spine) stands in for Thorax.
 CLIMB_MAP = JointMap(
     "climb",
-    _limb_names(
-        "Hips",
-        "{s}UpLeg",
-        "{s}Leg",
-        "{s}Foot",
-        "Spine",
-        "Spine1",
-        "Neck",
-        "Head",
-        "{s}Arm",
-        "{s}ForeArm",
-        "{s}Hand",
-    ),
+    _limb_names(thorax="Spine1"),
     nearest={"Thorax": "Spine1 (no Spine2 in this skeleton)"},
 )

@@ -12,13 +12,14 @@ from dataclasses import replace
 
 import numpy as np
 
+from ..skeleton import N_IN, N_OUT
 from .motion import Recording
 from .resample import TARGET_FPS, resample_phases
 from .skeleton import NUM_JOINTS
 
 
 def make_windows(
-    seqs: Iterable[np.ndarray], n_in: int = 5, n_out: int = 20, stride: int = 1
+    seqs: Iterable[np.ndarray], n_in: int = N_IN, n_out: int = N_OUT, stride: int = 1
 ) -> tuple[np.ndarray, np.ndarray]:
     """Cut every sequence (T, 17, 3) into windows: X (N, n_in, 17, 3), Y (N, n_out, 17, 3), float64.
 
@@ -64,8 +65,8 @@ def split_segments(recording: Recording, fractions: Sequence[float]) -> list[Rec
 
 def recording_windows(
     recordings: Iterable[Recording],
-    n_in: int = 5,
-    n_out: int = 20,
+    n_in: int = N_IN,
+    n_out: int = N_OUT,
     stride: int = 1,
     target_fps: float = TARGET_FPS,
 ) -> tuple[np.ndarray, np.ndarray]:
