@@ -456,28 +456,20 @@ def targets(r: dict[str, Any]) -> list[str]:
     def row(target: str, measured: str, met: bool) -> None:
         out.append(f"| {target} | {measured} | {'yes' if met else 'no'} |")
 
-    for engine in sorted({c["engine"] for c in r["models"].get("paper", {}).get("cases", [])}):
-        if engine.startswith("stpotr "):  # a reduced precision (issue 15), against the f32 peers
-            st16 = case(r, "paper", engine, 1, 1)
-            for peer, bound in (("onnxruntime", 0.5), ("torch eager", 0.25)):
-                p = case(r, "paper", peer, 1, 1)
-                if st16 and p:
-                    ratio = st16["p50_ms"] / p["p50_ms"]
-                    row(
-                        f"paper b1 1 thread: {engine} p50 <= {bound}x {peer} (f32)",
-                        f"{ratio:.2f}x ({st16['p50_ms']:.1f} / {p['p50_ms']:.1f} ms)",
-                        ratio <= bound,
-                    )
+    # f32, then every reduced precision (issue 15), against the f32 peers.
+    engines = {c["engine"] for c in r["models"].get("paper", {}).get("cases", [])}
+    for engine in ["stpotr", *sorted(e for e in engines if e.startswith("stpotr "))]:
+        s, note = case(r, "paper", engine, 1, 1), "" if engine == "stpotr" else " (f32)"
+        for peer, bound in (("onnxruntime", 0.5), ("torch eager", 0.25)):
+            p = case(r, "paper", peer, 1, 1)
+            if s and p:
+                ratio = s["p50_ms"] / p["p50_ms"]
+                row(
+                    f"paper b1 1 thread: {engine} p50 <= {bound}x {peer}{note}",
+                    f"{ratio:.2f}x ({s['p50_ms']:.1f} / {p['p50_ms']:.1f} ms)",
+                    ratio <= bound,
+                )
     st = case(r, "paper", "stpotr", 1, 1)
-    for peer, bound in (("onnxruntime", 0.5), ("torch eager", 0.25)):
-        p = case(r, "paper", peer, 1, 1)
-        if st and p:
-            ratio = st["p50_ms"] / p["p50_ms"]
-            row(
-                f"paper b1 1 thread: stpotr p50 <= {bound}x {peer}",
-                f"{ratio:.2f}x ({st['p50_ms']:.1f} / {p['p50_ms']:.1f} ms)",
-                ratio <= bound,
-            )
     if st:
         f = st["roofline_fraction"]
         row(

@@ -239,7 +239,7 @@ def test_float16_refuses_weights_beyond_its_range(tmp_path: Path, random_small: 
     tensors[name].flat[3] = 1e5
     path = tmp_path / "big.safetensors"
     save_file(tensors, str(path), metadata=meta)
-    with pytest.raises(ValueError, match="beyond the range of f16"):
+    with pytest.raises(stpotr.WeightsError, match="beyond the range of f16"):
         stpotr.Predictor.load(path, precision="f16")
     assert stpotr.Predictor.load(path, precision="bf16").precision == "bf16"
 

@@ -31,6 +31,10 @@ fn reference_on(
     out
 }
 
+fn same_bits(a: &[f32], b: &[f32]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+}
+
 fn values(len: usize, seed: u32) -> Vec<f32> {
     let mut s = seed.wrapping_mul(2_654_435_761).wrapping_add(1);
     (0..len)
@@ -57,12 +61,7 @@ fn gemm_is_exact_on_every_path_and_row_count() {
             for m in [1, 2, 5, 7, 12, 13, 20, 25, 28, 29, 97, 120] {
                 let mut out = vec![f32::NAN; m * n];
                 mat.gemm_on(isa, &a[..m * k], Some(&bias), Act::None, &mut out);
-                assert!(
-                    out.iter()
-                        .zip(&full)
-                        .all(|(x, y)| x.to_bits() == y.to_bits()),
-                    "{isa:?} m {m} k {k} n {n}"
-                );
+                assert!(same_bits(&out, &full[..m * n]), "{isa:?} m {m} k {k} n {n}");
                 mat.gemm_on(isa, &a[..m * k], Some(&bias), Act::Relu, &mut out);
                 assert!(out
                     .iter()
@@ -70,10 +69,7 @@ fn gemm_is_exact_on_every_path_and_row_count() {
                     .all(|(x, y)| x.to_bits() == relu(*y).to_bits()));
                 mat.gemm_on(isa, &a[..m * k], None, Act::None, &mut out);
                 let zero = reference_on(isa, &a[..m * k], &b, &vec![0.0; n], m, k, n);
-                assert!(out
-                    .iter()
-                    .zip(&zero)
-                    .all(|(x, y)| x.to_bits() == y.to_bits()));
+                assert!(same_bits(&out, &zero));
             }
         }
     }
@@ -95,12 +91,7 @@ fn split_products_equal_one_thread_to_the_bit() {
             pool.install(|| {
                 crate::pool::with_crew(parts, || mat.gemm(&a, Some(&bias), Act::Relu, &mut split))
             });
-            assert!(
-                one.iter()
-                    .zip(&split)
-                    .all(|(x, y)| x.to_bits() == y.to_bits()),
-                "m {m} k {k} n {n} parts {parts}"
-            );
+            assert!(same_bits(&one, &split), "m {m} k {k} n {n} parts {parts}");
         }
     }
 }
@@ -173,9 +164,7 @@ fn sixteen_bit_weights_are_the_f32_product_of_the_rounded_weights() {
                     let mut out = vec![f32::NAN; m * n];
                     mat.gemm_on(isa, &a[..m * k], Some(&bias), Act::None, &mut out);
                     assert!(
-                        out.iter()
-                            .zip(&want)
-                            .all(|(x, y)| x.to_bits() == y.to_bits()),
+                        same_bits(&out, &want[..m * n]),
                         "{precision:?} {isa:?} k {k} n {n} m {m}"
                     );
                 }
