@@ -169,22 +169,28 @@ impl Config {
         if self.n_joints != 17 {
             return bad(format!("n_joints is {}, expected 17", self.n_joints));
         }
-        for (name, v, max) in [
-            ("n_in", self.n_in, MAX_IN_FRAMES),
-            ("n_out", self.n_out, MAX_OUT_FRAMES),
-            ("d_pose", self.d_pose, MAX_WIDTH),
-            ("d_traj", self.d_traj, MAX_WIDTH),
-            ("ffn_pose", self.ffn_pose, MAX_WIDTH),
-            ("ffn_traj", self.ffn_traj, MAX_WIDTH),
-            ("gcn_pose", self.gcn_pose, MAX_WIDTH),
-            ("gcn_traj", self.gcn_traj, MAX_WIDTH),
-            ("heads_pose", self.heads_pose, MAX_WIDTH),
-            ("heads_traj", self.heads_traj, MAX_WIDTH),
-            ("enc_layers", self.enc_layers, MAX_LAYERS),
-            ("dec_layers", self.dec_layers, MAX_LAYERS),
-        ] {
+        let count = |name: &str, v: usize, max: usize| {
             if v == 0 || v > max {
                 return bad(format!("{name} is {v}, expected 1..={max}"));
+            }
+            Ok(())
+        };
+        count("n_in", self.n_in, MAX_IN_FRAMES)?;
+        count("n_out", self.n_out, MAX_OUT_FRAMES)?;
+        count("enc_layers", self.enc_layers, MAX_LAYERS)?;
+        count("dec_layers", self.dec_layers, MAX_LAYERS)?;
+        for (branch, widths) in [
+            (
+                "pose",
+                [self.d_pose, self.ffn_pose, self.gcn_pose, self.heads_pose],
+            ),
+            (
+                "traj",
+                [self.d_traj, self.ffn_traj, self.gcn_traj, self.heads_traj],
+            ),
+        ] {
+            for (kind, v) in ["d", "ffn", "gcn", "heads"].into_iter().zip(widths) {
+                count(&format!("{kind}_{branch}"), v, MAX_WIDTH)?;
             }
         }
         if !self.d_pose.is_multiple_of(self.heads_pose) {
