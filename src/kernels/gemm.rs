@@ -223,6 +223,12 @@ impl Matrix {
         self.precision
     }
 
+    /// [`Matrix::pack`] at `precision`, in the weights memory a model load uses (for benches and
+    /// tests; a model's matrices get their load's precision). `Err(x)`: `x` does not fit.
+    pub fn pack_at(b: &[f32], k: usize, n: usize, precision: Precision) -> Result<Matrix, f32> {
+        crate::arena::with_arena(precision, || Matrix::pack(b, k, n))
+    }
+
     /// `out (m, n) = act(init + a (m, k) self)` with `init` the bias (or 0), `m = a.len() / k`.
     pub fn gemm(&self, a: &[f32], bias: Option<&[f32]>, act: Act, out: &mut [f32]) {
         self.gemm_on(isa(), a, bias, act, out);

@@ -155,7 +155,7 @@ fn sixteen_bit_weights_are_the_f32_product_of_the_rounded_weights() {
                 "nothing was rounded"
             );
             let bias = values(n, 5);
-            let mat = crate::arena::with_arena(precision, || Matrix::pack(&b, k, n)).unwrap();
+            let mat = Matrix::pack_at(&b, k, n, precision).unwrap();
             assert_eq!(mat.precision(), precision);
             let a = values(40 * k, 9);
             for &isa in Isa::available() {
@@ -176,9 +176,9 @@ fn sixteen_bit_weights_are_the_f32_product_of_the_rounded_weights() {
 #[test]
 fn float16_refuses_weights_beyond_its_range() {
     let b = [1.0, -70_000.0, 2.0, 1e6];
-    let err = crate::arena::with_arena(Precision::F16, || Matrix::pack(&b, 2, 2)).unwrap_err();
+    let err = Matrix::pack_at(&b, 2, 2, Precision::F16).unwrap_err();
     assert_eq!(err, -70_000.0);
-    let ok = crate::arena::with_arena(Precision::Bf16, || Matrix::pack(&b, 2, 2));
+    let ok = Matrix::pack_at(&b, 2, 2, Precision::Bf16);
     assert!(ok.is_ok());
     assert_eq!(Precision::F16.round(65_504.0), Some(65_504.0));
     assert_eq!(Precision::from_name("bf16"), Some(Precision::Bf16));
