@@ -39,6 +39,13 @@ def test_eval_scores_model_and_baselines(
         assert all(np.isfinite(v) for v in res["stpotr"].values())
     # 6 s at 30 fps -> 3 phases of 60 frames -> 36 windows each.
     assert results["all"]["_windows"]["count"] == 3 * (60 - 25 + 1)
+    # At 16 bits the model's row moves by the weights' rounding, the baselines not at all.
+    out16 = tmp_path / "eval16.json"
+    assert cli.main([*args[:-1], str(out16), "--precision", "f16"]) == 0
+    res16 = json.loads(out16.read_text())["synthetic/walk"]["all"]
+    assert res16["zero velocity"] == results["all"]["zero velocity"]
+    ade, ade16 = results["all"]["stpotr"]["trajectory_ade"], res16["stpotr"]["trajectory_ade"]
+    assert ade16 != ade and ade16 == pytest.approx(ade, rel=1e-2)
 
 
 def test_eval_without_recording_or_test_split_fails_clearly(

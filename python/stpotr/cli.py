@@ -9,12 +9,12 @@ import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, get_args
 
 import numpy as np
 
 from . import metrics
-from .predictor import Predictor
+from .predictor import Precision, Predictor
 
 
 def evaluate_recording(
@@ -60,7 +60,7 @@ def format_table(name: str, results: dict[str, dict[str, dict[str, float]]]) -> 
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
-    predictor = Predictor.load(args.weights, threads=args.threads)
+    predictor = Predictor.load(args.weights, threads=args.threads, precision=args.precision)
     names = args.recording
     if not names:
         training = json.loads(predictor.metadata.get("training", "{}"))
@@ -210,7 +210,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     from . import sim, viz
 
-    predictor = Predictor.load(args.weights, threads=args.threads)
+    predictor = Predictor.load(args.weights, threads=args.threads, precision=args.precision)
     if args.real:
         return cmd_demo_real(args, predictor)
     studies = _demo_studies(args, predictor)
@@ -276,6 +276,9 @@ def cmd_ros(args: argparse.Namespace) -> int:
     return node.main(["stpotr", *args.ros_args])
 
 
+PRECISIONS = get_args(Precision)  # the weight precisions `Predictor.load` takes
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="stpotr", description="Human trajectory and pose prediction.")
     sub = ap.add_subparsers(dest="command", required=True)
@@ -287,11 +290,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     e.add_argument("--recording", action="append", default=[], help="a recording name (repeatable)")
     e.add_argument("--lafan", action="store_true", help="also evaluate on both LAFAN1 takes")
     e.add_argument("--threads", type=int, default=1)
+    e.add_argument("--precision", choices=PRECISIONS, default="f32", help="weight precision (README)")
     e.add_argument("--json", default=None, help="also write the numbers to this JSON file")
     e.set_defaults(func=cmd_eval)
     d = sub.add_parser("demo", help="closed-loop robot follow-ahead simulation on real motion capture")
     d.add_argument("--weights", default=None, help="a .safetensors file (default: the bundled model)")
     d.add_argument("--threads", type=int, default=1)
+    d.add_argument("--precision", choices=PRECISIONS, default="f32", help="weight precision (README)")
     d.add_argument("--recording", default="deepmimic/0walk_forward", help="the real walk to steer")
     d.add_argument("--playback", type=float, default=0.6, help="playback speed of the walk (0.6: 0.6 m/s)")
     d.add_argument("--lafan", action="store_true", help="steer LAFAN1 (test2, 1x) instead (CC BY-NC-ND)")
