@@ -2,10 +2,9 @@
 //! (the blocks themselves are `super::simd`'s).
 
 use super::dispatch::{isa, Isa};
-use super::simd::run_block;
+pub use super::simd::NR;
+use super::simd::{run_block, Block, Init, BF16, F16, F32};
 
-/// Output columns per panel of a [`Matrix`]: one AVX-512 register.
-pub const NR: usize = 16;
 /// Depth of one `k` block: a 16 KiB slice of a panel, which stays in L1 while every row block of
 /// a row chunk runs down it.
 pub const KC: usize = 256;
@@ -80,11 +79,6 @@ impl Precision {
     }
 }
 
-/// [`Precision`] as the register kernels' const generic parameter.
-pub(super) const F32: u8 = 0;
-pub(super) const BF16: u8 = 1;
-pub(super) const F16: u8 = 2;
-
 /// What the product's epilogue applies (after the last `k` block).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Act {
@@ -133,35 +127,6 @@ impl<'a> PackedRef<'a> {
     }
 }
 
-/// The accumulator's starting value in one register block.
-#[derive(Clone, Copy)]
-pub(super) enum Init {
-    Zero,
-    Bias(*const f32),
-    /// Continue from `out` (a later `k` block).
-    Out,
-}
-
-/// One register block: `rows x cols` outputs of one panel, or two adjacent ones (`w1` non-null,
-/// `cols <= 2 NR`), over one `k` block.
-#[derive(Clone, Copy)]
-pub(super) struct Block {
-    pub(super) a: *const f32,
-    pub(super) lda: usize,
-    /// The panel block (`kc x NR` weights of the product's precision, row stride `NR`), and the
-    /// next panel's or null.
-    pub(super) w: *const u8,
-    pub(super) w1: *const u8,
-    /// Weights to prefetch while this block runs (the next panels), or null.
-    pub(super) pf: *const u8,
-    pub(super) kc: usize,
-    pub(super) out: *mut f32,
-    pub(super) ldo: usize,
-    pub(super) cols: usize,
-    pub(super) init: Init,
-    pub(super) relu: bool,
-}
-
 fn check_pack(what: &str, values: &[f32], k: usize, n: usize) {
     assert!(
         k > 0 && n > 0 && values.len() == k * n,
@@ -184,7 +149,7 @@ impl Matrix {
     }
 
     /// From any `(k, n)` matrix given element by element, at the running load's precision
-    /// ([`crate::arena::precision`]: f32 outside a load).
+    /// (`arena::precision`: f32 outside a load).
     pub fn pack_with(k: usize, n: usize, get: impl Fn(usize, usize) -> f32) -> Matrix {
         let len = k * n.div_ceil(NR) * NR;
         let precision = crate::arena::precision();
@@ -496,7 +461,7 @@ impl Product<'_> {
                         };
                         // SAFETY: the block's rows, columns and depth lie inside `a`, `out`,
                         // `bias` and the panels (checked by the callers); `isa` is available.
-                        unsafe { run_block(isa, precision, mr, &blk) };
+                        unsafe { run_block(isa, precision.code(), mr, &blk) };
                         r += mr;
                     }
                     p += step;

@@ -24,7 +24,7 @@
 //! Where things are: [`dispatch`] chooses the instruction set once per process; [`gemm`] packs
 //! weights and drives the products; `simd` holds every `unsafe` SIMD register kernel (the only
 //! file a reviewer of the intrinsics needs); [`pointwise`] the small kernels (LayerNorm, exp,
-//! tanh, softmax, small unpacked products). The layers built on them ([`crate::model::layers`])
+//! tanh, softmax, small unpacked products). The layers built on them ([`crate::model::dense`])
 //! live beside their loader.
 
 pub mod dispatch;

@@ -5,7 +5,43 @@
 //! as they are loaded, so the arithmetic is the f32 kernel's on the rounded weights.
 
 use super::dispatch::Isa;
-use super::gemm::{Block, Init, Precision, BF16, F16, F32, NR};
+
+/// Output columns per panel of a [`super::Matrix`]: one AVX-512 register.
+pub const NR: usize = 16;
+
+/// The weights' storage, as the kernels' const generic parameter (`gemm::Precision::code`).
+pub(super) const F32: u8 = 0;
+pub(super) const BF16: u8 = 1;
+pub(super) const F16: u8 = 2;
+
+/// The accumulator's starting value in one register block.
+#[derive(Clone, Copy)]
+pub(super) enum Init {
+    Zero,
+    Bias(*const f32),
+    /// Continue from `out` (a later `k` block).
+    Out,
+}
+
+/// One register block: `rows x cols` outputs of one panel, or two adjacent ones (`w1` non-null,
+/// `cols <= 2 NR`), over one `k` block.
+#[derive(Clone, Copy)]
+pub(super) struct Block {
+    pub(super) a: *const f32,
+    pub(super) lda: usize,
+    /// The panel block (`kc x NR` weights of the product's precision, row stride `NR`), and the
+    /// next panel's or null.
+    pub(super) w: *const u8,
+    pub(super) w1: *const u8,
+    /// Weights to prefetch while this block runs (the next panels), or null.
+    pub(super) pf: *const u8,
+    pub(super) kc: usize,
+    pub(super) out: *mut f32,
+    pub(super) ldo: usize,
+    pub(super) cols: usize,
+    pub(super) init: Init,
+    pub(super) relu: bool,
+}
 
 /// Bytes per stored weight of storage `P`.
 const fn size_of<const P: u8>() -> usize {
@@ -18,8 +54,8 @@ const fn size_of<const P: u8>() -> usize {
 
 /// # Safety
 /// `blk` must describe memory inside live slices and `isa` must be available.
-pub(super) unsafe fn run_block(isa: Isa, precision: Precision, mr: usize, blk: &Block) {
-    match precision.code() {
+pub(super) unsafe fn run_block(isa: Isa, storage: u8, mr: usize, blk: &Block) {
+    match storage {
         F32 => run_block_of::<F32>(isa, mr, blk),
         BF16 => run_block_of::<BF16>(isa, mr, blk),
         _ => run_block_of::<F16>(isa, mr, blk),

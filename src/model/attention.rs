@@ -3,7 +3,7 @@
 //! rows of every sample at once, the attention itself sample by sample.
 
 use crate::kernels::{gemm_packed, pack_strided_into, softmax, with_avx2, PackedRef};
-use crate::model::layers::Linear;
+use crate::model::dense::Linear;
 use crate::model::Scratch;
 use crate::weights::Tensors;
 use crate::Error;

@@ -3,7 +3,7 @@
 //! then the nodes flattened and projected to the model width.
 
 use crate::kernels::{add_assign, axpy, matmul, scale_shift_tanh, Act, Matrix};
-use crate::model::layers::Linear;
+use crate::model::dense::Linear;
 use crate::model::Scratch;
 use crate::weights::Tensors;
 use crate::Error;

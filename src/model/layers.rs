@@ -1,106 +1,11 @@
-//! The dense layer and LayerNorm beside their loaders; encoder and decoder layers (pre- or
-//! post-norm) and their feed-forward block.
+//! The encoder and decoder layers (pre- or post-norm) and their feed-forward block.
 
-use crate::kernels::{add_assign, layer_norm, Act, Matrix};
+use crate::kernels::{add_assign, Act};
 use crate::model::attention::Attention;
+use crate::model::dense::{LayerNorm, Linear};
 use crate::model::Scratch;
 use crate::weights::Tensors;
 use crate::Error;
-
-/// A dense layer `y = x W^T + b` (PyTorch's nn.Linear), W repacked from `(out, in)`.
-#[derive(Debug, Clone)]
-pub struct Linear {
-    pub d_in: usize,
-    pub d_out: usize,
-    weight: Matrix,
-    bias: Vec<f32>,
-}
-
-impl Linear {
-    /// From PyTorch's `(out, in)` weight and `(out,)` bias.
-    pub fn from_torch(weight: &[f32], bias: Vec<f32>, d_in: usize, d_out: usize) -> Linear {
-        Linear {
-            d_in,
-            d_out,
-            weight: Matrix::pack_transposed(weight, d_in, d_out),
-            bias,
-        }
-    }
-
-    /// From a row-major `(in, out)` weight (not PyTorch's layout) and `(out,)` bias.
-    pub fn from_in_out(weight: &[f32], bias: Vec<f32>, d_in: usize, d_out: usize) -> Linear {
-        Linear {
-            d_in,
-            d_out,
-            weight: Matrix::pack(weight, d_in, d_out),
-            bias,
-        }
-    }
-
-    /// `out (rows, d_out) = act(x (rows, d_in) W^T + b)`, `rows = x.len() / d_in`.
-    pub fn forward_act(&self, x: &[f32], act: Act, out: &mut [f32]) {
-        self.weight.gemm(x, Some(&self.bias), act, out);
-    }
-
-    /// `out (rows, d_out) = x (rows, d_in) W^T + b`, for the first `rows` rows of `x`.
-    pub fn forward(&self, x: &[f32], rows: usize, out: &mut [f32]) {
-        self.forward_act(
-            &x[..rows * self.d_in],
-            Act::None,
-            &mut out[..rows * self.d_out],
-        );
-    }
-
-    /// `forward` into a new `(rows, d_out)` vector.
-    pub fn apply(&self, x: &[f32], rows: usize) -> Vec<f32> {
-        let mut out = vec![0.0; rows * self.d_out];
-        self.forward(x, rows, &mut out);
-        out
-    }
-}
-
-/// LayerNorm over each row of `d` values: biased variance, statistics accumulated in f64.
-#[derive(Debug, Clone)]
-pub struct LayerNorm {
-    pub weight: Vec<f32>,
-    pub bias: Vec<f32>,
-    pub eps: f64,
-}
-
-impl LayerNorm {
-    /// `out = LN(x)` row by row; `out` and `x` have the same length.
-    pub fn forward(&self, x: &[f32], out: &mut [f32]) {
-        layer_norm(&self.weight, &self.bias, self.eps, x, out)
-    }
-
-    pub fn apply(&self, x: &[f32]) -> Vec<f32> {
-        let mut out = vec![0.0; x.len()];
-        self.forward(x, &mut out);
-        out
-    }
-}
-
-impl Linear {
-    /// PyTorch's `{prefix}.weight (d_out, d_in)` and `{prefix}.bias (d_out,)`.
-    pub fn load(t: &mut Tensors, prefix: &str, d_in: usize, d_out: usize) -> Result<Linear, Error> {
-        let weight = t.take(&format!("{prefix}.weight"), &[d_out, d_in])?;
-        let bias = t.take(&format!("{prefix}.bias"), &[d_out])?;
-        Ok(Linear::from_torch(&weight, bias, d_in, d_out))
-    }
-}
-
-pub fn load_layer_norm(
-    t: &mut Tensors,
-    prefix: &str,
-    d: usize,
-    eps: f64,
-) -> Result<LayerNorm, Error> {
-    Ok(LayerNorm {
-        weight: t.take(&format!("{prefix}.weight"), &[d])?,
-        bias: t.take(&format!("{prefix}.bias"), &[d])?,
-        eps,
-    })
-}
 
 /// `down(relu(up(x)))` (dropout: identity).
 #[derive(Debug, Clone)]
@@ -152,8 +57,8 @@ impl EncoderLayer {
             pre_norm: s.pre_norm,
             self_attn: Attention::load(t, &format!("{prefix}.self_attn"), s.d, s.d, s.heads)?,
             ffn: FeedForward::load(t, &format!("{prefix}.ffn"), s.d, s.ffn)?,
-            norm1: load_layer_norm(t, &format!("{prefix}.norm1"), s.d, s.eps)?,
-            norm2: load_layer_norm(t, &format!("{prefix}.norm2"), s.d, s.eps)?,
+            norm1: LayerNorm::load(t, &format!("{prefix}.norm1"), s.d, s.eps)?,
+            norm2: LayerNorm::load(t, &format!("{prefix}.norm2"), s.d, s.eps)?,
         })
     }
 
@@ -186,9 +91,9 @@ impl DecoderLayer {
             self_attn: Attention::load(t, &format!("{prefix}.self_attn"), s.d, s.d, s.heads)?,
             cross_attn: Attention::load(t, &format!("{prefix}.cross_attn"), s.d, s.d, s.heads)?,
             ffn: FeedForward::load(t, &format!("{prefix}.ffn"), s.d, s.ffn)?,
-            norm1: load_layer_norm(t, &format!("{prefix}.norm1"), s.d, s.eps)?,
-            norm2: load_layer_norm(t, &format!("{prefix}.norm2"), s.d, s.eps)?,
-            norm3: load_layer_norm(t, &format!("{prefix}.norm3"), s.d, s.eps)?,
+            norm1: LayerNorm::load(t, &format!("{prefix}.norm1"), s.d, s.eps)?,
+            norm2: LayerNorm::load(t, &format!("{prefix}.norm2"), s.d, s.eps)?,
+            norm3: LayerNorm::load(t, &format!("{prefix}.norm3"), s.d, s.eps)?,
         })
     }
 

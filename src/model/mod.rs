@@ -2,18 +2,19 @@
 //! `training/model.py`, eval mode, last decoder layer only).
 
 pub mod attention;
+pub mod dense;
 pub mod embed;
 pub mod layers;
 
 use crate::config::{Norm, SharedAttention};
 use crate::frame::N_POSE;
 use crate::kernels::add_assign;
-use crate::model::layers::{LayerNorm, Linear};
+use crate::model::dense::{LayerNorm, Linear};
 use crate::weights::Tensors;
 use crate::{Config, Error};
 use attention::Attention;
 use embed::Embedding;
-use layers::{load_layer_norm, DecoderLayer, EncoderLayer, LayerShape};
+use layers::{DecoderLayer, EncoderLayer, LayerShape};
 
 /// A pool of f32 buffers reused from call to call. A buffer's storage only ever grows, so once a
 /// forward pass has run at a given batch size, later ones allocate and clear nothing.
@@ -118,7 +119,7 @@ impl Branch {
             .map(|i| DecoderLayer::load(t, &format!("{prefix}.decoder.{i}"), s.layer))
             .collect::<Result<_, _>>()?;
         let norm =
-            |t: &mut Tensors, name: &str| load_layer_norm(t, &format!("{prefix}.{name}"), d, eps);
+            |t: &mut Tensors, name: &str| LayerNorm::load(t, &format!("{prefix}.{name}"), d, eps);
         let enc_norm = if pre {
             Some(norm(t, "enc_norm")?)
         } else {
