@@ -47,7 +47,7 @@ import time
 import warnings
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, get_args
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -59,6 +59,7 @@ from make_weights import bench_dir, ensure  # noqa: E402
 from python_overhead import overheads  # noqa: E402
 from torch import Tensor, nn  # noqa: E402
 
+from stpotr.predictor import Precision  # noqa: E402
 from training import frame  # noqa: E402
 from training.export import load  # noqa: E402
 from training.model import STPOTR  # noqa: E402
@@ -310,7 +311,7 @@ def alone(fn: Callable[[], Any], seconds: float, period: float = 0.0) -> list[fl
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--models", default="small,paper")
-    parser.add_argument("--precisions", default="f32,bf16,f16", help="stpotr's weight precisions")
+    parser.add_argument("--precisions", default=",".join(get_args(Precision)), help="stpotr's precisions")
     parser.add_argument("--seconds", type=float, default=4.0, help="per (model, batch, threads) case")
     parser.add_argument("--gap", type=float, default=0.002, help="idle seconds before each timed call")
     parser.add_argument(

@@ -591,8 +591,6 @@ thread_local! {
     static WORKSPACE: std::cell::RefCell<Workspace> = std::cell::RefCell::default();
 }
 
-/// `Ok` when `found` is `batch` samples of `per_sample` values, else the error `err` makes of
-/// `found` and the expected count (`usize::MAX` if that overflows).
 /// Row `k` of `rows` (frames of `v.len()` values) += `gains[k] v`, for the frames `gains` has.
 fn add_velocity(rows: &mut [f64], gains: &[f64], v: &[f64]) {
     for (row, g) in rows.chunks_exact_mut(v.len()).zip(gains) {
@@ -602,7 +600,8 @@ fn add_velocity(rows: &mut [f64], gains: &[f64], v: &[f64]) {
     }
 }
 
-/// `found` values where `batch` samples of `frames` frames of every joint's `(x, y, z)` belong.
+/// `Ok` when `found` is `batch` samples of `frames` frames of every joint's `(x, y, z)`, else
+/// the length error naming `buffer` (the expected count `usize::MAX` if it overflows).
 fn check_length(
     buffer: &'static str,
     found: usize,

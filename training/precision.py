@@ -18,17 +18,16 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, get_args
 
 import numpy as np
 
 import stpotr
-from stpotr import data as sd
 from stpotr import metrics
-from stpotr.skeleton import N_IN, N_OUT
-from training import dataset
+from stpotr.predictor import Precision
+from training import dataset, evaluate
 
-PRECISIONS = ("f32", "bf16", "f16")
+PRECISIONS = get_args(Precision)  # f32 first: the reference
 SETS = ("cross_dataset", "permissive")
 
 
@@ -42,7 +41,7 @@ def held_out() -> list[tuple[str, np.ndarray, np.ndarray]]:
             print(f"skipping {protocol}: {e}", file=sys.stderr)
             continue
         for name, recs in sets:
-            x, y = sd.recording_windows(recs, N_IN, N_OUT)
+            x, y = evaluate.windows(recs)
             out.append((name, x, y))
     return out
 
@@ -60,8 +59,10 @@ def study(weights: str | None = None) -> dict[str, Any]:
     models = {p: stpotr.Predictor.load(weights, precision=p) for p in PRECISIONS}  # type: ignore[arg-type]
     result: dict[str, Any] = {}
     for name, x, y in held_out():
-        preds = {p: np.concatenate([m.predict(x[i : i + 512]).joints for i in range(0, len(x), 512)])
-                 for p, m in models.items()}  # fmt: skip
+        preds = {
+            p: evaluate.predict_all(evaluate.Method(p, lambda h, m=m: m.predict(h).joints, ""), x)
+            for p, m in models.items()
+        }
         ref = numbers(preds["f32"], x, y)
         entry: dict[str, Any] = {"windows": len(x), "f32": ref}
         for p in PRECISIONS[1:]:

@@ -3,7 +3,7 @@
 
 use super::dispatch::{isa, Isa};
 pub use super::simd::NR;
-use super::simd::{run_block, Block, Init, BF16, F16, F32};
+use super::simd::{run_block, storage_bytes, Block, Init, BF16, F16, F32};
 
 /// Depth of one `k` block: a 16 KiB slice of a panel, which stays in L1 while every row block of
 /// a row chunk runs down it.
@@ -41,10 +41,7 @@ impl Precision {
 
     /// Bytes per stored weight.
     pub fn bytes(self) -> usize {
-        match self {
-            Precision::F32 => 4,
-            Precision::Bf16 | Precision::F16 => 2,
-        }
+        storage_bytes(self.code())
     }
 
     /// The 16-bit pattern of `x` rounded to nearest (ties to even); `None` for f32, or where a

@@ -43,13 +43,18 @@ pub(super) struct Block {
     pub(super) relu: bool,
 }
 
-/// Bytes per stored weight of storage `P`.
-const fn size_of<const P: u8>() -> usize {
-    if P == F32 {
+/// Bytes per stored weight of storage `code` (`gemm::Precision::bytes` reads this too).
+pub(super) const fn storage_bytes(code: u8) -> usize {
+    if code == F32 {
         4
     } else {
         2
     }
+}
+
+/// Bytes per stored weight of storage `P`.
+const fn size_of<const P: u8>() -> usize {
+    storage_bytes(P)
 }
 
 /// # Safety

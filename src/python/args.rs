@@ -187,24 +187,57 @@ pub(super) fn real_array<'py>(
     obj: &Bound<'py, PyAny>,
     what: &str,
 ) -> PyResult<PyReadonlyArrayDyn<'py, f64>> {
+    f64_array(obj, what, Dtypes::Real)
+}
+
+/// Which dtypes [`f64_array`] takes.
+#[derive(Clone, Copy, PartialEq)]
+pub(super) enum Dtypes {
+    /// Any real one (float, signed or unsigned int); else a ValueError, and an input numpy cannot
+    /// make an array of is a ValueError naming `what`.
+    Real,
+    /// float32 or float64 only (either byte order); else a TypeError; numpy's own error for an
+    /// input it cannot make an array of (the model's history, as `Predictor.predict` had it).
+    Float,
+}
+
+/// `obj` as a contiguous float64 array, when its dtype is one `dtypes` takes.
+pub(super) fn f64_array<'py>(
+    obj: &Bound<'py, PyAny>,
+    what: &str,
+    dtypes: Dtypes,
+) -> PyResult<PyReadonlyArrayDyn<'py, f64>> {
     if let Ok(a) = obj.extract::<PyReadonlyArrayDyn<'py, f64>>() {
         return Ok(a);
     }
     let py = obj.py();
     let np = py.import("numpy")?;
-    let raw = np.call_method1("asarray", (obj,)).map_err(|e| {
-        PyValueError::new_err(format!(
-            "{what} must be a numeric array of shape (T, 17, 3) or (17, 3): {}",
-            e.value(py)
-        ))
-    })?;
+    let raw = np
+        .call_method1("asarray", (obj,))
+        .map_err(|e| match dtypes {
+            Dtypes::Real => PyValueError::new_err(format!(
+                "{what} must be a numeric array of shape (T, 17, 3) or (17, 3): {}",
+                e.value(py)
+            )),
+            Dtypes::Float => e,
+        })?;
     let dtype = raw.getattr("dtype")?;
     let kind: String = dtype.getattr("kind")?.extract()?;
-    if !matches!(kind.as_str(), "f" | "i" | "u") {
-        return Err(PyValueError::new_err(format!(
-            "{what} must be a real numeric array, got dtype {}",
-            dtype.str()?
-        )));
+    let size: usize = dtype.getattr("itemsize")?.extract()?;
+    match dtypes {
+        Dtypes::Real if !matches!(kind.as_str(), "f" | "i" | "u") => {
+            return Err(PyValueError::new_err(format!(
+                "{what} must be a real numeric array, got dtype {}",
+                dtype.str()?
+            )));
+        }
+        Dtypes::Float if kind != "f" || !(size == 4 || size == 8) => {
+            return Err(pyo3::exceptions::PyTypeError::new_err(format!(
+                "{what} must be float32 or float64, got dtype {}",
+                dtype.str()?
+            )));
+        }
+        _ => {}
     }
     let kwargs = PyDict::new(py);
     kwargs.set_item("dtype", np.getattr("float64")?)?;

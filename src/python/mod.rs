@@ -5,7 +5,7 @@
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
-use numpy::{PyArray, PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods};
+use numpy::{PyArray, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::create_exception;
 use pyo3::exceptions::{PyFileNotFoundError, PyIsADirectoryError, PyOSError, PyValueError};
 use pyo3::prelude::*;
@@ -127,26 +127,6 @@ fn precision_arg(name: &str) -> PyResult<crate::Precision> {
     })
 }
 
-/// `obj` as a float64 array when it is a float32 or float64 array-like (a TypeError naming the
-/// dtype otherwise: integers, booleans and objects are not coordinates).
-fn float_array<'py>(obj: &Bound<'py, PyAny>) -> PyResult<PyReadonlyArrayDyn<'py, f64>> {
-    if let Ok(a) = obj.extract::<PyReadonlyArrayDyn<'py, f64>>() {
-        return Ok(a);
-    }
-    let np = obj.py().import("numpy")?;
-    let x = np.call_method1("asarray", (obj,))?;
-    let dtype = x.getattr("dtype")?;
-    let kind: String = dtype.getattr("kind")?.extract()?;
-    let size: usize = dtype.getattr("itemsize")?.extract()?;
-    if kind != "f" || !(size == 4 || size == 8) {
-        return Err(pyo3::exceptions::PyTypeError::new_err(format!(
-            "history must be float32 or float64, got dtype {}",
-            dtype.str()?
-        )));
-    }
-    Ok(np.call_method1("asarray", (x, "float64"))?.extract()?)
-}
-
 /// A shape as Python writes a tuple: `(5, 17, 3)`, `(3,)`, `()`.
 fn py_shape(shape: &[usize]) -> String {
     match shape {
@@ -231,7 +211,7 @@ impl PyModel {
         history: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
         let cfg = self.inner.config();
-        let history = float_array(history)?;
+        let history = args::f64_array(history, "history", args::Dtypes::Float)?;
         let shape = history.shape();
         let single = shape.len() == 3;
         let frame_ok = shape.len() >= 3 && shape[shape.len() - 3..] == [cfg.n_in, N_JOINTS, 3];
