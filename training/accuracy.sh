@@ -121,6 +121,17 @@ for m in small_r4a mlp_r4a; do
   [ -f $T/${m}_gains.safetensors ] || python -m training.calibrate $T/$m.safetensors \
     --data lafan1_in_domain --gains --out $T/${m}_gains.safetensors
 done
+# Round D (docs/results/selection.md): two in-domain recipes, LAFAN1 `test` sampled 4x, at 4000 and
+# 8000 steps; compared with R4a on this protocol's validation (gains' cross-fitted score), not kept.
+mkdir -p runs/dom
+train runs/dom/D1_lafan1x4.safetensors --config small $IN --weight lafan1=4
+train runs/dom/D2_lafan1x4_8k.safetensors --config small ${IN/--steps 4000/--steps 8000} --weight lafan1=4
+for m in D1_lafan1x4 D2_lafan1x4_8k; do
+  [ -f runs/dom/${m}_gains.safetensors ] || python -m training.calibrate runs/dom/$m.safetensors \
+    --data lafan1_in_domain --gains --out runs/dom/${m}_gains.safetensors
+done
+python -m training.selection runs/lafan1/small_r4a_gains.safetensors runs/dom/*_gains.safetensors \
+  runs/lafan1/mlp_r4a_gains.safetensors >runs/dom/selection_table.md
 # Fine-tuning the bundled default on one's own recordings (here LAFAN1 `test`, as a user would).
 LAFAN_TEST="${STPOTR_DATA:-$HOME/.cache/stpotr}/bvhtools-1.6.0/testBvhFiles/test.bvh"
 train $T/bundled_r4a_finetuned.safetensors --data "user:$LAFAN_TEST" --init bundled --steps 1500 \
