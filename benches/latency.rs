@@ -2,7 +2,7 @@
 //! prints p50, p99 and max.
 //!
 //!     cargo bench --bench latency [-- small|paper ...] [--iters N] [--batch1] [--gap MS]
-//!         [--precision f32,bf16,f16] [--json]
+//!         [--precision f32,bf16,f16,int8] [--json]
 //!
 //! `--batch1` runs only batch 1, 1 thread; `--gap MS` sleeps that long before each call (100: a
 //! 10 Hz control loop, whose caches and cores cool in between); `--precision` the weight
@@ -37,7 +37,7 @@ fn main() {
             let list = it.next().map_or("", String::as_str);
             precisions = list
                 .split(',')
-                .map(|p| stpotr::Precision::from_name(p).expect("--precision f32,bf16,f16"))
+                .map(|p| stpotr::Precision::from_name(p).expect("--precision f32,bf16,f16,int8"))
                 .collect();
         } else if a == "--iters" {
             iters = it.next().and_then(|v| v.parse::<usize>().ok());

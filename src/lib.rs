@@ -173,7 +173,7 @@ impl Model {
     }
 
     /// [`Model::load`] with the weight matrices stored at `precision` (16 bits: half the bytes
-    /// each prediction reads; the products still accumulate in f32).
+    /// each prediction reads, int8 a quarter; the products still accumulate in f32).
     pub fn load_with(path: impl AsRef<Path>, precision: Precision) -> Result<Model, Error> {
         let path = path.as_ref();
         let io = |source| Error::Io {

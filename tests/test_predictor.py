@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import get_args
 
 import numpy as np
 import pytest
@@ -11,7 +12,10 @@ from hypothesis import strategies as st
 
 import stpotr
 from stpotr import _core
+from stpotr.predictor import Precision
 from training.reference import random_history
+
+PRECISIONS = get_args(Precision)
 
 
 @pytest.fixture(scope="module")
@@ -46,7 +50,7 @@ def test_float32_input_is_accepted(bundled: stpotr.Predictor, history: np.ndarra
     assert a.tobytes() == b.tobytes()
 
 
-@pytest.mark.parametrize("precision", ["f32", "bf16", "f16"])
+@pytest.mark.parametrize("precision", PRECISIONS)
 def test_deterministic_across_calls_threads_and_batch_position(random_small: Path, precision: str) -> None:
     history = random_history(9, 5)
     one = stpotr.Predictor.load(random_small, threads=1, precision=precision)  # type: ignore[arg-type]
@@ -210,15 +214,17 @@ def test_bad_thread_count(threads: object) -> None:
         stpotr.Predictor.load(threads=threads)  # type: ignore[arg-type]
 
 
-def test_sixteen_bit_weights_move_the_prediction_by_their_rounding(history: np.ndarray) -> None:
+def test_reduced_precision_weights_move_the_prediction_by_their_rounding(history: np.ndarray) -> None:
     f32 = stpotr.Predictor.load()
     assert f32.precision == "f32" and stpotr.Predictor.load(precision="f32").predict(
         history
     ).joints.tobytes() == (f32.predict(history).joints.tobytes())
     ref = f32.predict(history).joints
-    # float16 keeps 11 significant bits, bfloat16 8: the bundled model moves by well under a
-    # millimetre and a few millimetres (docs/results/precision.md measures every held-out window).
-    for precision, bound in (("f16", 1e-3), ("bf16", 1e-2)):
+    # float16 keeps 11 significant bits, bfloat16 8, int8 127 steps per column: the bundled model
+    # moves by well under a millimetre, a few millimetres and about a centimetre
+    # (docs/results/precision.md measures every held-out window).
+    assert set(PRECISIONS) == {"f32", "f16", "bf16", "int8"}
+    for precision, bound in (("f16", 1e-3), ("bf16", 1e-2), ("int8", 3e-2)):
         p = stpotr.Predictor.load(precision=precision)  # type: ignore[arg-type]
         assert p.precision == precision and precision in repr(p)
         dev = np.linalg.norm(p.predict(history).joints - ref, axis=-1)
@@ -279,7 +285,7 @@ def test_every_simd_kernel_path_gives_the_same_bits(tmp_path: Path) -> None:
         "import sys, numpy as np, stpotr; from stpotr import _core\n"
         f"h = np.load({str(tmp_path / 'h.npy')!r})\n"
         "load = stpotr.Predictor.load\n"
-        "p = np.stack([load(precision=q).predict(h).joints for q in ('f32', 'bf16', 'f16')])\n"
+        f"p = np.stack([load(precision=q).predict(h).joints for q in {PRECISIONS!r}])\n"
         "np.save(sys.argv[1], p); print(_core.kernels())\n"
     )
     outs = {}

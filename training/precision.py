@@ -1,10 +1,11 @@
-"""What 16-bit weights cost in accuracy: the bundled model at every precision, on every held-out window.
+"""What reduced-precision weights cost in accuracy: the bundled model at every precision, on every
+held-out window.
 
     python -m training.precision [--weights PATH] [--out docs/results/precision]
 
 For each held-out set of the cross-dataset and permissive protocols (LAFAN1 `test` and `test2`, the
 climb and the walk; LAFAN1 when fetched), every window is predicted with the bundled model loaded at
-f32, bf16 and f16 (`Predictor.load(precision=...)`). Reported per 16-bit precision: the deviation of
+f32, bf16, f16 and int8 (`Predictor.load(precision=...)`). Reported per reduced precision: the deviation of
 every predicted joint from the f32 prediction (Euclidean, metres: max over every joint, frame and
 window; mean; the worst window's mean), and the change of every accuracy number of the tables
 (hip FDE 2 s, pose ADE, and the errors 0.1 s and 0.5 s ahead, on all windows and the walking ones)
@@ -82,13 +83,14 @@ def study(weights: str | None = None) -> dict[str, Any]:
     return result
 
 
-def markdown(result: dict[str, Any], command: str, model: str) -> str:
+def markdown(result: dict[str, Any], command: str, model: str, note: str = "") -> str:
     lines = [
-        f"# 16-bit weights: the accuracy cost ({model})",
+        f"# Reduced-precision weights: the accuracy cost ({model})",
         "",
-        f"Made by `{command}`. Deviation: every predicted joint's distance from the "
-        "f32 prediction, metres. Change: the largest relative change of any accuracy number "
-        "(hip FDE 2 s, pose ADE, hip and pose 0.1 s and 0.5 s ahead; all and walking windows) against f32.",
+        f"Made by `{command}`{f' ({note})' if note else ''}. Deviation: every predicted joint's "
+        "distance from the f32 prediction, metres. Change: the largest relative change of any "
+        "accuracy number (hip FDE 2 s, pose ADE, hip and pose 0.1 s and 0.5 s ahead; all and "
+        "walking windows) against f32.",
         "",
         "| held-out set | windows | precision | max deviation (m) | mean deviation (m) "
         "| worst window, mean (m) | largest change of an accuracy number | that number |",
@@ -107,6 +109,22 @@ def markdown(result: dict[str, Any], command: str, model: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def fixture_note(weights: str | None) -> str:
+    """What a random-weight file of `benches/make_weights.py` is (its metadata names the fixture)."""
+    if weights is None:
+        return ""
+    from safetensors import safe_open
+
+    with safe_open(weights, "np") as f:
+        fixture = json.loads((f.metadata() or {}).get("training", "{}")).get("fixture")
+    if fixture is None:
+        return ""
+    return (
+        f"`benches/make_weights.py`'s random-weight `{fixture}`: the deviation is the numerics', "
+        "the accuracy numbers are a random model's"
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--weights", default=None, help="a .safetensors file (default: the bundled model)")
@@ -115,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
     result = study(args.weights)
     command = "python -m training.precision " + " ".join(sys.argv[1:] if argv is None else argv)
     model = f"`{Path(args.weights).name}`" if args.weights else "the bundled model"
-    text = markdown(result, command.strip(), model)
+    text = markdown(result, command.strip(), model, fixture_note(args.weights))
     args.out.with_suffix(".json").write_text(json.dumps(result, indent=1) + "\n")
     args.out.with_suffix(".md").write_text(text)
     print(text)

@@ -45,7 +45,7 @@ class FrameRefused(ValueError):
     """A tracker refused a frame it cannot use (the hip lost, too many joints missing, coordinates
     out of range); the buffer is as it was."""
 
-_Precision: TypeAlias = Literal["f32", "bf16", "f16"]
+_Precision: TypeAlias = Literal["f32", "bf16", "f16", "int8"]
 
 @final
 class Model:

@@ -16,7 +16,7 @@ import numpy.typing as npt
 from . import _core
 from .skeleton import RATE
 
-Precision = Literal["f32", "bf16", "f16"]
+Precision = Literal["f32", "bf16", "f16", "int8"]
 FRAME_RATE = RATE  # Hz: the rate of the history and of the prediction
 DEFAULT_WEIGHTS = "small.safetensors"
 
@@ -74,10 +74,11 @@ class Predictor:
         more a single sample's large weight products too. Results are the same, to the bit, for
         every thread count.
 
-        `precision` stores the weight matrices as f32 (the default), bfloat16 or float16: 16 bits
-        halve the bytes each prediction reads (faster where memory is slow), the products still
-        add in f32, and the prediction moves by the weights' rounding (docs/results/precision.md).
-        Each precision is deterministic like f32.
+        `precision` stores the weight matrices as f32 (the default), bfloat16, float16 or int8
+        (one scale per output column): 16 bits halve the bytes each prediction reads, 8 bits
+        quarter them (faster where memory is slow); the products still add in f32, and the
+        prediction moves by the weights' rounding (docs/results/precision.md: under a millimetre
+        for f16, centimetres for int8). Each precision is deterministic like f32.
         """
         # `threads` is checked by the core (ValueError: an int from 1 to `_core.MAX_THREADS`).
         if isinstance(path, str | bytes) and not path:  # Path("") would be the current directory
@@ -91,7 +92,7 @@ class Predictor:
 
     @property
     def precision(self) -> Precision:
-        """How the weight matrices are stored: "f32", "bf16" or "f16"."""
+        """How the weight matrices are stored: "f32", "bf16", "f16" or "int8"."""
         return self._model.precision
 
     @property

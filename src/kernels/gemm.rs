@@ -3,7 +3,7 @@
 
 use super::dispatch::{isa, Isa};
 pub use super::simd::NR;
-use super::simd::{run_block, storage_bytes, Block, Init, BF16, F16, F32};
+use super::simd::{run_block, storage_bytes, widen_int8, Block, Init, BF16, F16, F32, I8};
 
 /// Depth of one `k` block: a 16 KiB slice of a panel, which stays in L1 while every row block of
 /// a row chunk runs down it.
@@ -11,9 +11,10 @@ pub const KC: usize = 256;
 /// Rows per chunk: the chunk's `(MC, KC)` slice of the input stays in L2.
 const MC: usize = 96;
 
-/// How a [`Matrix`]'s weights are stored: f32, or 16 bits that the register kernels widen to
-/// f32. Every bfloat16 and float16 value is an f32, so a 16-bit product is exactly the f32
-/// product of the rounded weights, with the same determinism on every path.
+/// How a [`Matrix`]'s weights are stored: f32, or 16 or 8 bits that the register kernels widen
+/// to f32. Every bfloat16 and float16 value is an f32, and an int8 weight is widened to the f32
+/// `q * scale` of its column, so a reduced-precision product is exactly the f32 product of the
+/// rounded weights ([`Precision::rounded`]), with the same determinism on every path.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Precision {
     #[default]
@@ -22,16 +23,25 @@ pub enum Precision {
     Bf16,
     /// IEEE float16: 11 significant bits, magnitudes up to 65504.
     F16,
+    /// Integers in -127..=127 times one f32 scale per output column (the column's largest
+    /// magnitude / 127): a quarter of f32's bytes, about 25 times float16's rounding error.
+    Int8,
 }
 
 impl Precision {
-    pub const ALL: [Precision; 3] = [Precision::F32, Precision::Bf16, Precision::F16];
+    pub const ALL: [Precision; 4] = [
+        Precision::F32,
+        Precision::Bf16,
+        Precision::F16,
+        Precision::Int8,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
             Precision::F32 => "f32",
             Precision::Bf16 => "bf16",
             Precision::F16 => "f16",
+            Precision::Int8 => "int8",
         }
     }
 
@@ -44,11 +54,11 @@ impl Precision {
         storage_bytes(self.code())
     }
 
-    /// The 16-bit pattern of `x` rounded to nearest (ties to even); `None` for f32, or where a
-    /// finite `x` has no finite float16.
+    /// The 16-bit pattern of `x` rounded to nearest (ties to even); `None` for f32 and int8, or
+    /// where a finite `x` has no finite float16.
     pub fn bits16(self, x: f32) -> Option<u16> {
         match self {
-            Precision::F32 => None,
+            Precision::F32 | Precision::Int8 => None,
             Precision::Bf16 => Some(half::bf16::from_f32(x).to_bits()),
             Precision::F16 => {
                 let h = half::f16::from_f32(x);
@@ -58,12 +68,27 @@ impl Precision {
     }
 
     /// `x` as this precision stores it, widened back to f32 (`None`: out of float16's range).
+    /// int8 rounds a whole column at once: [`Precision::rounded`].
     pub fn round(self, x: f32) -> Option<f32> {
         match self {
             Precision::F32 => Some(x),
             Precision::Bf16 => self.bits16(x).map(|b| half::bf16::from_bits(b).to_f32()),
             Precision::F16 => self.bits16(x).map(|b| half::f16::from_bits(b).to_f32()),
+            Precision::Int8 => None,
         }
+    }
+
+    /// The row-major `(k, n)` matrix `b` as a [`Matrix`] at this precision multiplies with it,
+    /// in f32. `Err(x)`: the weight `x` does not fit (float16's range; int8: not finite).
+    pub fn rounded(self, b: &[f32], k: usize, n: usize) -> Result<Vec<f32>, f32> {
+        check_pack("rounded", b, k, n);
+        if self == Precision::Int8 {
+            let scales = int8_scales(k, n, |kk, j| b[kk * n + j])?;
+            return Ok((0..k * n)
+                .map(|i| widen_int8(int8_of(b[i], scales[i % n]), scales[i % n]))
+                .collect());
+        }
+        b.iter().map(|&x| self.round(x).ok_or(x)).collect()
     }
 
     /// The kernels' const parameter.
@@ -72,8 +97,34 @@ impl Precision {
             Precision::F32 => F32,
             Precision::Bf16 => BF16,
             Precision::F16 => F16,
+            Precision::Int8 => I8,
         }
     }
+}
+
+/// The int8 scale of each column of a `(k, n)` matrix (its largest magnitude / 127; 1 for a
+/// column of zeros), padded to whole panels with 1. `Err(x)`: a weight that is not finite.
+fn int8_scales(k: usize, n: usize, get: impl Fn(usize, usize) -> f32) -> Result<Vec<f32>, f32> {
+    let mut scales = vec![1.0f32; n.div_ceil(NR) * NR];
+    for (j, s) in scales.iter_mut().enumerate().take(n) {
+        let mut max = 0.0f32;
+        for kk in 0..k {
+            let x = get(kk, j);
+            if !x.is_finite() {
+                return Err(x);
+            }
+            max = max.max(x.abs());
+        }
+        if max > 0.0 {
+            *s = max / 127.0;
+        }
+    }
+    Ok(scales)
+}
+
+/// `x / scale` rounded to the nearest integer (ties to even), within -127..=127.
+fn int8_of(x: f32, scale: f32) -> i8 {
+    (x / scale).round_ties_even().clamp(-127.0, 127.0) as i8
 }
 
 /// What the product's epilogue applies (after the last `k` block).
@@ -92,17 +143,21 @@ pub struct Matrix {
     pub k: usize,
     pub n: usize,
     precision: Precision,
-    /// f32 slots; a 16-bit matrix packs two weights in each.
+    /// f32 slots; a 16-bit matrix packs two weights in each, an int8 one four.
     packed: crate::arena::Panels,
+    /// int8: each column's scale, padded to whole panels; empty otherwise.
+    scales: Vec<f32>,
 }
 
 /// A borrowed `(k, n)` right-hand operand in [`Matrix`]'s layout: a [`Matrix`]'s own panels or
 /// the f32 ones [`pack_strided_into`] wrote.
 #[derive(Clone, Copy)]
 pub struct PackedRef<'a> {
-    /// f32 slots (two weights in each at 16 bits).
+    /// f32 slots (two weights in each at 16 bits, four at 8).
     pub panels: &'a [f32],
     pub precision: Precision,
+    /// int8: the scale of each column, padded to whole panels; empty otherwise.
+    pub scales: &'a [f32],
     pub k: usize,
     pub n: usize,
 }
@@ -113,6 +168,7 @@ impl<'a> PackedRef<'a> {
         PackedRef {
             panels,
             precision: Precision::F32,
+            scales: &[],
             k,
             n,
         }
@@ -150,19 +206,35 @@ impl Matrix {
     pub fn pack_with(k: usize, n: usize, get: impl Fn(usize, usize) -> f32) -> Matrix {
         let len = k * n.div_ceil(NR) * NR;
         let precision = crate::arena::precision();
+        let mut scales = Vec::new();
         let packed = match precision {
             Precision::F32 => crate::arena::alloc(len, |buf| {
                 let mut v = buf.iter_mut();
-                pack_each(k, n, get, |x| {
+                pack_each(k, n, get, |_, x| {
                     if let Some(slot) = v.next() {
                         *slot = x;
                     }
                 });
             }),
-            _ => crate::arena::alloc(len.div_ceil(2), |buf| {
+            Precision::Int8 => {
+                scales = int8_scales(k, n, &get).unwrap_or_else(|x| {
+                    crate::arena::out_of_range(x);
+                    vec![1.0; n.div_ceil(NR) * NR]
+                });
+                crate::arena::alloc(len.div_ceil(4), |buf| {
+                    let bytes: &mut [i8] = bytemuck::cast_slice_mut(buf);
+                    let mut v = bytes.iter_mut();
+                    pack_each(k, n, get, |j, x| {
+                        if let Some(slot) = v.next() {
+                            *slot = int8_of(x, scales[j]);
+                        }
+                    });
+                })
+            }
+            Precision::Bf16 | Precision::F16 => crate::arena::alloc(len.div_ceil(2), |buf| {
                 let halves: &mut [u16] = bytemuck::cast_slice_mut(buf);
                 let mut v = halves.iter_mut();
-                pack_each(k, n, get, |x| {
+                pack_each(k, n, get, |_, x| {
                     let bits = precision.bits16(x).unwrap_or_else(|| {
                         crate::arena::out_of_range(x);
                         0
@@ -178,6 +250,7 @@ impl Matrix {
             n,
             precision,
             packed,
+            scales,
         }
     }
 
@@ -221,6 +294,7 @@ impl Matrix {
             PackedRef {
                 panels: &self.packed,
                 precision: self.precision,
+                scales: &self.scales,
                 k,
                 n,
             },
@@ -235,16 +309,22 @@ impl Matrix {
     }
 }
 
-/// The values of a `(k, n)` matrix `get(kk, j)` in [`Matrix`]'s layout, in order, to `put`.
+/// The values of a `(k, n)` matrix `get(kk, j)` in [`Matrix`]'s layout, in order, to `put(j, _)`
+/// (`j`: the column, padding included).
 #[inline(always)]
-fn pack_each(k: usize, n: usize, get: impl Fn(usize, usize) -> f32, mut put: impl FnMut(f32)) {
+fn pack_each(
+    k: usize,
+    n: usize,
+    get: impl Fn(usize, usize) -> f32,
+    mut put: impl FnMut(usize, f32),
+) {
     let panels = n.div_ceil(NR);
     for k0 in (0..k).step_by(KC) {
         let k1 = (k0 + KC).min(k);
         for p in 0..panels {
             for kk in k0..k1 {
                 for j in p * NR..(p + 1) * NR {
-                    put(if j < n { get(kk, j) } else { 0.0 });
+                    put(j, if j < n { get(kk, j) } else { 0.0 });
                 }
             }
         }
@@ -384,6 +464,7 @@ impl Product<'_> {
                 PackedRef {
                     panels,
                     precision,
+                    scales,
                     k,
                     n,
                 },
@@ -449,6 +530,11 @@ impl Product<'_> {
                             w,
                             w1,
                             pf: if b == 0 { next } else { std::ptr::null() },
+                            scale: if scales.is_empty() {
+                                std::ptr::null()
+                            } else {
+                                scales[col..].as_ptr()
+                            },
                             kc,
                             out: out.0.wrapping_add(r * ldo + col),
                             ldo,

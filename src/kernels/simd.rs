@@ -1,8 +1,9 @@
 //! Every `unsafe` SIMD register kernel of the products, in one file a reviewer can read alone.
 //! Each computes one register block ([`Block`]) of `out = init + a w` exactly as the portable
 //! kernel does: one fused multiply-add per `k`, in ascending `k`. Each is generic over the
-//! weights' storage `P` ([`F32`], [`BF16`], [`F16`]): 16-bit weights are widened to f32 exactly
-//! as they are loaded, so the arithmetic is the f32 kernel's on the rounded weights.
+//! weights' storage `P` ([`F32`], [`BF16`], [`F16`], [`I8`]): reduced-precision weights are
+//! widened to f32 exactly as they are loaded (an int8 one times its column's scale, one rounded
+//! multiply: [`widen_int8`]), so the arithmetic is the f32 kernel's on the rounded weights.
 
 use super::dispatch::Isa;
 
@@ -13,6 +14,7 @@ pub const NR: usize = 16;
 pub(super) const F32: u8 = 0;
 pub(super) const BF16: u8 = 1;
 pub(super) const F16: u8 = 2;
+pub(super) const I8: u8 = 3;
 
 /// The accumulator's starting value in one register block.
 #[derive(Clone, Copy)]
@@ -35,6 +37,8 @@ pub(super) struct Block {
     pub(super) w1: *const u8,
     /// Weights to prefetch while this block runs (the next panels), or null.
     pub(super) pf: *const u8,
+    /// int8: the scales of the block's columns (`NR`, or `2 NR` with `w1`); else unused.
+    pub(super) scale: *const f32,
     pub(super) kc: usize,
     pub(super) out: *mut f32,
     pub(super) ldo: usize,
@@ -43,12 +47,18 @@ pub(super) struct Block {
     pub(super) relu: bool,
 }
 
+/// The f32 an int8 weight stands for, on every path (the SIMD ones multiply the same way).
+#[inline(always)]
+pub(super) fn widen_int8(q: i8, scale: f32) -> f32 {
+    q as f32 * scale
+}
+
 /// Bytes per stored weight of storage `code` (`gemm::Precision::bytes` reads this too).
 pub(super) const fn storage_bytes(code: u8) -> usize {
-    if code == F32 {
-        4
-    } else {
-        2
+    match code {
+        F32 => 4,
+        I8 => 1,
+        _ => 2,
     }
 }
 
@@ -63,7 +73,8 @@ pub(super) unsafe fn run_block(isa: Isa, storage: u8, mr: usize, blk: &Block) {
     match storage {
         F32 => run_block_of::<F32>(isa, mr, blk),
         BF16 => run_block_of::<BF16>(isa, mr, blk),
-        _ => run_block_of::<F16>(isa, mr, blk),
+        F16 => run_block_of::<F16>(isa, mr, blk),
+        _ => run_block_of::<I8>(isa, mr, blk),
     }
 }
 
@@ -105,7 +116,7 @@ unsafe fn block_portable<const MR: usize, const P: u8>(blk: &Block) {
         }
     }
     for kk in 0..blk.kc {
-        let w = weights_portable::<P>(blk.w.add(kk * NR * size_of::<P>()));
+        let w = weights_portable::<P>(blk.w.add(kk * NR * size_of::<P>()), blk.scale);
         for (r, row) in acc.iter_mut().enumerate() {
             let x = *blk.a.add(r * blk.lda + kk);
             for (y, &wj) in row.iter_mut().zip(&w) {
@@ -126,11 +137,16 @@ unsafe fn block_portable<const MR: usize, const P: u8>(blk: &Block) {
 }
 
 /// # Safety
-/// `w` must point at `NR` weights of storage `P`.
+/// `w` must point at `NR` weights of storage `P` (and, int8, `scale` at their `NR` scales).
 #[inline(always)]
-unsafe fn weights_portable<const P: u8>(w: *const u8) -> [f32; NR] {
+unsafe fn weights_portable<const P: u8>(w: *const u8, scale: *const f32) -> [f32; NR] {
     if P == F32 {
         return std::ptr::read_unaligned(w as *const [f32; NR]);
+    }
+    if P == I8 {
+        let q = std::ptr::read_unaligned(w as *const [i8; NR]);
+        let s = std::ptr::read_unaligned(scale as *const [f32; NR]);
+        return std::array::from_fn(|j| widen_int8(q[j], s[j]));
     }
     let bits = std::ptr::read_unaligned(w as *const [u16; NR]);
     bits.map(|b| {
@@ -169,21 +185,40 @@ fn lanes16(c: usize) -> __mmask16 {
     }
 }
 
-/// The `NR` weights at `w` of storage `P`, as f32.
+/// The `NR` weights at `w` of storage `P`, as f32 (int8: times `scale`, their columns' scales).
 ///
 /// # Safety
 /// `w` must point at `NR` weights; needs AVX-512F.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 #[inline]
-unsafe fn weights_avx512<const P: u8>(w: *const u8) -> __m512 {
+unsafe fn weights_avx512<const P: u8>(w: *const u8, scale: __m512) -> __m512 {
     match P {
         F32 => _mm512_loadu_ps(w as *const f32),
+        I8 => {
+            let q = _mm512_cvtepi8_epi32(_mm_loadu_si128(w as *const __m128i));
+            _mm512_mul_ps(_mm512_cvtepi32_ps(q), scale)
+        }
         BF16 => {
             let h = _mm512_cvtepu16_epi32(_mm256_loadu_si256(w as *const __m256i));
             _mm512_castsi512_ps(_mm512_slli_epi32::<16>(h))
         }
         _ => _mm512_cvtph_ps(_mm256_loadu_si256(w as *const __m256i)),
+    }
+}
+
+/// The `NR` scales at `scale` for int8 storage; unused (zero) otherwise.
+///
+/// # Safety
+/// int8: `scale` must point at `NR` values; needs AVX-512F.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+#[inline]
+unsafe fn scales_avx512<const P: u8>(scale: *const f32) -> __m512 {
+    if P == I8 {
+        _mm512_loadu_ps(scale)
+    } else {
+        _mm512_setzero_ps()
     }
 }
 
@@ -213,12 +248,13 @@ unsafe fn block_avx512<const MR: usize, const P: u8>(blk: &Block) {
     let mut a = blk.a;
     let mut pf = blk.pf;
     let step = NR * size_of::<P>();
+    let s0 = scales_avx512::<P>(blk.scale);
     for _ in 0..blk.kc {
         if !blk.pf.is_null() {
             _mm_prefetch::<_MM_HINT_T1>(pf as *const i8);
             pf = pf.wrapping_add(step);
         }
-        let w0 = weights_avx512::<P>(w);
+        let w0 = weights_avx512::<P>(w, s0);
         for (r, acc) in acc.iter_mut().enumerate() {
             *acc = _mm512_fmadd_ps(_mm512_set1_ps(*a.add(r * blk.lda)), w0, *acc);
         }
@@ -267,14 +303,16 @@ unsafe fn block_avx512_pair<const MR: usize, const P: u8>(blk: &Block) {
     let mut a = blk.a;
     let mut pf = blk.pf;
     let step = NR * size_of::<P>();
+    let s0 = scales_avx512::<P>(blk.scale);
+    let s1 = scales_avx512::<P>(blk.scale.wrapping_add(NR));
     for _ in 0..blk.kc {
         if !blk.pf.is_null() {
             _mm_prefetch::<_MM_HINT_T1>(pf as *const i8);
             _mm_prefetch::<_MM_HINT_T1>(pf.wrapping_add(step) as *const i8);
             pf = pf.wrapping_add(2 * step);
         }
-        let w0 = weights_avx512::<P>(w);
-        let w1v = weights_avx512::<P>(w1);
+        let w0 = weights_avx512::<P>(w, s0);
+        let w1v = weights_avx512::<P>(w1, s1);
         for r in 0..MR {
             let x = _mm512_set1_ps(*a.add(r * blk.lda));
             acc0[r] = _mm512_fmadd_ps(x, w0, acc0[r]);
@@ -298,16 +336,20 @@ unsafe fn block_avx512_pair<const MR: usize, const P: u8>(blk: &Block) {
     }
 }
 
-/// The 8 weights at `w` of storage `P`, as f32.
+/// The 8 weights at `w` of storage `P`, as f32 (int8: times `scale`, their columns' scales).
 ///
 /// # Safety
 /// `w` must point at 8 weights; needs AVX2 and F16C.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,f16c")]
 #[inline]
-unsafe fn weights_avx2<const P: u8>(w: *const u8) -> __m256 {
+unsafe fn weights_avx2<const P: u8>(w: *const u8, scale: __m256) -> __m256 {
     match P {
         F32 => _mm256_loadu_ps(w as *const f32),
+        I8 => {
+            let q = _mm256_cvtepi8_epi32(_mm_loadl_epi64(w as *const __m128i));
+            _mm256_mul_ps(_mm256_cvtepi32_ps(q), scale)
+        }
         BF16 => {
             let h = _mm256_cvtepu16_epi32(_mm_loadu_si128(w as *const __m128i));
             _mm256_castsi256_ps(_mm256_slli_epi32::<16>(h))
@@ -350,9 +392,17 @@ unsafe fn block_avx2<const MR: usize, const P: u8>(blk: &Block) {
     let mut w = blk.w;
     let mut a = blk.a;
     let es = size_of::<P>();
+    let (s0, s1) = if P == I8 {
+        (
+            _mm256_loadu_ps(blk.scale),
+            _mm256_loadu_ps(blk.scale.add(8)),
+        )
+    } else {
+        (_mm256_setzero_ps(), _mm256_setzero_ps())
+    };
     for _ in 0..blk.kc {
-        let w0 = weights_avx2::<P>(w);
-        let w1 = weights_avx2::<P>(w.add(8 * es));
+        let w0 = weights_avx2::<P>(w, s0);
+        let w1 = weights_avx2::<P>(w.add(8 * es), s1);
         for r in 0..MR {
             let x = _mm256_broadcast_ss(&*a.add(r * blk.lda));
             acc0[r] = _mm256_fmadd_ps(x, w0, acc0[r]);

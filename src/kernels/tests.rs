@@ -142,14 +142,14 @@ fn softmax_rows() {
     }
 }
 
-/// 16-bit weights on every path, every row count (both AVX-512 block shapes), partial panels
-/// and several `k` blocks: the same bits as the f32 product of the rounded weights.
+/// 16- and 8-bit weights on every path, every row count (both AVX-512 block shapes), partial
+/// panels and several `k` blocks: the same bits as the f32 product of the rounded weights.
 #[test]
-fn sixteen_bit_weights_are_the_f32_product_of_the_rounded_weights() {
-    for precision in [Precision::Bf16, Precision::F16] {
+fn reduced_precision_weights_are_the_f32_product_of_the_rounded_weights() {
+    for precision in [Precision::Bf16, Precision::F16, Precision::Int8] {
         for &(k, n) in &[(3, 5), (5, 70), (KC + 37, 48), (17, 33)] {
             let b = values(k * n, (k * 17 + n) as u32);
-            let rounded: Vec<f32> = b.iter().map(|&x| precision.round(x).unwrap()).collect();
+            let rounded = precision.rounded(&b, k, n).unwrap();
             assert!(
                 rounded.iter().zip(&b).any(|(r, x)| r != x),
                 "nothing was rounded"
@@ -182,5 +182,37 @@ fn float16_refuses_weights_beyond_its_range() {
     assert!(ok.is_ok());
     assert_eq!(Precision::F16.round(65_504.0), Some(65_504.0));
     assert_eq!(Precision::from_name("bf16"), Some(Precision::Bf16));
+    assert_eq!(Precision::from_name("int8"), Some(Precision::Int8));
     assert_eq!(Precision::from_name("f64"), None);
+}
+
+/// int8: each column's largest weight keeps its magnitude (127 steps of its scale), every weight
+/// is within half a step, a column of zeros stays zeros, and a weight that is not finite refuses.
+#[test]
+fn int8_rounds_each_column_to_127_steps_of_its_largest_weight() {
+    let (k, n) = (9, 3);
+    let mut b = values(k * n, 3);
+    for kk in 0..k {
+        b[kk * n + 2] = 0.0;
+    }
+    b[4 * n + 1] = -8.0; // column 1's largest magnitude
+    let r = Precision::Int8.rounded(&b, k, n).unwrap();
+    assert!((r[4 * n + 1] + 8.0).abs() <= 8.0 * f32::EPSILON);
+    for j in 0..n {
+        let max = (0..k).map(|kk| b[kk * n + j].abs()).fold(0.0f32, f32::max);
+        for kk in 0..k {
+            let (x, y) = (b[kk * n + j], r[kk * n + j]);
+            assert!(
+                (x - y).abs() <= max / 127.0 * 0.5001,
+                "column {j}: {x} -> {y}"
+            );
+        }
+    }
+    assert!((0..k).all(|kk| r[kk * n + 2] == 0.0));
+    b[5] = f32::INFINITY;
+    assert_eq!(Precision::Int8.rounded(&b, k, n), Err(f32::INFINITY));
+    assert_eq!(
+        Matrix::pack_at(&b, k, n, Precision::Int8).unwrap_err(),
+        f32::INFINITY
+    );
 }

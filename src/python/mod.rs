@@ -121,8 +121,13 @@ fn owned<D: numpy::ndarray::Dimension>(array: &numpy::PyReadonlyArray<'_, f64, D
 
 fn precision_arg(name: &str) -> PyResult<crate::Precision> {
     crate::Precision::from_name(name).ok_or_else(|| {
+        let names: Vec<String> = crate::Precision::ALL
+            .iter()
+            .map(|p| format!("'{}'", p.name()))
+            .collect();
         PyValueError::new_err(format!(
-            "precision must be 'f32', 'bf16' or 'f16', got {name:?}"
+            "precision must be one of {}, got {name:?}",
+            names.join(", ")
         ))
     })
 }
@@ -141,7 +146,7 @@ fn py_shape(shape: &[usize]) -> String {
 #[pymethods]
 impl PyModel {
     /// Load a `.safetensors` weights file, its weight matrices stored at `precision` (`"f32"`,
-    /// `"bf16"` or `"f16"`).
+    /// `"bf16"`, `"f16"` or `"int8"`).
     #[staticmethod]
     #[pyo3(signature = (path, threads = Threads(1), precision = "f32"))]
     fn load(py: Python<'_>, path: PathBuf, threads: Threads, precision: &str) -> PyResult<Self> {
@@ -168,7 +173,7 @@ impl PyModel {
         Ok(Self { inner, threads })
     }
 
-    /// How the weight matrices are stored: `"f32"`, `"bf16"` or `"f16"`.
+    /// How the weight matrices are stored: `"f32"`, `"bf16"`, `"f16"` or `"int8"`.
     #[getter]
     fn precision(&self) -> &'static str {
         self.inner.precision().name()

@@ -13,8 +13,8 @@ Topics (private names, remap as usual: `~skeleton:=/body_tracker/poses`):
 
 Parameters: `~format` (`h36m`: the model's 17 joints, or a `stpotr.skeletons` format), `~up`,
 `~units` (the adapter's), `~distance` (m) and `~mode` (`ahead`, `beside-left`, `beside-right`) of
-the goal, `~weights` (a weights file; default the bundled model), `~precision` (`f32`, `f16`
-or `bf16`: see the README).
+the goal, `~weights` (a weights file; default the bundled model), `~precision` (`f32`, `f16`,
+`bf16` or `int8`: see the README).
 
 ROS 1 is not a dependency of the wheel: on Debian `apt-get install ros-core python3-rospy
 python3-geometry-msgs python3-nav-msgs python3-visualization-msgs`. When rospy is not on this
