@@ -438,6 +438,16 @@ fn gemm_raw(
     }
 }
 
+/// A tall block copies its rows k-major when it runs down at least this many panels (below,
+/// the copy costs more than the shorter address arithmetic saves: `Product::panels`).
+const PACK_A_PANELS: usize = 32;
+
+thread_local! {
+    /// The k-major copy of a tall block's input rows (`Product::panels`), reused from call to
+    /// call; each thread of a split packs its own.
+    static A_PACK: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
 /// One product's operands, as [`gemm_raw`] got them.
 struct Product<'a> {
     isa: Isa,
@@ -498,6 +508,29 @@ impl Product<'_> {
                     Isa::Portable => (false, 12),
                 };
                 let nb = rows.div_ceil(max_rows);
+                // A tall AVX-512 block of many rows reads them from a k-major copy of this k
+                // block (the same values, so the same sums), made once for all its panels: strided
+                // rows each need an address, a chain of adds longer than the multiply-adds.
+                // (Measured, a 20 x 512 x 512 product with L2-resident weights: 0.089 -> 0.079 ms;
+                // few rows or panels do not repay the copy.)
+                let packed_a =
+                    isa == Isa::Avx512 && !pair && rows > 12 && p_hi - p_lo >= PACK_A_PANELS;
+                let a_rows = if packed_a {
+                    A_PACK.with_borrow_mut(|buf| {
+                        buf.resize(kc * rows, 0.0);
+                        for r in 0..rows {
+                            let src = &a[(r0 + r) * lda + k0..][..kc];
+                            for (kk, &x) in src.iter().enumerate() {
+                                buf[kk * rows + r] = x;
+                            }
+                        }
+                        // Valid until the next copy on this thread: none is made while the
+                        // panels below run.
+                        buf.as_ptr()
+                    })
+                } else {
+                    std::ptr::null()
+                };
                 let mut p = p_lo;
                 while p < p_hi {
                     let two = pair && p + 1 < panels;
@@ -525,8 +558,13 @@ impl Product<'_> {
                             }
                         };
                         let blk = Block {
-                            a: a[r * lda + k0..].as_ptr(),
+                            a: if packed_a {
+                                a_rows
+                            } else {
+                                a[r * lda + k0..].as_ptr()
+                            },
                             lda,
+                            a_packed: packed_a,
                             w,
                             w1,
                             pf: if b == 0 { next } else { std::ptr::null() },

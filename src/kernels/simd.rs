@@ -29,8 +29,11 @@ pub(super) enum Init {
 /// `cols <= 2 NR`), over one `k` block.
 #[derive(Clone, Copy)]
 pub(super) struct Block {
+    /// The block's rows of the input: row `r`, depth `kk` at `a[r * lda + kk]`, or, `a_packed`
+    /// (one-panel AVX-512 blocks only), at `a[kk * rows + r]`.
     pub(super) a: *const f32,
     pub(super) lda: usize,
+    pub(super) a_packed: bool,
     /// The panel block (`kc x NR` weights of the product's precision, row stride `NR`), and the
     /// next panel's or null.
     pub(super) w: *const u8,
@@ -90,6 +93,10 @@ unsafe fn run_block_of<const P: u8>(isa: Isa, mr: usize, blk: &Block) {
     match isa {
         #[cfg(target_arch = "x86_64")]
         Isa::Avx512 if !blk.w1.is_null() => by_rows!(block_avx512_pair, 1 2 3 4 5 6 7 8 9 10 11 12),
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 if blk.a_packed => {
+            by_rows!(block_avx512_packed, 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28)
+        }
         #[cfg(target_arch = "x86_64")]
         Isa::Avx512 => {
             by_rows!(block_avx512, 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28)
@@ -224,10 +231,28 @@ unsafe fn scales_avx512<const P: u8>(scale: *const f32) -> __m512 {
 
 /// # Safety
 /// See [`run_block`]; needs AVX-512F. One panel, up to 28 rows (or the last of an odd count of
-/// panels under 12-row blocks).
+/// panels under 12-row blocks), read strided.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 unsafe fn block_avx512<const MR: usize, const P: u8>(blk: &Block) {
+    block_avx512_of::<MR, P, false>(blk)
+}
+
+/// # Safety
+/// See [`run_block`]; needs AVX-512F. [`block_avx512`] with the rows read from the k-major copy
+/// (`Block::a_packed`).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn block_avx512_packed<const MR: usize, const P: u8>(blk: &Block) {
+    block_avx512_of::<MR, P, true>(blk)
+}
+
+/// # Safety
+/// See [`run_block`]; needs AVX-512F. `PA`: `blk.a` is the k-major copy.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+#[inline]
+unsafe fn block_avx512_of<const MR: usize, const P: u8, const PA: bool>(blk: &Block) {
     let m0 = lanes16(blk.cols);
     let mut acc = [_mm512_setzero_ps(); MR];
     match blk.init {
@@ -249,6 +274,9 @@ unsafe fn block_avx512<const MR: usize, const P: u8>(blk: &Block) {
     let mut pf = blk.pf;
     let step = NR * size_of::<P>();
     let s0 = scales_avx512::<P>(blk.scale);
+    // Packed rows sit at fixed offsets from one pointer; strided ones need an address each,
+    // which for many rows becomes a chain of adds longer than the multiply-adds it feeds.
+    let (lda, a_step) = if PA { (1, MR) } else { (blk.lda, 1) };
     for _ in 0..blk.kc {
         if !blk.pf.is_null() {
             _mm_prefetch::<_MM_HINT_T1>(pf as *const i8);
@@ -256,10 +284,10 @@ unsafe fn block_avx512<const MR: usize, const P: u8>(blk: &Block) {
         }
         let w0 = weights_avx512::<P>(w, s0);
         for (r, acc) in acc.iter_mut().enumerate() {
-            *acc = _mm512_fmadd_ps(_mm512_set1_ps(*a.add(r * blk.lda)), w0, *acc);
+            *acc = _mm512_fmadd_ps(_mm512_set1_ps(*a.add(r * lda)), w0, *acc);
         }
         w = w.add(step);
-        a = a.add(1);
+        a = a.add(a_step);
     }
     for (r, acc) in acc.iter().enumerate() {
         // max(x, +0) returns the second operand for -0 and NaN, like `relu`.

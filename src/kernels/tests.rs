@@ -48,7 +48,8 @@ fn values(len: usize, seed: u32) -> Vec<f32> {
 }
 
 /// Every path, every row count, partial panels and several `k` blocks: the same bits as one
-/// fused multiply-add per `k` in ascending order, whatever the rows are grouped with.
+/// fused multiply-add per `k` in ascending order, whatever the rows are grouped with (and
+/// whether a tall block reads them strided or from the k-major copy: 13-28 rows, 4+ panels).
 #[test]
 fn gemm_is_exact_on_every_path_and_row_count() {
     for &(k, n) in &[(3, 5), (5, 70), (KC + 37, 48), (2 * KC, 64), (17, 33)] {
@@ -147,7 +148,7 @@ fn softmax_rows() {
 #[test]
 fn reduced_precision_weights_are_the_f32_product_of_the_rounded_weights() {
     for precision in [Precision::Bf16, Precision::F16, Precision::Int8] {
-        for &(k, n) in &[(3, 5), (5, 70), (KC + 37, 48), (17, 33)] {
+        for &(k, n) in &[(3, 5), (5, 70), (KC + 37, 48), (KC + 37, 80), (17, 33)] {
             let b = values(k * n, (k * 17 + n) as u32);
             let rounded = precision.rounded(&b, k, n).unwrap();
             assert!(
