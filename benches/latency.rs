@@ -37,7 +37,13 @@ fn main() {
             let list = it.next().map_or("", String::as_str);
             precisions = list
                 .split(',')
-                .map(|p| stpotr::Precision::from_name(p).expect("--precision f32,bf16,f16,int8"))
+                .map(|p| {
+                    stpotr::Precision::from_name(p).unwrap_or_else(|| {
+                        let names: Vec<_> =
+                            stpotr::Precision::ALL.iter().map(|q| q.name()).collect();
+                        panic!("--precision {p}: not one of {}", names.join(","))
+                    })
+                })
                 .collect();
         } else if a == "--iters" {
             iters = it.next().and_then(|v| v.parse::<usize>().ok());

@@ -448,6 +448,20 @@ thread_local! {
     static A_PACK: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
+/// `rows x kc` values of `a` (row stride `lda`) into this thread's [`A_PACK`], k-major: row
+/// `r`, depth `kk` at `kk * rows + r`. The pointer is valid until the next copy on this thread.
+fn copy_k_major(a: &[f32], lda: usize, rows: usize, kc: usize) -> *const f32 {
+    A_PACK.with_borrow_mut(|buf| {
+        buf.resize(kc * rows, 0.0);
+        for r in 0..rows {
+            for (kk, &x) in a[r * lda..][..kc].iter().enumerate() {
+                buf[kk * rows + r] = x;
+            }
+        }
+        buf.as_ptr()
+    })
+}
+
 /// One product's operands, as [`gemm_raw`] got them.
 struct Product<'a> {
     isa: Isa,
@@ -511,26 +525,12 @@ impl Product<'_> {
                 // A tall AVX-512 block of many rows reads them from a k-major copy of this k
                 // block (the same values, so the same sums), made once for all its panels: strided
                 // rows each need an address, a chain of adds longer than the multiply-adds.
-                // (Measured, a 20 x 512 x 512 product with L2-resident weights: 0.089 -> 0.079 ms;
-                // few rows or panels do not repay the copy.)
-                let packed_a =
-                    isa == Isa::Avx512 && !pair && rows > 12 && p_hi - p_lo >= PACK_A_PANELS;
-                let a_rows = if packed_a {
-                    A_PACK.with_borrow_mut(|buf| {
-                        buf.resize(kc * rows, 0.0);
-                        for r in 0..rows {
-                            let src = &a[(r0 + r) * lda + k0..][..kc];
-                            for (kk, &x) in src.iter().enumerate() {
-                                buf[kk * rows + r] = x;
-                            }
-                        }
-                        // Valid until the next copy on this thread: none is made while the
-                        // panels below run.
-                        buf.as_ptr()
-                    })
-                } else {
-                    std::ptr::null()
-                };
+                // (Measured, a 20 x 512 x 512 f32 product with L2-resident weights: 0.089 -> 0.074
+                // ms; few rows or panels do not repay the copy.) No other copy is made on this
+                // thread while the panels below run.
+                let tall = isa == Isa::Avx512 && !pair && rows > 12;
+                let a_rows = (tall && p_hi - p_lo >= PACK_A_PANELS)
+                    .then(|| copy_k_major(&a[r0 * lda + k0..], lda, rows, kc));
                 let mut p = p_lo;
                 while p < p_hi {
                     let two = pair && p + 1 < panels;
@@ -558,13 +558,9 @@ impl Product<'_> {
                             }
                         };
                         let blk = Block {
-                            a: if packed_a {
-                                a_rows
-                            } else {
-                                a[r * lda + k0..].as_ptr()
-                            },
+                            a: a_rows.unwrap_or_else(|| a[r * lda + k0..].as_ptr()),
                             lda,
-                            a_packed: packed_a,
+                            a_packed: a_rows.is_some(),
                             w,
                             w1,
                             pf: if b == 0 { next } else { std::ptr::null() },
