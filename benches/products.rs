@@ -2,11 +2,12 @@
 //! through `Matrix::gemm`, per weight precision and per row count (5: an encoder at batch 1; 20:
 //! a decoder), in GB/s of weights read and GFLOP/s.
 //!
-//!     cargo bench --bench products [-- --rounds N]
+//!     cargo bench --bench products [-- --rounds N] [--hot]
 //!
 //! 40 matrices of 512 x 2048 (160 MB at f32, more than any cache), each product over all of them;
 //! the precisions alternate round by round so that a noisy machine hits them alike; best and
-//! median of the rounds.
+//! median of the rounds. `--hot`: one 512 x 512 matrix, 200 products per round (its weights stay
+//! in L2: the register kernels' own rate; times per product).
 
 use std::time::Instant;
 
@@ -18,7 +19,12 @@ fn main() {
         .nth(1)
         .and_then(|v| v.parse().ok())
         .unwrap_or(10usize);
-    let (k, n, count) = (512, 2048, 40);
+    let hot = std::env::args().any(|a| a == "--hot");
+    let (k, n, count, reps) = if hot {
+        (512, 512, 1, 200)
+    } else {
+        (512, 2048, 40, 1)
+    };
     let mut s = 1u32;
     let b: Vec<f32> = (0..k * n)
         .map(|_| {
@@ -49,10 +55,12 @@ fn main() {
         for _ in 0..rounds {
             for ((_, ms), t) in mats.iter().zip(times.iter_mut()) {
                 let start = Instant::now();
-                for m in ms {
-                    m.gemm(&a, None, Act::None, &mut out);
+                for _ in 0..reps {
+                    for m in ms {
+                        m.gemm(&a, None, Act::None, &mut out);
+                    }
                 }
-                t.push(start.elapsed().as_secs_f64());
+                t.push(start.elapsed().as_secs_f64() / reps as f64);
             }
         }
         for ((p, _), t) in mats.iter().zip(times.iter_mut()) {
