@@ -144,14 +144,11 @@ def test_gain_calibration_scores_cross_fitted_and_the_core_predicts_the_same(
     assert export.load(copy)[0].cfg.gains == model.cfg.gains
 
 
-@pytest.mark.parametrize("smooth", [0.0, 10.0])
-def test_gain_fit_recovers_gains_that_made_the_targets(smooth: float) -> None:
-    """Targets built from known gains (linear in the frame, so smoothing costs nothing) and
-    random terms: the least squares fit finds them again."""
+def _known_gains_problem(rng: np.random.Generator, b: int, n: int = 20) -> tuple[dict, dict]:
+    """Random terms (a hip term moving every joint with the hip, a pose term only the joints) and
+    gains linear in the frame (so smoothing costs nothing)."""
     from training import calibrate
 
-    rng = np.random.default_rng(0)
-    n, b = 20, 64
     k = np.arange(n, dtype=np.float64)
     truth = {
         "pose_residual": 0.2 + 0.01 * k,
@@ -168,6 +165,16 @@ def test_gain_fit_recovers_gains_that_made_the_targets(smooth: float) -> None:
         if t.startswith("pose"):
             d[:, :, 0] = 0.0
         terms[t] = terms[None] + d
+    return terms, truth
+
+
+@pytest.mark.parametrize("smooth", [0.0, 10.0])
+def test_gain_fit_recovers_gains_that_made_the_targets(smooth: float) -> None:
+    """Targets built from known gains and random terms: the least squares fit finds them again."""
+    from training import calibrate
+
+    n, b = 20, 64
+    terms, truth = _known_gains_problem(np.random.default_rng(0), b, n)
     y = calibrate.combine_terms(terms, truth)
     eqs = [calibrate.normal_equations(terms, y, np.ones(b, dtype=bool))]
     got = calibrate.solve(eqs, n, smooth)
@@ -175,6 +182,26 @@ def test_gain_fit_recovers_gains_that_made_the_targets(smooth: float) -> None:
         np.testing.assert_allclose(got[t], truth[t], atol=1e-4)  # the 1e-9 ridge
     # And they make the targets again.
     assert np.abs(calibrate.combine_terms(terms, got) - y).max() < 1e-3
+
+
+def test_norm_gain_fit_is_not_pulled_by_a_few_windows_no_gains_explain() -> None:
+    """A tenth of the windows (a sudden stop, say) far off what the gains make: least squares
+    bends the gains towards them, the norm fit (`--loss norm`) stays near the gains of the rest."""
+    from training import calibrate, train
+
+    rng = np.random.default_rng(1)
+    n, b = 20, 200
+    terms, truth = _known_gains_problem(rng, b, n)
+    y = calibrate.combine_terms(terms, truth) + rng.normal(0, 0.01, (b, n, 17, 3))
+    far = rng.permutation(b)[: b // 10]
+    y[far] += 3.0 * (terms["hip_last"][far] - terms[None][far]) + 2.0 * terms["pose_residual"][far]
+    groups = {"g": train.ValGroup(np.zeros((b, 5, 17, 3)), y, 1.0, 1.0)}
+    rows = {"g": np.ones(b, dtype=bool)}
+    err = {}
+    for loss in calibrate.LOSSES:
+        got = calibrate.fit_rows({"g": terms}, groups, rows, 0.0, calibrate.MODEL_PARTS, loss)
+        err[loss] = max(float(np.abs(got[t] - truth[t]).max()) for t in calibrate.TERMS)
+    assert err["norm"] < 0.05 < err["squared"], err
 
 
 def test_gains_are_checked() -> None:

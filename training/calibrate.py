@@ -113,10 +113,17 @@ def split(world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 Equations = dict[str, tuple[np.ndarray, np.ndarray]]
 
 
-def normal_equations(terms: Terms, y: np.ndarray, rows: np.ndarray, parts: Parts = MODEL_PARTS) -> Equations:
+def normal_equations(
+    terms: Terms,
+    y: np.ndarray,
+    rows: np.ndarray,
+    parts: Parts = MODEL_PARTS,
+    reweigh: dict[str, np.ndarray] | None = None,
+) -> Equations:
     """Per part (hip, pose) and output frame, the weighted normal equations (A, b) of the gains
     over the windows `rows`; each window weighed by 1 / (its group's windows x the best of zero
-    and constant velocity's mean squared error there). `terms` holds a "hip_last" term."""
+    and constant velocity's mean squared error there), times `reweigh[part]` (rows, frames) if
+    given (`norm_weights`). `terms` holds a "hip_last" term."""
     n = y.shape[1]
     (h0, p0), (hy, py) = split(terms[None][rows]), split(y[rows])
     cv_hip = h0 + (np.arange(n) + 1.0)[None, :, None] * (split(terms["hip_last"][rows])[0] - h0)
@@ -129,8 +136,9 @@ def normal_equations(terms: Terms, y: np.ndarray, rows: np.ndarray, parts: Parts
         if part == "hip":
             mse = np.minimum(mse, ((hy - cv_hip) ** 2).sum(-1).mean(0))
         w = 1.0 / (len(r) * np.maximum(mse, 1e-12))  # (N,)
-        a = np.einsum("bndt,bnds->nts", basis, basis) * w[:, None, None]
-        b = np.einsum("bndt,bnd->nt", basis, r) * w[:, None]
+        rw = np.ones(r.shape[:2]) if reweigh is None else reweigh[part]  # (B, N)
+        a = np.einsum("bndt,bnds,bn->nts", basis, basis, rw) * w[:, None, None]
+        b = np.einsum("bndt,bnd,bn->nt", basis, r, rw) * w[:, None]
         out[part] = (a, b)
     return out
 
@@ -171,22 +179,64 @@ def combine_terms(
     return pred
 
 
+# Reweighted least-squares rounds of the `norm` loss, and the error below which a window's weight
+# stops growing (m): a window the gains already fit exactly must not take all the weight.
+NORM_ROUNDS = 6
+NORM_FLOOR = 1e-3
+LOSSES = ("squared", "norm")
+
+
+def norm_weights(pred: np.ndarray, y: np.ndarray) -> dict[str, np.ndarray]:
+    """Per part, the weights (rows, frames) that turn squared errors into the errors' norms around
+    `pred` (iteratively reweighted least squares): 1 / the window's error there, over the mean of
+    that, so that each frame keeps its weight in the fit."""
+    out = {}
+    for part, p, t in zip(("hip", "pose"), split(pred), split(y), strict=True):
+        inv = 1.0 / np.maximum(np.linalg.norm(p - t, axis=-1), NORM_FLOOR)  # (B, N)
+        out[part] = inv / inv.mean(0, keepdims=True)
+    return out
+
+
+def fit_rows(
+    terms: dict[str, Terms],
+    groups: dict[str, train.ValGroup],
+    rows: dict[str, np.ndarray],
+    smooth: float,
+    parts: Parts,
+    loss: str,
+) -> dict[str, np.ndarray]:
+    """The gains fitted on the windows `rows` of each group: least squares (`squared`), or the
+    sum of the errors' norms (`norm`, the metric the tables report: a few windows that no
+    velocity explains, such as a sudden stop, pull a squared fit away from the many it fits well)."""
+    n_out = next(iter(groups.values())).y.shape[1]
+    reweigh: dict[str, dict[str, np.ndarray] | None] = {n: None for n in rows}
+    for _ in range(NORM_ROUNDS if loss == "norm" else 1):
+        eqs = [normal_equations(terms[n], groups[n].y, r, parts, reweigh[n]) for n, r in rows.items()]
+        gains = solve(eqs, n_out, smooth, parts)
+        reweigh = {
+            n: norm_weights(combine_terms(terms[n], gains, r), groups[n].y[r]) for n, r in rows.items()
+        }
+    return gains
+
+
 def fit(
-    terms: dict[str, Terms], groups: dict[str, train.ValGroup], parts: Parts, score: str
+    terms: dict[str, Terms],
+    groups: dict[str, train.ValGroup],
+    parts: Parts,
+    score: str,
+    loss: str = "squared",
 ) -> tuple[dict[str, np.ndarray], dict]:
-    """Gains by least squares on the validation groups (those the score counts), the smoothness
+    """Gains by `fit_rows` on the validation groups (those the score counts), the smoothness
     chosen on the cross-fitted score: each half of every group predicted with gains fitted on the
     other half. Returns the gains fitted on all of it and the report."""
     scored = [n for n, g in groups.items() if len(g.x) >= train.MIN_SCORED_WINDOWS] or list(groups)
-    n_out = next(iter(groups.values())).y.shape[1]
     halves = {n: np.arange(len(g.x)) < len(g.x) // 2 for n, g in groups.items()}
-    eqs = {
-        h: [normal_equations(terms[n], groups[n].y, halves[n] == h, parts) for n in scored]
-        for h in (True, False)
-    }
     curve = []
     for smooth in SMOOTH_GRID:
-        fold = {h: solve(eqs[h], n_out, smooth, parts) for h in (True, False)}
+        fold = {
+            h: fit_rows(terms, groups, {n: halves[n] == h for n in scored}, smooth, parts, loss)
+            for h in (True, False)
+        }
         cross = {}
         for n, g in groups.items():
             pred = np.empty_like(terms[n][None])
@@ -197,31 +247,32 @@ def fit(
         curve.append((train.combine(cross, score), smooth, cross))
         print(f"smooth {smooth}: cross-fitted score {curve[-1][0]:.4f}", file=sys.stderr)
     best, smooth, cross = min(curve, key=lambda c: c[0])
-    full = solve(eqs[True] + eqs[False], n_out, smooth, parts)
+    full = fit_rows(terms, groups, {n: np.ones(len(groups[n].x), bool) for n in scored}, smooth, parts, loss)
     fitted = {n: train.group_ratios(combine_terms(terms[n], full), g) for n, g in groups.items()}
     report = {
         "val_score": best,
         "val_parts": cross,
         "smooth": smooth,
         "smooth_scores": {str(c[1]): c[0] for c in curve},
+        "loss": loss,
         "fitted_score": train.combine(fitted, score),
     }
     return full, report
 
 
-def fit_gains(path: Path, data: str, score: str) -> tuple[frame.Gains, dict, dict]:
+def fit_gains(path: Path, data: str, score: str, loss: str = "squared") -> tuple[frame.Gains, dict, dict]:
     """The model's gains (`fit`) on the validation groups of `data` and their report; and the
     velocity blend baseline's, fitted the same way on the same windows."""
     model, stats, _ = export.load(path)
     groups = train.val_groups(dataset.load(data))
     terms = {n: model_terms(model, stats, g.x) for n, g in groups.items()}
-    gains, report = fit(terms, groups, MODEL_PARTS, score)
+    gains, report = fit(terms, groups, MODEL_PARTS, score, loss)
     n_out = model.cfg.n_out
     blend, blend_report = fit(
-        {n: blend_terms(g.x, n_out) for n, g in groups.items()}, groups, BLEND_PARTS, score
+        {n: blend_terms(g.x, n_out) for n, g in groups.items()}, groups, BLEND_PARTS, score, loss
     )
     baseline = {"gains": {k: [float(v) for v in g] for k, g in blend.items()}, "validation": data}
-    baseline.update({k: blend_report[k] for k in ("val_score", "smooth", "fitted_score")})
+    baseline.update({k: blend_report[k] for k in ("val_score", "smooth", "fitted_score", "loss")})
     return frame.Gains(**gains), report, baseline
 
 
@@ -233,6 +284,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--data", default="selection", help="the protocol whose validation s is fitted on")
     ap.add_argument("--gains", action="store_true", help="fit per-frame gains instead of s")
     ap.add_argument("--gains-from", type=Path, default=None, help="copy the gains of this file")
+    ap.add_argument("--loss", choices=LOSSES, default="squared", help="what --gains minimises")
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
     model, stats, meta = export.load(args.weights)
@@ -248,10 +300,10 @@ def main(argv: list[str] | None = None) -> int:
                 info["velocity_blend"] = source_info["velocity_blend"]
         else:
             gains, report, info["velocity_blend"] = fit_gains(
-                args.weights, args.data, info.get("score", "fde")
+                args.weights, args.data, info.get("score", "fde"), args.loss
             )
             cal = {"gains": "least squares per output frame", "validation": args.data}
-            cal.update({k: report[k] for k in ("fitted_score", "smooth", "smooth_scores")})
+            cal.update({k: report[k] for k in ("fitted_score", "smooth", "smooth_scores", "loss")})
             cal["uncalibrated"] = {"val_score": info.get("val_score"), "val_parts": info.get("val_parts")}
             info["val_score"], info["val_parts"] = report["val_score"], report["val_parts"]
             print(
