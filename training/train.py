@@ -132,14 +132,23 @@ def error_m(
     return ((pose - b.pose_y) * ps).norm(dim=-1).mean() + ((traj - b.traj_y) * ts).norm(dim=-1).mean()
 
 
+LOSSES = ("mse", "norm", "norm_pose")
+
+
 def loss_fn(
     model: nn.Module, b: Batch, kind: str = "mse", scale: tuple[torch.Tensor, ...] = ()
 ) -> torch.Tensor:
     """`mse`: mean squared error of the normalised coordinates. `norm`: the metric itself
-    (`error_m`), which aims at the median rather than the mean of the futures."""
+    (`error_m`), which aims at the median rather than the mean of the futures. `norm_pose`: the
+    pose's error norm in metres, the trajectory's squared error (selection round E)."""
     pose_out, traj_out = model(b.pose, b.traj)
     if kind == "norm":
         layers = [error_m(p, t, b, scale) for p, t in zip(pose_out, traj_out, strict=True)]
+    elif kind == "norm_pose":
+        layers = [
+            ((p - b.pose_y) * scale[0]).norm(dim=-1).mean() + torch.mean((t - b.traj_y) ** 2)
+            for p, t in zip(pose_out, traj_out, strict=True)
+        ]
     else:
         layers = [
             torch.mean((p - b.pose_y) ** 2) + torch.mean((t - b.traj_y) ** 2)
@@ -357,7 +366,7 @@ def main(argv: list[str] | None = None) -> None:
         choices=SCORES,
         help="checkpoint choice: 2 s hip and pose ADE ratios (fde), plus how the start fits (anchored)",
     )
-    ap.add_argument("--loss", default="mse", choices=["mse", "norm"], help="see loss_fn")
+    ap.add_argument("--loss", default="mse", choices=LOSSES, help="see loss_fn")
     ap.add_argument("--synthetic", action="store_true", help="train on synthetic walkers (tests only)")
     ap.add_argument("--resume", action="store_true", help="continue from <run-dir>/last.pt")
     ap.add_argument("--stop-after", type=int, default=None, help="checkpoint and stop after N steps (tests)")
