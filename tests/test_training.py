@@ -221,3 +221,27 @@ def test_anchored_score_weighs_the_start_and_only_it() -> None:
     assert train.combine(off, "fde") == pytest.approx(train.combine(exact, "fde"), abs=1e-12)
     assert train.combine(off, "anchored") > train.combine(exact, "anchored")
     assert off["g"]["anchor_ratio"] == pytest.approx(np.mean([0.05 / 0.1, 0.0, 0.0, 0.0]))
+
+
+def test_each_loss_is_zero_at_the_targets_and_grows_as_its_name_says() -> None:
+    """`mse` squares both parts, `norm` takes both error norms (metres), `norm_pose` the pose's
+    norm and the trajectory's square: doubling an error doubles a norm part and quadruples a
+    squared one, averaged over the decoder layers (deep supervision)."""
+    import torch
+
+    rng = np.random.default_rng(0)
+    t = lambda *s: torch.from_numpy(rng.normal(0, 1, s)).float()  # noqa: E731
+    b = train.Batch(t(4, 5, 48), t(4, 5, 3), t(4, 20, 48), t(4, 20, 3))
+    scale = (torch.full((48,), 0.5), torch.full((3,), 2.0))
+    dp, dt = t(4, 20, 48), t(4, 20, 3)
+
+    def loss(kind: str, fp: float, ft: float) -> float:
+        outs = ([b.pose_y + fp * dp] * 2, [b.traj_y + ft * dt] * 2)
+        return float(train.loss_fn(lambda *_: outs, b, kind, scale))  # type: ignore[arg-type]
+
+    growth = {"mse": (4, 4), "norm": (2, 2), "norm_pose": (2, 4)}
+    assert set(growth) == set(train.LOSSES)
+    for kind, (gp, gt) in growth.items():
+        assert loss(kind, 0, 0) == 0.0
+        assert loss(kind, 2, 0) == pytest.approx(gp * loss(kind, 1, 0), rel=1e-5)
+        assert loss(kind, 0, 2) == pytest.approx(gt * loss(kind, 0, 1), rel=1e-5)
