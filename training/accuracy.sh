@@ -84,6 +84,24 @@ for m in runs/sel3/*_gains.safetensors; do
 done
 python -m training.selection runs/sel3/*.safetensors >runs/sel3/selection_table.md
 
+# 1d. Round E (docs/results/selection.md): fitting the error norms the tables report. E0: R4a's
+# gains by the norm; E1: R4a trained on the norm (seeds 0, 1); E2: the pose on the norm, the hip
+# on the square. Each network with least-squares and norm gains.
+mkdir -p runs/sel5
+for seed in 0 1; do
+  sfx=$([ $seed = 1 ] && echo _s1 || true)
+  train runs/sel5/E1_norm$sfx.safetensors $A --loss norm --seed $seed --set $TRAJ $RAMP
+  train runs/sel5/E2_norm_pose$sfx.safetensors $A --loss norm_pose --seed $seed --set $TRAJ $RAMP
+done
+[ -f runs/sel5/R4a_gains_norm.safetensors ] || python -m training.calibrate runs/sel2/R4a.safetensors \
+  --gains --loss norm --out runs/sel5/R4a_gains_norm.safetensors
+for m in E1_norm E1_norm_s1 E2_norm_pose E2_norm_pose_s1; do
+  [ -f runs/sel5/${m}_gains.safetensors ] ||
+    python -m training.calibrate runs/sel5/$m.safetensors --gains --out runs/sel5/${m}_gains.safetensors
+  [ -f runs/sel5/${m}_gains_norm.safetensors ] || python -m training.calibrate runs/sel5/$m.safetensors \
+    --gains --loss norm --out runs/sel5/${m}_gains_norm.safetensors
+done
+
 # --- 2. The bundled default: the chosen recipe on every permissive recording ------------------
 # The recipe and the calibration chosen in 1c (docs/results/selection.md): R4a, with the gains
 # fitted on its selection twin's validation (the default trains on those people too). The same
