@@ -162,3 +162,18 @@ def test_scale_bones_changes_lengths_not_directions() -> None:
         sd.group_scale("arms", 1.1)
     with pytest.raises(ValueError, match="17, 3"):
         sd.scale_bones(np.zeros((3, 16, 3)), 1.0)
+
+
+def test_a_calibrated_model_says_how_in_its_source() -> None:
+    """The tables name what `training/calibrate.py` did to a network, not only its training."""
+    from training.evaluate import calibrated
+
+    gains = {"gains": {"hip_last": [1.0]}}
+    assert calibrated({}, {}) == ""
+    assert calibrated({"init": "bundled"}, {}) == ""  # nothing to keep
+    assert "`--init bundled` kept" in calibrated({"init": "bundled"}, gains)
+    fitted = {"calibration": {"gains": "least squares per output frame", "validation": "user:/a/b/mine.bvh"}}
+    assert calibrated(fitted, gains) == "; per-frame gains fitted on the `user:mine.bvh` validation"
+    copied = {"calibration": {"gains_from": "runs/sel3/R4a_gains.safetensors"}}
+    assert calibrated(copied, gains) == "; per-frame gains of `R4a_gains.safetensors`"
+    assert calibrated({"calibration": {"pose_residual_scale": 0.4}}, {}) == "; pose residual scale 0.4"

@@ -154,9 +154,17 @@ python -m training.selection runs/lafan1/small_r4a_gains.safetensors runs/dom/*_
 LAFAN_TEST="${STPOTR_DATA:-$HOME/.cache/stpotr}/bvhtools-1.6.0/testBvhFiles/test.bvh"
 train $T/bundled_r4a_finetuned.safetensors --data "user:$LAFAN_TEST" --init bundled --steps 1500 \
   --warmup 100 --lr 2e-4 --threads 1 --walks 0 --swap 0.5 --turn 0.5
+# Round F (docs/results/selection.md): the gains refitted on the user's validation, after the
+# fine-tune (the documented path) and on the untrained default.
+[ -f $T/bundled_r4a_finetuned_gains.safetensors ] || python -m training.calibrate \
+  $T/bundled_r4a_finetuned.safetensors --gains --data "user:$LAFAN_TEST" --out $T/bundled_r4a_finetuned_gains.safetensors
+[ -f $T/bundled_gains_user.safetensors ] || python -m training.calibrate python/stpotr/weights/small.safetensors \
+  --gains --data "user:$LAFAN_TEST" --out $T/bundled_gains_user.safetensors
 $E --protocol lafan1_in_domain --skeletons stpotr \
   --model "stpotr=$T/small_r4a_gains.safetensors" --model "mlp=$T/mlp_r4a_gains.safetensors" \
   --model "stpotr fine-tuned from the bundled default=$T/bundled_r4a_finetuned.safetensors" \
+  --model "stpotr fine-tuned, gains refitted on its validation=$T/bundled_r4a_finetuned_gains.safetensors" \
+  --model "stpotr bundled, gains refitted on the user's validation=$T/bundled_gains_user.safetensors" \
   --model "stpotr bundled (never saw LAFAN1)=bundled"
 
 if [ -n "${STPOTR_H36M:-}" ]; then

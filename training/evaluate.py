@@ -57,6 +57,22 @@ class Method:
     pose: bool = True  # False: the method predicts no pose (its pose is the held last frame)
 
 
+def calibrated(training: dict, config: dict) -> str:
+    """How `training/calibrate.py` changed the trained network, as a clause of its source."""
+    cal = training.get("calibration") or {}
+    if not cal and training.get("init") and config.get("gains"):
+        return f"; the per-frame gains of its `--init {training['init']}` kept"
+    if "gains_from" in cal:
+        return f"; per-frame gains of `{Path(cal['gains_from']).name}`"
+    data = str(cal.get("validation", ""))
+    data = f"user:{Path(data.removeprefix('user:')).name}" if data.startswith("user:") else data
+    if "gains" in cal:
+        return f"; per-frame gains fitted on the `{data}` validation"
+    if "pose_residual_scale" in cal:
+        return f"; pose residual scale {cal['pose_residual_scale']}"
+    return ""
+
+
 def load_method(name: str, spec: str) -> Method:
     """`spec`: `bundled`, or a .safetensors file of STPOTR (Rust core) or of a baseline (PyTorch)."""
     if spec == "bundled":
@@ -65,15 +81,16 @@ def load_method(name: str, spec: str) -> Method:
     with safe_open(spec, framework="np") as f:
         meta = f.metadata() or {}
     training = json.loads(meta.get("training", "{}"))
-    source = f"`{Path(spec).name}` ({training.get('command', 'command unknown')})"
+    config = json.loads(meta.get("config", "{}"))
+    command = training.get("command", "command unknown")
+    source = f"`{Path(spec).name}` ({command}{calibrated(training, config)})"
     if meta.get("format") == export.BASELINE_FORMAT:
         model, stats, _ = export.load(spec)
-        cfg = json.loads(meta["config"])
         return Method(
             name,
             lambda x: reference.predict_world(model, stats, x),  # type: ignore[arg-type]
             source,
-            pose=cfg.get("kind") != "hip_gru",
+            pose=config.get("kind") != "hip_gru",
         )
     predictor = stpotr.Predictor.load(spec)
     return Method(name, lambda x: predictor.predict(x).joints, source)
