@@ -552,6 +552,13 @@ def main(argv: list[str] | None = None) -> None:
         f"best val score {best:.4f} at step {best_step}; {time.time() - t0:.0f} s; wrote {args.out}",
         file=sys.stderr,
     )
+    if init and cfg.gains is not None:
+        # The gains came with --init, fitted for its network, not this one (selection round F).
+        print(
+            f"its per-frame gains are --init's: refit them for this network with\n  python -m "
+            f"training.calibrate {args.out} --gains --data {args.data} --out <calibrated.safetensors>",
+            file=sys.stderr,
+        )
 
 
 if __name__ == "__main__":
