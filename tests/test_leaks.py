@@ -196,7 +196,7 @@ def test_norm_gain_fit_is_not_pulled_by_a_few_windows_no_gains_explain() -> None
     far = rng.permutation(b)[: b // 10]
     y[far] += 3.0 * (terms["hip_last"][far] - terms[None][far]) + 2.0 * terms["pose_residual"][far]
     groups = {"g": train.ValGroup(np.zeros((b, 5, 17, 3)), y, 1.0, 1.0)}
-    rows = {"g": np.ones(b, dtype=bool)}
+    rows = [("g", np.ones(b, dtype=bool))]
     err = {}
     for loss in calibrate.LOSSES:
         got = calibrate.fit_rows({"g": terms}, groups, rows, 0.0, calibrate.MODEL_PARTS, loss)

@@ -136,9 +136,9 @@ def normal_equations(
         if part == "hip":
             mse = np.minimum(mse, ((hy - cv_hip) ** 2).sum(-1).mean(0))
         w = 1.0 / (len(r) * np.maximum(mse, 1e-12))  # (N,)
-        rw = np.ones(r.shape[:2]) if reweigh is None else reweigh[part]  # (B, N)
-        a = np.einsum("bndt,bnds,bn->nts", basis, basis, rw) * w[:, None, None]
-        b = np.einsum("bndt,bnd,bn->nt", basis, r, rw) * w[:, None]
+        wb = basis if reweigh is None else basis * reweigh[part][:, :, None, None]
+        a = np.einsum("bndt,bnds->nts", wb, basis) * w[:, None, None]
+        b = np.einsum("bndt,bnd->nt", wb, r) * w[:, None]
         out[part] = (a, b)
     return out
 
@@ -200,22 +200,26 @@ def norm_weights(pred: np.ndarray, y: np.ndarray) -> dict[str, np.ndarray]:
 def fit_rows(
     terms: dict[str, Terms],
     groups: dict[str, train.ValGroup],
-    rows: dict[str, np.ndarray],
+    rows: list[tuple[str, np.ndarray]],
     smooth: float,
     parts: Parts,
     loss: str,
 ) -> dict[str, np.ndarray]:
-    """The gains fitted on the windows `rows` of each group: least squares (`squared`), or the
+    """The gains fitted on the windows of `rows` (group name, row mask; each pair one set of
+    normal equations, weighed on its own): least squares (`squared`), or the
     sum of the errors' norms (`norm`, the metric the tables report: a few windows that no
     velocity explains, such as a sudden stop, pull a squared fit away from the many it fits well)."""
     n_out = next(iter(groups.values())).y.shape[1]
-    reweigh: dict[str, dict[str, np.ndarray] | None] = {n: None for n in rows}
+
+    def equations(n: str, r: np.ndarray, last: dict[str, np.ndarray] | None) -> Equations:
+        # `norm`: each round reweighed around the last round's gains.
+        w = None if last is None else norm_weights(combine_terms(terms[n], last, r), groups[n].y[r])
+        return normal_equations(terms[n], groups[n].y, r, parts, w)
+
+    gains = None
     for _ in range(NORM_ROUNDS if loss == "norm" else 1):
-        eqs = [normal_equations(terms[n], groups[n].y, r, parts, reweigh[n]) for n, r in rows.items()]
-        gains = solve(eqs, n_out, smooth, parts)
-        reweigh = {
-            n: norm_weights(combine_terms(terms[n], gains, r), groups[n].y[r]) for n, r in rows.items()
-        }
+        gains = solve([equations(n, r, gains) for n, r in rows], n_out, smooth, parts)
+    assert gains is not None
     return gains
 
 
@@ -234,7 +238,7 @@ def fit(
     curve = []
     for smooth in SMOOTH_GRID:
         fold = {
-            h: fit_rows(terms, groups, {n: halves[n] == h for n in scored}, smooth, parts, loss)
+            h: fit_rows(terms, groups, [(n, halves[n] == h) for n in scored], smooth, parts, loss)
             for h in (True, False)
         }
         cross = {}
@@ -247,7 +251,9 @@ def fit(
         curve.append((train.combine(cross, score), smooth, cross))
         print(f"smooth {smooth}: cross-fitted score {curve[-1][0]:.4f}", file=sys.stderr)
     best, smooth, cross = min(curve, key=lambda c: c[0])
-    full = fit_rows(terms, groups, {n: np.ones(len(groups[n].x), bool) for n in scored}, smooth, parts, loss)
+    # Both halves' equations, each weighed on its own, as the folds were.
+    both = [(n, halves[n] == h) for h in (True, False) for n in scored]
+    full = fit_rows(terms, groups, both, smooth, parts, loss)
     fitted = {n: train.group_ratios(combine_terms(terms[n], full), g) for n, g in groups.items()}
     report = {
         "val_score": best,
@@ -302,7 +308,8 @@ def main(argv: list[str] | None = None) -> int:
             gains, report, info["velocity_blend"] = fit_gains(
                 args.weights, args.data, info.get("score", "fde"), args.loss
             )
-            cal = {"gains": "least squares per output frame", "validation": args.data}
+            how = "least squares" if args.loss == "squared" else "error norms (reweighted least squares)"
+            cal = {"gains": f"{how} per output frame", "validation": args.data}
             cal.update({k: report[k] for k in ("fitted_score", "smooth", "smooth_scores", "loss")})
             cal["uncalibrated"] = {"val_score": info.get("val_score"), "val_parts": info.get("val_parts")}
             info["val_score"], info["val_parts"] = report["val_score"], report["val_parts"]

@@ -129,7 +129,12 @@ def error_m(
     """The metric in metres: mean per-frame error norm of the pose (48 values) plus that of the
     trajectory; `scale` is (pose std, trajectory std) on the batch's device."""
     ps, ts = scale
-    return ((pose - b.pose_y) * ps).norm(dim=-1).mean() + ((traj - b.traj_y) * ts).norm(dim=-1).mean()
+    return norm_m(pose, b.pose_y, ps) + norm_m(traj, b.traj_y, ts)
+
+
+def norm_m(out: torch.Tensor, target: torch.Tensor, std: torch.Tensor) -> torch.Tensor:
+    """Mean per-frame error norm in metres of normalised outputs (`std`: their units)."""
+    return ((out - target) * std).norm(dim=-1).mean()
 
 
 LOSSES = ("mse", "norm", "norm_pose")
@@ -146,7 +151,7 @@ def loss_fn(
         layers = [error_m(p, t, b, scale) for p, t in zip(pose_out, traj_out, strict=True)]
     elif kind == "norm_pose":
         layers = [
-            ((p - b.pose_y) * scale[0]).norm(dim=-1).mean() + torch.mean((t - b.traj_y) ** 2)
+            norm_m(p, b.pose_y, scale[0]) + torch.mean((t - b.traj_y) ** 2)
             for p, t in zip(pose_out, traj_out, strict=True)
         ]
     else:
