@@ -30,6 +30,7 @@ import numpy as np
 import torch
 from torch import distributed as dist
 from torch import nn
+from torch.optim import swa_utils
 from tqdm import tqdm
 
 import stpotr
@@ -372,6 +373,13 @@ def main(argv: list[str] | None = None) -> None:
         help="checkpoint choice: 2 s hip and pose ADE ratios (fde), plus how the start fits (anchored)",
     )
     ap.add_argument("--loss", default="mse", choices=LOSSES, help="see loss_fn")
+    ap.add_argument(
+        "--ema",
+        type=float,
+        default=0.0,
+        metavar="DECAY",
+        help="validate and export an exponential moving average of the weights (0: off; e.g. 0.999)",
+    )
     ap.add_argument("--synthetic", action="store_true", help="train on synthetic walkers (tests only)")
     ap.add_argument("--resume", action="store_true", help="continue from <run-dir>/last.pt")
     ap.add_argument("--stop-after", type=int, default=None, help="checkpoint and stop after N steps (tests)")
@@ -435,6 +443,16 @@ def main(argv: list[str] | None = None) -> None:
     if init:
         model.load_state_dict(init[0].state_dict())
     opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=args.weight_decay)
+    if not 0.0 <= args.ema < 1.0:
+        raise SystemExit(f"--ema {args.ema}: expected a decay in [0, 1)")
+    # The averaged copy (BatchNorm's running statistics averaged with the weights) is what
+    # validation scores and the export writes; the optimiser keeps training the raw weights.
+    ema = (
+        swa_utils.AveragedModel(model, multi_avg_fn=swa_utils.get_ema_multi_avg_fn(args.ema), use_buffers=True)
+        if args.ema
+        else None
+    )
+    scored = model if ema is None else ema.module
     run_dir = args.run_dir or Path("runs") / args.out.stem
     run_dir.mkdir(parents=True, exist_ok=True)
     step, best, best_step, best_parts = 0, float("inf"), -1, {}
@@ -443,6 +461,8 @@ def main(argv: list[str] | None = None) -> None:
         ck = torch.load(run_dir / "last.pt", weights_only=False, map_location=device)
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["opt"])
+        if ema is not None:
+            ema.load_state_dict(ck["ema"])
         step, best, best_step = ck["step"], ck["best"], ck["best_step"]
         best_parts, history = ck.get("best_parts", {}), ck.get("history", [])
         if lead:
@@ -488,17 +508,20 @@ def main(argv: list[str] | None = None) -> None:
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), args.clip)
         opt.step()
+        if ema is not None:
+            ema.update_parameters(model)
         step += 1
         bar.update(1)
         if lead and (step % args.eval_every == 0 or step == stop_at):
-            v, parts = validate(model, stats, groups, device, args.score)
+            v, parts = validate(scored, stats, groups, device, args.score)
             history.append({"step": step, "loss": float(loss.item()), "val": v})
             if v < best:
                 best, best_step, best_parts = v, step, parts
-                torch.save(model.state_dict(), run_dir / "best.pt")
+                torch.save(scored.state_dict(), run_dir / "best.pt")
             torch.save(
                 {
                     "model": model.state_dict(),
+                    "ema": None if ema is None else ema.state_dict(),
                     "opt": opt.state_dict(),
                     "step": step,
                     "best": best,
@@ -538,6 +561,7 @@ def main(argv: list[str] | None = None) -> None:
         "val_on": args.val_on,
         "init": args.init,
         "loss": args.loss,
+        "ema": args.ema,
         "processes": world,
         "train_recordings": data.train_names,
         "val_recordings": data.val_names,
