@@ -64,6 +64,26 @@ def test_resume_is_exact(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
         assert straight[k].tobytes() == resumed[k].tobytes(), k
 
 
+def test_ema_exports_the_average_and_resumes_exactly(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    raw = load_file(str(run(tmp_path, "raw")))
+    straight_out = run(tmp_path, "ema", "--ema", "0.9")
+    straight = load_file(str(straight_out))
+    assert json.loads(stpotr.Predictor.load(straight_out).metadata["training"])["ema"] == 0.9
+    # The same seed and batches: what is written is not the raw weights (the average is)...
+    assert any(raw[k].tobytes() != straight[k].tobytes() for k in raw)
+    # ...and the average is checkpointed with them, so a resumed run writes the same bits.
+    run(tmp_path, "ema_resumed", "--ema", "0.9", "--stop-after", "20")
+    capsys.readouterr()
+    resumed = load_file(str(run(tmp_path, "ema_resumed", "--ema", "0.9", "--resume")))
+    assert "resumed at step 20" in capsys.readouterr().err
+    for k in straight:
+        assert straight[k].tobytes() == resumed[k].tobytes(), k
+    with pytest.raises(SystemExit, match="--ema 1.0"):
+        run(tmp_path, "bad", "--ema", "1.0")
+
+
 def test_warmup_really_warms_up() -> None:
     lrs = [lr_at(s, 1e-3, 100, 1000) for s in range(1000)]
     assert lrs[0] == 1e-5 and abs(lrs[99] - 1e-3) < 1e-12
