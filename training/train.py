@@ -447,11 +447,10 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(f"--ema {args.ema}: expected a decay in [0, 1)")
     # The averaged copy (BatchNorm's running statistics averaged with the weights) is what
     # validation scores and the export writes; the optimiser keeps training the raw weights.
-    ema = (
-        swa_utils.AveragedModel(model, multi_avg_fn=swa_utils.get_ema_multi_avg_fn(args.ema), use_buffers=True)
-        if args.ema
-        else None
-    )
+    ema = None
+    if args.ema:
+        average = swa_utils.get_ema_multi_avg_fn(args.ema)
+        ema = swa_utils.AveragedModel(model, multi_avg_fn=average, use_buffers=True)
     scored = model if ema is None else ema.module
     run_dir = args.run_dir or Path("runs") / args.out.stem
     run_dir.mkdir(parents=True, exist_ok=True)
