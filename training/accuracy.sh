@@ -102,48 +102,64 @@ for m in E1_norm E1_norm_s1 E2_norm_pose E2_norm_pose_s1; do
     --gains --loss norm --out runs/sel5/${m}_gains_norm.safetensors
 done
 
+# 1e. Round G (docs/results/selection.md): R4a with the weights' moving average (--ema 0.999),
+# seeds 0 and 1, gains as in 1c. Adopted: sections 2 and 4 use it.
+mkdir -p runs/sel6
+for seed in 0 1; do
+  sfx=$([ $seed = 1 ] && echo _s1 || true)
+  train runs/sel6/G1_ema$sfx.safetensors $A --ema 0.999 --seed $seed --set $TRAJ $RAMP
+  [ -f runs/sel6/G1_ema${sfx}_gains.safetensors ] || python -m training.calibrate \
+    runs/sel6/G1_ema$sfx.safetensors --gains --out runs/sel6/G1_ema${sfx}_gains.safetensors
+done
+
 # --- 2. The bundled default: the chosen recipe on every permissive recording ------------------
-# The recipe and the calibration chosen in 1c (docs/results/selection.md): R4a, with the gains
-# fitted on its selection twin's validation (the default trains on those people too). The same
-# command on this machine writes the committed file bit for bit (one thread; another CPU may
-# differ in the last bits of PyTorch's float arithmetic).
-RECIPE="--config small --steps 4000 --speeds 0.6,0.8,1.0,1.25 --bone-scale 0.15 --turn 0.5 --threads 1 \
-  --score anchored --walks 30 --swap 0.5 --set $TRAJ $RAMP"
-mkdir -p runs/bundled
-train runs/bundled/small_raw.safetensors --data permissive $RECIPE
-[ -f runs/bundled/small.safetensors ] || python -m training.calibrate runs/bundled/small_raw.safetensors \
-  --gains-from runs/sel3/R4a_gains.safetensors --out runs/bundled/small.safetensors
-cmp runs/bundled/small.safetensors python/stpotr/weights/small.safetensors &&
+# The recipe and the calibration chosen in 1e (docs/results/selection.md, round G): R4a with
+# --ema 0.999, with the gains fitted on its selection twin's validation (the default trains on
+# those people too). The same command on this machine writes the committed file bit for bit (one
+# thread; another CPU may differ in the last bits of PyTorch's float arithmetic).
+R4A="--config small --steps 4000 --speeds 0.6,0.8,1.0,1.25 --bone-scale 0.15 --turn 0.5 --threads 1 \
+  --score anchored --walks 30 --swap 0.5"
+RECIPE="$R4A --ema 0.999 --set $TRAJ $RAMP"
+B=runs/bundled_g
+mkdir -p $B
+train $B/small_raw.safetensors --data permissive $RECIPE
+[ -f $B/small.safetensors ] || python -m training.calibrate $B/small_raw.safetensors \
+  --gains-from runs/sel6/G1_ema_gains.safetensors --out $B/small.safetensors
+cmp $B/small.safetensors python/stpotr/weights/small.safetensors &&
   echo "the bundled default is this run's file, bit for bit" ||
-  echo "runs/bundled/small.safetensors differs from the bundled default (another machine or code)"
+  echo "$B/small.safetensors differs from the bundled default (another machine or code)"
 # The plain MLP with the same data, recipe and calibration (its gains from its own selection twin).
-train runs/sel3/M4a_mlp.safetensors $A --model mlp --set $TRAJ $RAMP
-[ -f runs/sel3/M4a_mlp_gains.safetensors ] ||
-  python -m training.calibrate runs/sel3/M4a_mlp.safetensors --gains --out runs/sel3/M4a_mlp_gains.safetensors
-train runs/bundled/mlp_raw.safetensors --data permissive ${RECIPE/--config small/--model mlp}
-[ -f runs/bundled/mlp.safetensors ] || python -m training.calibrate runs/bundled/mlp_raw.safetensors \
-  --gains-from runs/sel3/M4a_mlp_gains.safetensors --out runs/bundled/mlp.safetensors
+train runs/sel6/M4a_mlp_ema.safetensors $A --model mlp --ema 0.999 --set $TRAJ $RAMP
+[ -f runs/sel6/M4a_mlp_ema_gains.safetensors ] || python -m training.calibrate \
+  runs/sel6/M4a_mlp_ema.safetensors --gains --out runs/sel6/M4a_mlp_ema_gains.safetensors
+train $B/mlp_raw.safetensors --data permissive ${RECIPE/--config small/--model mlp}
+[ -f $B/mlp.safetensors ] || python -m training.calibrate $B/mlp_raw.safetensors \
+  --gains-from runs/sel6/M4a_mlp_ema_gains.safetensors --out $B/mlp.safetensors
 
 # --- 3. Cross-dataset (LAFAN1, never seen) and the held-out permissive takes ------------------
 $E --protocol cross_dataset --skeletons stpotr --model stpotr=bundled \
-  --model "mlp=runs/bundled/mlp.safetensors" --noise-study --bone-study
-$E --protocol permissive --skeletons stpotr --model stpotr=bundled --model "mlp=runs/bundled/mlp.safetensors"
+  --model "mlp=$B/mlp.safetensors" --noise-study --bone-study
+$E --protocol permissive --skeletons stpotr --model stpotr=bundled --model "mlp=$B/mlp.safetensors"
 
 # --- 4. LAFAN1 in-domain: the chosen recipe with LAFAN1 `test` in training, and the user's path ----
-T=runs/lafan1
-mkdir -p $T
+T=runs/lafan1 # round D's and the earlier recipe's files
+G=runs/lafan1_g # the chosen recipe's (round G), the tables' rows
+mkdir -p $T $G
 IN="--data lafan1_in_domain ${RECIPE#--config small}"
-train $T/small_r4a.safetensors --config small $IN
-train $T/mlp_r4a.safetensors --model mlp $IN
-for m in small_r4a mlp_r4a; do
-  [ -f $T/${m}_gains.safetensors ] || python -m training.calibrate $T/$m.safetensors \
-    --data lafan1_in_domain --gains --out $T/${m}_gains.safetensors
+train $G/small_r4a.safetensors --config small $IN
+train $G/mlp_r4a.safetensors --model mlp $IN
+R4A_IN="--data lafan1_in_domain ${R4A#--config small} --set $TRAJ $RAMP"
+train $T/small_r4a.safetensors --config small $R4A_IN
+train $T/mlp_r4a.safetensors --model mlp $R4A_IN
+for f in $G/small_r4a $G/mlp_r4a $T/small_r4a $T/mlp_r4a; do
+  [ -f ${f}_gains.safetensors ] || python -m training.calibrate $f.safetensors \
+    --data lafan1_in_domain --gains --out ${f}_gains.safetensors
 done
 # Round D (docs/results/selection.md): two in-domain recipes, LAFAN1 `test` sampled 4x, at 4000 and
 # 8000 steps; compared with R4a on this protocol's validation (gains' cross-fitted score), not kept.
 mkdir -p runs/dom
-train runs/dom/D1_lafan1x4.safetensors --config small $IN --weight lafan1=4
-train runs/dom/D2_lafan1x4_8k.safetensors --config small ${IN/--steps 4000/--steps 8000} --weight lafan1=4
+train runs/dom/D1_lafan1x4.safetensors --config small $R4A_IN --weight lafan1=4
+train runs/dom/D2_lafan1x4_8k.safetensors --config small ${R4A_IN/--steps 4000/--steps 8000} --weight lafan1=4
 for m in D1_lafan1x4 D2_lafan1x4_8k; do
   [ -f runs/dom/${m}_gains.safetensors ] || python -m training.calibrate runs/dom/$m.safetensors \
     --data lafan1_in_domain --gains --out runs/dom/${m}_gains.safetensors
@@ -152,19 +168,19 @@ python -m training.selection runs/lafan1/small_r4a_gains.safetensors runs/dom/*_
   runs/lafan1/mlp_r4a_gains.safetensors >runs/dom/selection_table.md
 # Fine-tuning the bundled default on one's own recordings (here LAFAN1 `test`, as a user would).
 LAFAN_TEST="${STPOTR_DATA:-$HOME/.cache/stpotr}/bvhtools-1.6.0/testBvhFiles/test.bvh"
-train $T/bundled_r4a_finetuned.safetensors --data "user:$LAFAN_TEST" --init bundled --steps 1500 \
+train $G/bundled_finetuned.safetensors --data "user:$LAFAN_TEST" --init bundled --steps 1500 \
   --warmup 100 --lr 2e-4 --threads 1 --walks 0 --swap 0.5 --turn 0.5
 # Round F (docs/results/selection.md): the gains refitted on the user's validation, after the
 # fine-tune (the documented path) and on the untrained default.
-[ -f $T/bundled_r4a_finetuned_gains.safetensors ] || python -m training.calibrate \
-  $T/bundled_r4a_finetuned.safetensors --gains --data "user:$LAFAN_TEST" --out $T/bundled_r4a_finetuned_gains.safetensors
-[ -f $T/bundled_gains_user.safetensors ] || python -m training.calibrate python/stpotr/weights/small.safetensors \
-  --gains --data "user:$LAFAN_TEST" --out $T/bundled_gains_user.safetensors
+[ -f $G/bundled_finetuned_gains.safetensors ] || python -m training.calibrate \
+  $G/bundled_finetuned.safetensors --gains --data "user:$LAFAN_TEST" --out $G/bundled_finetuned_gains.safetensors
+[ -f $G/bundled_gains_user.safetensors ] || python -m training.calibrate python/stpotr/weights/small.safetensors \
+  --gains --data "user:$LAFAN_TEST" --out $G/bundled_gains_user.safetensors
 $E --protocol lafan1_in_domain --skeletons stpotr \
-  --model "stpotr=$T/small_r4a_gains.safetensors" --model "mlp=$T/mlp_r4a_gains.safetensors" \
-  --model "stpotr fine-tuned from the bundled default=$T/bundled_r4a_finetuned.safetensors" \
-  --model "stpotr fine-tuned, gains refitted on its validation=$T/bundled_r4a_finetuned_gains.safetensors" \
-  --model "stpotr bundled, gains refitted on the user's validation=$T/bundled_gains_user.safetensors" \
+  --model "stpotr=$G/small_r4a_gains.safetensors" --model "mlp=$G/mlp_r4a_gains.safetensors" \
+  --model "stpotr fine-tuned from the bundled default=$G/bundled_finetuned.safetensors" \
+  --model "stpotr fine-tuned, gains refitted on its validation=$G/bundled_finetuned_gains.safetensors" \
+  --model "stpotr bundled, gains refitted on the user's validation=$G/bundled_gains_user.safetensors" \
   --model "stpotr bundled (never saw LAFAN1)=bundled"
 
 if [ -n "${STPOTR_H36M:-}" ]; then
