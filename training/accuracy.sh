@@ -6,9 +6,15 @@
 #
 # Trains what is missing under runs/ (weights made with LAFAN1 stay there: CC BY-NC-ND, never
 # committed), then evaluates. Every training runs on one thread (--threads 1); on this 2-core CPU
-# the candidates take 35-50 minutes each, two at a time. With the weights already in runs/ only the
+# the candidates take about 18-25 minutes each, two at a time (35-50 on an earlier, slower host). With the weights already in runs/ only the
 # evaluations run (a few minutes). STPOTR_H36M=/path/data_3d_h36m.npz adds the Human3.6M protocol.
 set -euo pipefail
+# It takes no arguments: any (--help included) prints the header above instead of starting hours
+# of training.
+if [ $# -gt 0 ]; then
+  sed -n '2,/^set -euo/p' "$0" | sed '$d'
+  exit 0
+fi
 cd "$(dirname "$0")/.."
 E="python -m training.evaluate"
 

@@ -78,7 +78,7 @@ class Predictor:
         (one scale per output column): 16 bits halve the bytes each prediction reads, 8 bits
         quarter them (faster where memory is slow); the products still add in f32, and the
         prediction moves by the weights' rounding (docs/results/precision.md: under a millimetre
-        for f16, up to 1.5 cm for int8). Each precision is deterministic like f32.
+        for f16, up to 2.2 cm for int8). Each precision is deterministic like f32.
         """
         # `threads` is checked by the core (ValueError: an int from 1 to `_core.MAX_THREADS`).
         if isinstance(path, str | bytes) and not path:  # Path("") would be the current directory
