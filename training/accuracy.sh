@@ -118,6 +118,17 @@ for seed in 0 1; do
     runs/sel6/G1_ema$sfx.safetensors --gains --out runs/sel6/G1_ema${sfx}_gains.safetensors
 done
 
+# 1f. Round H (docs/results/selection.md): G1 with more body swaps (--swap 0.8), seeds 0 and 1,
+# gains as in 1c. Not adopted.
+mkdir -p runs/sel7
+for seed in 0 1; do
+  sfx=$([ $seed = 1 ] && echo _s1 || true)
+  train runs/sel7/H1_swap08$sfx.safetensors $S --score anchored --walks 30 --swap 0.8 --ema 0.999 \
+    --seed $seed --set $TRAJ $RAMP
+  [ -f runs/sel7/H1_swap08${sfx}_gains.safetensors ] || python -m training.calibrate \
+    runs/sel7/H1_swap08$sfx.safetensors --gains --out runs/sel7/H1_swap08${sfx}_gains.safetensors
+done
+
 # --- 2. The bundled default: the chosen recipe on every permissive recording ------------------
 # The recipe and the calibration chosen in 1e (docs/results/selection.md, round G): R4a with
 # --ema 0.999, with the gains fitted on its selection twin's validation (the default trains on
