@@ -279,6 +279,9 @@ def test_a_huge_batch_is_interruptible() -> None:
         [
             sys.executable,
             "-c",
+            # Ctrl-C's Python handler, even where the runner inherited SIGINT ignored (a
+            # background job), which a child Python would otherwise keep.
+            "import signal; signal.signal(signal.SIGINT, signal.default_int_handler)\n"
             "import numpy as np, stpotr, sys\n"
             "x = np.random.default_rng(0).normal(size=(100000, 5, 17, 3))\n"
             "print('go', flush=True)\n"
