@@ -82,6 +82,8 @@ def test_ema_exports_the_average_and_resumes_exactly(
         assert straight[k].tobytes() == resumed[k].tobytes(), k
     with pytest.raises(SystemExit, match="--ema 1.0"):
         run(tmp_path, "bad", "--ema", "1.0")
+    with pytest.raises(SystemExit, match="written without --ema"):  # no average to resume
+        run(tmp_path, "raw", "--ema", "0.9", "--resume")
 
 
 def test_warmup_really_warms_up() -> None:

@@ -6,8 +6,9 @@
 #
 # Trains what is missing under runs/ (weights made with LAFAN1 stay there: CC BY-NC-ND, never
 # committed), then evaluates. Every training runs on one thread (--threads 1); on this 2-core CPU
-# the candidates take about 18-25 minutes each, two at a time (35-50 on an earlier, slower host). With the weights already in runs/ only the
-# evaluations run (a few minutes). STPOTR_H36M=/path/data_3d_h36m.npz adds the Human3.6M protocol.
+# the candidates take about 18-25 minutes each, two at a time (35-50 on an earlier, slower host).
+# With the weights already in runs/ only the evaluations run (a few minutes).
+# STPOTR_H36M=/path/data_3d_h36m.npz adds the Human3.6M protocol.
 set -euo pipefail
 # It takes no arguments: any (--help included) prints the header above instead of starting hours
 # of training.

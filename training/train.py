@@ -409,6 +409,8 @@ def main(argv: list[str] | None = None) -> None:
     hold = tuple(float(v) for v in args.walk_hold.split(","))
     if len(hold) != 2 or not 0 < hold[0] <= hold[1]:
         raise SystemExit(f"--walk-hold {args.walk_hold}: expected MIN,MAX seconds")
+    if not 0.0 <= args.ema < 1.0:
+        raise SystemExit(f"--ema {args.ema}: expected a decay in [0, 1)")
     opts = dataset.Options(
         speeds=speeds, walk_minutes=args.walks, seed=args.seed, walk_hold=(hold[0], hold[1])
     )
@@ -443,8 +445,6 @@ def main(argv: list[str] | None = None) -> None:
     if init:
         model.load_state_dict(init[0].state_dict())
     opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=args.weight_decay)
-    if not 0.0 <= args.ema < 1.0:
-        raise SystemExit(f"--ema {args.ema}: expected a decay in [0, 1)")
     # The averaged copy (BatchNorm's running statistics averaged with the weights) is what
     # validation scores and the export writes; the optimiser keeps training the raw weights.
     ema = None
@@ -461,6 +461,8 @@ def main(argv: list[str] | None = None) -> None:
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["opt"])
         if ema is not None:
+            if ck.get("ema") is None:
+                raise SystemExit(f"--resume --ema: {run_dir / 'last.pt'} was written without --ema")
             ema.load_state_dict(ck["ema"])
         step, best, best_step = ck["step"], ck["best"], ck["best_step"]
         best_parts, history = ck.get("best_parts", {}), ck.get("history", [])
