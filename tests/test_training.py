@@ -86,6 +86,44 @@ def test_ema_exports_the_average_and_resumes_exactly(
         run(tmp_path, "raw", "--ema", "0.9", "--resume")
 
 
+def test_pose_path_drop_trains_the_trajectory_on_the_hip_alone_and_resumes_exactly(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import torch
+
+    from training.model import STPOTR
+
+    # In the model: a window whose path is dropped has a trajectory that does not read the pose.
+    model = STPOTR(CONFIGS["small"].replace(dropout=0.0)).eval()
+    torch.manual_seed(0)
+    pose, traj = torch.randn(2, 5, 48), torch.randn(2, 5, 3)
+    other = pose.clone()
+    other[0] += 1.0
+    keep = torch.tensor([0.0, 1.0])
+    with torch.no_grad():
+        a = model(pose, traj, pose_path=keep)[1][-1]
+        b = model(other, traj, pose_path=keep)[1][-1]
+        full = model(pose, traj)[1][-1]
+    assert torch.equal(a[0], b[0])  # dropped: the pose changed, the trajectory did not
+    assert torch.equal(a[1], full[1]) and not torch.equal(a[0], full[0])
+    # In training: the option changes what is learnt, is recorded, and a resumed run is exact.
+    raw = load_file(str(run(tmp_path, "raw")))
+    dropped_out = run(tmp_path, "drop", "--pose-path-drop", "0.5")
+    dropped = load_file(str(dropped_out))
+    assert json.loads(stpotr.Predictor.load(dropped_out).metadata["training"])["pose_path_drop"] == 0.5
+    assert any(raw[k].tobytes() != dropped[k].tobytes() for k in raw)
+    run(tmp_path, "drop_resumed", "--pose-path-drop", "0.5", "--stop-after", "20")
+    capsys.readouterr()
+    resumed = load_file(str(run(tmp_path, "drop_resumed", "--pose-path-drop", "0.5", "--resume")))
+    assert "resumed at step 20" in capsys.readouterr().err
+    for k in dropped:
+        assert dropped[k].tobytes() == resumed[k].tobytes(), k
+    with pytest.raises(SystemExit, match="--pose-path-drop 1.0"):
+        run(tmp_path, "bad", "--pose-path-drop", "1.0")
+    with pytest.raises(SystemExit, match="shared attention"):  # no path to drop
+        run(tmp_path, "alone", "--pose-path-drop", "0.5", "--ablation", "no_shared_attention")
+
+
 def test_warmup_really_warms_up() -> None:
     lrs = [lr_at(s, 1e-3, 100, 1000) for s in range(1000)]
     assert lrs[0] == 1e-5 and abs(lrs[99] - 1e-3) < 1e-12

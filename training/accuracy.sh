@@ -130,6 +130,17 @@ for seed in 0 1; do
     runs/sel7/H1_swap08$sfx.safetensors --gains --out runs/sel7/H1_swap08${sfx}_gains.safetensors
 done
 
+# 1g. Round I (docs/results/selection.md): G1 with the trajectory branch trained without the pose
+# in half the windows (--pose-path-drop 0.5), seeds 0 and 1, gains as in 1c.
+mkdir -p runs/sel8
+for seed in 0 1; do
+  sfx=$([ $seed = 1 ] && echo _s1 || true)
+  train runs/sel8/I1_path_drop$sfx.safetensors $A --ema 0.999 --pose-path-drop 0.5 --seed $seed \
+    --set $TRAJ $RAMP
+  [ -f runs/sel8/I1_path_drop${sfx}_gains.safetensors ] || python -m training.calibrate \
+    runs/sel8/I1_path_drop$sfx.safetensors --gains --out runs/sel8/I1_path_drop${sfx}_gains.safetensors
+done
+
 # --- 2. The bundled default: the chosen recipe on every permissive recording ------------------
 # The recipe and the calibration chosen in 1e (docs/results/selection.md, round G): R4a with
 # --ema 0.999, with the gains fitted on its selection twin's validation (the default trains on

@@ -349,15 +349,17 @@ class STPOTR(nn.Module):
             self.shared_attn = Attention(cfg.d_pose, cfg.heads_pose, cfg.dropout)
 
     def forward(
-        self, pose: Tensor, traj: Tensor, last_only: bool = False
+        self, pose: Tensor, traj: Tensor, last_only: bool = False, pose_path: Tensor | None = None
     ) -> tuple[list[Tensor], list[Tensor]]:
         """Normalised (B, M, 48), (B, M, 3) -> per decoder layer (B, N, 48), (B, N, 3) (only the
-        last layer's with `last_only`)."""
+        last layer's with `last_only`). `pose_path` (training only, (B,) of 0 / 1) multiplies what
+        the trajectory branch reads from the pose: 0 trains that window's trajectory on the hip's
+        history alone (`train.py --pose-path-drop`)."""
         pose_mem, pose_q = self.pose.encode(pose)
         traj_mem, traj_q = self.traj.encode(traj)
         if self.cfg.shared_attention == "pose_to_traj":
-            p = self.shared_proj(pose_mem)
-            traj_mem = traj_mem + self.shared_attn(traj_mem, p)
+            shared = self.shared_attn(traj_mem, self.shared_proj(pose_mem))
+            traj_mem = traj_mem + (shared if pose_path is None else pose_path[:, None, None] * shared)
         elif self.cfg.shared_attention == "traj_to_pose":
             t = self.shared_proj(traj_mem)
             pose_mem = pose_mem + self.shared_attn(pose_mem, t)

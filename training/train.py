@@ -142,12 +142,18 @@ LOSSES = ("mse", "norm", "norm_pose")
 
 
 def loss_fn(
-    model: nn.Module, b: Batch, kind: str = "mse", scale: tuple[torch.Tensor, ...] = ()
+    model: nn.Module,
+    b: Batch,
+    kind: str = "mse",
+    scale: tuple[torch.Tensor, ...] = (),
+    pose_path: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """`mse`: mean squared error of the normalised coordinates. `norm`: the metric itself
     (`error_m`), which aims at the median rather than the mean of the futures. `norm_pose`: the
-    pose's error norm in metres, the trajectory's squared error (selection round E)."""
-    pose_out, traj_out = model(b.pose, b.traj)
+    pose's error norm in metres, the trajectory's squared error (selection round E). `pose_path`:
+    see `STPOTR.forward` (None: every window's trajectory reads the pose)."""
+    extra = {} if pose_path is None else {"pose_path": pose_path}
+    pose_out, traj_out = model(b.pose, b.traj, **extra)
     if kind == "norm":
         layers = [error_m(p, t, b, scale) for p, t in zip(pose_out, traj_out, strict=True)]
     elif kind == "norm_pose":
@@ -344,6 +350,12 @@ def main(argv: list[str] | None = None) -> None:
         "--swap", type=float, default=0.0, help="fraction of windows with another window's body on their path"
     )
     ap.add_argument(
+        "--pose-path-drop",
+        type=float,
+        default=0.0,
+        help="fraction of windows whose trajectory branch trains without reading the pose",
+    )
+    ap.add_argument(
         "--walks", type=float, default=0.0, help="minutes of synthetic steered walks (training/walks.py)"
     )
     ap.add_argument(
@@ -411,6 +423,10 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(f"--walk-hold {args.walk_hold}: expected MIN,MAX seconds")
     if not 0.0 <= args.ema < 1.0:
         raise SystemExit(f"--ema {args.ema}: expected a decay in [0, 1)")
+    if not 0.0 <= args.pose_path_drop < 1.0:
+        raise SystemExit(f"--pose-path-drop {args.pose_path_drop}: expected a fraction in [0, 1)")
+    if args.pose_path_drop and getattr(cfg, "shared_attention", None) != "pose_to_traj":
+        raise SystemExit("--pose-path-drop needs STPOTR's pose-to-trajectory shared attention")
     opts = dataset.Options(
         speeds=speeds, walk_minutes=args.walks, seed=args.seed, walk_hold=(hold[0], hold[1])
     )
@@ -504,7 +520,11 @@ def main(argv: list[str] | None = None) -> None:
         b = to_model_frame(x[rank::world], y[rank::world], stats, fc, device)
         for g in opt.param_groups:
             g["lr"] = lr_at(step, args.lr, args.warmup, args.steps)
-        loss = loss_fn(trained, b, args.loss, scale)
+        # Drawn from the step's torch seed, and only when asked: other recipes keep their bits.
+        keep = None
+        if args.pose_path_drop:
+            keep = (torch.rand(len(b.pose), device=device) >= args.pose_path_drop).float()
+        loss = loss_fn(trained, b, args.loss, scale, keep)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), args.clip)
@@ -554,6 +574,7 @@ def main(argv: list[str] | None = None) -> None:
         "bone_scale": args.bone_scale,
         "turn": args.turn,
         "swap": args.swap,
+        "pose_path_drop": args.pose_path_drop,
         "walk_minutes": args.walks,
         "walk_hold": list(opts.walk_hold),
         "walk_sources": data.walk_names,
