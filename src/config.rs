@@ -45,6 +45,10 @@ pub struct Config {
     /// Training only: inference runs in eval mode, where dropout is the identity.
     pub dropout: f64,
     pub shared_attention: SharedAttention,
+    /// The trajectory branch also reads the hip's velocity and acceleration as graph nodes
+    /// (`model::hip_nodes`). Absent in older files: off.
+    #[serde(default)]
+    pub hip_derivatives: bool,
     pub end_attention: bool,
     pub norm: Norm,
     pub canonical_frame: bool,
@@ -239,6 +243,12 @@ impl Config {
                 ));
             }
         }
+        if self.hip_derivatives && self.n_in < 3 {
+            return bad(format!(
+                "hip_derivatives needs n_in >= 3 (an acceleration), got {}",
+                self.n_in
+            ));
+        }
         if self.residual_ramp > self.n_out {
             return bad(format!(
                 "residual_ramp is {}, expected 0..={} (n_out)",
@@ -336,6 +346,11 @@ mod tests {
             let err = Config::from_json(&text).unwrap_err().to_string();
             assert!(err.contains(bad.1), "{err}");
         }
+        let derivatives = SMALL.replace("\"name\"", "\"hip_derivatives\": true, \"name\"");
+        assert!(Config::from_json(&derivatives).unwrap().hip_derivatives);
+        let two_frames = derivatives.replace("\"n_in\": 5", "\"n_in\": 2");
+        let err = Config::from_json(&two_frames).unwrap_err().to_string();
+        assert!(err.contains("hip_derivatives needs n_in >= 3"), "{err}");
     }
 
     fn gains_json(n: usize, last: &str) -> String {

@@ -14,11 +14,12 @@ from training.model import ABLATIONS, CONFIGS
 from training.reference import predict_world, random_history, random_model, random_stats
 
 # The model frame's options: the canonical frame off; canonical bones with both velocity priors;
-# the same with calibrated per-frame gains.
+# the same with calibrated per-frame gains; the trajectory branch reading the hip's derivatives.
 FRAME_CASES: dict[str, dict[str, object]] = {
     "canonical_off": {"canonical_frame": False},
     "frame_priors": FRAME_PRIORS,
     "frame_gains": FRAME_GAINS,
+    "hip_derivatives": {"hip_derivatives": True},
 }
 CASES = [(c, a) for c in ("small", "paper") for a in ABLATIONS] + [("small", k) for k in FRAME_CASES]
 

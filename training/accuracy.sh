@@ -131,7 +131,7 @@ for seed in 0 1; do
 done
 
 # 1g. Round I (docs/results/selection.md): G1 with the trajectory branch trained without the pose
-# in half the windows (--pose-path-drop 0.5), seeds 0 and 1, gains as in 1c.
+# in half the windows (--pose-path-drop 0.5), seeds 0 and 1, gains as in 1c. Not adopted.
 mkdir -p runs/sel8
 for seed in 0 1; do
   sfx=$([ $seed = 1 ] && echo _s1 || true)
@@ -139,6 +139,18 @@ for seed in 0 1; do
     --set $TRAJ $RAMP
   [ -f runs/sel8/I1_path_drop${sfx}_gains.safetensors ] || python -m training.calibrate \
     runs/sel8/I1_path_drop$sfx.safetensors --gains --out runs/sel8/I1_path_drop${sfx}_gains.safetensors
+done
+
+# 1h. Round J (docs/results/selection.md): G1 with the hip's velocity and acceleration as inputs
+# of the trajectory branch (hip_derivatives=true), seeds 0 and 1, gains as in 1c.
+mkdir -p runs/sel9
+for seed in 0 1; do
+  sfx=$([ $seed = 1 ] && echo _s1 || true)
+  train runs/sel9/J1_hip_derivatives$sfx.safetensors $A --ema 0.999 --seed $seed \
+    --set $TRAJ $RAMP hip_derivatives=true
+  [ -f runs/sel9/J1_hip_derivatives${sfx}_gains.safetensors ] || python -m training.calibrate \
+    runs/sel9/J1_hip_derivatives$sfx.safetensors --gains \
+    --out runs/sel9/J1_hip_derivatives${sfx}_gains.safetensors
 done
 
 # --- 2. The bundled default: the chosen recipe on every permissive recording ------------------

@@ -96,6 +96,10 @@ class Config(FrameConfig, JsonConfig):
     dec_layers: int = 2
     dropout: float = 0.1
     shared_attention: SharedAttention = "pose_to_traj"
+    # The trajectory branch's graph also has the hip's velocity and acceleration as nodes (their
+    # last-interval differences, normalised units): attention mixes frames but cannot subtract
+    # them sharply, so a small branch is given the derivatives (issue 10 part 5; round J).
+    hip_derivatives: bool = False
     end_attention: bool = True
     norm: Norm = "pre"
     pe_alpha: float = 10.0
@@ -110,6 +114,8 @@ class Config(FrameConfig, JsonConfig):
             raise ValueError(f"unknown shared_attention {self.shared_attention!r}")
         if self.norm not in ("pre", "post"):
             raise ValueError(f"unknown norm {self.norm!r}")
+        if self.hip_derivatives and self.n_in < 3:
+            raise ValueError("hip_derivatives needs n_in >= 3 (an acceleration)")
         check_frame_fields(self)
 
     @property
@@ -332,6 +338,16 @@ class Branch(nn.Module):
         return outputs
 
 
+def hip_nodes(traj: Tensor) -> Tensor:
+    """(B, M, 3) hip positions -> (B, M, 9): position, velocity, acceleration per frame (backward
+    differences; the first frames, which have none, repeat the first that has)."""
+    vel = traj[:, 1:] - traj[:, :-1]
+    vel = torch.cat([vel[:, :1], vel], dim=1)
+    acc = vel[:, 2:] - vel[:, 1:-1]
+    acc = torch.cat([acc[:, :1], acc[:, :1], acc], dim=1)
+    return torch.cat([traj, vel, acc], dim=-1)
+
+
 class STPOTR(nn.Module):
     def __init__(self, cfg: Config) -> None:
         super().__init__()
@@ -339,7 +355,8 @@ class STPOTR(nn.Module):
         self.pose = Branch(
             cfg.n_pose, cfg.gcn_pose, cfg.d_pose, cfg.ffn_pose, cfg.heads_pose, cfg.n_pose * 3, cfg
         )
-        self.traj = Branch(1, cfg.gcn_traj, cfg.d_traj, cfg.ffn_traj, cfg.heads_traj, 3, cfg)
+        traj_nodes = 3 if cfg.hip_derivatives else 1
+        self.traj = Branch(traj_nodes, cfg.gcn_traj, cfg.d_traj, cfg.ffn_traj, cfg.heads_traj, 3, cfg)
         if cfg.shared_attention == "pose_to_traj":
             # P' = Linear(D -> d)(pose memory); query = trajectory memory; result added to it.
             self.shared_proj = nn.Linear(cfg.d_pose, cfg.d_traj)
@@ -356,7 +373,7 @@ class STPOTR(nn.Module):
         the trajectory branch reads from the pose: 0 trains that window's trajectory on the hip's
         history alone (`train.py --pose-path-drop`)."""
         pose_mem, pose_q = self.pose.encode(pose)
-        traj_mem, traj_q = self.traj.encode(traj)
+        traj_mem, traj_q = self.traj.encode(hip_nodes(traj) if self.cfg.hip_derivatives else traj)
         if self.cfg.shared_attention == "pose_to_traj":
             shared = self.shared_attn(traj_mem, self.shared_proj(pose_mem))
             traj_mem = traj_mem + (shared if pose_path is None else pose_path[:, None, None] * shared)

@@ -64,6 +64,35 @@ impl Scratch {
 
 /// Fixed sinusoids, computed in f64 and rounded to f32 like `positional_encoding`:
 /// angle = alpha p / beta^(2 floor(i/2) / dim); sin on even channels, cos on odd.
+/// Each sample's `n_in` hip positions `traj (b * n_in, 3)` -> `out (b * n_in, 9)`: position,
+/// velocity and acceleration per frame, backward differences, the first frames (which have none)
+/// repeating the first that has; the same f32 subtractions as `training/model.py::hip_nodes`.
+pub fn hip_nodes(traj: &[f32], n_in: usize, out: &mut [f32]) {
+    assert!(
+        n_in >= 3,
+        "hip_nodes: {n_in} frames, the acceleration needs 3"
+    );
+    for (x, y) in traj
+        .chunks_exact(n_in * 3)
+        .zip(out.chunks_exact_mut(n_in * 9))
+    {
+        let vel = |t: usize| -> [f32; 3] {
+            let t = t.max(1);
+            std::array::from_fn(|c| x[t * 3 + c] - x[(t - 1) * 3 + c])
+        };
+        for t in 0..n_in {
+            let (v, t2) = (vel(t), t.max(2));
+            let (v2, v1) = (vel(t2), vel(t2 - 1));
+            let row = &mut y[t * 9..(t + 1) * 9];
+            row[..3].copy_from_slice(&x[t * 3..(t + 1) * 3]);
+            row[3..6].copy_from_slice(&v);
+            for c in 0..3 {
+                row[6 + c] = v2[c] - v1[c];
+            }
+        }
+    }
+}
+
 pub fn positional_encoding(length: usize, dim: usize, alpha: f64, beta: f64) -> Vec<f32> {
     let mut pe = Vec::with_capacity(length * dim);
     for p in 0..length {
@@ -258,6 +287,7 @@ struct Shared {
 /// The two branches and their Shared Attention: immutable after load.
 #[derive(Debug, Clone)]
 pub struct Network {
+    hip_derivatives: bool,
     n_in: usize,
     n_out: usize,
     pose: Branch,
@@ -298,7 +328,7 @@ impl Network {
             &mut t,
             "traj",
             BranchShape {
-                nodes: 1,
+                nodes: if cfg.hip_derivatives { 3 } else { 1 },
                 hidden: cfg.gcn_traj,
                 layer: traj_layer,
                 out: 3,
@@ -322,6 +352,7 @@ impl Network {
         };
         t.finish()?;
         Ok(Network {
+            hip_derivatives: cfg.hip_derivatives,
             n_in: cfg.n_in,
             n_out: cfg.n_out,
             pose,
@@ -344,7 +375,15 @@ impl Network {
         let n_in = self.n_in;
         let b = traj.len() / (n_in * 3);
         let (mut pose_mem, pose_q) = self.pose.encode(pose, b, ws);
-        let (mut traj_mem, traj_q) = self.traj.encode(traj, b, ws);
+        let (mut traj_mem, traj_q) = if self.hip_derivatives {
+            let mut nodes = ws.get(b * n_in * 9);
+            hip_nodes(traj, n_in, &mut nodes);
+            let encoded = self.traj.encode(&nodes, b, ws);
+            ws.put(nodes);
+            encoded
+        } else {
+            self.traj.encode(traj, b, ws)
+        };
         if let Some(s) = &self.shared {
             let (src, dst) = match s.mode {
                 SharedAttention::PoseToTraj => (&pose_mem, &mut traj_mem),
