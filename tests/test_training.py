@@ -51,17 +51,24 @@ def test_short_run_learns_and_exports(tmp_path: Path) -> None:
     assert cfg["d_pose"] == 32 and cfg["dec_layers"] == 2
 
 
-def test_resume_is_exact(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    straight = load_file(str(run(tmp_path, "straight")))
-    out = run(tmp_path, "resumed", "--stop-after", "20")
+def assert_resumes_exactly(
+    tmp: Path, capsys: pytest.CaptureFixture[str], straight: dict[str, np.ndarray], *flags: str
+) -> None:
+    """The run with `flags`, stopped after 20 steps and resumed, writes `straight`'s bits."""
+    name = "resumed_" + "_".join(f.strip("-") for f in flags)
+    out = run(tmp, name, *flags, "--stop-after", "20")
     assert not out.exists()
     capsys.readouterr()
-    run(tmp_path, "resumed", "--resume")
+    run(tmp, name, *flags, "--resume")
     assert "resumed at step 20" in capsys.readouterr().err  # it continued rather than restarted
     resumed = load_file(str(out))
     assert straight.keys() == resumed.keys()
     for k in straight:
         assert straight[k].tobytes() == resumed[k].tobytes(), k
+
+
+def test_resume_is_exact(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert_resumes_exactly(tmp_path, capsys, load_file(str(run(tmp_path, "straight"))))
 
 
 def test_ema_exports_the_average_and_resumes_exactly(
@@ -74,12 +81,7 @@ def test_ema_exports_the_average_and_resumes_exactly(
     # The same seed and batches: what is written is not the raw weights (the average is)...
     assert any(raw[k].tobytes() != straight[k].tobytes() for k in raw)
     # ...and the average is checkpointed with them, so a resumed run writes the same bits.
-    run(tmp_path, "ema_resumed", "--ema", "0.9", "--stop-after", "20")
-    capsys.readouterr()
-    resumed = load_file(str(run(tmp_path, "ema_resumed", "--ema", "0.9", "--resume")))
-    assert "resumed at step 20" in capsys.readouterr().err
-    for k in straight:
-        assert straight[k].tobytes() == resumed[k].tobytes(), k
+    assert_resumes_exactly(tmp_path, capsys, straight, "--ema", "0.9")
     with pytest.raises(SystemExit, match="--ema 1.0"):
         run(tmp_path, "bad", "--ema", "1.0")
     with pytest.raises(SystemExit, match="written without --ema"):  # no average to resume
@@ -112,12 +114,7 @@ def test_pose_path_drop_trains_the_trajectory_on_the_hip_alone_and_resumes_exact
     dropped = load_file(str(dropped_out))
     assert json.loads(stpotr.Predictor.load(dropped_out).metadata["training"])["pose_path_drop"] == 0.5
     assert any(raw[k].tobytes() != dropped[k].tobytes() for k in raw)
-    run(tmp_path, "drop_resumed", "--pose-path-drop", "0.5", "--stop-after", "20")
-    capsys.readouterr()
-    resumed = load_file(str(run(tmp_path, "drop_resumed", "--pose-path-drop", "0.5", "--resume")))
-    assert "resumed at step 20" in capsys.readouterr().err
-    for k in dropped:
-        assert dropped[k].tobytes() == resumed[k].tobytes(), k
+    assert_resumes_exactly(tmp_path, capsys, dropped, "--pose-path-drop", "0.5")
     with pytest.raises(SystemExit, match="--pose-path-drop 1.0"):
         run(tmp_path, "bad", "--pose-path-drop", "1.0")
     with pytest.raises(SystemExit, match="shared attention"):  # no path to drop
