@@ -67,6 +67,19 @@ def assert_resumes_exactly(
         assert straight[k].tobytes() == resumed[k].tobytes(), k
 
 
+def assert_option_trains(
+    tmp: Path, capsys: pytest.CaptureFixture[str], key: str, value: float, flag: str
+) -> None:
+    """`flag value` changes what is written (the same seed and batches as without it), is recorded
+    in the training metadata as `key`, and a resumed run with it writes the same bits."""
+    raw = load_file(str(run(tmp, "raw")))
+    out = run(tmp, key, flag, str(value))
+    flagged = load_file(str(out))
+    assert json.loads(stpotr.Predictor.load(out).metadata["training"])[key] == value
+    assert any(raw[k].tobytes() != flagged[k].tobytes() for k in raw)
+    assert_resumes_exactly(tmp, capsys, flagged, flag, str(value))
+
+
 def test_resume_is_exact(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert_resumes_exactly(tmp_path, capsys, load_file(str(run(tmp_path, "straight"))))
 
@@ -74,14 +87,9 @@ def test_resume_is_exact(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
 def test_ema_exports_the_average_and_resumes_exactly(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    raw = load_file(str(run(tmp_path, "raw")))
-    straight_out = run(tmp_path, "ema", "--ema", "0.9")
-    straight = load_file(str(straight_out))
-    assert json.loads(stpotr.Predictor.load(straight_out).metadata["training"])["ema"] == 0.9
-    # The same seed and batches: what is written is not the raw weights (the average is)...
-    assert any(raw[k].tobytes() != straight[k].tobytes() for k in raw)
-    # ...and the average is checkpointed with them, so a resumed run writes the same bits.
-    assert_resumes_exactly(tmp_path, capsys, straight, "--ema", "0.9")
+    # What is written is not the raw weights (the average is), and the average is checkpointed
+    # with them, so a resumed run writes the same bits.
+    assert_option_trains(tmp_path, capsys, "ema", 0.9, "--ema")
     with pytest.raises(SystemExit, match="--ema 1.0"):
         run(tmp_path, "bad", "--ema", "1.0")
     with pytest.raises(SystemExit, match="written without --ema"):  # no average to resume
@@ -109,12 +117,7 @@ def test_pose_path_drop_trains_the_trajectory_on_the_hip_alone_and_resumes_exact
     assert torch.equal(a[0], b[0])  # dropped: the pose changed, the trajectory did not
     assert torch.equal(a[1], full[1]) and not torch.equal(a[0], full[0])
     # In training: the option changes what is learnt, is recorded, and a resumed run is exact.
-    raw = load_file(str(run(tmp_path, "raw")))
-    dropped_out = run(tmp_path, "drop", "--pose-path-drop", "0.5")
-    dropped = load_file(str(dropped_out))
-    assert json.loads(stpotr.Predictor.load(dropped_out).metadata["training"])["pose_path_drop"] == 0.5
-    assert any(raw[k].tobytes() != dropped[k].tobytes() for k in raw)
-    assert_resumes_exactly(tmp_path, capsys, dropped, "--pose-path-drop", "0.5")
+    assert_option_trains(tmp_path, capsys, "pose_path_drop", 0.5, "--pose-path-drop")
     with pytest.raises(SystemExit, match="--pose-path-drop 1.0"):
         run(tmp_path, "bad", "--pose-path-drop", "1.0")
     with pytest.raises(SystemExit, match="shared attention"):  # no path to drop

@@ -109,49 +109,28 @@ for m in E1_norm E1_norm_s1 E2_norm_pose E2_norm_pose_s1; do
     --gains --loss norm --out runs/sel5/${m}_gains_norm.safetensors
 done
 
-# 1e. Round G (docs/results/selection.md): R4a with the weights' moving average (--ema 0.999),
-# seeds 0 and 1, gains as in 1c. Adopted: sections 2 and 4 use it.
-mkdir -p runs/sel6
-for seed in 0 1; do
-  sfx=$([ $seed = 1 ] && echo _s1 || true)
-  train runs/sel6/G1_ema$sfx.safetensors $A --ema 0.999 --seed $seed --set $TRAJ $RAMP
-  [ -f runs/sel6/G1_ema${sfx}_gains.safetensors ] || python -m training.calibrate \
-    runs/sel6/G1_ema$sfx.safetensors --gains --out runs/sel6/G1_ema${sfx}_gains.safetensors
-done
-
-# 1f. Round H (docs/results/selection.md): G1 with more body swaps (--swap 0.8), seeds 0 and 1,
-# gains as in 1c. Not adopted.
-mkdir -p runs/sel7
-for seed in 0 1; do
-  sfx=$([ $seed = 1 ] && echo _s1 || true)
-  train runs/sel7/H1_swap08$sfx.safetensors $S --score anchored --walks 30 --swap 0.8 --ema 0.999 \
-    --seed $seed --set $TRAJ $RAMP
-  [ -f runs/sel7/H1_swap08${sfx}_gains.safetensors ] || python -m training.calibrate \
-    runs/sel7/H1_swap08$sfx.safetensors --gains --out runs/sel7/H1_swap08${sfx}_gains.safetensors
-done
-
-# 1g. Round I (docs/results/selection.md): G1 with the trajectory branch trained without the pose
-# in half the windows (--pose-path-drop 0.5), seeds 0 and 1, gains as in 1c. Not adopted.
-mkdir -p runs/sel8
-for seed in 0 1; do
-  sfx=$([ $seed = 1 ] && echo _s1 || true)
-  train runs/sel8/I1_path_drop$sfx.safetensors $A --ema 0.999 --pose-path-drop 0.5 --seed $seed \
-    --set $TRAJ $RAMP
-  [ -f runs/sel8/I1_path_drop${sfx}_gains.safetensors ] || python -m training.calibrate \
-    runs/sel8/I1_path_drop$sfx.safetensors --gains --out runs/sel8/I1_path_drop${sfx}_gains.safetensors
-done
-
-# 1h. Round J (docs/results/selection.md): G1 with the hip's velocity and acceleration as inputs
-# of the trajectory branch (hip_derivatives=true), seeds 0 and 1, gains as in 1c.
-mkdir -p runs/sel9
-for seed in 0 1; do
-  sfx=$([ $seed = 1 ] && echo _s1 || true)
-  train runs/sel9/J1_hip_derivatives$sfx.safetensors $A --ema 0.999 --seed $seed \
-    --set $TRAJ $RAMP hip_derivatives=true
-  [ -f runs/sel9/J1_hip_derivatives${sfx}_gains.safetensors ] || python -m training.calibrate \
-    runs/sel9/J1_hip_derivatives$sfx.safetensors --gains \
-    --out runs/sel9/J1_hip_derivatives${sfx}_gains.safetensors
-done
+# Rounds G-J each train one candidate on seeds 0 and 1 (NAME, NAME_s1), gains as in 1c.
+seeds() { # seeds DIR/NAME ARGS...: skipped where the files exist
+  local f
+  mkdir -p "$(dirname "$1")"
+  for seed in 0 1; do
+    f=$1$([ $seed = 1 ] && echo _s1 || true)
+    train $f.safetensors "${@:2}" --seed $seed
+    [ -f ${f}_gains.safetensors ] ||
+      python -m training.calibrate $f.safetensors --gains --out ${f}_gains.safetensors
+  done
+}
+# 1e. Round G (docs/results/selection.md): R4a with the weights' moving average (--ema 0.999).
+# Adopted: sections 2 and 4 use it.
+seeds runs/sel6/G1_ema $A --ema 0.999 --set $TRAJ $RAMP
+# 1f. Round H: G1 with more body swaps (--swap 0.8). Not adopted.
+seeds runs/sel7/H1_swap08 $S --score anchored --walks 30 --swap 0.8 --ema 0.999 --set $TRAJ $RAMP
+# 1g. Round I: G1 with the trajectory branch trained without the pose in half the windows
+# (--pose-path-drop 0.5). Not adopted.
+seeds runs/sel8/I1_path_drop $A --ema 0.999 --pose-path-drop 0.5 --set $TRAJ $RAMP
+# 1h. Round J: G1 with the hip's velocity and acceleration as inputs of the trajectory branch
+# (hip_derivatives=true).
+seeds runs/sel9/J1_hip_derivatives $A --ema 0.999 --set $TRAJ $RAMP hip_derivatives=true
 
 # --- 2. The bundled default: the chosen recipe on every permissive recording ------------------
 # The recipe and the calibration chosen in 1e (docs/results/selection.md, round G): R4a with
