@@ -47,7 +47,7 @@ pub struct Config {
     pub shared_attention: SharedAttention,
     /// The trajectory branch also reads the hip's velocity and acceleration as graph nodes
     /// (`model::hip_nodes`). Absent in older files: off.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub hip_derivatives: bool,
     pub end_attention: bool,
     pub norm: Norm,

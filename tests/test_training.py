@@ -49,6 +49,8 @@ def test_short_run_learns_and_exports(tmp_path: Path) -> None:
     assert scores[-1] < scores[0], scores
     cfg = json.loads(predictor.metadata["config"])
     assert cfg["d_pose"] == 32 and cfg["dec_layers"] == 2
+    # Options left unset are left out, so a recipe that predates them still writes the same bits.
+    assert "pose_path_drop" not in meta and "hip_derivatives" not in cfg
 
 
 def assert_resumes_exactly(
@@ -135,10 +137,16 @@ def test_config_round_trips_through_rust(random_small: Path) -> None:
     from training.model import SMALL
 
     predictor = stpotr.Predictor.load(random_small)
-    # Uncalibrated: every field but `gains`, which such files leave out (their schema predates it).
-    fields = {k: v for k, v in dataclasses.asdict(SMALL).items() if k != "gains"}
+    from training.model import OPTIONAL_FIELDS
+
+    # Uncalibrated: every field but `gains` and an unset `hip_derivatives`, which such files leave
+    # out (their schema predates them).
+    fields = {k: v for k, v in dataclasses.asdict(SMALL).items() if k not in OPTIONAL_FIELDS}
     assert json.loads(predictor.metadata["config"]) == fields
     assert json.loads(predictor._model.config_json) == fields
+    derivatives = SMALL.replace(hip_derivatives=True)
+    assert json.loads(derivatives.to_json())["hip_derivatives"] is True
+    assert type(derivatives).from_json(derivatives.to_json()) == derivatives
     for config in CONFIGS.values():
         for changes in ABLATIONS.values():
             cfg = config.replace(**changes)

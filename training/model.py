@@ -35,13 +35,20 @@ SharedAttention = Literal["pose_to_traj", "traj_to_pose", "none"]
 Norm = Literal["pre", "post"]
 
 
+# Config fields left out of a file's JSON at these values (the Rust core reads them as defaults).
+OPTIONAL_FIELDS: dict[str, object] = {"gains": None, "hip_derivatives": False}
+
+
 class JsonConfig:
     """JSON round trip and `replace` for the frozen config dataclasses (stored in weights files)."""
 
     def to_json(self) -> str:
         d = dataclasses.asdict(self)  # type: ignore[call-overload]
-        if d.get("gains", ()) is None:
-            del d["gains"]  # uncalibrated files keep the schema they had before gains existed
+        # Files without these keep the schema they had before the fields existed (and so their
+        # bits: the bundled default's training command still writes the committed file).
+        for key, unset in OPTIONAL_FIELDS.items():
+            if key in d and d[key] == unset:
+                del d[key]
         return json.dumps(d, sort_keys=True)
 
     @classmethod

@@ -574,7 +574,6 @@ def main(argv: list[str] | None = None) -> None:
         "bone_scale": args.bone_scale,
         "turn": args.turn,
         "swap": args.swap,
-        "pose_path_drop": args.pose_path_drop,
         "walk_minutes": args.walks,
         "walk_hold": list(opts.walk_hold),
         "walk_sources": data.walk_names,
@@ -597,6 +596,8 @@ def main(argv: list[str] | None = None) -> None:
         "val_history": history,
         "seed": args.seed,
     }
+    if args.pose_path_drop:  # recorded only when used: other recipes' files keep their bits
+        info["pose_path_drop"] = args.pose_path_drop
     export.save(model, stats, args.out, info)
     # The time is printed, not stored: the same command on the same machine writes the same file.
     print(
