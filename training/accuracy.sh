@@ -131,6 +131,15 @@ seeds runs/sel8/I1_path_drop $A --ema 0.999 --pose-path-drop 0.5 --set $TRAJ $RA
 # 1h. Round J: G1 with the hip's velocity and acceleration as inputs of the trajectory branch
 # (hip_derivatives=true).
 seeds runs/sel9/J1_hip_derivatives $A --ema 0.999 --set $TRAJ $RAMP hip_derivatives=true
+# 1i. Round K: G1 with twice the generated walks (K1) and with dropout 0.2 (K2), seed 0 first.
+K="$S --score anchored --swap 0.5 --ema 0.999"
+mkdir -p runs/sel10
+train runs/sel10/K1_walks60.safetensors $K --walks 60 --set $TRAJ $RAMP
+train runs/sel10/K2_dropout02.safetensors $K --walks 30 --set $TRAJ $RAMP dropout=0.2
+for m in K1_walks60 K2_dropout02; do
+  [ -f runs/sel10/${m}_gains.safetensors ] ||
+    python -m training.calibrate runs/sel10/$m.safetensors --gains --out runs/sel10/${m}_gains.safetensors
+done
 
 # --- 2. The bundled default: the chosen recipe on every permissive recording ------------------
 # The recipe and the calibration chosen in 1e (docs/results/selection.md, round G): R4a with
