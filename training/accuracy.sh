@@ -129,9 +129,10 @@ seeds runs/sel7/H1_swap08 $S --score anchored --walks 30 --swap 0.8 --ema 0.999 
 # (--pose-path-drop 0.5). Not adopted.
 seeds runs/sel8/I1_path_drop $A --ema 0.999 --pose-path-drop 0.5 --set $TRAJ $RAMP
 # 1h. Round J: G1 with the hip's velocity and acceleration as inputs of the trajectory branch
-# (hip_derivatives=true).
+# (hip_derivatives=true). Not adopted.
 seeds runs/sel9/J1_hip_derivatives $A --ema 0.999 --set $TRAJ $RAMP hip_derivatives=true
 # 1i. Round K: G1 with twice the generated walks (K1) and with dropout 0.2 (K2), seed 0 first.
+# Neither passed on seed 0, so neither has a second seed.
 K="$S --score anchored --swap 0.5 --ema 0.999"
 mkdir -p runs/sel10
 train runs/sel10/K1_walks60.safetensors $K --walks 60 --set $TRAJ $RAMP
