@@ -109,16 +109,16 @@ for m in E1_norm E1_norm_s1 E2_norm_pose E2_norm_pose_s1; do
     --gains --loss norm --out runs/sel5/${m}_gains_norm.safetensors
 done
 
-# Rounds G-J each train one candidate on seeds 0 and 1 (NAME, NAME_s1), gains as in 1c.
-seeds() { # seeds DIR/NAME ARGS...: skipped where the files exist
-  local f
+# Rounds G-K: a candidate is trained, then its gains fitted as in 1c; G-J on seeds 0 and 1.
+candidate() { # candidate DIR/NAME ARGS...: skipped where the files exist
   mkdir -p "$(dirname "$1")"
-  for seed in 0 1; do
-    f=$1$([ $seed = 1 ] && echo _s1 || true)
-    train $f.safetensors "${@:2}" --seed $seed
-    [ -f ${f}_gains.safetensors ] ||
-      python -m training.calibrate $f.safetensors --gains --out ${f}_gains.safetensors
-  done
+  train $1.safetensors "${@:2}"
+  [ -f ${1}_gains.safetensors ] ||
+    python -m training.calibrate $1.safetensors --gains --out ${1}_gains.safetensors
+}
+seeds() { # seeds DIR/NAME ARGS...: NAME with --seed 0, NAME_s1 with --seed 1
+  candidate $1 "${@:2}" --seed 0
+  candidate ${1}_s1 "${@:2}" --seed 1
 }
 # 1e. Round G (docs/results/selection.md): R4a with the weights' moving average (--ema 0.999).
 # Adopted: sections 2 and 4 use it.
@@ -134,13 +134,8 @@ seeds runs/sel9/J1_hip_derivatives $A --ema 0.999 --set $TRAJ $RAMP hip_derivati
 # 1i. Round K: G1 with twice the generated walks (K1) and with dropout 0.2 (K2), seed 0 first.
 # Neither passed on seed 0, so neither has a second seed.
 K="$S --score anchored --swap 0.5 --ema 0.999"
-mkdir -p runs/sel10
-train runs/sel10/K1_walks60.safetensors $K --walks 60 --set $TRAJ $RAMP
-train runs/sel10/K2_dropout02.safetensors $K --walks 30 --set $TRAJ $RAMP dropout=0.2
-for m in K1_walks60 K2_dropout02; do
-  [ -f runs/sel10/${m}_gains.safetensors ] ||
-    python -m training.calibrate runs/sel10/$m.safetensors --gains --out runs/sel10/${m}_gains.safetensors
-done
+candidate runs/sel10/K1_walks60 $K --walks 60 --set $TRAJ $RAMP
+candidate runs/sel10/K2_dropout02 $K --walks 30 --set $TRAJ $RAMP dropout=0.2
 
 # --- 2. The bundled default: the chosen recipe on every permissive recording ------------------
 # The recipe and the calibration chosen in 1e (docs/results/selection.md, round G): R4a with

@@ -62,8 +62,6 @@ impl Scratch {
     }
 }
 
-/// Fixed sinusoids, computed in f64 and rounded to f32 like `positional_encoding`:
-/// angle = alpha p / beta^(2 floor(i/2) / dim); sin on even channels, cos on odd.
 /// Each sample's `n_in` hip positions `traj (b * n_in, 3)` -> `out (b * n_in, 9)`: position,
 /// velocity and acceleration per frame, backward differences, the first frames (which have none)
 /// repeating the first that has; the same f32 subtractions as `training/model.py::hip_nodes`.
@@ -76,23 +74,25 @@ pub fn hip_nodes(traj: &[f32], n_in: usize, out: &mut [f32]) {
         .chunks_exact(n_in * 3)
         .zip(out.chunks_exact_mut(n_in * 9))
     {
-        let vel = |t: usize| -> [f32; 3] {
-            let t = t.max(1);
-            std::array::from_fn(|c| x[t * 3 + c] - x[(t - 1) * 3 + c])
-        };
         for t in 0..n_in {
-            let (v, t2) = (vel(t), t.max(2));
-            let (v2, v1) = (vel(t2), vel(t2 - 1));
-            let row = &mut y[t * 9..(t + 1) * 9];
-            row[..3].copy_from_slice(&x[t * 3..(t + 1) * 3]);
-            row[3..6].copy_from_slice(&v);
+            let v = t.max(1);
             for c in 0..3 {
-                row[6 + c] = v2[c] - v1[c];
+                y[t * 9 + c] = x[t * 3 + c];
+                y[t * 9 + 3 + c] = x[v * 3 + c] - x[(v - 1) * 3 + c];
+            }
+        }
+        // The velocities are written: each acceleration is the difference of two of them.
+        for t in 0..n_in {
+            let a = t.max(2);
+            for c in 0..3 {
+                y[t * 9 + 6 + c] = y[a * 9 + 3 + c] - y[(a - 1) * 9 + 3 + c];
             }
         }
     }
 }
 
+/// Fixed sinusoids, computed in f64 and rounded to f32 like `positional_encoding`:
+/// angle = alpha p / beta^(2 floor(i/2) / dim); sin on even channels, cos on odd.
 pub fn positional_encoding(length: usize, dim: usize, alpha: f64, beta: f64) -> Vec<f32> {
     let mut pe = Vec::with_capacity(length * dim);
     for p in 0..length {
@@ -416,7 +416,26 @@ impl Network {
 
 #[cfg(test)]
 mod tests {
-    use super::positional_encoding;
+    use super::{hip_nodes, positional_encoding};
+
+    #[test]
+    fn hip_nodes_are_backward_differences() {
+        // x = t^2 on every axis of two samples (the second offset by 10): velocity 2t - 1,
+        // acceleration 2; the first frames repeat the first that has one.
+        let traj: Vec<f32> = (0..2)
+            .flat_map(|s| (0..5).flat_map(move |t| [(t * t + 10 * s) as f32; 3]))
+            .collect();
+        let mut out = vec![f32::NAN; 2 * 5 * 9];
+        hip_nodes(&traj, 5, &mut out);
+        for (s, sample) in out.chunks_exact(45).enumerate() {
+            for (t, row) in sample.chunks_exact(9).enumerate() {
+                let vel = (2 * t.max(1) - 1) as f32;
+                assert_eq!(row[..3], [(t * t + 10 * s) as f32; 3]);
+                assert_eq!(row[3..6], [vel; 3]);
+                assert_eq!(row[6..], [2.0; 3]);
+            }
+        }
+    }
 
     #[test]
     fn positional_encoding_values() {
