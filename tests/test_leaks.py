@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from stpotr import data as sd
-from training import dataset, frame, train
+from training import dataset, frame, validation
 from training.frame import FrameConfig, compute_stats
 
 NAMES = list(sd.REGISTRY)
@@ -85,7 +85,7 @@ def test_selection_validation_has_new_bodies_and_steady_walks(fake_recordings: N
     for name in ("new bodies", "new bodies, steady walks"):
         assert sources(groups[name][0]) and sources(groups[name][0]) <= set(dataset.NEW_BODIES)
     # The score's groups are those with enough windows to choose by.
-    assert train.MIN_SCORED_WINDOWS >= 100
+    assert validation.MIN_SCORED_WINDOWS >= 100
 
 
 def test_calibration_picks_the_scale_by_the_score_it_was_trained_with(
@@ -105,10 +105,11 @@ def test_calibration_picks_the_scale_by_the_score_it_was_trained_with(
     assert info["score"] == "anchored" and cal["validation"] == "selection"
     i = list(cal["grid"]).index(cal["pose_residual_scale"])
     assert cal["scores"][i] == min(cal["scores"]) == info["val_score"]
-    assert info["val_score"] == pytest.approx(train.combine(info["val_parts"], "anchored"), rel=1e-12)
+    assert info["val_score"] == pytest.approx(validation.combine(info["val_parts"], "anchored"), rel=1e-12)
     # The stored score is the calibrated model's own (the blend of the two ends is exact to rounding).
     model, stats, _ = export.load(out)
-    again, _ = train.validate(model, stats, train.val_groups(dataset.load("selection")), "cpu", "anchored")
+    groups = validation.val_groups(dataset.load("selection"))
+    again, _ = validation.validate(model, stats, groups, "cpu", "anchored")
     assert again == pytest.approx(info["val_score"], rel=1e-5)
 
 
@@ -129,11 +130,11 @@ def test_gain_calibration_scores_cross_fitted_and_the_core_predicts_the_same(
     cal = info["calibration"]
     assert cal["validation"] == "selection" and cal["smooth"] in calibrate.SMOOTH_GRID
     assert info["val_score"] == min(cal["smooth_scores"].values())
-    assert info["val_score"] == pytest.approx(train.combine(info["val_parts"], "anchored"), rel=1e-12)
+    assert info["val_score"] == pytest.approx(validation.combine(info["val_parts"], "anchored"), rel=1e-12)
     # The fitted score is the file's own: the affine combination of the terms is exact to rounding.
     model, stats, _ = export.load(out)
-    groups = train.val_groups(dataset.load("selection"))
-    again, _ = train.validate(model, stats, groups, "cpu", "anchored")
+    groups = validation.val_groups(dataset.load("selection"))
+    again, _ = validation.validate(model, stats, groups, "cpu", "anchored")
     assert again == pytest.approx(cal["fitted_score"], rel=1e-5)
     # The Rust core applies the same gains.
     x = next(iter(groups.values())).x[:8]
@@ -187,7 +188,7 @@ def test_gain_fit_recovers_gains_that_made_the_targets(smooth: float) -> None:
 def test_norm_gain_fit_is_not_pulled_by_a_few_windows_no_gains_explain() -> None:
     """A tenth of the windows (a sudden stop, say) far off what the gains make: least squares
     bends the gains towards them, the norm fit (`--loss norm`) stays near the gains of the rest."""
-    from training import calibrate, train
+    from training import calibrate
 
     rng = np.random.default_rng(1)
     n, b = 20, 200
@@ -195,7 +196,7 @@ def test_norm_gain_fit_is_not_pulled_by_a_few_windows_no_gains_explain() -> None
     y = calibrate.combine_terms(terms, truth) + rng.normal(0, 0.01, (b, n, 17, 3))
     far = rng.permutation(b)[: b // 10]
     y[far] += 3.0 * (terms["hip_last"][far] - terms[None][far]) + 2.0 * terms["pose_residual"][far]
-    groups = {"g": train.ValGroup(np.zeros((b, 5, 17, 3)), y, 1.0, 1.0)}
+    groups = {"g": validation.ValGroup(np.zeros((b, 5, 17, 3)), y, 1.0, 1.0)}
     rows = [("g", np.ones(b, dtype=bool))]
     err = {}
     for loss in calibrate.LOSSES:

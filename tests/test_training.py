@@ -11,7 +11,7 @@ import pytest
 from safetensors.numpy import load_file
 
 import stpotr
-from training import train
+from training import augmentation, train, validation
 from training.model import ABLATIONS, CONFIGS
 from training.train import lr_at
 
@@ -190,13 +190,13 @@ def test_augmentation_noises_the_past_only_and_rescales_past_and_future_alike() 
     x = random_history(8, 2)
     y = random_history(8, 3)[:, :4]
     bones = lambda a: np.linalg.norm(a[..., 1:, :] - a[..., list(PARENTS[1:]), :], axis=-1)  # noqa: E731
-    xs, ys = train.augment(x, y, np.random.default_rng(0), noise=0.0, bone_scale=0.15)
+    xs, ys = augmentation.augment(x, y, np.random.default_rng(0), noise=0.0, bone_scale=0.15)
     rx, ry = bones(xs) / bones(x), bones(ys) / bones(y)
     np.testing.assert_allclose(rx[:, :1], ry[:, :1])  # one person per window
     assert np.ptp(rx[:, 0], axis=0).max() > 0.01  # not all bones alike: parts scale on their own
     assert rx.min() >= 0.85**2 - 1e-9 and rx.max() <= 1.15**2 + 1e-9
     np.testing.assert_array_equal(xs[:, :, 0], x[:, :, 0])  # the hip stays
-    xn, yn = train.augment(x, y, np.random.default_rng(0), noise=0.02, bone_scale=0.0)
+    xn, yn = augmentation.augment(x, y, np.random.default_rng(0), noise=0.02, bone_scale=0.0)
     np.testing.assert_array_equal(yn, y)
     assert 0.015 < np.std(xn - x) < 0.025
 
@@ -281,13 +281,13 @@ def test_anchored_score_weighs_the_start_and_only_it() -> None:
     t = np.arange(25, dtype=np.float64) / stpotr.skeleton.RATE
     walk = pose + np.stack([t, 0 * t, 0 * t], -1)[None, :, None, :]
     x, y = np.repeat(walk[:, :5], 300, 0), np.repeat(walk[:, 5:], 300, 0)
-    g = train.ValGroup(x, y, 1.0, 1.0, (0.1, 0.1), (0.1, 0.1))
+    g = validation.ValGroup(x, y, 1.0, 1.0, (0.1, 0.1), (0.1, 0.1))
     late = y.copy()
     late[:, :5, :, 0] += 0.05 * np.linspace(1, 0, 5)[:, None]  # the body off at the start, on by 0.5 s
-    exact = {"g": train.group_ratios(y, g)}
-    off = {"g": train.group_ratios(late, g)}
-    assert train.combine(off, "fde") == pytest.approx(train.combine(exact, "fde"), abs=1e-12)
-    assert train.combine(off, "anchored") > train.combine(exact, "anchored")
+    exact = {"g": validation.group_ratios(y, g)}
+    off = {"g": validation.group_ratios(late, g)}
+    assert validation.combine(off, "fde") == pytest.approx(validation.combine(exact, "fde"), abs=1e-12)
+    assert validation.combine(off, "anchored") > validation.combine(exact, "anchored")
     assert off["g"]["anchor_ratio"] == pytest.approx(np.mean([0.05 / 0.1, 0.0, 0.0, 0.0]))
 
 

@@ -14,7 +14,7 @@ import numpy as np
 import torch
 
 from stpotr import metrics
-from training import dataset, export, reference, train
+from training import dataset, export, reference, validation
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -24,13 +24,13 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
     model, stats, _ = export.load(args.weights)
-    # The start the anchored score weighs (train.ANCHOR_S).
-    hips = " | ".join(f"hip {t:g} s (cm)" for t in train.ANCHOR_S)
-    poses = " | ".join(f"pose {t:g} s" for t in train.ANCHOR_S)
+    # The start the anchored score weighs (validation.ANCHOR_S).
+    hips = " | ".join(f"hip {t:g} s (cm)" for t in validation.ANCHOR_S)
+    poses = " | ".join(f"pose {t:g} s" for t in validation.ANCHOR_S)
     print(f"| group | method | {hips} | {poses} |")
-    print("|---" * (2 + 2 * len(train.ANCHOR_S)) + "|")
-    for name, g in train.val_groups(dataset.load(args.data)).items():
-        if len(g.x) < train.MIN_SCORED_WINDOWS:
+    print("|---" * (2 + 2 * len(validation.ANCHOR_S)) + "|")
+    for name, g in validation.val_groups(dataset.load(args.data)).items():
+        if len(g.x) < validation.MIN_SCORED_WINDOWS:
             continue
         n = g.y.shape[1]
         chunks = [reference.predict_world(model, stats, g.x[i : i + 2048]) for i in range(0, len(g.x), 2048)]
@@ -42,7 +42,7 @@ def main(argv: list[str] | None = None) -> int:
         }
         for method, r in metrics.score(preds, g.y).items():
             t, p = r["per_frame"]["trajectory"], r["per_frame"]["pose"]
-            ks = train.anchor_frames(n)
+            ks = validation.anchor_frames(n)
             cells = " | ".join([f"{100 * t[k]:.1f}" for k in ks] + [f"{p[k]:.3f}" for k in ks])
             print(f"| {name} ({len(g.x)}) | {method} | {cells} |")
     return 0

@@ -8,7 +8,7 @@ A network trained on a few bodies is over-confident about a new one: the pose mo
 only part of its word. The config field `pose_residual_scale` s shrinks it towards the held pose
 at inference (s = 0: zero velocity's pose); training never sees it. Without `--scale`, s is
 the value in `GRID` that minimises the validation score the model was trained with
-(`train.combine` over the validation groups of `--data`, default `selection`). The chosen value,
+(`validation.combine` over the validation groups of `--data`, default `selection`). The chosen value,
 the curve and the uncalibrated score are stored in the file's `training` metadata, whose
 `val_score` / `val_parts` become the calibrated model's.
 
@@ -37,16 +37,16 @@ import numpy as np
 import torch
 
 from stpotr import metrics
-from training import dataset, export, frame, reference, train
+from training import dataset, export, frame, reference, validation
 
 GRID = tuple(i / 20 for i in range(21))
 
 
 def curve(path: Path, data: str = "selection", score: str = "fde") -> tuple[list[float], list[dict]]:
-    """For each s of GRID: the validation score of protocol `data` (`train.combine`, the score the
+    """For each s of GRID: the validation score of protocol `data` (`validation.combine`, the score the
     model was trained with) and its parts."""
     model, stats, _ = export.load(path)
-    groups = train.val_groups(dataset.load(data))
+    groups = validation.val_groups(dataset.load(data))
     ends = {}
     for name, g in groups.items():
         pair = []
@@ -58,8 +58,8 @@ def curve(path: Path, data: str = "selection", score: str = "fde") -> tuple[list
     scores, parts = [], []
     for s in GRID:
         # The pose part is affine in s (the hip does not depend on it): blend the two ends.
-        p = {n: train.group_ratios(a + s * (b - a), groups[n]) for n, (a, b) in ends.items()}
-        scores.append(train.combine(p, score))
+        p = {n: validation.group_ratios(a + s * (b - a), groups[n]) for n, (a, b) in ends.items()}
+        scores.append(validation.combine(p, score))
         parts.append(p)
     return scores, parts
 
@@ -199,7 +199,7 @@ def norm_weights(pred: np.ndarray, y: np.ndarray) -> dict[str, np.ndarray]:
 
 def fit_rows(
     terms: dict[str, Terms],
-    groups: dict[str, train.ValGroup],
+    groups: dict[str, validation.ValGroup],
     rows: list[tuple[str, np.ndarray]],
     smooth: float,
     parts: Parts,
@@ -225,7 +225,7 @@ def fit_rows(
 
 def fit(
     terms: dict[str, Terms],
-    groups: dict[str, train.ValGroup],
+    groups: dict[str, validation.ValGroup],
     parts: Parts,
     score: str,
     loss: str = "squared",
@@ -233,7 +233,7 @@ def fit(
     """Gains by `fit_rows` on the validation groups (those the score counts), the smoothness
     chosen on the cross-fitted score: each half of every group predicted with gains fitted on the
     other half. Returns the gains fitted on all of it and the report."""
-    scored = [n for n, g in groups.items() if len(g.x) >= train.MIN_SCORED_WINDOWS] or list(groups)
+    scored = [n for n, g in groups.items() if len(g.x) >= validation.MIN_SCORED_WINDOWS] or list(groups)
     halves = {n: np.arange(len(g.x)) < len(g.x) // 2 for n, g in groups.items()}
     curve = []
     for smooth in SMOOTH_GRID:
@@ -247,21 +247,21 @@ def fit(
             for h in (True, False):  # each half predicted by the other half's gains
                 rows = halves[n] == h
                 pred[rows] = combine_terms(terms[n], fold[not h], rows)
-            cross[n] = train.group_ratios(pred, g)
-        curve.append((train.combine(cross, score), smooth, cross))
+            cross[n] = validation.group_ratios(pred, g)
+        curve.append((validation.combine(cross, score), smooth, cross))
         print(f"smooth {smooth}: cross-fitted score {curve[-1][0]:.4f}", file=sys.stderr)
     best, smooth, cross = min(curve, key=lambda c: c[0])
     # Both halves' equations, each weighed on its own, as the folds were.
     both = [(n, halves[n] == h) for h in (True, False) for n in scored]
     full = fit_rows(terms, groups, both, smooth, parts, loss)
-    fitted = {n: train.group_ratios(combine_terms(terms[n], full), g) for n, g in groups.items()}
+    fitted = {n: validation.group_ratios(combine_terms(terms[n], full), g) for n, g in groups.items()}
     report = {
         "val_score": best,
         "val_parts": cross,
         "smooth": smooth,
         "smooth_scores": {str(c[1]): c[0] for c in curve},
         "loss": loss,
-        "fitted_score": train.combine(fitted, score),
+        "fitted_score": validation.combine(fitted, score),
     }
     return full, report
 
@@ -270,7 +270,7 @@ def fit_gains(path: Path, data: str, score: str, loss: str = "squared") -> tuple
     """The model's gains (`fit`) on the validation groups of `data` and their report; and the
     velocity blend baseline's, fitted the same way on the same windows."""
     model, stats, _ = export.load(path)
-    groups = train.val_groups(dataset.load(data))
+    groups = validation.val_groups(dataset.load(data))
     terms = {n: model_terms(model, stats, g.x) for n, g in groups.items()}
     gains, report = fit(terms, groups, MODEL_PARTS, score, loss)
     n_out = model.cfg.n_out

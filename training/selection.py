@@ -80,14 +80,14 @@ def rescore(paths: list[Path]) -> dict[str, dict]:
     """Each file's exported model scored on today's `selection` validation (PyTorch reference)."""
     import torch
 
-    from training import dataset, export, train
+    from training import dataset, export, validation
 
     torch.set_num_threads(1)
-    groups = train.val_groups(dataset.load("selection"))
+    groups = validation.val_groups(dataset.load("selection"))
     out = {}
     for p in paths:
         model, stats, _ = export.load(p)
-        score, parts = train.validate(model, stats, groups, "cpu")
+        score, parts = validation.validate(model, stats, groups, "cpu")
         out[p.stem] = {"val_score": score, "val_parts": parts}
         print(f"{p.stem}: {score:.4f}", file=sys.stderr)
     return out

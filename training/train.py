@@ -7,9 +7,11 @@
 AdamW, a linear warm-up stepped every optimisation step (the released code stepped it once per
 50 epochs: SPEC defect 3), cosine decay, gradient-norm clipping, deep supervision (the loss is
 the mean over every decoder layer's output), seeded, resumable from `<run>/last.pt`.
-Augmentation: mirroring and `--speeds` (in the dataset), `--noise` (Gaussian noise on the observed
-frames only, the paper's model of a robot's pose estimator) and `--bone-scale` (random body
-proportions per window, for past and future alike).
+Augmentation: mirroring and `--speeds` (in the dataset), and per batch (`training/augmentation.py`)
+`--swap` (another window's body on this one's path), `--turn` (the body turned away from its path),
+`--bone-scale` (random body proportions per window, for past and future alike) and `--noise`
+(Gaussian noise on the observed frames only, the paper's model of a robot's pose estimator).
+The checkpoint is chosen by `training/validation.py`'s score.
 Under torchrun every process draws the same global batch of step s and takes its share of it;
 DDP averages the gradients, so the run matches a single process up to BatchNorm statistics.
 """
@@ -34,10 +36,7 @@ from torch.optim import swa_utils
 from tqdm import tqdm
 
 import stpotr
-from stpotr import metrics
-from stpotr.data import BONE_GROUPS, scale_bones
-from stpotr.skeleton import RATE
-from training import baselines, dataset, export, frame
+from training import augmentation, baselines, dataset, export, frame, validation
 from training.model import ABLATIONS, CONFIGS, STPOTR
 from training.model import Config as STPOTRConfig
 
@@ -59,69 +58,6 @@ def to_model_frame(
     py, ty = frame.targets(y, prep, stats)
     f = lambda a: torch.from_numpy(a).float().to(device)  # noqa: E731
     return Batch(f(px), f(tx), f(py), f(ty))
-
-
-def swap_styles(
-    x: np.ndarray, y: np.ndarray, rng: np.random.Generator, share: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """For `share` of the windows, the body (hip-relative joints, past and future) of another
-    window carried along this window's own hip path, turned to this window's heading: how fast a
-    person goes must not be read from whose body it is."""
-    pick = np.flatnonzero(rng.random(len(x)) < share)
-    if len(pick) == 0:
-        return x, y
-    donor = rng.integers(0, len(x), len(pick))
-    joints = np.concatenate([x, y], axis=1)
-    _, cs = frame.transform(x, True)
-    # rotation from the donor's heading to the window's: R(a - b) as cos/sin of the difference
-    c = cs[pick, 0] * cs[donor, 0] + cs[pick, 1] * cs[donor, 1]
-    s = cs[pick, 1] * cs[donor, 0] - cs[pick, 0] * cs[donor, 1]
-    rel = joints[donor] - joints[donor][:, :, :1]
-    c, s = c[:, None, None], s[:, None, None]
-    turned = np.stack([c * rel[..., 0] - s * rel[..., 1], s * rel[..., 0] + c * rel[..., 1], rel[..., 2]], -1)
-    out = joints.copy()
-    out[pick] = turned + joints[pick][:, :, :1]
-    m = x.shape[1]
-    return out[:, :m], out[:, m:]
-
-
-def augment(
-    x: np.ndarray,
-    y: np.ndarray,
-    rng: np.random.Generator,
-    noise: float,
-    bone_scale: float,
-    turn: float = 0.0,
-    swap: float = 0.0,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Another window's body on this one's path (`swap`: the fraction of windows), random body
-    proportions (one draw per window, past and future alike: the same person), the body turned
-    away from its path (`turn`: the fraction of windows), and pose-estimator noise on the observed
-    frames only (the future is the truth the robot wants)."""
-    if swap > 0:
-        x, y = swap_styles(x, y, rng, swap)
-    if turn > 0:
-        # People side-step, back up and walk crabwise; most of our recordings walk where they face.
-        # Turning every frame's body about its own hip by one random yaw keeps the hip path and the
-        # pose in the body's frame, and only changes which way the body faces along the path.
-        joints = np.concatenate([x, y], axis=1)
-        yaw = np.where(rng.random(len(x)) < turn, rng.uniform(-np.pi, np.pi, len(x)), 0.0)
-        c, s = np.cos(yaw)[:, None, None], np.sin(yaw)[:, None, None]
-        rel = joints - joints[:, :, :1]
-        turned = np.stack(
-            [c * rel[..., 0] - s * rel[..., 1], s * rel[..., 0] + c * rel[..., 1], rel[..., 2]], -1
-        )
-        joints = turned + joints[:, :, :1]
-        x, y = joints[:, : x.shape[1]], joints[:, x.shape[1] :]
-    if bone_scale > 0:
-        b = len(x)
-        scale = rng.uniform(1 - bone_scale, 1 + bone_scale, (b, 1, 1)) * np.ones((1, 1, 17))
-        for group in ("legs", "torso"):  # and non-uniformly: long legs, short torso, ...
-            scale[..., list(BONE_GROUPS[group])] *= rng.uniform(1 - bone_scale, 1 + bone_scale, (b, 1, 1))
-        x, y = scale_bones(x, scale), scale_bones(y, scale)
-    if noise > 0:
-        x = x + rng.normal(0.0, noise, x.shape)
-    return x, y
 
 
 def error_m(
@@ -167,106 +103,6 @@ def loss_fn(
             for p, t in zip(pose_out, traj_out, strict=True)
         ]
     return torch.stack(layers).mean()
-
-
-# A validation group with fewer windows is reported but not scored (too noisy to choose by).
-MIN_SCORED_WINDOWS = 200
-# `--score anchored` also weighs how the prediction starts: the hip and pose errors this many
-# seconds ahead, each over the best simple baseline's there.
-ANCHOR_S = (0.1, 0.5)
-SCORES = ("fde", "anchored")
-
-
-@dataclass
-class ValGroup:
-    """Validation windows of one group and the numbers of the baselines on them."""
-
-    x: np.ndarray
-    y: np.ndarray
-    best_traj_fde: float  # the best of zero, constant and fitted velocity
-    zero_pose_ade: float
-    # At each ANCHOR_S: the best baseline's hip and pose (48-norm) error.
-    best_traj_at: tuple[float, ...] = ()
-    best_pose_at: tuple[float, ...] = ()
-
-
-def anchor_frames(n_out: int) -> list[int]:
-    return [k for k in (round(t * RATE) - 1 for t in ANCHOR_S) if k < n_out]
-
-
-def val_groups(data: dataset.Data) -> dict[str, ValGroup]:
-    out = {}
-    for name, (x, y) in data.val_groups().items():
-        n = y.shape[1]
-        base = [
-            metrics.mean_per_frame(f(x, n), y)
-            for f in (metrics.zero_velocity, metrics.constant_velocity, metrics.fitted_velocity)
-        ]
-        ks = anchor_frames(n)
-        out[name] = ValGroup(
-            x,
-            y,
-            min(float(b["trajectory"][-1]) for b in base),
-            float(base[0]["pose"].mean()),
-            tuple(min(float(b["trajectory"][k]) for b in base) for k in ks),
-            tuple(min(float(b["pose"][k]) for b in base) for k in ks),
-        )
-    return out
-
-
-def group_ratios(pred: np.ndarray, g: ValGroup) -> dict[str, float]:
-    """One group's errors and ratios to the baselines (`validate`, `training/calibrate.py`)."""
-    pf = metrics.mean_per_frame(pred, g.y)
-    traj, pose = pf["trajectory"], pf["pose"]
-    ks = anchor_frames(g.y.shape[1])
-    anchor = [traj[k] / b for k, b in zip(ks, g.best_traj_at, strict=True)]
-    anchor += [pose[k] / b for k, b in zip(ks, g.best_pose_at, strict=True)]
-    return {
-        "trajectory_fde": float(traj[-1]),
-        "pose_ade": float(pose.mean()),
-        "trajectory_fde_ratio": float(traj[-1] / g.best_traj_fde),
-        "pose_ade_ratio": float(pose.mean() / g.zero_pose_ade),
-        # The mean over ANCHOR_S of the hip's and the pose's error over the best baseline's.
-        "anchor_ratio": float(np.mean(anchor)) if anchor else float("nan"),
-        "windows": len(g.x),
-    }
-
-
-def combine(parts: dict[str, dict[str, float]], score: str = "fde") -> float:
-    """The selection score from the groups' ratios: per group the 2 s hip ratio and the pose ADE
-    ratio (`fde`), plus the anchor ratio (`anchored`), averaged over the groups of at least
-    MIN_SCORED_WINDOWS windows, or all if none is that big (below 1: better than the baselines)."""
-    keys = ["trajectory_fde_ratio", "pose_ade_ratio"] + (["anchor_ratio"] if score == "anchored" else [])
-    scored = [q for q in parts.values() if q["windows"] >= MIN_SCORED_WINDOWS] or list(parts.values())
-    return float(np.mean([q[k] for q in scored for k in keys]))
-
-
-@torch.no_grad()
-def validate(
-    model: nn.Module,
-    stats: frame.Stats,
-    groups: dict[str, ValGroup],
-    device: str,
-    score: str = "fde",
-) -> tuple[float, dict[str, dict[str, float]]]:
-    """The selection score (`combine`) and its parts (`group_ratios`), in the world frame."""
-    model.eval()
-    fc = frame.FrameConfig.of(model.cfg)
-    parts: dict[str, dict[str, float]] = {}
-    for name, g in groups.items():
-        preds = []
-        for i in range(0, len(g.x), 2048):
-            prep, px, tx = frame.prepare(g.x[i : i + 2048], fc, stats, g.y.shape[1])
-            f = lambda a: torch.from_numpy(a).float().to(device)  # noqa: E731
-            pose_out, traj_out = model(f(px), f(tx))
-            preds.append(
-                frame.finish(
-                    pose_out[-1].double().cpu().numpy(), traj_out[-1].double().cpu().numpy(), prep, stats
-                )
-            )
-        parts[name] = group_ratios(np.concatenate(preds), g)
-    model.train()
-    return combine(parts, score), parts
 
 
 def lr_at(step: int, base: float, warmup: int, total: int) -> float:
@@ -381,7 +217,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument(
         "--score",
         default="fde",
-        choices=SCORES,
+        choices=validation.SCORES,
         help="checkpoint choice: 2 s hip and pose ADE ratios (fde), plus how the start fits (anchored)",
     )
     ap.add_argument("--loss", default="mse", choices=LOSSES, help="see loss_fn")
@@ -447,7 +283,7 @@ def main(argv: list[str] | None = None) -> None:
     # Fine-tuning keeps the statistics the weights were trained with (the network's units).
     stats = init[1] if init else frame.compute_stats(data.train_x, data.train_y, fc)
     device = f"cuda:{torch.cuda.current_device()}" if torch.cuda.is_available() else "cpu"
-    groups = val_groups(data)
+    groups = validation.val_groups(data)
     if lead:
         print(
             f"train windows {len(data.train_x)}, val windows {len(data.val_x)}; "
@@ -514,7 +350,7 @@ def main(argv: list[str] | None = None) -> None:
             else np.searchsorted(cdf, rng.random(args.batch) * cdf[-1])
         )
         idx = np.minimum(idx, n - 1)
-        x, y = augment(
+        x, y = augmentation.augment(
             data.train_x[idx], data.train_y[idx], rng, args.noise, args.bone_scale, args.turn, args.swap
         )
         b = to_model_frame(x[rank::world], y[rank::world], stats, fc, device)
@@ -534,7 +370,7 @@ def main(argv: list[str] | None = None) -> None:
         step += 1
         bar.update(1)
         if lead and (step % args.eval_every == 0 or step == stop_at):
-            v, parts = validate(scored, stats, groups, device, args.score)
+            v, parts = validation.validate(scored, stats, groups, device, args.score)
             history.append({"step": step, "loss": float(loss.item()), "val": v})
             if v < best:
                 best, best_step, best_parts = v, step, parts
