@@ -92,10 +92,12 @@ pub struct Config {
 /// ```text
 /// pose_k = last + pose_residual_k (output_k - last) + pose_prior_k v_pose
 /// hip_k = hip_residual_k output_k + hip_prior_k v_hip + hip_last_k v_last
+///         [+ hip_vertical_k v_vertical]
 /// ```
 ///
 /// `v_pose` / `v_hip`: the least-squares velocities over `pose_prior_frames` / `prior_frames`
-/// observed frames; `v_last`: the hip's over the last observed interval (ground plane for both).
+/// observed frames; `v_last`: the hip's over the last observed interval (ground plane for both);
+/// `v_vertical`: that interval's vertical part (an optional row).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Gains {
@@ -109,6 +111,9 @@ pub struct Gains {
     pub hip_prior: Vec<f64>,
     /// Of the hip's last-interval velocity (constant velocity's).
     pub hip_last: Vec<f64>,
+    /// Of the vertical part of that velocity; absent in files fitted without it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hip_vertical: Option<Vec<f64>>,
 }
 
 /// A gain beyond this is refused: a velocity weighed by more than a few times the frames it
@@ -116,15 +121,17 @@ pub struct Gains {
 pub const MAX_GAIN: f64 = 1e3;
 
 impl Gains {
-    /// The rows with their names, in the file's order.
-    pub fn rows(&self) -> [(&'static str, &[f64]); 5] {
-        [
-            ("pose_residual", &self.pose_residual),
+    /// The rows with their names, in the file's order (the optional one where present).
+    pub fn rows(&self) -> Vec<(&'static str, &[f64])> {
+        let mut rows = vec![
+            ("pose_residual", self.pose_residual.as_slice()),
             ("pose_prior", &self.pose_prior),
             ("hip_residual", &self.hip_residual),
             ("hip_prior", &self.hip_prior),
             ("hip_last", &self.hip_last),
-        ]
+        ];
+        rows.extend(self.hip_vertical.as_deref().map(|r| ("hip_vertical", r)));
+        rows
     }
 }
 
@@ -391,6 +398,30 @@ mod tests {
         );
         let err = Config::from_json(&text).unwrap_err().to_string();
         assert!(err.contains("prior_frames is 1"), "{err}");
+    }
+
+    #[test]
+    fn the_vertical_gains_row_is_optional_and_checked() {
+        let row = vec!["1.5"; 20].join(", ");
+        let plain = Config::from_json(&SMALL.replace("\"name\"", &gains_json(20, &row))).unwrap();
+        assert!(plain.gains.as_ref().unwrap().hip_vertical.is_none());
+        assert!(!plain.to_json().contains("hip_vertical"));
+        let with = |v: &str| {
+            let g = gains_json(20, &row).replace(
+                "\"hip_last\"",
+                &format!("\"hip_vertical\": [{v}], \"hip_last\""),
+            );
+            SMALL.replace("\"name\"", &g)
+        };
+        let cfg = Config::from_json(&with(&vec!["0.25"; 20].join(", "))).unwrap();
+        let gains = cfg.gains.as_ref().unwrap();
+        assert_eq!(gains.hip_vertical.as_deref().map(|r| r[7]), Some(0.25));
+        assert_eq!(gains.rows().len(), 6);
+        assert_eq!(Config::from_json(&cfg.to_json()).unwrap(), cfg);
+        let err = Config::from_json(&with(&vec!["0.25"; 19].join(", ")))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("gains.hip_vertical has 19 values"), "{err}");
     }
 
     #[test]

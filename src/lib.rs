@@ -98,6 +98,7 @@ fn frame_gains(cfg: &Config) -> Gains {
         hip_residual: ramp(1.0),
         hip_prior: prior(cfg.traj_prior_decay),
         hip_last: Vec::new(),
+        hip_vertical: None,
     }
 }
 
@@ -486,6 +487,7 @@ impl Model {
                 pose_v: [0.0; N_POSE],
                 traj_v: [0.0; 3],
                 last_v: [0.0; 3],
+                vertical_v: [0.0; 3],
                 last_pose: [0.0; N_POSE],
             };
             if let (true, Some(lengths)) = (self.config.canonical_bones, &s.bone_lengths) {
@@ -502,8 +504,9 @@ impl Model {
                 frame::slope(traj, self.config.prior_frames, &mut prep.traj_v);
                 prep.traj_v[2] = 0.0; // the ground plane only (training/frame.py)
             }
-            if !self.gains.hip_last.is_empty() {
+            if !self.gains.hip_last.is_empty() || self.gains.hip_vertical.is_some() {
                 frame::slope(traj, 2, &mut prep.last_v);
+                prep.vertical_v[2] = prep.last_v[2];
                 prep.last_v[2] = 0.0;
             }
             frame::normalise(pose, &s.pose_mean, &s.pose_std);
@@ -548,6 +551,9 @@ impl Model {
             add_velocity(pose, &self.gains.pose_prior, &prep.pose_v);
             add_velocity(traj, &self.gains.hip_prior, &prep.traj_v);
             add_velocity(traj, &self.gains.hip_last, &prep.last_v);
+            if let Some(g) = &self.gains.hip_vertical {
+                add_velocity(traj, g, &prep.vertical_v);
+            }
             if let Some(f) = &prep.factors {
                 frame::scale_pose(pose, f, true);
             }
@@ -569,6 +575,8 @@ struct Prepared {
     traj_v: [f64; 3],
     /// The hip's ground velocity over the last observed interval (calibrated gains only).
     last_v: [f64; 3],
+    /// That interval's vertical velocity (`[0, 0, v_z]`; gains with a `hip_vertical` row only).
+    vertical_v: [f64; 3],
     /// The last observed pose, model frame (bones scaled): the base of the residual ramp.
     last_pose: [f64; N_POSE],
 }

@@ -205,11 +205,42 @@ def test_norm_gain_fit_is_not_pulled_by_a_few_windows_no_gains_explain() -> None
     assert err["norm"] < 0.05 < err["squared"], err
 
 
+@pytest.mark.parametrize("vertical", [False, True])
+def test_the_vertical_gains_row_carries_the_last_intervals_vertical_velocity(vertical: bool) -> None:
+    """Gains weighing only the last interval's velocity, (k + 1) at frame k, move the hip as
+    constant velocity does on the ground plane; its vertical motion only with the `hip_vertical`
+    row (the other hip terms leave it out)."""
+    from stpotr import metrics
+    from training.model import SMALL
+    from training.reference import random_history, random_stats
+
+    n = 20
+    history = random_history(3, 4)
+    history[:, :, :, 2] += 0.03 * np.arange(history.shape[1])[None, :, None]  # the hip rises
+    k1, zero = tuple(np.arange(1.0, n + 1)), (0.0,) * n
+    gains = frame.Gains(zero, zero, zero, zero, k1, k1 if vertical else None)
+    cfg = SMALL.replace(gains=gains, prior_frames=2, pose_prior_frames=2)
+    stats = random_stats(4)
+    prep, px, tx = frame.prepare(history, frame.FrameConfig.of(cfg), stats, n)
+    out = frame.finish(np.zeros((3, n, 48)), np.zeros((3, n, 3)), prep, stats)
+    cv = metrics.constant_velocity(history, n)[:, :, 0]
+    np.testing.assert_allclose(out[:, :, 0, :2], cv[..., :2], atol=1e-9)
+    held = np.broadcast_to(history[:, -1:, 0, 2], cv[..., 2].shape)
+    np.testing.assert_allclose(out[:, :, 0, 2], cv[..., 2] if vertical else held, atol=1e-9)
+    assert np.abs(cv[..., 2] - held).max() > 0.5  # the two differ
+    # An unset row stays out of the file's config; a set one is written and read back.
+    text = cfg.to_json()
+    assert ("hip_vertical" in text) == vertical
+    assert type(cfg).from_json(text).gains == gains
+
+
 def test_gains_are_checked() -> None:
     with pytest.raises(ValueError, match="one value per output frame"):
         frame.Gains((1.0,) * 20, (1.0,) * 20, (1.0,) * 20, (1.0,) * 20, (1.0,) * 19)
     with pytest.raises(ValueError, match="finite"):
         frame.Gains((np.nan,) * 2, (1.0,) * 2, (1.0,) * 2, (1.0,) * 2, (1.0,) * 2)
+    with pytest.raises(ValueError, match="one value per output frame"):
+        frame.Gains(*([(1.0,) * 20] * 5), hip_vertical=(1.0,) * 19)
     from training.model import SMALL
 
     with pytest.raises(ValueError, match="gains need 20 frames"):

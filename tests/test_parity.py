@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -9,16 +10,21 @@ import pytest
 
 import stpotr
 from training import export
-from training.make_fixtures import FRAME_GAINS, FRAME_PRIORS
+from training.make_fixtures import FRAME_GAINS, FRAME_PRIORS, GAINS
 from training.model import ABLATIONS, CONFIGS
 from training.reference import predict_world, random_history, random_model, random_stats
 
 # The model frame's options: the canonical frame off; canonical bones with both velocity priors;
-# the same with calibrated per-frame gains; the trajectory branch reading the hip's derivatives.
+# the same with calibrated per-frame gains, and with their optional vertical row; the trajectory
+# branch reading the hip's derivatives.
 FRAME_CASES: dict[str, dict[str, object]] = {
     "canonical_off": {"canonical_frame": False},
     "frame_priors": FRAME_PRIORS,
     "frame_gains": FRAME_GAINS,
+    "vertical_gains": {
+        **FRAME_GAINS,
+        "gains": dataclasses.replace(GAINS, hip_vertical=tuple(1.2 - 0.05 * np.arange(20.0))),
+    },
     "hip_derivatives": {"hip_derivatives": True},
 }
 CASES = [(c, a) for c in ("small", "paper") for a in ABLATIONS] + [("small", k) for k in FRAME_CASES]

@@ -136,40 +136,49 @@ seeds runs/sel9/J1_hip_derivatives $A --ema 0.999 --set $TRAJ $RAMP hip_derivati
 K="$S --score anchored --swap 0.5 --ema 0.999"
 candidate runs/sel10/K1_walks60 $K --walks 60 --set $TRAJ $RAMP
 candidate runs/sel10/K2_dropout02 $K --walks 30 --set $TRAJ $RAMP dropout=0.2
+# 1j. Round L: G1's networks with gains that also weigh the hip's vertical velocity over the last
+# interval (--vertical). Adopted: the recipe's calibration from here on is `--gains --vertical`.
+mkdir -p runs/sel11
+for s in "" _s1; do
+  [ -f runs/sel11/L1_vertical$s.safetensors ] || python -m training.calibrate runs/sel6/G1_ema$s.safetensors \
+    --gains --vertical --out runs/sel11/L1_vertical$s.safetensors
+done
 
 # --- 2. The bundled default: the chosen recipe on every permissive recording ------------------
-# The recipe and the calibration chosen in 1e (docs/results/selection.md, round G): R4a with
-# --ema 0.999, with the gains fitted on its selection twin's validation (the default trains on
-# those people too). The same command on this machine writes the committed file bit for bit (one
+# The recipe chosen in 1e and the calibration chosen in 1j (docs/results/selection.md, rounds G
+# and L): R4a with --ema 0.999, with the gains (--vertical) fitted on its selection twin's
+# validation (the default trains on those people too). The same command on this machine writes the committed file bit for bit (one
 # thread; another CPU may differ in the last bits of PyTorch's float arithmetic).
 R4A="--config small --steps 4000 --speeds 0.6,0.8,1.0,1.25 --bone-scale 0.15 --turn 0.5 --threads 1 \
   --score anchored --walks 30 --swap 0.5"
 RECIPE="$R4A --ema 0.999 --set $TRAJ $RAMP"
-B=runs/bundled_g
-mkdir -p $B
+B=runs/bundled_g # the networks (round G's recipe)
+L=runs/bundled_l # with round L's gains: the bundled default and the MLP beside it
+mkdir -p $B $L
 train $B/small_raw.safetensors --data permissive $RECIPE
-[ -f $B/small.safetensors ] || python -m training.calibrate $B/small_raw.safetensors \
-  --gains-from runs/sel6/G1_ema_gains.safetensors --out $B/small.safetensors
-cmp $B/small.safetensors python/stpotr/weights/small.safetensors &&
+[ -f $L/small.safetensors ] || python -m training.calibrate $B/small_raw.safetensors \
+  --gains-from runs/sel11/L1_vertical.safetensors --out $L/small.safetensors
+cmp $L/small.safetensors python/stpotr/weights/small.safetensors &&
   echo "the bundled default is this run's file, bit for bit" ||
-  echo "$B/small.safetensors differs from the bundled default (another machine or code)"
+  echo "$L/small.safetensors differs from the bundled default (another machine or code)"
 # The plain MLP with the same data, recipe and calibration (its gains from its own selection twin).
 train runs/sel6/M4a_mlp_ema.safetensors $A --model mlp --ema 0.999 --set $TRAJ $RAMP
-[ -f runs/sel6/M4a_mlp_ema_gains.safetensors ] || python -m training.calibrate \
-  runs/sel6/M4a_mlp_ema.safetensors --gains --out runs/sel6/M4a_mlp_ema_gains.safetensors
+[ -f runs/sel11/M4a_mlp_ema_vertical.safetensors ] || python -m training.calibrate \
+  runs/sel6/M4a_mlp_ema.safetensors --gains --vertical --out runs/sel11/M4a_mlp_ema_vertical.safetensors
 train $B/mlp_raw.safetensors --data permissive ${RECIPE/--config small/--model mlp}
-[ -f $B/mlp.safetensors ] || python -m training.calibrate $B/mlp_raw.safetensors \
-  --gains-from runs/sel6/M4a_mlp_ema_gains.safetensors --out $B/mlp.safetensors
+[ -f $L/mlp.safetensors ] || python -m training.calibrate $B/mlp_raw.safetensors \
+  --gains-from runs/sel11/M4a_mlp_ema_vertical.safetensors --out $L/mlp.safetensors
 
 # --- 3. Cross-dataset (LAFAN1, never seen) and the held-out permissive takes ------------------
 $E --protocol cross_dataset --skeletons stpotr --model stpotr=bundled \
-  --model "mlp=$B/mlp.safetensors" --noise-study --bone-study
-$E --protocol permissive --skeletons stpotr --model stpotr=bundled --model "mlp=$B/mlp.safetensors"
+  --model "mlp=$L/mlp.safetensors" --noise-study --bone-study
+$E --protocol permissive --skeletons stpotr --model stpotr=bundled --model "mlp=$L/mlp.safetensors"
 
 # --- 4. LAFAN1 in-domain: the chosen recipe with LAFAN1 `test` in training, and the user's path ----
 T=runs/lafan1 # round D's and the earlier recipe's files
-G=runs/lafan1_g # the chosen recipe's (round G), the tables' rows
-mkdir -p $T $G
+G=runs/lafan1_g # the chosen recipe's networks (round G)
+GL=runs/lafan1_l # with round L's calibration (--gains --vertical): the tables' rows
+mkdir -p $T $G $GL
 IN="--data lafan1_in_domain ${RECIPE#--config small}"
 train $G/small_r4a.safetensors --config small $IN
 train $G/mlp_r4a.safetensors --model mlp $IN
@@ -179,6 +188,10 @@ train $T/mlp_r4a.safetensors --model mlp $R4A_IN
 for f in $G/small_r4a $G/mlp_r4a $T/small_r4a $T/mlp_r4a; do
   [ -f ${f}_gains.safetensors ] || python -m training.calibrate $f.safetensors \
     --data lafan1_in_domain --gains --out ${f}_gains.safetensors
+done
+for f in small_r4a mlp_r4a; do
+  [ -f $GL/${f}_gains.safetensors ] || python -m training.calibrate $G/$f.safetensors \
+    --data lafan1_in_domain --gains --vertical --out $GL/${f}_gains.safetensors
 done
 # Round D (docs/results/selection.md): two in-domain recipes, LAFAN1 `test` sampled 4x, at 4000 and
 # 8000 steps; compared with R4a on this protocol's validation (gains' cross-fitted score), not kept.
@@ -193,19 +206,19 @@ python -m training.selection runs/lafan1/small_r4a_gains.safetensors runs/dom/*_
   runs/lafan1/mlp_r4a_gains.safetensors >runs/dom/selection_table.md
 # Fine-tuning the bundled default on one's own recordings (here LAFAN1 `test`, as a user would).
 LAFAN_TEST="${STPOTR_DATA:-$HOME/.cache/stpotr}/bvhtools-1.6.0/testBvhFiles/test.bvh"
-train $G/bundled_finetuned.safetensors --data "user:$LAFAN_TEST" --init bundled --steps 1500 \
+train $GL/bundled_finetuned.safetensors --data "user:$LAFAN_TEST" --init bundled --steps 1500 \
   --warmup 100 --lr 2e-4 --threads 1 --walks 0 --swap 0.5 --turn 0.5
 # Round F (docs/results/selection.md): the gains refitted on the user's validation, after the
-# fine-tune (the documented path) and on the untrained default.
-[ -f $G/bundled_finetuned_gains.safetensors ] || python -m training.calibrate \
-  $G/bundled_finetuned.safetensors --gains --data "user:$LAFAN_TEST" --out $G/bundled_finetuned_gains.safetensors
-[ -f $G/bundled_gains_user.safetensors ] || python -m training.calibrate python/stpotr/weights/small.safetensors \
-  --gains --data "user:$LAFAN_TEST" --out $G/bundled_gains_user.safetensors
+# fine-tune (the documented path) and on the untrained default; round L's terms.
+[ -f $GL/bundled_finetuned_gains.safetensors ] || python -m training.calibrate $GL/bundled_finetuned.safetensors \
+  --gains --vertical --data "user:$LAFAN_TEST" --out $GL/bundled_finetuned_gains.safetensors
+[ -f $GL/bundled_gains_user.safetensors ] || python -m training.calibrate python/stpotr/weights/small.safetensors \
+  --gains --vertical --data "user:$LAFAN_TEST" --out $GL/bundled_gains_user.safetensors
 $E --protocol lafan1_in_domain --skeletons stpotr \
-  --model "stpotr=$G/small_r4a_gains.safetensors" --model "mlp=$G/mlp_r4a_gains.safetensors" \
-  --model "stpotr fine-tuned from the bundled default=$G/bundled_finetuned.safetensors" \
-  --model "stpotr fine-tuned, gains refitted on its validation=$G/bundled_finetuned_gains.safetensors" \
-  --model "stpotr bundled, gains refitted on the user's validation=$G/bundled_gains_user.safetensors" \
+  --model "stpotr=$GL/small_r4a_gains.safetensors" --model "mlp=$GL/mlp_r4a_gains.safetensors" \
+  --model "stpotr fine-tuned from the bundled default=$GL/bundled_finetuned.safetensors" \
+  --model "stpotr fine-tuned, gains refitted on its validation=$GL/bundled_finetuned_gains.safetensors" \
+  --model "stpotr bundled, gains refitted on the user's validation=$GL/bundled_gains_user.safetensors" \
   --model "stpotr bundled (never saw LAFAN1)=bundled"
 
 if [ -n "${STPOTR_H36M:-}" ]; then

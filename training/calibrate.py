@@ -67,11 +67,16 @@ def curve(path: Path, data: str = "selection", score: str = "fde") -> tuple[list
 # The smoothness penalty's grid (`solve`), chosen by the cross-fitted score.
 SMOOTH_GRID = (0.0, 0.1, 1.0, 10.0, 100.0, 1000.0)
 TERMS = ("pose_residual", "pose_prior", "hip_residual", "hip_prior", "hip_last")
+# The optional sixth term (`--vertical`): the hip's vertical velocity over the last interval (the
+# velocity blend's optional term has the same name).
+VERTICAL = metrics.BLEND_VERTICAL
 # Which terms move the hip-relative pose and which the hip (every joint with it): the model's,
 # and the velocity blend baseline's (`stpotr.metrics.velocity_blend`).
 Parts = dict[str, tuple[str, ...]]
 MODEL_PARTS: Parts = {"pose": TERMS[:2], "hip": TERMS[2:]}
+VERTICAL_PARTS: Parts = {"pose": TERMS[:2], "hip": (*TERMS[2:], VERTICAL)}
 BLEND_PARTS: Parts = {"pose": metrics.BLEND_TERMS[:2], "hip": metrics.BLEND_TERMS[2:]}
+BLEND_VERTICAL_PARTS: Parts = {"pose": BLEND_PARTS["pose"], "hip": (*BLEND_PARTS["hip"], VERTICAL)}
 Terms = dict[str | None, np.ndarray]  # each term alone (None: the held last frame), (B, N, 17, 3)
 
 
@@ -81,25 +86,26 @@ def unit_gains(n_out: int, term: str | None, names: tuple[str, ...] = TERMS) -> 
 
 
 @torch.no_grad()
-def model_terms(model: torch.nn.Module, stats: frame.Stats, x: np.ndarray) -> Terms:
-    """World predictions (B, N, 17, 3) with each term alone (`unit_gains`); the prediction is affine
-    in the gains, so any gains' prediction is held + sum_t g_t (alone_t - held)."""
+def model_terms(
+    model: torch.nn.Module, stats: frame.Stats, x: np.ndarray, names: tuple[str, ...] = TERMS
+) -> Terms:
+    """World predictions (B, N, 17, 3) with each term of `names` alone (`unit_gains`); the
+    prediction is affine in the gains, so any gains' prediction is held + sum_t g_t (alone_t - held)."""
     n_out = model.cfg.n_out
     fc = dataclasses.replace(frame.FrameConfig.of(model.cfg), gains=frame.Gains(**unit_gains(n_out, None)))
-    out: dict[str | None, list[np.ndarray]] = {t: [] for t in (None, *TERMS)}
+    out: dict[str | None, list[np.ndarray]] = {t: [] for t in (None, *names)}
     for i in range(0, len(x), 2048):
         prep, px, tx = frame.prepare(x[i : i + 2048], fc, stats, n_out)
         pose_out, traj_out = model(torch.from_numpy(px).float(), torch.from_numpy(tx).float())
         po, to = pose_out[-1].double().numpy(), traj_out[-1].double().numpy()
         for t in out:
-            prep.gains = frame.Gains(**unit_gains(n_out, t))
+            prep.gains = frame.Gains(**unit_gains(n_out, t, names))
             out[t].append(frame.finish(po, to, prep, stats))
     return {t: np.concatenate(v) for t, v in out.items()}
 
 
-def blend_terms(x: np.ndarray, n_out: int) -> Terms:
+def blend_terms(x: np.ndarray, n_out: int, names: tuple[str, ...] = metrics.BLEND_TERMS) -> Terms:
     """The velocity blend's terms alone, as `model_terms`."""
-    names = metrics.BLEND_TERMS
     out: Terms = {None: metrics.zero_velocity(x, n_out)}
     out.update({t: metrics.velocity_blend(x, n_out, **unit_gains(n_out, t, names)) for t in names})
     return out
@@ -266,16 +272,24 @@ def fit(
     return full, report
 
 
-def fit_gains(path: Path, data: str, score: str, loss: str = "squared") -> tuple[frame.Gains, dict, dict]:
-    """The model's gains (`fit`) on the validation groups of `data` and their report; and the
-    velocity blend baseline's, fitted the same way on the same windows."""
+def fit_gains(
+    path: Path, data: str, score: str, loss: str = "squared", vertical: bool = False
+) -> tuple[frame.Gains, dict, dict]:
+    """The model's gains (`fit`; with `vertical`, the sixth term too) on the validation groups of
+    `data` and their report; and the velocity blend baseline's, fitted the same way on the same
+    windows."""
     model, stats, _ = export.load(path)
     groups = validation.val_groups(dataset.load(data))
-    terms = {n: model_terms(model, stats, g.x) for n, g in groups.items()}
-    gains, report = fit(terms, groups, MODEL_PARTS, score, loss)
+    parts = VERTICAL_PARTS if vertical else MODEL_PARTS
+    names = (*parts["pose"], *parts["hip"])
+    terms = {n: model_terms(model, stats, g.x, names) for n, g in groups.items()}
+    gains, report = fit(terms, groups, parts, score, loss)
     n_out = model.cfg.n_out
+    # The strongest simple baseline gets the same terms as the model's gains.
+    blend_parts = BLEND_VERTICAL_PARTS if vertical else BLEND_PARTS
+    blend_names = (*blend_parts["pose"], *blend_parts["hip"])
     blend, blend_report = fit(
-        {n: blend_terms(g.x, n_out) for n, g in groups.items()}, groups, BLEND_PARTS, score, loss
+        {n: blend_terms(g.x, n_out, blend_names) for n, g in groups.items()}, groups, blend_parts, score, loss
     )
     baseline = {"gains": {k: [float(v) for v in g] for k, g in blend.items()}, "validation": data}
     baseline.update({k: blend_report[k] for k in ("val_score", "smooth", "fitted_score", "loss")})
@@ -291,6 +305,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--gains", action="store_true", help="fit per-frame gains instead of s")
     ap.add_argument("--gains-from", type=Path, default=None, help="copy the gains of this file")
     ap.add_argument("--loss", choices=LOSSES, default="squared", help="what --gains minimises")
+    ap.add_argument(
+        "--vertical", action="store_true", help="--gains: also weigh the hip's last vertical velocity"
+    )
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
     model, stats, meta = export.load(args.weights)
@@ -306,7 +323,7 @@ def main(argv: list[str] | None = None) -> int:
                 info["velocity_blend"] = source_info["velocity_blend"]
         else:
             gains, report, info["velocity_blend"] = fit_gains(
-                args.weights, args.data, info.get("score", "fde"), args.loss
+                args.weights, args.data, info.get("score", "fde"), args.loss, args.vertical
             )
             how = "least squares" if args.loss == "squared" else "error norms (reweighted least squares)"
             cal = {"gains": f"{how} per output frame", "validation": args.data}
@@ -317,7 +334,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"gains: cross-fitted score {report['val_score']:.4f}, fitted {report['fitted_score']:.4f}",
                 file=sys.stderr,
             )
-        info["calibration"] = {**cal, **dataclasses.asdict(gains)}
+        info["calibration"] = {**cal, **gains.as_dict()}
         calibrated = type(model)(model.cfg.replace(gains=gains, pose_residual_scale=1.0))
         calibrated.load_state_dict(model.state_dict())
         export.save(calibrated.eval(), stats, args.out, info)

@@ -37,6 +37,11 @@ over the last observed interval (constant velocity's) as a third term of the hip
 
     pose_k = last + pose_residual_k (denormalise(output_k) - last) + pose_prior_k v_pose
     hip_k = hip_residual_k denormalise(output_k) + hip_prior_k v_hip + hip_last_k v_last
+            [+ hip_vertical_k v_vertical]
+
+Both velocities of the hip lie on the ground plane; the optional `hip_vertical` row weighs the
+vertical part of the last interval's velocity, which constant velocity carries and which does
+extrapolate for the first frames.
 """
 
 from __future__ import annotations
@@ -122,15 +127,26 @@ class Gains:
     hip_residual: tuple[float, ...]
     hip_prior: tuple[float, ...]
     hip_last: tuple[float, ...]
+    # Optional (None: not weighed, and left out of files): the hip's vertical velocity over the
+    # last observed interval, which the other hip terms leave out.
+    hip_vertical: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
-        for name in self.__dataclass_fields__:
+        for name in self.rows():
             values = tuple(float(v) for v in getattr(self, name))
             if not all(np.isfinite(values)):
                 raise ValueError(f"gains.{name} must be finite")
             object.__setattr__(self, name, values)
-        if len({len(getattr(self, n)) for n in self.__dataclass_fields__}) != 1:
+        if len({len(getattr(self, n)) for n in self.rows()}) != 1:
             raise ValueError("every gains row needs one value per output frame")
+
+    def rows(self) -> list[str]:
+        """The names of the rows this file weighs (an unset optional row is not one)."""
+        return [n for n in self.__dataclass_fields__ if getattr(self, n) is not None]
+
+    def as_dict(self) -> dict[str, list[float]]:
+        """The rows as stored in a file's config (unset optional rows left out)."""
+        return {n: list(getattr(self, n)) for n in self.rows()}
 
     def __len__(self) -> int:
         return len(self.pose_residual)
@@ -239,7 +255,8 @@ class Prepared:
     ramp: np.ndarray | None  # (N,) the residual's scale per output frame; None: 1 everywhere
     pose_scale: float = 1.0  # the calibrated shrinkage of the pose residual (inference only)
     gains: Gains | None = None  # per-frame gains (inference only) and the velocities they weigh
-    velocities: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # v_pose, v_hip, v_last
+    # v_pose, v_hip, v_last (ground plane) and v_vertical (the last interval's vertical part)
+    velocities: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
 
 
 def ramp(frames: int, n_out: int) -> np.ndarray | None:
@@ -266,9 +283,12 @@ def prepare(
     if fc.gains is not None:
         if len(fc.gains) != n_out:
             raise ValueError(f"gains have {len(fc.gains)} frames, the model predicts {n_out}")
-        velocities = (slope(pose, fc.pose_prior_frames), slope(traj, fc.prior_frames), slope(traj, 2))
-        for v in velocities[1:]:
+        v_hip, v_last = slope(traj, fc.prior_frames), slope(traj, 2)
+        v_vertical = np.zeros_like(v_last)
+        v_vertical[:, 2] = v_last[:, 2]
+        for v in (v_hip, v_last):
             v[:, 2] = 0.0  # the ground plane only, as the prior's
+        velocities = (slope(pose, fc.pose_prior_frames), v_hip, v_last, v_vertical)
     prep = Prepared(
         origin,
         cs,
@@ -303,11 +323,13 @@ def finish(pose: np.ndarray, traj: np.ndarray, prep: Prepared, stats: Stats) -> 
     """Normalised network output (B, N, 48), (B, N, 3) -> world joints (B, N, 17, 3)."""
     p, t = denormalise(pose, traj, stats)
     if prep.gains is not None and prep.velocities is not None:
-        g, (v_pose, v_hip, v_last) = prep.gains, prep.velocities
+        g, (v_pose, v_hip, v_last, v_vertical) = prep.gains, prep.velocities
         p = prep.last_pose + g.column("pose_residual") * (p - prep.last_pose)
         p = p + g.column("pose_prior") * v_pose[:, None]
         t = g.column("hip_residual") * t + g.column("hip_prior") * v_hip[:, None]
         t = t + g.column("hip_last") * v_last[:, None]
+        if g.hip_vertical is not None:
+            t = t + g.column("hip_vertical") * v_vertical[:, None]
     else:
         if prep.ramp is not None or prep.pose_scale != 1.0:
             r = (np.ones(pose.shape[1]) if prep.ramp is None else prep.ramp)[None, :, None]

@@ -49,6 +49,9 @@ class JsonConfig:
         for key, unset in OPTIONAL_FIELDS.items():
             if key in d and d[key] == unset:
                 del d[key]
+        gains = getattr(self, "gains", None)
+        if gains is not None:
+            d["gains"] = gains.as_dict()
         return json.dumps(d, sort_keys=True)
 
     @classmethod

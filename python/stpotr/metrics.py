@@ -88,27 +88,38 @@ def damped_velocity(
 DAMPED = "damped velocity (fitted)"
 BLEND = "velocity blend (fitted)"
 BLEND_TERMS = ("pose_last", "pose_fit", "hip_last", "hip_fit")
+# An optional fifth term: the vertical part of the hip's last-interval velocity (the others move
+# the hip on the ground plane only).
+BLEND_VERTICAL = "hip_vertical"
 
 
 def velocity_blend(history: np.ndarray, n_out: int, **gains: Any) -> np.ndarray:
     """The last observed frame moved on by per-output-frame weighted velocities (`BLEND_TERMS`,
     each (n_out,) frames of velocity): the hip-relative pose's and the hip's (ground plane), each
     over the last observed interval (`*_last`, constant velocity's) and by least squares over all
-    observed frames (`*_fit`). Zero, constant and fitted velocity are special cases; the weights,
-    fitted on validation data like the model's own gains (`training/calibrate.py`), make it the
-    strongest linear extrapolation of the history."""
-    if set(gains) != set(BLEND_TERMS):
-        raise ValueError(f"velocity_blend needs the gains {BLEND_TERMS}, got {sorted(gains)}")
+    observed frames (`*_fit`), and optionally (`hip_vertical`) the hip's vertical velocity over the
+    last interval. Zero, constant and fitted velocity are special cases; the weights, fitted on
+    validation data like the model's own gains (`training/calibrate.py`), make it the strongest
+    linear extrapolation of the history."""
+    names = tuple(BLEND_TERMS) + ((BLEND_VERTICAL,) if BLEND_VERTICAL in gains else ())
+    if set(gains) != set(names):
+        raise ValueError(
+            f"velocity_blend needs the gains {BLEND_TERMS} (and optionally {BLEND_VERTICAL!r}), "
+            f"got {sorted(gains)}"
+        )
     out = np.repeat(history[..., -1:, :, :], n_out, axis=-3)
     velocity = {"last": slope(history, 2), "fit": slope(history, history.shape[-3])}
-    for name in BLEND_TERMS:
+    for name in names:
         g = np.asarray(gains[name], dtype=np.float64)
         if g.shape != (n_out,):
             raise ValueError(f"gains {name!r} must have {n_out} values, got shape {g.shape}")
-        v = velocity[name.split("_")[1]][..., None, :, :]
+        v = velocity["last" if name == BLEND_VERTICAL else name.split("_")[1]][..., None, :, :]
         if name.startswith("hip"):
             step = np.repeat(v[..., :1, :], v.shape[-2], axis=-2)  # every joint moves with the hip
-            step[..., 2] = 0.0
+            if name == BLEND_VERTICAL:
+                step[..., :2] = 0.0
+            else:
+                step[..., 2] = 0.0
         else:
             step = v - v[..., :1, :]
         out = out + g.reshape(-1, 1, 1) * step
