@@ -158,7 +158,7 @@ def test_config_round_trips_through_rust(random_small: Path) -> None:
     assert type(cfg).from_json(cfg.to_json()) == cfg
     fixture = Path(__file__).parent / "fixtures" / "frame_gains.safetensors"
     rust = json.loads(stpotr.Predictor.load(fixture)._model.config_json)["gains"]
-    assert rust == {k: list(v) for k, v in dataclasses.asdict(GAINS).items()}
+    assert rust == GAINS.as_dict()
 
 
 def test_baselines_train_export_and_stay_out_of_the_rust_core(tmp_path: Path) -> None:
