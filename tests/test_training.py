@@ -133,6 +133,24 @@ def test_warmup_really_warms_up() -> None:
     assert lrs[-1] < 0.1 * 1e-3
 
 
+def test_saving_a_model_twice_writes_the_same_bytes(tmp_path: Path) -> None:
+    """The safetensors writer orders the metadata as a hash map iterates (from run to run
+    differently); `export.save` sorts the header, so a rerun of a command writes the same file."""
+    from training import export
+    from training.model import SMALL
+    from training.reference import random_model, random_stats
+
+    model, stats = random_model(SMALL, 0), random_stats(0)
+    info = {"command": "python -m training.train ...", "val_score": 0.9}
+    files = [export.save(model, stats, tmp_path / f"{i}.safetensors", info) for i in range(4)]
+    assert len({f.read_bytes() for f in files}) == 1
+    data = files[0].read_bytes()
+    n = int.from_bytes(data[:8], "little")
+    header = json.loads(data[8 : 8 + n])
+    assert list(header["__metadata__"]) == sorted(header["__metadata__"]) and (8 + n) % 8 == 0
+    assert stpotr.Predictor.load(files[0]).metadata["training"] == json.dumps(info, sort_keys=True)
+
+
 def test_config_round_trips_through_rust(random_small: Path) -> None:
     from training.model import SMALL
 

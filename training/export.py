@@ -14,7 +14,8 @@ from pathlib import Path
 from typing import Any
 
 from safetensors import safe_open
-from safetensors.torch import load_file, save_file
+from safetensors.torch import load_file
+from safetensors.torch import save as to_bytes
 from torch import nn
 
 from training import baselines
@@ -36,8 +37,19 @@ def save(model: nn.Module, stats: Stats, path: str | Path, training: dict[str, A
         "stats": json.dumps(stats.to_dict()),
         "training": json.dumps(training or {}, sort_keys=True),
     }
-    save_file(export_state(model), str(path), metadata=metadata)
+    path.write_bytes(canonical(to_bytes(export_state(model), metadata=metadata)))
     return path
+
+
+def canonical(data: bytes) -> bytes:
+    """The same safetensors file with its JSON header's keys sorted. The writer orders the metadata
+    as a hash map iterates, which changes from run to run, so two saves of one model would differ
+    in their bytes; this way the same model and metadata always make the same file."""
+    n = int.from_bytes(data[:8], "little")
+    header = json.loads(data[8 : 8 + n])
+    text = json.dumps(header, sort_keys=True, separators=(",", ":"), ensure_ascii=False).encode()
+    text += b" " * (-len(text) % 8)  # the data that follows stays 8-byte aligned, as the writer keeps it
+    return len(text).to_bytes(8, "little") + text + data[8 + n :]
 
 
 def load(path: str | Path) -> tuple[nn.Module, Stats, dict[str, str]]:
