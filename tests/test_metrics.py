@@ -96,3 +96,19 @@ def test_velocity_blend_holds_the_simple_baselines_as_special_cases() -> None:
         metrics.velocity_blend(x, n, pose_last=steps)
     with pytest.raises(ValueError, match="must have 20 values"):
         metrics.velocity_blend(x, n, **{**zero, "hip_fit": steps[:3]})
+
+
+def test_the_blends_vertical_term_carries_the_hips_last_vertical_velocity() -> None:
+    """With the optional `hip_vertical` term at (k + 1) beside `hip_last`, the blend's hip is
+    constant velocity's in all three axes (without it, the hip's height is held)."""
+    rng = np.random.default_rng(4)
+    x = rng.normal(0, 0.3, (6, 5, 17, 3))
+    n = 20
+    steps = np.arange(1.0, n + 1)
+    cv = {**{t: np.zeros(n) for t in metrics.BLEND_TERMS}, "pose_last": steps, "hip_last": steps}
+    with_vertical = metrics.velocity_blend(x, n, **cv, hip_vertical=steps)
+    np.testing.assert_allclose(with_vertical, metrics.constant_velocity(x, n), atol=1e-12)
+    ground = metrics.velocity_blend(x, n, **cv)
+    np.testing.assert_allclose(ground[:, :, 0, 2], np.broadcast_to(x[:, -1:, 0, 2], (6, n)), atol=1e-12)
+    with pytest.raises(ValueError, match="must have 20 values"):
+        metrics.velocity_blend(x, n, **cv, hip_vertical=steps[:3])

@@ -74,9 +74,18 @@ VERTICAL = metrics.BLEND_VERTICAL
 # and the velocity blend baseline's (`stpotr.metrics.velocity_blend`).
 Parts = dict[str, tuple[str, ...]]
 MODEL_PARTS: Parts = {"pose": TERMS[:2], "hip": TERMS[2:]}
-VERTICAL_PARTS: Parts = {"pose": TERMS[:2], "hip": (*TERMS[2:], VERTICAL)}
 BLEND_PARTS: Parts = {"pose": metrics.BLEND_TERMS[:2], "hip": metrics.BLEND_TERMS[2:]}
-BLEND_VERTICAL_PARTS: Parts = {"pose": BLEND_PARTS["pose"], "hip": (*BLEND_PARTS["hip"], VERTICAL)}
+
+
+def with_vertical(parts: Parts) -> Parts:
+    """`parts` with the hip's vertical term (`--vertical`) after its other hip terms."""
+    return {"pose": parts["pose"], "hip": (*parts["hip"], VERTICAL)}
+
+
+def names_of(parts: Parts) -> tuple[str, ...]:
+    return (*parts["pose"], *parts["hip"])
+
+
 Terms = dict[str | None, np.ndarray]  # each term alone (None: the held last frame), (B, N, 17, 3)
 
 
@@ -280,17 +289,13 @@ def fit_gains(
     windows."""
     model, stats, _ = export.load(path)
     groups = validation.val_groups(dataset.load(data))
-    parts = VERTICAL_PARTS if vertical else MODEL_PARTS
-    names = (*parts["pose"], *parts["hip"])
-    terms = {n: model_terms(model, stats, g.x, names) for n, g in groups.items()}
+    # The strongest simple baseline gets the same terms as the model's gains.
+    parts, blend_parts = (with_vertical(p) if vertical else p for p in (MODEL_PARTS, BLEND_PARTS))
+    terms = {n: model_terms(model, stats, g.x, names_of(parts)) for n, g in groups.items()}
     gains, report = fit(terms, groups, parts, score, loss)
     n_out = model.cfg.n_out
-    # The strongest simple baseline gets the same terms as the model's gains.
-    blend_parts = BLEND_VERTICAL_PARTS if vertical else BLEND_PARTS
-    blend_names = (*blend_parts["pose"], *blend_parts["hip"])
-    blend, blend_report = fit(
-        {n: blend_terms(g.x, n_out, blend_names) for n, g in groups.items()}, groups, blend_parts, score, loss
-    )
+    blend_terms_of = {n: blend_terms(g.x, n_out, names_of(blend_parts)) for n, g in groups.items()}
+    blend, blend_report = fit(blend_terms_of, groups, blend_parts, score, loss)
     baseline = {"gains": {k: [float(v) for v in g] for k, g in blend.items()}, "validation": data}
     baseline.update({k: blend_report[k] for k in ("val_score", "smooth", "fitted_score", "loss")})
     return frame.Gains(**gains), report, baseline
