@@ -29,7 +29,8 @@ def main(argv: list[str] | None = None) -> int:
     poses = " | ".join(f"pose {t:g} s" for t in validation.ANCHOR_S)
     print(f"| group | method | {hips} | {poses} |")
     print("|---" * (2 + 2 * len(validation.ANCHOR_S)) + "|")
-    for name, g in validation.val_groups(dataset.load(args.data)).items():
+    data = dataset.load(args.data, dataset.Options(history=model.cfg.n_in))
+    for name, g in validation.val_groups(data).items():
         if len(g.x) < validation.MIN_SCORED_WINDOWS:
             continue
         n = g.y.shape[1]

@@ -42,11 +42,13 @@ from training import dataset, export, frame, reference, validation
 GRID = tuple(i / 20 for i in range(21))
 
 
-def curve(path: Path, data: str = "selection", score: str = "fde") -> tuple[list[float], list[dict]]:
+def curve(
+    path: Path, data: str = "selection", score: str = "fde", history: int | None = None
+) -> tuple[list[float], list[dict]]:
     """For each s of GRID: the validation score of protocol `data` (`validation.combine`, the score the
-    model was trained with) and its parts."""
+    model was trained with) and its parts, on windows of `history` observed frames (the model's n_in)."""
     model, stats, _ = export.load(path)
-    groups = validation.val_groups(dataset.load(data))
+    groups = validation.val_groups(load(data, history or model.cfg.n_in))
     ends = {}
     for name, g in groups.items():
         pair = []
@@ -103,6 +105,7 @@ def model_terms(
     n_out = model.cfg.n_out
     fc = dataclasses.replace(frame.FrameConfig.of(model.cfg), gains=frame.Gains(**unit_gains(n_out, None)))
     out: dict[str | None, list[np.ndarray]] = {t: [] for t in (None, *names)}
+    x = frame.observed(x, model.cfg.n_in)
     for i in range(0, len(x), 2048):
         prep, px, tx = frame.prepare(x[i : i + 2048], fc, stats, n_out)
         pose_out, traj_out = model(torch.from_numpy(px).float(), torch.from_numpy(tx).float())
@@ -281,14 +284,24 @@ def fit(
     return full, report
 
 
+def load(data: str, history: int) -> dataset.Data:
+    """The validation of protocol `data`, its windows of `history` observed frames."""
+    return dataset.load(data, dataset.Options(history=history))
+
+
 def fit_gains(
-    path: Path, data: str, score: str, loss: str = "squared", vertical: bool = False
+    path: Path,
+    data: str,
+    score: str,
+    loss: str = "squared",
+    vertical: bool = False,
+    history: int | None = None,
 ) -> tuple[frame.Gains, dict, dict]:
     """The model's gains (`fit`; with `vertical`, the sixth term too) on the validation groups of
-    `data` and their report; and the velocity blend baseline's, fitted the same way on the same
-    windows."""
+    `data` (windows of `history` observed frames, the model's n_in by default) and their report;
+    and the velocity blend baseline's, fitted the same way on the same windows."""
     model, stats, _ = export.load(path)
-    groups = validation.val_groups(dataset.load(data))
+    groups = validation.val_groups(load(data, history or model.cfg.n_in))
     # The strongest simple baseline gets the same terms as the model's gains.
     parts, blend_parts = (with_vertical(p) if vertical else p for p in (MODEL_PARTS, BLEND_PARTS))
     terms = {n: model_terms(model, stats, g.x, names_of(parts)) for n, g in groups.items()}
@@ -313,6 +326,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--vertical", action="store_true", help="--gains: also weigh the hip's last vertical velocity"
     )
+    ap.add_argument(
+        "--history",
+        type=int,
+        default=None,
+        help="observed frames per validation window (default: the model's n_in; more, to score "
+        "models of different n_in on the same windows)",
+    )
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
     model, stats, meta = export.load(args.weights)
@@ -328,10 +348,12 @@ def main(argv: list[str] | None = None) -> int:
                 info["velocity_blend"] = source_info["velocity_blend"]
         else:
             gains, report, info["velocity_blend"] = fit_gains(
-                args.weights, args.data, info.get("score", "fde"), args.loss, args.vertical
+                args.weights, args.data, info.get("score", "fde"), args.loss, args.vertical, args.history
             )
             how = "least squares" if args.loss == "squared" else "error norms (reweighted least squares)"
             cal = {"gains": f"{how} per output frame", "validation": args.data}
+            if args.history:
+                cal["history"] = args.history
             cal.update({k: report[k] for k in ("fitted_score", "smooth", "smooth_scores", "loss")})
             cal["uncalibrated"] = {"val_score": info.get("val_score"), "val_parts": info.get("val_parts")}
             info["val_score"], info["val_parts"] = report["val_score"], report["val_parts"]
@@ -346,7 +368,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"wrote {args.out}", file=sys.stderr)
         return 0
     if args.scale is None:
-        scores, parts = curve(args.weights, args.data, info.get("score", "fde"))
+        scores, parts = curve(args.weights, args.data, info.get("score", "fde"), args.history)
         i = int(np.argmin(scores))
         scale = GRID[i]
         info["calibration"] = {

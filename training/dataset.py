@@ -106,10 +106,10 @@ class Data:
         return p / p.sum()
 
 
-def windows_of(joints: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
-    """Every 10 Hz phase of a recording part, cut into (5 in, 20 out) windows with stride 1."""
+def windows_of(joints: np.ndarray, fps: float, history: int = N_IN) -> tuple[np.ndarray, np.ndarray]:
+    """Every 10 Hz phase of a recording part, cut into (`history` in, 20 out) windows, stride 1."""
     # make_windows skips sequences shorter than one window.
-    return sd.make_windows(sd.resample_phases(joints, fps, RATE), N_IN, N_OUT, stride=1)
+    return sd.make_windows(sd.resample_phases(joints, fps, RATE), history, N_OUT, stride=1)
 
 
 @dataclass(frozen=True)
@@ -121,6 +121,9 @@ class Options:
     walk_hold: tuple[float, float] = walks.HOLD  # how long each of their speeds is held, s
     seed: int = 0
     mirror: bool = True
+    # Observed frames per window: the model's n_in (train.py), or more to score models of
+    # different n_in on the same windows (each sees its own last n_in; `validation.observed`).
+    history: int = N_IN
 
 
 def build(
@@ -130,16 +133,16 @@ def build(
     data = build_from([sd.load_recording(n) for n in train], test, opts)
     if new_bodies:
         recs = [sd.load_recording(n) for n in new_bodies]
-        data.new_body_x, data.new_body_y = windows_of_recordings(recs)
+        data.new_body_x, data.new_body_y = windows_of_recordings(recs, opts.history)
         data.new_body_names = list(new_bodies)
         # Their walking, looped by gait cycle and walked on steadily along gentle curves.
         steady = walks.steady_walks(walks.sources_of(recs), STEADY_WALKS_PER_BODY, seed=0)
-        data.steady_x, data.steady_y = sd.make_windows(steady, N_IN, N_OUT, stride=1)
+        data.steady_x, data.steady_y = sd.make_windows(steady, opts.history, N_OUT, stride=1)
     return data
 
 
-def windows_of_recordings(recs: list[sd.Recording]) -> tuple[np.ndarray, np.ndarray]:
-    parts = [windows_of(r.joints, r.fps) for r in recs]
+def windows_of_recordings(recs: list[sd.Recording], history: int = N_IN) -> tuple[np.ndarray, np.ndarray]:
+    parts = [windows_of(r.joints, r.fps, history) for r in recs]
     return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
 
 
@@ -147,7 +150,7 @@ def build_from(train: list[sd.Recording], test: list[str], opts: Options = Optio
     """Windows of the training recordings; the training part is also mirrored and replayed at each
     of `opts.speeds` (0.8: 0.8x as fast), validation only as recorded. With `opts.walk_minutes`,
     synthetic walks made from the walking in the training parts alone are added to training."""
-    speeds, mirror = opts.speeds, opts.mirror
+    speeds, mirror, history = opts.speeds, opts.mirror, opts.history
     parts: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {"train": [], "val": []}
     val_names = []
     source: list[np.ndarray] = []
@@ -165,7 +168,7 @@ def build_from(train: list[sd.Recording], test: list[str], opts: Options = Optio
         train_parts.append(dataclasses.replace(rec, joints=rec.joints[:cut]))
         for split, joints in segments.items():
             if split == "val":
-                parts[split].append(windows_of(joints, rec.fps))
+                parts[split].append(windows_of(joints, rec.fps, history))
                 val_source.append(np.full(len(parts[split][-1][0]), i))
                 continue
             for speed in speeds:
@@ -173,9 +176,9 @@ def build_from(train: list[sd.Recording], test: list[str], opts: Options = Optio
                 # (skipped where that would need upsampling below 10 Hz).
                 if rec.fps * speed < RATE:
                     continue
-                parts[split].append(windows_of(joints, rec.fps * speed))
+                parts[split].append(windows_of(joints, rec.fps * speed, history))
                 if mirror:
-                    parts[split].append(windows_of(sd.mirror(joints), rec.fps * speed))
+                    parts[split].append(windows_of(sd.mirror(joints), rec.fps * speed, history))
             while len(source) < len(parts["train"]):
                 source.append(np.full(len(parts["train"][len(source)][0]), i))
 
@@ -191,9 +194,9 @@ def build_from(train: list[sd.Recording], test: list[str], opts: Options = Optio
         made = walks.synthetic_walks(srcs, opts.walk_minutes, opts.seed, opts.walk_hold)
         names.append("walks/")
         for rec in made:
-            parts["train"].append(windows_of(rec.joints, rec.fps))
+            parts["train"].append(windows_of(rec.joints, rec.fps, history))
             if mirror:
-                parts["train"].append(windows_of(sd.mirror(rec.joints), rec.fps))
+                parts["train"].append(windows_of(sd.mirror(rec.joints), rec.fps, history))
         while len(source) < len(parts["train"]):
             source.append(np.full(len(parts["train"][len(source)][0]), len(names) - 1))
     data = Data(cat("train", 0), cat("train", 1), cat("val", 0), cat("val", 1), names, val_names, test)

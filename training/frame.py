@@ -266,6 +266,14 @@ def ramp(frames: int, n_out: int) -> np.ndarray | None:
     return np.minimum(1.0, (np.arange(n_out) + 1.0) / frames)
 
 
+def observed(history: np.ndarray, n_in: int) -> np.ndarray:
+    """The last `n_in` frames of histories (B, M, 17, 3): what a model of `n_in` frames sees of
+    windows cut longer (`dataset.Options.history`), so models of different n_in share windows."""
+    if history.shape[1] < n_in:
+        raise ValueError(f"histories have {history.shape[1]} frames, the model needs {n_in}")
+    return history[:, history.shape[1] - n_in :]
+
+
 def prepare(
     history: np.ndarray, fc: FrameConfig, stats: Stats, n_out: int
 ) -> tuple[Prepared, np.ndarray, np.ndarray]:

@@ -11,9 +11,9 @@ from training.model import STPOTR, Config
 
 @torch.no_grad()
 def predict_world(model: STPOTR, stats: frame.Stats, history: np.ndarray) -> np.ndarray:
-    """World history (B, M, 17, 3) -> predicted world joints (B, N, 17, 3), float64."""
+    """World history (B, M >= n_in, 17, 3) -> predicted world joints (B, N, 17, 3), float64."""
     model.eval()
-    history = np.asarray(history, dtype=np.float64)
+    history = frame.observed(np.asarray(history, dtype=np.float64), model.cfg.n_in)
     prep, pose, traj = frame.prepare(history, frame.FrameConfig.of(model.cfg), stats, model.cfg.n_out)
     pose_out, traj_out = model(torch.from_numpy(pose).float(), torch.from_numpy(traj).float())
     return frame.finish(pose_out[-1].double().numpy(), traj_out[-1].double().numpy(), prep, stats)

@@ -264,7 +264,11 @@ def main(argv: list[str] | None = None) -> None:
     if args.pose_path_drop and getattr(cfg, "shared_attention", None) != "pose_to_traj":
         raise SystemExit("--pose-path-drop needs STPOTR's pose-to-trajectory shared attention")
     opts = dataset.Options(
-        speeds=speeds, walk_minutes=args.walks, seed=args.seed, walk_hold=(hold[0], hold[1])
+        speeds=speeds,
+        walk_minutes=args.walks,
+        seed=args.seed,
+        walk_hold=(hold[0], hold[1]),
+        history=cfg.n_in,
     )
     data = dataset.synthetic(args.seed) if args.synthetic else dataset.load(args.data, opts, args.h36m)
     if args.val_on:

@@ -103,8 +103,9 @@ def validate(
     parts: dict[str, dict[str, float]] = {}
     for name, g in groups.items():
         preds = []
-        for i in range(0, len(g.x), 2048):
-            prep, px, tx = frame.prepare(g.x[i : i + 2048], fc, stats, g.y.shape[1])
+        x = frame.observed(g.x, model.cfg.n_in)
+        for i in range(0, len(x), 2048):
+            prep, px, tx = frame.prepare(x[i : i + 2048], fc, stats, g.y.shape[1])
             f = lambda a: torch.from_numpy(a).float().to(device)  # noqa: E731
             pose_out, traj_out = model(f(px), f(tx))
             preds.append(

@@ -11,19 +11,21 @@ from typing import Any
 
 import numpy as np
 
-from .skeleton import N_OUT, RATE
+from .skeleton import N_IN, N_OUT, RATE
 
 HORIZONS_S = (0.5, 1.0, 1.5, 2.0)
 FRAME_RATE = RATE  # Hz (stpotr.skeleton)
-# The follow-ahead regime: windows whose observed hip moved at least this fast (ground plane, from
-# the first to the last observed frame).
+# The follow-ahead regime: windows whose observed hip moved at least this fast (ground plane, over
+# the last WALKING_FRAMES observed frames: one slice whatever history a model sees).
 WALKING_SPEED = 0.5  # m/s
+WALKING_FRAMES = N_IN
 
 
 def walking(history: np.ndarray, rate: float = FRAME_RATE, speed: float = WALKING_SPEED) -> np.ndarray:
-    """(B,) mask of the walking windows of histories (B, M, 17, 3)."""
-    hip = history[:, :, 0, :2]
-    seconds = (history.shape[1] - 1) / rate
+    """(B,) mask of the walking windows of histories (B, M, 17, 3), judged on their last
+    WALKING_FRAMES frames (all of them if fewer)."""
+    hip = history[:, -WALKING_FRAMES:, 0, :2]
+    seconds = (hip.shape[1] - 1) / rate
     return np.asarray(np.linalg.norm(hip[:, -1] - hip[:, 0], axis=-1) / seconds >= speed)
 
 
