@@ -177,3 +177,24 @@ def test_a_calibrated_model_says_how_in_its_source() -> None:
     copied = {"calibration": {"gains_from": "runs/sel3/R4a_gains.safetensors"}}
     assert calibrated(copied, gains) == "; per-frame gains of `R4a_gains.safetensors`"
     assert calibrated({"calibration": {"pose_residual_scale": 0.4}}, {}) == "; pose residual scale 0.4"
+
+
+def test_methods_of_different_history_share_the_longest_windows() -> None:
+    """The windows hold the longest n_in of the methods; each model reads its own last n_in, the
+    simple baselines every frame."""
+    seen: dict[str, int] = {}
+
+    def method(name: str, n_in: int | None) -> evaluate.Method:
+        def predict(x: np.ndarray) -> np.ndarray:
+            seen[name] = x.shape[1]
+            return metrics.zero_velocity(x)
+
+        return evaluate.Method(name, predict, "test", n_in=n_in)
+
+    methods = [method("five", 5), method("ten", 10), method("baseline", None)]
+    assert evaluate.history_of(methods) == 10 and evaluate.history_of(methods[2:]) == 5
+    walk = dataset.synthetic_walk(np.random.default_rng(0), 6.0)
+    x, y = evaluate.windows([sd.Recording("w", 30.0, walk, "test", "test", True)], 10)
+    assert x.shape[1] == 10
+    evaluate.score(methods, x, y)
+    assert seen == {"five": 5, "ten": 10, "baseline": 10}

@@ -70,6 +70,13 @@ def test_fitted_and_damped_baselines() -> None:
     slow[..., :2] = 0.0
     fast[..., 0] = t[:, 0, 0][None, :, None] * 0.06  # 0.6 m/s
     assert list(metrics.walking(np.concatenate([slow, fast])[:, :5])) == [False, True]
+    # ... judged on the last WALKING_FRAMES frames whatever the history: a walker who stood still
+    # before them is walking, one who stopped within them is not.
+    both = np.concatenate([slow, fast])
+    started = np.concatenate([slow[:, :5], fast[:, :5] - fast[:, :1]], axis=1)
+    stopped = np.concatenate([fast[:, :5], np.repeat(fast[:, 4:5], 5, axis=1)], axis=1)
+    assert metrics.WALKING_FRAMES == 5 and both.shape[1] >= 10
+    assert list(metrics.walking(np.concatenate([started, stopped]))) == [True, False]
 
 
 def test_velocity_blend_holds_the_simple_baselines_as_special_cases() -> None:

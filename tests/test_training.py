@@ -11,7 +11,7 @@ import pytest
 from safetensors.numpy import load_file
 
 import stpotr
-from training import augmentation, train, validation
+from training import augmentation, dataset, export, frame, reference, train, validation
 from training.model import ABLATIONS, CONFIGS
 from training.train import lr_at
 
@@ -29,11 +29,13 @@ TINY = [
 ]
 
 
-def run(tmp: Path, name: str, *extra: str) -> Path:
-    """A 30-step synthetic run in `tmp/name`; `extra` flags go before `--set` (which takes the rest)."""
+def run(tmp: Path, name: str, *extra: str, fields: tuple[str, ...] = ()) -> Path:
+    """A 30-step synthetic run in `tmp/name`; `extra` flags go before `--set` (TINY and `fields`)."""
     out = tmp / f"{name}.safetensors"
     fixed = ["--synthetic", "--out", str(out), "--run-dir", str(tmp / name), "--steps", "30", "--batch", "16"]
-    train.main([*fixed, "--warmup", "10", "--eval-every", "10", "--threads", "1", *extra, "--set", *TINY])
+    train.main(
+        [*fixed, "--warmup", "10", "--eval-every", "10", "--threads", "1", *extra, "--set", *TINY, *fields]
+    )
     return out
 
 
@@ -331,3 +333,29 @@ def test_each_loss_is_zero_at_the_targets_and_grows_as_its_name_says() -> None:
         assert loss(kind, 0, 0) == 0.0
         assert loss(kind, 2, 0) == pytest.approx(gp * loss(kind, 1, 0), rel=1e-5)
         assert loss(kind, 0, 2) == pytest.approx(gt * loss(kind, 0, 1), rel=1e-5)
+
+
+def test_a_longer_history_trains_on_its_own_windows_and_runs_in_the_rust_core(tmp_path: Path) -> None:
+    """`--set n_in=10`: the windows hold 10 observed frames, the exported model reads 10 in the
+    Rust core (and refuses 5), and its predictions are the PyTorch reference's."""
+    assert dataset.synthetic(0, 10).train_x.shape[1:] == (10, 17, 3)
+    out = run(tmp_path, "history10", fields=("n_in=10",))
+    predictor = stpotr.Predictor.load(out)
+    assert predictor.n_in == 10
+    x = dataset.synthetic(1, 10).val_x[:4]
+    model, stats, _ = export.load(out)
+    ref = reference.predict_world(model, stats, x)
+    assert np.abs(predictor.predict(x).joints - ref).max() < 1e-3
+    with pytest.raises(ValueError, match="10"):
+        predictor.predict(x[:, 5:])
+
+
+def test_a_model_sees_the_last_n_in_frames_of_a_longer_window(random_small: Path) -> None:
+    """Models of different n_in are scored on the same windows: each reads its own last n_in
+    (`frame.observed`), so a 5-frame model predicts the same from 10 frames as from their last 5."""
+    model, stats, _ = export.load(random_small)
+    x = dataset.synthetic(2, 10).val_x[:6]
+    whole, last = (reference.predict_world(model, stats, h) for h in (x, x[:, 5:]))
+    assert np.array_equal(whole, last)
+    with pytest.raises(ValueError, match="4 frames, the model needs 5"):
+        frame.observed(x[:, :4], 5)

@@ -143,6 +143,16 @@ for s in "" _s1; do
   [ -f runs/sel11/L1_vertical$s.safetensors ] || python -m training.calibrate runs/sel6/G1_ema$s.safetensors \
     --gains --vertical --out runs/sel11/L1_vertical$s.safetensors
 done
+# 1k. Round M: G1's recipe with 1 s of observed history (n_in=10), seeds 0 and 1, its gains fitted
+# as in 1j; L1 (G1's networks) recalibrated on the same 10-frame windows to compare with.
+mkdir -p runs/sel12
+for s in "" _s1; do
+  train runs/sel12/M1_history10$s.safetensors $A --ema 0.999 --set $TRAJ $RAMP n_in=10 --seed $([ -z "$s" ] && echo 0 || echo 1)
+  [ -f runs/sel12/M1_history10${s}_gains.safetensors ] || python -m training.calibrate \
+    runs/sel12/M1_history10$s.safetensors --gains --vertical --out runs/sel12/M1_history10${s}_gains.safetensors
+  [ -f runs/sel12/L1_history10$s.safetensors ] || python -m training.calibrate runs/sel6/G1_ema$s.safetensors \
+    --gains --vertical --history 10 --out runs/sel12/L1_history10$s.safetensors
+done
 
 # --- 2. The bundled default: the chosen recipe on every permissive recording ------------------
 # The recipe chosen in 1e and the calibration chosen in 1j (docs/results/selection.md, rounds G

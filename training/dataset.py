@@ -336,11 +336,11 @@ def synthetic_walk(rng: np.random.Generator, seconds: float, fps: float = 30.0) 
     return out
 
 
-def synthetic(seed: int) -> Data:
+def synthetic(seed: int, history: int = N_IN) -> Data:
     """Synthetic walkers split like real data: for the training tests (fast, no download)."""
     rng = np.random.default_rng(seed)
-    train = [windows_of(synthetic_walk(rng, 20.0), 30.0) for _ in range(3)]
-    val = [windows_of(synthetic_walk(rng, 8.0), 30.0)]
+    train = [windows_of(synthetic_walk(rng, 20.0), 30.0, history) for _ in range(3)]
+    val = [windows_of(synthetic_walk(rng, 8.0), 30.0, history)]
     tx, ty = (np.concatenate([w[i] for w in train]) for i in (0, 1))
     vx, vy = (np.concatenate([w[i] for w in val]) for i in (0, 1))
     return Data(tx, ty, vx, vy, ["synthetic/train"], ["synthetic/val"], [])

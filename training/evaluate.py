@@ -52,9 +52,15 @@ Predict = Callable[[np.ndarray], np.ndarray]
 @dataclass
 class Method:
     name: str
-    predict: Predict  # world history (B, 5, 17, 3) -> world future (B, 20, 17, 3)
+    predict: Predict  # world history (B, n_in, 17, 3) -> world future (B, 20, 17, 3)
     source: str
     pose: bool = True  # False: the method predicts no pose (its pose is the held last frame)
+    # The observed frames it reads, the last of each window's (None: the simple baselines, which
+    # read every frame the windows hold; the windows are as long as the longest n_in).
+    n_in: int | None = None
+
+    def seen(self, x: np.ndarray) -> np.ndarray:
+        return x if self.n_in is None else x[:, x.shape[1] - self.n_in :]
 
 
 def calibrated(training: dict, config: dict) -> str:
@@ -77,7 +83,12 @@ def load_method(name: str, spec: str) -> Method:
     """`spec`: `bundled`, or a .safetensors file of STPOTR (Rust core) or of a baseline (PyTorch)."""
     if spec == "bundled":
         predictor = stpotr.Predictor.load()
-        return Method(name, lambda x: predictor.predict(x).joints, f"bundled `{predictor.path.name}`")
+        return Method(
+            name,
+            lambda x: predictor.predict(x).joints,
+            f"bundled `{predictor.path.name}`",
+            n_in=predictor.n_in,
+        )
     with safe_open(spec, framework="np") as f:
         meta = f.metadata() or {}
     training = json.loads(meta.get("training", "{}"))
@@ -91,9 +102,10 @@ def load_method(name: str, spec: str) -> Method:
             lambda x: reference.predict_world(model, stats, x),  # type: ignore[arg-type]
             source,
             pose=config.get("kind") != "hip_gru",
+            n_in=model.cfg.n_in,
         )
     predictor = stpotr.Predictor.load(spec)
-    return Method(name, lambda x: predictor.predict(x).joints, source)
+    return Method(name, lambda x: predictor.predict(x).joints, source, n_in=predictor.n_in)
 
 
 def builtin_methods(
@@ -147,11 +159,17 @@ def blend_params(methods_specs: list[str]) -> tuple[dict[str, Any] | None, str]:
     return None, ""
 
 
-def windows(recordings: list[sd.Recording]) -> tuple[np.ndarray, np.ndarray]:
-    return sd.recording_windows(recordings, N_IN, N_OUT)
+def history_of(methods: list[Method]) -> int:
+    """Observed frames per window: the longest n_in of the methods (N_IN if none has one)."""
+    return max([m.n_in for m in methods if m.n_in is not None], default=N_IN)
+
+
+def windows(recordings: list[sd.Recording], history: int = N_IN) -> tuple[np.ndarray, np.ndarray]:
+    return sd.recording_windows(recordings, history, N_OUT)
 
 
 def predict_all(method: Method, x: np.ndarray, batch: int = 512) -> np.ndarray:
+    x = method.seen(x)
     return np.concatenate([method.predict(x[i : i + batch]) for i in range(0, len(x), batch)])
 
 
@@ -303,7 +321,7 @@ def plot_skeletons(method: Method, x: np.ndarray, y: np.ndarray, path: Path, cou
 
     travel = np.linalg.norm(y[:, -1, 0, :2] - x[:, -1, 0, :2], axis=-1)
     picks = np.argsort(travel)[::-1][: count * 40 : 40]  # far-travelling but not all one stretch
-    pred = method.predict(x[picks])
+    pred = method.predict(method.seen(x[picks]))
     fig, axes = plt.subplots(len(picks), 1, figsize=(11, 2.6 * len(picks)), squeeze=False)
     frames = [round(h * metrics.FRAME_RATE) - 1 for h in metrics.HORIZONS_S]
     for ax, k, p in zip(axes[:, 0], picks, pred, strict=True):
@@ -380,15 +398,17 @@ def main(argv: list[str] | None = None) -> int:
         f"Made by `{payload['command']}`.",
         "",
         *([args.note, ""] if args.note else []),
-        "Every window (5 observed, 20 predicted frames at 10 Hz, stride 1, every phase of the source "
-        "rate) of each held-out recording. Methods:",
+        f"Every window ({history_of(methods)} observed, {N_OUT} predicted frames at 10 Hz, stride 1, "
+        "every phase of the source rate) of each held-out recording; a model reads its own last "
+        "`n_in` of them, the simple baselines all. Methods:",
         "",
         *[f"- **{m.name}**: {m.source}" for m in methods],
         "",
     ]
     main_results = {}
+    history = history_of(methods)
     for set_name, recordings in sets:
-        x, y = windows(recordings)
+        x, y = windows(recordings, history)
         print(f"{set_name}: {len(x)} windows", file=sys.stderr)
         walk = metrics.walking(x)
         res: dict[str, Any] = {"windows": len(x), "main": score(methods, x, y)}

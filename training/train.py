@@ -270,7 +270,9 @@ def main(argv: list[str] | None = None) -> None:
         walk_hold=(hold[0], hold[1]),
         history=cfg.n_in,
     )
-    data = dataset.synthetic(args.seed) if args.synthetic else dataset.load(args.data, opts, args.h36m)
+    data = (
+        dataset.synthetic(args.seed, cfg.n_in) if args.synthetic else dataset.load(args.data, opts, args.h36m)
+    )
     if args.val_on:
         data = data.only_validating_on(args.val_on)
     if len(data.val_x) == 0:
