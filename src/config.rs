@@ -81,6 +81,10 @@ pub struct Config {
     /// `pose_residual_scale`. Absent in older and uncalibrated files.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub gains: Option<Gains>,
+    /// Observed frames a prediction reads, `n_in..=MAX_IN_FRAMES`: the network and every term
+    /// but the gains' `hip_history` see the last `n_in` of them. Absent: `n_in`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub history: Option<usize>,
     pub pe_alpha: f64,
     pub pe_beta: f64,
     pub ln_eps: f64,
@@ -92,12 +96,13 @@ pub struct Config {
 /// ```text
 /// pose_k = last + pose_residual_k (output_k - last) + pose_prior_k v_pose
 /// hip_k = hip_residual_k output_k + hip_prior_k v_hip + hip_last_k v_last
-///         [+ hip_vertical_k v_vertical]
+///         [+ hip_vertical_k v_vertical] [+ hip_history_k v_history]
 /// ```
 ///
 /// `v_pose` / `v_hip`: the least-squares velocities over `pose_prior_frames` / `prior_frames`
 /// observed frames; `v_last`: the hip's over the last observed interval (ground plane for both);
-/// `v_vertical`: that interval's vertical part (an optional row).
+/// `v_vertical`: that interval's vertical part (an optional row); `v_history`: the hip's
+/// ground-plane least-squares velocity over every frame read ([`Config::history`]; optional).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Gains {
@@ -114,6 +119,9 @@ pub struct Gains {
     /// Of the vertical part of that velocity; absent in files fitted without it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub hip_vertical: Option<Vec<f64>>,
+    /// Of the hip's velocity over every frame read; absent in files fitted without it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hip_history: Option<Vec<f64>>,
 }
 
 /// A gain beyond this is refused: a velocity weighed by more than a few times the frames it
@@ -131,6 +139,7 @@ impl Gains {
             ("hip_last", &self.hip_last),
         ];
         rows.extend(self.hip_vertical.as_deref().map(|r| ("hip_vertical", r)));
+        rows.extend(self.hip_history.as_deref().map(|r| ("hip_history", r)));
         rows
     }
 }
@@ -170,6 +179,11 @@ impl Config {
             .unwrap_or_default()
     }
 
+    /// Observed frames a prediction reads ([`Config::history`], else `n_in`).
+    pub fn history(&self) -> usize {
+        self.history.unwrap_or(self.n_in)
+    }
+
     /// The number of pose joints (every joint but the hip).
     pub fn n_pose(&self) -> usize {
         self.n_joints - 1
@@ -188,6 +202,14 @@ impl Config {
         };
         count("n_in", self.n_in, MAX_IN_FRAMES)?;
         count("n_out", self.n_out, MAX_OUT_FRAMES)?;
+        if let Some(h) = self.history {
+            if !(self.n_in..=MAX_IN_FRAMES).contains(&h) {
+                return bad(format!(
+                    "history is {h}, expected {}..={MAX_IN_FRAMES} (n_in..)",
+                    self.n_in
+                ));
+            }
+        }
         count("enc_layers", self.enc_layers, MAX_LAYERS)?;
         count("dec_layers", self.dec_layers, MAX_LAYERS)?;
         for (branch, widths) in [
@@ -422,6 +444,36 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("gains.hip_vertical has 19 values"), "{err}");
+    }
+
+    #[test]
+    fn the_history_and_its_gains_row_are_optional_and_checked() {
+        let plain = Config::from_json(SMALL).unwrap();
+        assert_eq!((plain.history, plain.history()), (None, 5));
+        assert!(!plain.to_json().contains("history"));
+        let row = vec!["1.5"; 20].join(", ");
+        let with = |frames: usize, n: usize| {
+            let g = gains_json(20, &row).replace(
+                "\"hip_last\"",
+                &format!(
+                    "\"hip_history\": [{}], \"hip_last\"",
+                    vec!["0.5"; n].join(", ")
+                ),
+            );
+            SMALL.replace("\"name\"", &format!("\"history\": {frames}, {g}"))
+        };
+        let cfg = Config::from_json(&with(10, 20)).unwrap();
+        assert_eq!(cfg.history(), 10);
+        assert_eq!(cfg.gains.as_ref().unwrap().rows().len(), 6);
+        assert_eq!(Config::from_json(&cfg.to_json()).unwrap(), cfg);
+        for (text, expected) in [
+            (with(10, 19), "gains.hip_history has 19 values"),
+            (with(4, 20), "history is 4, expected 5..=64"),
+            (with(65, 20), "history is 65, expected 5..=64"),
+        ] {
+            let err = Config::from_json(&text).unwrap_err().to_string();
+            assert!(err.contains(expected), "{err}");
+        }
     }
 
     #[test]

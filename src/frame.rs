@@ -245,6 +245,21 @@ impl Frame {
         }
     }
 
+    /// World joints (`frames * 17 * 3`) -> the hip of each frame in the model frame (`frames * 3`),
+    /// as [`Frame::to_model`]'s trajectory.
+    pub fn hips_to_model(&self, joints: &[f64], traj: &mut [f64]) {
+        let (c, s) = (self.cos, self.sin);
+        for (p, q) in joints
+            .chunks_exact(N_JOINTS * 3)
+            .zip(traj.chunks_exact_mut(3))
+        {
+            let x = p[0] - self.origin[0];
+            let y = p[1] - self.origin[1];
+            let z = p[2] - self.origin[2];
+            q.copy_from_slice(&[c * x + s * y, -s * x + c * y, z]);
+        }
+    }
+
     /// Un-normalised model-frame pose (`frames * 48`) and trajectory (`frames * 3`) -> world joints
     /// (`frames * 17 * 3`).
     ///

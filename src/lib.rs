@@ -99,6 +99,7 @@ fn frame_gains(cfg: &Config) -> Gains {
         hip_prior: prior(cfg.traj_prior_decay),
         hip_last: Vec::new(),
         hip_vertical: None,
+        hip_history: None,
     }
 }
 
@@ -284,9 +285,10 @@ impl Model {
         self.split_products = on;
     }
 
-    /// Observed frames per sample.
+    /// Observed frames per sample: the frames a prediction reads ([`Config::history`]; the
+    /// network sees the last `config().n_in` of them).
     pub fn n_in(&self) -> usize {
-        self.config.n_in
+        self.config.history()
     }
 
     /// Predicted frames per sample.
@@ -374,7 +376,7 @@ impl Model {
     }
 
     fn sample_in(&self) -> usize {
-        self.config.n_in * N_JOINTS * 3
+        self.n_in() * N_JOINTS * 3
     }
 
     fn sample_out(&self) -> usize {
@@ -399,14 +401,14 @@ impl Model {
         if threads == 0 {
             return Err(InputError::ZeroThreads.into());
         }
-        check_length("history", history.len(), batch, self.config.n_in)?;
+        check_length("history", history.len(), batch, self.n_in())?;
         // One pass for both checks (a NaN fails the range test too).
         let in_range = |v: &f64| v.abs() <= MAX_COORDINATE; // false for NaN too
         if let Some(i) = history.iter().position(|v| !in_range(v)) {
             let joint = i / 3;
             let (batch, frame, joint) = (
-                joint / (self.config.n_in * N_JOINTS),
-                joint / N_JOINTS % self.config.n_in,
+                joint / (self.n_in() * N_JOINTS),
+                joint / N_JOINTS % self.n_in(),
                 joint % N_JOINTS,
             );
             return Err(if history[i].is_finite() {
@@ -456,6 +458,8 @@ impl Model {
 
     fn predict_group(&self, history: &[f64], out: &mut [f64], ws: &mut Workspace) {
         let (n_in, n_out, s) = (self.config.n_in, self.config.n_out, &self.stats);
+        // The network's frames are the last n_in of the `read` a sample holds.
+        let (read, skip) = (self.n_in(), (self.n_in() - n_in) * N_JOINTS * 3);
         let (sample_in, sample_out) = (self.sample_in(), self.sample_out());
         let b = history.len() / sample_in;
         let Workspace {
@@ -467,17 +471,20 @@ impl Model {
             traj32,
             pose_out32,
             traj_out32,
+            hips,
         } = ws;
         frames.clear();
         pose.resize(n_in.max(n_out) * N_POSE, 0.0);
         traj.resize(n_in.max(n_out) * 3, 0.0);
         pose32.resize(b * n_in * N_POSE, 0.0);
         traj32.resize(b * n_in * 3, 0.0);
+        hips.resize(read * 3, 0.0);
         for ((h, p32), t32) in history
             .chunks_exact(sample_in)
             .zip(pose32.chunks_exact_mut(n_in * N_POSE))
             .zip(traj32.chunks_exact_mut(n_in * 3))
         {
+            let (whole, h) = (h, &h[skip..]);
             let frame = Frame::from_history(h, self.config.canonical_frame);
             let (pose, traj) = (&mut pose[..n_in * N_POSE], &mut traj[..n_in * 3]);
             frame.to_model(h, pose, traj);
@@ -488,8 +495,14 @@ impl Model {
                 traj_v: [0.0; 3],
                 last_v: [0.0; 3],
                 vertical_v: [0.0; 3],
+                history_v: [0.0; 3],
                 last_pose: [0.0; N_POSE],
             };
+            if self.gains.hip_history.is_some() {
+                frame.hips_to_model(whole, hips);
+                frame::slope(hips, read, &mut prep.history_v);
+                prep.history_v[2] = 0.0;
+            }
             if let (true, Some(lengths)) = (self.config.canonical_bones, &s.bone_lengths) {
                 let f = frame::bone_factors(pose, lengths);
                 frame::scale_pose(pose, &f, false);
@@ -554,6 +567,9 @@ impl Model {
             if let Some(g) = &self.gains.hip_vertical {
                 add_velocity(traj, g, &prep.vertical_v);
             }
+            if let Some(g) = &self.gains.hip_history {
+                add_velocity(traj, g, &prep.history_v);
+            }
             if let Some(f) = &prep.factors {
                 frame::scale_pose(pose, f, true);
             }
@@ -577,6 +593,8 @@ struct Prepared {
     last_v: [f64; 3],
     /// That interval's vertical velocity (`[0, 0, v_z]`; gains with a `hip_vertical` row only).
     vertical_v: [f64; 3],
+    /// The hip's ground velocity over every frame read (gains with a `hip_history` row only).
+    history_v: [f64; 3],
     /// The last observed pose, model frame (bones scaled): the base of the residual ramp.
     last_pose: [f64; N_POSE],
 }
@@ -593,6 +611,8 @@ struct Workspace {
     traj32: Vec<f32>,
     pose_out32: Vec<f32>,
     traj_out32: Vec<f32>,
+    /// The hip of every frame read, model frame (`hip_history` only).
+    hips: Vec<f64>,
 }
 
 thread_local! {

@@ -9,14 +9,15 @@ import numpy as np
 import pytest
 
 import stpotr
-from training import export
+from training import export, frame
 from training.make_fixtures import FRAME_GAINS, FRAME_PRIORS, GAINS
 from training.model import ABLATIONS, CONFIGS
 from training.reference import predict_world, random_history, random_model, random_stats
 
 # The model frame's options: the canonical frame off; canonical bones with both velocity priors;
-# the same with calibrated per-frame gains, and with their optional vertical row; the trajectory
-# branch reading the hip's derivatives.
+# the same with calibrated per-frame gains, with their optional vertical row, and reading 10
+# frames with the hip's velocity over all of them (`hip_history`); the trajectory branch reading
+# the hip's derivatives.
 FRAME_CASES: dict[str, dict[str, object]] = {
     "canonical_off": {"canonical_frame": False},
     "frame_priors": FRAME_PRIORS,
@@ -24,6 +25,15 @@ FRAME_CASES: dict[str, dict[str, object]] = {
     "vertical_gains": {
         **FRAME_GAINS,
         "gains": dataclasses.replace(GAINS, hip_vertical=tuple(1.2 - 0.05 * np.arange(20.0))),
+    },
+    "history_gains": {
+        **FRAME_GAINS,
+        "history": 10,
+        "gains": dataclasses.replace(
+            GAINS,
+            hip_vertical=tuple(1.2 - 0.05 * np.arange(20.0)),
+            hip_history=tuple(0.5 + 0.1 * np.arange(20.0)),
+        ),
     },
     "hip_derivatives": {"hip_derivatives": True},
 }
@@ -37,7 +47,7 @@ def test_rust_matches_pytorch(tmp_path: Path, config: str, ablation: str) -> Non
     seed = len(ablation) + 7 * len(config)
     model, stats = random_model(cfg, seed), random_stats(seed, bones=cfg.canonical_bones)
     path = export.save(model, stats, tmp_path / "m.safetensors")
-    history = random_history(4, seed)
+    history = random_history(4, seed, frame.frames_read(cfg))
     expected = predict_world(model, stats, history)
     got = stpotr.Predictor.load(path).predict(history).joints
     assert got.shape == expected.shape == (4, 20, 17, 3)
@@ -60,3 +70,27 @@ def test_infer_is_the_last_decoder_layer(ablation: str) -> None:
         pose_last, traj_last = model.infer(pose, traj)
     assert len(full_pose) == cfg.dec_layers > 1
     assert torch.equal(pose_last, full_pose[-1]) and torch.equal(traj_last, full_traj[-1])
+
+
+def test_frames_before_the_networks_reach_only_the_history_term(tmp_path: Path) -> None:
+    """A model reading 10 frames whose network sees 5: the first 5 frames move the prediction
+    through the gains' `hip_history` row alone, in the Rust core as in the reference."""
+    cfg = CONFIGS["small"].replace(**FRAME_CASES["history_gains"])
+    model, stats = random_model(cfg, 11), random_stats(11, bones=True)
+    path = export.save(model, stats, tmp_path / "m.safetensors")
+    predictor = stpotr.Predictor.load(path)
+    assert predictor.n_in == 10
+    history = random_history(3, 11, 10)
+    earlier = history.copy()
+    earlier[:, :5, :, :2] -= 0.2  # the same last 5 frames, a faster walk before them
+    base, moved = (predictor.predict(h).joints for h in (history, earlier))
+    assert np.abs(moved - base).max() > 1e-2
+    # Without the row (weight 0), the first 5 frames play no part at all.
+    assert cfg.gains is not None
+    zero = cfg.replace(gains=dataclasses.replace(cfg.gains, hip_history=(0.0,) * 20))
+    off = type(model)(zero)
+    off.load_state_dict(model.state_dict())
+    p = stpotr.Predictor.load(export.save(off, stats, tmp_path / "off.safetensors"))
+    assert np.array_equal(p.predict(history).joints, p.predict(earlier).joints)
+    with pytest.raises(ValueError, match=r"\(B, 10, 17, 3\)"):
+        predictor.predict(history[:, 5:])

@@ -48,7 +48,7 @@ def curve(
     """For each s of GRID: the validation score of protocol `data` (`validation.combine`, the score the
     model was trained with) and its parts, on windows of `history` observed frames (the model's n_in)."""
     model, stats, _ = export.load(path)
-    groups = validation.val_groups(load(data, history or model.cfg.n_in))
+    groups = validation.val_groups(load(data, history or frame.frames_read(model.cfg)))
     ends = {}
     for name, g in groups.items():
         pair = []
@@ -72,6 +72,9 @@ TERMS = ("pose_residual", "pose_prior", "hip_residual", "hip_prior", "hip_last")
 # The optional sixth term (`--vertical`): the hip's vertical velocity over the last interval (the
 # velocity blend's optional term has the same name).
 VERTICAL = metrics.BLEND_VERTICAL
+# The optional seventh term (`--hip-history FRAMES`): the hip's ground velocity fitted over every
+# frame a prediction reads (`FRAMES`, the config's `history`).
+HISTORY = "hip_history"
 # Which terms move the hip-relative pose and which the hip (every joint with it): the model's,
 # and the velocity blend baseline's (`stpotr.metrics.velocity_blend`).
 Parts = dict[str, tuple[str, ...]]
@@ -82,6 +85,11 @@ BLEND_PARTS: Parts = {"pose": metrics.BLEND_TERMS[:2], "hip": metrics.BLEND_TERM
 def with_vertical(parts: Parts) -> Parts:
     """`parts` with the hip's vertical term (`--vertical`) after its other hip terms."""
     return {"pose": parts["pose"], "hip": (*parts["hip"], VERTICAL)}
+
+
+def with_history(parts: Parts) -> Parts:
+    """The model's `parts` with the hip's long velocity fit (`--hip-history`) last."""
+    return {"pose": parts["pose"], "hip": (*parts["hip"], HISTORY)}
 
 
 def names_of(parts: Parts) -> tuple[str, ...]:
@@ -105,7 +113,7 @@ def model_terms(
     n_out = model.cfg.n_out
     fc = dataclasses.replace(frame.FrameConfig.of(model.cfg), gains=frame.Gains(**unit_gains(n_out, None)))
     out: dict[str | None, list[np.ndarray]] = {t: [] for t in (None, *names)}
-    x = frame.observed(x, model.cfg.n_in)
+    x = frame.observed(x, frame.frames_read(model.cfg))
     for i in range(0, len(x), 2048):
         prep, px, tx = frame.prepare(x[i : i + 2048], fc, stats, n_out)
         pose_out, traj_out = model(torch.from_numpy(px).float(), torch.from_numpy(tx).float())
@@ -284,6 +292,13 @@ def fit(
     return full, report
 
 
+def with_frames(model: torch.nn.Module, frames: int) -> torch.nn.Module:
+    """The same network reading `frames` observed frames (config `history`)."""
+    out = type(model)(model.cfg.replace(history=frames))
+    out.load_state_dict(model.state_dict())
+    return out.eval()
+
+
 def load(data: str, history: int) -> dataset.Data:
     """The validation of protocol `data`, its windows of `history` observed frames."""
     return dataset.load(data, dataset.Options(history=history))
@@ -296,14 +311,21 @@ def fit_gains(
     loss: str = "squared",
     vertical: bool = False,
     history: int | None = None,
+    hip_history: int | None = None,
 ) -> tuple[frame.Gains, dict, dict]:
-    """The model's gains (`fit`; with `vertical`, the sixth term too) on the validation groups of
-    `data` (windows of `history` observed frames, the model's n_in by default) and their report;
-    and the velocity blend baseline's, fitted the same way on the same windows."""
+    """The model's gains (`fit`; with `vertical`, the sixth term too; with `hip_history`, the hip's
+    velocity over that many frames, which the model then reads) on the validation groups of `data`
+    (windows of `history` observed frames, the frames the model reads by default) and their
+    report; and the velocity blend baseline's, fitted the same way on the same windows."""
     model, stats, _ = export.load(path)
-    groups = validation.val_groups(load(data, history or model.cfg.n_in))
-    # The strongest simple baseline gets the same terms as the model's gains.
+    if hip_history:
+        model = with_frames(model, hip_history)
+    groups = validation.val_groups(load(data, history or frame.frames_read(model.cfg)))
+    # The strongest simple baseline gets the same terms as the model's gains (its velocity fit
+    # spans every frame of the windows, as the model's `hip_history` does).
     parts, blend_parts = (with_vertical(p) if vertical else p for p in (MODEL_PARTS, BLEND_PARTS))
+    if hip_history:
+        parts = with_history(parts)
     terms = {n: model_terms(model, stats, g.x, names_of(parts)) for n, g in groups.items()}
     gains, report = fit(terms, groups, parts, score, loss)
     n_out = model.cfg.n_out
@@ -330,8 +352,16 @@ def main(argv: list[str] | None = None) -> int:
         "--history",
         type=int,
         default=None,
-        help="observed frames per validation window (default: the model's n_in; more, to score "
-        "models of different n_in on the same windows)",
+        help="observed frames per validation window (default: the frames the model reads; more, to "
+        "score models of different n_in on the same windows)",
+    )
+    ap.add_argument(
+        "--hip-history",
+        type=int,
+        default=None,
+        metavar="FRAMES",
+        help="--gains: also weigh the hip's velocity fitted over FRAMES observed frames (the model "
+        "then reads FRAMES, its network the last n_in)",
     )
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
@@ -343,13 +373,21 @@ def main(argv: list[str] | None = None) -> int:
             if source_model.cfg.gains is None:
                 raise SystemExit(f"{args.gains_from} has no gains")
             gains, cal = source_model.cfg.gains, {"gains_from": str(args.gains_from)}
+            frames = source_model.cfg.history
             source_info = json.loads(source_meta.get("training", "{}"))
             if "velocity_blend" in source_info:
                 info["velocity_blend"] = source_info["velocity_blend"]
         else:
             gains, report, info["velocity_blend"] = fit_gains(
-                args.weights, args.data, info.get("score", "fde"), args.loss, args.vertical, args.history
+                args.weights,
+                args.data,
+                info.get("score", "fde"),
+                args.loss,
+                args.vertical,
+                args.history,
+                args.hip_history,
             )
+            frames = args.hip_history
             how = "least squares" if args.loss == "squared" else "error norms (reweighted least squares)"
             cal = {"gains": f"{how} per output frame", "validation": args.data}
             if args.history:
@@ -362,7 +400,8 @@ def main(argv: list[str] | None = None) -> int:
                 file=sys.stderr,
             )
         info["calibration"] = {**cal, **gains.as_dict()}
-        calibrated = type(model)(model.cfg.replace(gains=gains, pose_residual_scale=1.0))
+        # A `hip_history` row reads more frames than the network (None: n_in).
+        calibrated = type(model)(model.cfg.replace(gains=gains, pose_residual_scale=1.0, history=frames))
         calibrated.load_state_dict(model.state_dict())
         export.save(calibrated.eval(), stats, args.out, info)
         print(f"wrote {args.out}", file=sys.stderr)

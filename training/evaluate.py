@@ -34,7 +34,7 @@ import stpotr
 from stpotr import data as sd
 from stpotr import metrics
 from stpotr.skeleton import N_IN, N_OUT
-from training import baselines, dataset, export, reference
+from training import baselines, dataset, export, frame, reference
 
 NOISE_LEVELS_M = (0.0, 0.01, 0.02, 0.05)
 BONE_VARIANTS: tuple[tuple[str, str, float], ...] = (
@@ -102,7 +102,7 @@ def load_method(name: str, spec: str) -> Method:
             lambda x: reference.predict_world(model, stats, x),  # type: ignore[arg-type]
             source,
             pose=config.get("kind") != "hip_gru",
-            n_in=model.cfg.n_in,
+            n_in=frame.frames_read(model.cfg),
         )
     predictor = stpotr.Predictor.load(spec)
     return Method(name, lambda x: predictor.predict(x).joints, source, n_in=predictor.n_in)

@@ -37,11 +37,14 @@ over the last observed interval (constant velocity's) as a third term of the hip
 
     pose_k = last + pose_residual_k (denormalise(output_k) - last) + pose_prior_k v_pose
     hip_k = hip_residual_k denormalise(output_k) + hip_prior_k v_hip + hip_last_k v_last
-            [+ hip_vertical_k v_vertical]
+            [+ hip_vertical_k v_vertical] [+ hip_history_k v_history]
 
 Both velocities of the hip lie on the ground plane; the optional `hip_vertical` row weighs the
 vertical part of the last interval's velocity, which constant velocity carries and which does
-extrapolate for the first frames.
+extrapolate for the first frames. The optional `hip_history` row weighs the hip's ground velocity
+fitted by least squares over every frame a prediction reads: `history` frames (a config field;
+unset: n_in), of which the network and every other term see the last `n_in` only. Over a second
+or two of walking the fit averages the gait's sway away.
 """
 
 from __future__ import annotations
@@ -130,6 +133,8 @@ class Gains:
     # Optional (None: not weighed, and left out of files): the hip's vertical velocity over the
     # last observed interval, which the other hip terms leave out.
     hip_vertical: tuple[float, ...] | None = None
+    # Optional: the hip's ground velocity fitted over every frame the prediction reads (`history`).
+    hip_history: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         for name in self.rows():
@@ -175,6 +180,10 @@ class FrameConfig:
     residual_ramp: int = 0  # the network's residual grows to full over this many output frames
     pose_residual_scale: float = 1.0  # inference only: the pose residual shrunk (training/calibrate.py)
     gains: Gains | None = None  # inference only: per-frame gains in place of the three above
+    # Frames a prediction reads (None: n_in); the network sees the last n_in of them, the gains'
+    # `hip_history` row all (inference only).
+    history: int | None = None
+    n_in: int | None = None  # the network's frames (the model configs set it; None: all given)
 
     @classmethod
     def of(cls, cfg: object) -> FrameConfig:
@@ -255,8 +264,9 @@ class Prepared:
     ramp: np.ndarray | None  # (N,) the residual's scale per output frame; None: 1 everywhere
     pose_scale: float = 1.0  # the calibrated shrinkage of the pose residual (inference only)
     gains: Gains | None = None  # per-frame gains (inference only) and the velocities they weigh
-    # v_pose, v_hip, v_last (ground plane) and v_vertical (the last interval's vertical part)
-    velocities: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+    # v_pose, v_hip, v_last (ground plane), v_vertical (the last interval's vertical part) and
+    # v_history (ground plane, over every frame read)
+    velocities: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
 
 
 def ramp(frames: int, n_out: int) -> np.ndarray | None:
@@ -266,20 +276,29 @@ def ramp(frames: int, n_out: int) -> np.ndarray | None:
     return np.minimum(1.0, (np.arange(n_out) + 1.0) / frames)
 
 
-def observed(history: np.ndarray, n_in: int) -> np.ndarray:
-    """The last `n_in` frames of histories (B, M, 17, 3): what a model of `n_in` frames sees of
-    windows cut longer (`dataset.Options.history`), so models of different n_in share windows."""
-    if history.shape[1] < n_in:
-        raise ValueError(f"histories have {history.shape[1]} frames, the model needs {n_in}")
-    return history[:, history.shape[1] - n_in :]
+def frames_read(cfg: object) -> int:
+    """The frames a prediction of a model with config `cfg` reads: its `history`, else its n_in."""
+    return int(getattr(cfg, "history", None) or cfg.n_in)  # type: ignore[attr-defined]
+
+
+def observed(history: np.ndarray, frames: int) -> np.ndarray:
+    """The last `frames` frames of histories (B, M, 17, 3): what a model reading that many
+    (`frames_read`) sees of windows cut longer (`dataset.Options.history`), so models of different
+    n_in share windows."""
+    if history.shape[1] < frames:
+        raise ValueError(f"histories have {history.shape[1]} frames, the model needs {frames}")
+    return history[:, history.shape[1] - frames :]
 
 
 def prepare(
     history: np.ndarray, fc: FrameConfig, stats: Stats, n_out: int
 ) -> tuple[Prepared, np.ndarray, np.ndarray]:
-    """World history (B, M, 17, 3) -> its frame and the normalised model input (pose, traj)."""
-    origin, cs = transform(history, fc.canonical_frame)
-    pose, traj = to_model(history, origin, cs)
+    """World history (B, M, 17, 3) -> its frame and the normalised model input (pose, traj): the
+    last `fc.n_in` frames (all M if unset) make the frame and the network's input; `hip_history`
+    reads all M."""
+    seen = history if fc.n_in is None else observed(history, fc.n_in)
+    origin, cs = transform(seen, fc.canonical_frame)
+    pose, traj = to_model(seen, origin, cs)
     factors = None
     if fc.canonical_bones:
         if stats.bone_lengths is None:
@@ -296,7 +315,9 @@ def prepare(
         v_vertical[:, 2] = v_last[:, 2]
         for v in (v_hip, v_last):
             v[:, 2] = 0.0  # the ground plane only, as the prior's
-        velocities = (slope(pose, fc.pose_prior_frames), v_hip, v_last, v_vertical)
+        v_history = slope(to_model(history[:, :, :1], origin, cs)[1], history.shape[1])  # every frame's hip
+        v_history[:, 2] = 0.0
+        velocities = (slope(pose, fc.pose_prior_frames), v_hip, v_last, v_vertical, v_history)
     prep = Prepared(
         origin,
         cs,
@@ -331,13 +352,15 @@ def finish(pose: np.ndarray, traj: np.ndarray, prep: Prepared, stats: Stats) -> 
     """Normalised network output (B, N, 48), (B, N, 3) -> world joints (B, N, 17, 3)."""
     p, t = denormalise(pose, traj, stats)
     if prep.gains is not None and prep.velocities is not None:
-        g, (v_pose, v_hip, v_last, v_vertical) = prep.gains, prep.velocities
+        g, (v_pose, v_hip, v_last, v_vertical, v_history) = prep.gains, prep.velocities
         p = prep.last_pose + g.column("pose_residual") * (p - prep.last_pose)
         p = p + g.column("pose_prior") * v_pose[:, None]
         t = g.column("hip_residual") * t + g.column("hip_prior") * v_hip[:, None]
         t = t + g.column("hip_last") * v_last[:, None]
         if g.hip_vertical is not None:
             t = t + g.column("hip_vertical") * v_vertical[:, None]
+        if g.hip_history is not None:
+            t = t + g.column("hip_history") * v_history[:, None]
     else:
         if prep.ramp is not None or prep.pose_scale != 1.0:
             r = (np.ones(pose.shape[1]) if prep.ramp is None else prep.ramp)[None, :, None]

@@ -36,7 +36,7 @@ Norm = Literal["pre", "post"]
 
 
 # Config fields left out of a file's JSON at these values (the Rust core reads them as defaults).
-OPTIONAL_FIELDS: dict[str, object] = {"gains": None, "hip_derivatives": False}
+OPTIONAL_FIELDS: dict[str, object] = {"gains": None, "hip_derivatives": False, "history": None}
 
 
 class JsonConfig:
@@ -62,6 +62,10 @@ class JsonConfig:
         return dataclasses.replace(self, **changes)  # type: ignore[type-var]
 
 
+# The most frames a prediction may read (the Rust core's `MAX_IN_FRAMES`).
+MAX_HISTORY = 64
+
+
 def check_frame_fields(cfg: object) -> None:
     """The model-frame fields shared by STPOTR's and the baselines' configs."""
     for name in ("pose_prior_decay", "traj_prior_decay"):
@@ -75,6 +79,9 @@ def check_frame_fields(cfg: object) -> None:
         raise ValueError(f"pose_residual_scale must be in [0, 1], got {cfg.pose_residual_scale}")  # type: ignore[attr-defined]
     if not 0 <= cfg.residual_ramp <= cfg.n_out:  # type: ignore[attr-defined]
         raise ValueError(f"residual_ramp must be in 0..n_out, got {cfg.residual_ramp}")  # type: ignore[attr-defined]
+    history = cfg.history  # type: ignore[attr-defined]
+    if history is not None and not n_in <= history <= MAX_HISTORY:
+        raise ValueError(f"history must be in n_in..{MAX_HISTORY} ({n_in}..), got {history}")
     gains = Gains.coerce(cfg.gains)  # type: ignore[attr-defined]
     object.__setattr__(cfg, "gains", gains)  # JSON gives a dict; frozen configs hold a Gains
     if gains is not None:

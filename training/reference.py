@@ -13,7 +13,7 @@ from training.model import STPOTR, Config
 def predict_world(model: STPOTR, stats: frame.Stats, history: np.ndarray) -> np.ndarray:
     """World history (B, M >= n_in, 17, 3) -> predicted world joints (B, N, 17, 3), float64."""
     model.eval()
-    history = frame.observed(np.asarray(history, dtype=np.float64), model.cfg.n_in)
+    history = frame.observed(np.asarray(history, dtype=np.float64), frame.frames_read(model.cfg))
     prep, pose, traj = frame.prepare(history, frame.FrameConfig.of(model.cfg), stats, model.cfg.n_out)
     pose_out, traj_out = model(torch.from_numpy(pose).float(), torch.from_numpy(traj).float())
     return frame.finish(pose_out[-1].double().numpy(), traj_out[-1].double().numpy(), prep, stats)
@@ -48,7 +48,7 @@ def random_stats(seed: int, bones: bool = False) -> frame.Stats:
     )
 
 
-def random_history(batch: int, seed: int) -> np.ndarray:
+def random_history(batch: int, seed: int, frames: int = 5) -> np.ndarray:
     """Plausible-looking world histories: a skeleton-sized cloud walking in a random direction."""
     rng = np.random.default_rng(seed)
     base = rng.normal(0, 0.3, (batch, 1, 17, 3)) + np.array([0.0, 0.0, 1.0])
@@ -61,6 +61,6 @@ def random_history(batch: int, seed: int) -> np.ndarray:
     )
     pts = base @ rot.transpose(0, 2, 1)[:, None]
     vel = (rot @ np.array([1.0, 0.0, 0.0]))[:, None, None, :] * rng.uniform(0.0, 0.15, (batch, 1, 1, 1))
-    steps = np.arange(5)[None, :, None, None]
-    hist = pts + steps * vel + rng.normal(0, 0.01, (batch, 5, 17, 3))
+    steps = np.arange(frames)[None, :, None, None]
+    hist = pts + steps * vel + rng.normal(0, 0.01, (batch, frames, 17, 3))
     return hist + rng.normal(0, 3.0, (batch, 1, 1, 3)) * np.array([1.0, 1.0, 0.0])

@@ -268,10 +268,12 @@ def main(argv: list[str] | None = None) -> None:
         walk_minutes=args.walks,
         seed=args.seed,
         walk_hold=(hold[0], hold[1]),
-        history=cfg.n_in,
+        history=frame.frames_read(cfg),  # a fine-tune keeps its init's (a calibrated `history`)
     )
     data = (
-        dataset.synthetic(args.seed, cfg.n_in) if args.synthetic else dataset.load(args.data, opts, args.h36m)
+        dataset.synthetic(args.seed, frame.frames_read(cfg))
+        if args.synthetic
+        else dataset.load(args.data, opts, args.h36m)
     )
     if args.val_on:
         data = data.only_validating_on(args.val_on)

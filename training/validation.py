@@ -103,7 +103,7 @@ def validate(
     parts: dict[str, dict[str, float]] = {}
     for name, g in groups.items():
         preds = []
-        x = frame.observed(g.x, model.cfg.n_in)
+        x = frame.observed(g.x, frame.frames_read(model.cfg))
         for i in range(0, len(x), 2048):
             prep, px, tx = frame.prepare(x[i : i + 2048], fc, stats, g.y.shape[1])
             f = lambda a: torch.from_numpy(a).float().to(device)  # noqa: E731

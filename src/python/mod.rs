@@ -184,9 +184,10 @@ impl PyModel {
         self.threads
     }
 
+    /// Observed frames a prediction reads (the config's `history`, else its `n_in`).
     #[getter]
     fn n_in(&self) -> usize {
-        self.inner.config().n_in
+        self.inner.n_in()
     }
 
     #[getter]
@@ -215,21 +216,21 @@ impl PyModel {
         py: Python<'py>,
         history: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
-        let cfg = self.inner.config();
+        let (n_in, n_out) = (self.inner.n_in(), self.inner.n_out());
         let history = args::f64_array(history, "history", args::Dtypes::Float)?;
         let shape = history.shape();
         let single = shape.len() == 3;
-        let frame_ok = shape.len() >= 3 && shape[shape.len() - 3..] == [cfg.n_in, N_JOINTS, 3];
+        let frame_ok = shape.len() >= 3 && shape[shape.len() - 3..] == [n_in, N_JOINTS, 3];
         if !frame_ok || shape.len() > 4 || history.len() == 0 {
             return Err(PyValueError::new_err(format!(
                 "history must have shape ({n}, 17, 3) or (B, {n}, 17, 3), got {}",
                 py_shape(shape),
-                n = cfg.n_in,
+                n = n_in,
             )));
         }
         let batch = if single { 1 } else { shape[0] };
         let input = owned(&history);
-        let (sample_in, sample_out) = (cfg.n_in * N_JOINTS * 3, cfg.n_out * N_JOINTS * 3);
+        let (sample_in, sample_out) = (n_in * N_JOINTS * 3, n_out * N_JOINTS * 3);
         let mut result = vec![0.0; batch * sample_out];
         let threads = self.threads;
         for (k, (hs, os)) in input
@@ -243,9 +244,9 @@ impl PyModel {
             py.check_signals()?;
         }
         let out_shape = if single {
-            vec![cfg.n_out, N_JOINTS, 3]
+            vec![n_out, N_JOINTS, 3]
         } else {
-            vec![batch, cfg.n_out, N_JOINTS, 3]
+            vec![batch, n_out, N_JOINTS, 3]
         };
         PyArray::from_vec(py, result)
             .reshape(out_shape)
