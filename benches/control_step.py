@@ -52,8 +52,9 @@ def main() -> None:
     predictor = Predictor.load(args.weights)
     planner = follow.Planner()
     joints, source = walk()
-    windows = [joints[t - 4 : t + 1] for t in sim.control_steps(len(joints))]
-    start = follow.RobotState(float(joints[4, 0, 0]) + 1.5, float(joints[4, 0, 1]), 0.0)
+    n = predictor.n_in
+    windows = [joints[t - n + 1 : t + 1] for t in sim.control_steps(len(joints), sim.window_of(predictor))]
+    start = follow.RobotState(float(joints[n - 1, 0, 0]) + 1.5, float(joints[n - 1, 0, 1]), 0.0)
     state, cmd = start, follow.Command()
     parts: dict[str, list[float]] = {"predict": [], "goal": [], "plan": [], "total": []}
     prev_heading: float | None = None

@@ -34,8 +34,8 @@ RESULTS = (
 )
 
 
-def windows() -> np.ndarray:
-    """Every observed window (5 frames at 10 Hz) of the held-out recordings that are here."""
+def windows(frames: int) -> np.ndarray:
+    """Every observed window (`frames` at 10 Hz) of the held-out recordings that are here."""
     names = [*dataset.PERMISSIVE_TEST, *dataset.LAFAN1]
     out = []
     for name in names:
@@ -43,7 +43,7 @@ def windows() -> np.ndarray:
             rec = sd.load_recording(name)
         except (FileNotFoundError, KeyError, ValueError):
             continue
-        x, _ = dataset.windows_of(rec.joints, rec.fps)
+        x, _ = dataset.windows_of(rec.joints, rec.fps, frames)
         out.append(x)
     return np.concatenate(out).astype(np.float64)
 
@@ -57,8 +57,7 @@ def digest(model: stpotr.Predictor, x: np.ndarray) -> str:
 
 
 def main(paths: list[str]) -> None:
-    x = windows()
-    print(f"windows {len(x)}")
+    cut: dict[int, np.ndarray] = {}  # each model on the windows of the frames it reads
     if not paths:
         bench = ensure(bench_dir())
         fixtures = sorted((ROOT / "tests/fixtures").glob("*.safetensors"))
@@ -70,7 +69,8 @@ def main(paths: list[str]) -> None:
         ]
     for p in paths:
         model = stpotr.Predictor.load() if p == "bundled" else stpotr.Predictor.load(p)
-        print(f"{Path(p).name:32s} {digest(model, x)}")
+        x = cut.setdefault(model.n_in, windows(model.n_in))
+        print(f"{Path(p).name:32s} {digest(model, x)} ({len(x)} windows of {model.n_in} frames)")
     for name in RESULTS:
         f = ROOT / "docs/results" / name
         if f.exists():

@@ -49,13 +49,17 @@ def main() -> None:
     single = Predictor.load()
     pair = Predictor.load(threads=2)
     planner = follow.Planner()
-    state, cmd = follow.RobotState(float(walk[4, 0, 0]) + 1.5, float(walk[4, 0, 1]), 0.0), follow.Command()
+    n = single.n_in
+    state, cmd = (
+        follow.RobotState(float(walk[n - 1, 0, 0]) + 1.5, float(walk[n - 1, 0, 1]), 0.0),
+        follow.Command(),
+    )
     samples: list[dict[str, float]] = []
     lat: list[float] = []
     t0 = time.time()
     for i in range(args.calls):
-        t = 4 + i % (len(walk) - 25)
-        hist = walk[t - 4 : t + 1] + rng.normal(0.0, 0.01, (5, 17, 3))
+        t = n - 1 + i % (len(walk) - n - 20)
+        hist = walk[t - n + 1 : t + 1] + rng.normal(0.0, 0.01, (n, 17, 3))
         start = time.perf_counter()
         if i % 97 == 0:  # a batch on the shared 2-thread pool now and then
             pair.predict(np.repeat(hist[None], 8, axis=0))
@@ -91,7 +95,7 @@ def main() -> None:
         "command": "python benches/soak.py " + " ".join(sys.argv[1:]),
         "machine": machine(),
         "calls": args.calls,
-        "step": "stpotr.predict (5, 17, 3) + follow.goal_pose + Planner.plan"
+        "step": f"stpotr.predict ({n}, 17, 3) + follow.goal_pose + Planner.plan"
         " (+ a threads=2 batch of 8 every 97th)",
         "rss_kb_first_last_max": [rss[0], rss[-1], max(rss)],
         "threads_first_last_max": [threads[0], threads[-1], max(threads)],

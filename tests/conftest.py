@@ -5,6 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import stpotr
 from training import export
 from training.model import SMALL
 from training.reference import random_history, random_model, random_stats
@@ -20,4 +21,5 @@ def random_small(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture()
 def history() -> np.ndarray:
-    return random_history(6, 123)
+    """Histories for the bundled default: as many frames as it reads."""
+    return random_history(6, 123, stpotr.Predictor.load().n_in)

@@ -19,7 +19,8 @@ DTYPES = ["<f8", ">f8", "<f4", ">f4", "<f2", "<i8", "<c16", "?", "O"]
 @st.composite
 def histories(draw: st.DrawFn) -> np.ndarray:
     batch = draw(st.sampled_from([None, 1, 3]))
-    frames = draw(st.sampled_from([5, 5, 5, 4, 6]))
+    n = PREDICTOR.n_in
+    frames = draw(st.sampled_from([n, n, n, n - 1, n + 1]))
     joints = draw(st.sampled_from([17, 17, 17, 16]))
     shape = (frames, joints, 3) if batch is None else (batch, frames, joints, 3)
     scale = draw(st.sampled_from([1.0, 1e3, 1e8, 1e10, 1e37]))
@@ -43,7 +44,7 @@ def histories(draw: st.DrawFn) -> np.ndarray:
 def valid(x: np.ndarray) -> bool:
     if x.dtype.kind != "f" or x.dtype.itemsize not in (4, 8):
         return False
-    if x.shape[-3:] != (5, 17, 3) or x.ndim not in (3, 4):
+    if x.shape[-3:] != (PREDICTOR.n_in, 17, 3) or x.ndim not in (3, 4):
         return False
     with np.errstate(all="ignore"):
         v = x.astype(np.float64)

@@ -18,6 +18,9 @@ from training.reference import random_history
 PRECISIONS = get_args(Precision)
 
 
+N = stpotr.Predictor.load().n_in  # the frames the bundled default reads
+
+
 @pytest.fixture(scope="module")
 def bundled() -> stpotr.Predictor:
     return stpotr.Predictor.load()
@@ -79,7 +82,7 @@ def rot_z(angle: float) -> np.ndarray:
 )
 def test_prediction_is_equivariant(angle: float, shift: tuple[float, float, float], seed: int) -> None:
     predictor = stpotr.Predictor.load()
-    history = random_history(2, seed)
+    history = random_history(2, seed, N)
     r, t = rot_z(angle), np.array(shift)
     base = predictor.predict(history).joints
     moved = predictor.predict(history @ r.T + t).joints
@@ -87,7 +90,15 @@ def test_prediction_is_equivariant(angle: float, shift: tuple[float, float, floa
     assert err < 1e-4, f"equivariance error {err:.2e} m"
 
 
-BAD_SHAPES = [(17, 3), (4, 17, 3), (5, 16, 3), (5, 17, 2), (2, 6, 17, 3), (1, 1, 5, 17, 3), (0, 5, 17, 3)]
+BAD_SHAPES = [
+    (17, 3),
+    (N - 1, 17, 3),
+    (N, 16, 3),
+    (N, 17, 2),
+    (2, N + 1, 17, 3),
+    (1, 1, N, 17, 3),
+    (0, N, 17, 3),
+]
 
 
 @pytest.mark.parametrize("shape", BAD_SHAPES)
@@ -99,7 +110,7 @@ def test_wrong_shape_is_rejected(bundled: stpotr.Predictor, shape: tuple[int, ..
 @pytest.mark.parametrize("dtype", [np.int64, np.int32, np.complex128, np.float16, object, bool])
 def test_wrong_dtype_is_rejected(bundled: stpotr.Predictor, dtype: type) -> None:
     with pytest.raises(TypeError, match="dtype"):
-        bundled.predict(np.zeros((5, 17, 3), dtype=dtype))
+        bundled.predict(np.zeros((N, 17, 3), dtype=dtype))
 
 
 def test_non_array_input_is_rejected(bundled: stpotr.Predictor) -> None:
@@ -250,7 +261,8 @@ def test_float16_refuses_weights_beyond_its_range(tmp_path: Path, random_small: 
     assert stpotr.Predictor.load(path, precision="bf16").precision == "bf16"
 
 
-def test_from_bytes_matches_load(random_small: Path, history: np.ndarray) -> None:
+def test_from_bytes_matches_load(random_small: Path) -> None:
+    history = random_history(6, 123)
     a = _core.Model.from_bytes(random_small.read_bytes()).predict(history)
     b = _core.Model.load(str(random_small)).predict(history)
     assert a.tobytes() == b.tobytes()
@@ -280,7 +292,7 @@ def test_every_simd_kernel_path_gives_the_same_bits(tmp_path: Path) -> None:
     import subprocess
     import sys
 
-    np.save(tmp_path / "h.npy", random_history(7, 11))
+    np.save(tmp_path / "h.npy", random_history(7, 11, N))
     script = (
         "import sys, numpy as np, stpotr; from stpotr import _core\n"
         f"h = np.load({str(tmp_path / 'h.npy')!r})\n"

@@ -22,6 +22,7 @@ from stpotr import _core, follow
 from training.reference import random_history
 
 BUNDLED = stpotr.Predictor.load().path
+N = stpotr.Predictor.load().n_in  # the frames the bundled default reads
 
 
 def run_python(code: str, timeout: float = 120.0, **kwargs: object) -> subprocess.CompletedProcess[str]:
@@ -42,7 +43,7 @@ def test_a_forked_child_predicts_with_threads() -> None:
         import numpy as np
         import stpotr
         p = stpotr.Predictor.load(threads=2)
-        x = np.zeros((8, 5, 17, 3))
+        x = np.zeros((8, p.n_in, 17, 3))
         parent = p.predict(x).joints
         def child(q):
             q.put(p.predict(x).joints.tobytes())
@@ -109,9 +110,9 @@ def test_threads_do_not_pile_up() -> None:
         p = stpotr.Predictor.load(threads=64)
         before = len(os.listdir("/proc/self/task"))
         for b in range(1, 65):
-            p.predict(np.zeros((b, 5, 17, 3)))
+            p.predict(np.zeros((b, p.n_in, 17, 3)))
         for t in (2, 3, 5, 8, 13):
-            stpotr.Predictor.load(threads=t).predict(np.zeros((16, 5, 17, 3)))
+            stpotr.Predictor.load(threads=t).predict(np.zeros((16, p.n_in, 17, 3)))
         print(len(os.listdir("/proc/self/task")) - before)
         """
     )
@@ -156,7 +157,7 @@ def test_rewriting_the_file_while_loading_never_crashes(tmp_path: Path) -> None:
 
 def test_any_memory_layout_and_byte_order_gives_the_same_bits() -> None:
     model = _core.Model.load(str(BUNDLED))
-    x = random_history(4, 5)
+    x = random_history(4, 5, N)
     expected = model.predict(np.ascontiguousarray(x))
     for variant in (np.asfortranarray(x), x[::-1][::-1], np.swapaxes(np.swapaxes(x, 1, 2).copy(), 1, 2)):
         assert model.predict(variant).tobytes() == expected.tobytes()
@@ -169,7 +170,7 @@ def test_any_memory_layout_and_byte_order_gives_the_same_bits() -> None:
 
 def test_an_input_changed_by_another_thread_is_never_half_read() -> None:
     p = stpotr.Predictor.load(threads=2)
-    x = random_history(64, 2)
+    x = random_history(64, 2, N)
     stop = threading.Event()
 
     def vandal() -> None:
@@ -242,10 +243,10 @@ def test_configs_are_bounded(tmp_path: Path) -> None:
 
 
 def test_finite_inputs_never_give_silent_non_finite_outputs() -> None:
-    x = random_history(2, 3)
+    x = random_history(2, 3, N)
     with pytest.raises(ValueError, match="beyond"):
         stpotr.predict(x * 1e37)
-    joints = random_history(1, 4)[0]
+    joints = random_history(1, 4, N)[0]
     with pytest.raises(ValueError, match="dt"):
         follow.goal_pose(joints, dt=1e-320)
     jumping = joints.copy()
@@ -265,7 +266,7 @@ def test_smaller_faults() -> None:
         stpotr.Predictor.load(threads=2**64)
     with pytest.raises(ValueError, match="threads"):
         _core.Model.load(str(BUNDLED), threads=2**64)
-    joints = random_history(1, 4)[0]
+    joints = random_history(1, 4, N)[0]
     with pytest.raises(ValueError, match="real numeric"):
         follow.heading(joints.astype(np.complex128))
     predicted = stpotr.predict(joints).joints.copy()
@@ -283,7 +284,7 @@ def test_a_huge_batch_is_interruptible() -> None:
             # background job), which a child Python would otherwise keep.
             "import signal; signal.signal(signal.SIGINT, signal.default_int_handler)\n"
             "import numpy as np, stpotr, sys\n"
-            "x = np.random.default_rng(0).normal(size=(100000, 5, 17, 3))\n"
+            f"x = np.random.default_rng(0).normal(size=(100000, {N}, 17, 3))\n"
             "print('go', flush=True)\n"
             "try:\n    stpotr.predict(x)\nexcept KeyboardInterrupt:\n    print('interrupted')\n",
         ],

@@ -16,8 +16,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import stpotr
 from stpotr.ros import FollowCore
 from stpotr.skeletons import FORMATS, Adapter
+
+N = stpotr.Predictor.load().n_in  # the frames the bundled default reads: ready after N
 
 
 def walker(t: float) -> np.ndarray:
@@ -31,14 +34,15 @@ def walker(t: float) -> np.ndarray:
 
 def test_the_core_predicts_once_ready_and_stamps_in_the_future() -> None:
     core = FollowCore()
-    outs = [core.on_skeleton(100.0 + 0.1 * k, walker(0.1 * k)) for k in range(8)]
-    assert outs[:4] == [None] * 4 and all(o is not None for o in outs[4:])
+    outs = [core.on_skeleton(100.0 + 0.1 * k, walker(0.1 * k)) for k in range(N + 3)]
+    assert outs[: N - 1] == [None] * (N - 1) and all(o is not None for o in outs[N - 1 :])
     last = outs[-1]
     assert last is not None
-    np.testing.assert_allclose(last.times, 100.7 + 0.1 * np.arange(1, 21))
+    end = 0.1 * (N + 2)
+    np.testing.assert_allclose(last.times, 100.0 + end + 0.1 * np.arange(1, 21))
     assert last.path.shape == (20, 3) and last.joints.shape == (20, 17, 3)
     # The goal is ahead of the walker, on its line of travel.
-    assert last.goal.x > walker(0.7)[0, 0] + 0.5 and abs(last.goal.y) < 0.3
+    assert last.goal.x > walker(end)[0, 0] + 0.5 and abs(last.goal.y) < 0.3
     # A bag played again (time backwards) restarts; a frame without a hip is refused.
     assert core.on_skeleton(100.0, walker(0.0)) is None and core.restarts == 1
     lost = walker(0.1)
@@ -56,7 +60,7 @@ def test_the_core_takes_a_format_through_its_adapter() -> None:
     body |= {"right_ankle": 3, "left_shoulder": 11, "right_shoulder": 14, "left_elbow": 12}
     body |= {"right_elbow": 15, "left_wrist": 13, "right_wrist": 16, "nose": 9}
     core = FollowCore(adapter=Adapter("coco17"))
-    for k in range(6):
+    for k in range(N + 1):
         w = walker(0.1 * k)
         src = np.stack([w[body[n]] if n in body else w[10] for n in names])
         out = core.on_skeleton(0.1 * k, src)
@@ -126,7 +130,7 @@ def test_the_node_publishes_path_markers_and_goal_through_a_real_roscore(
             assert time.monotonic() < deadline, "the node never connected"
             time.sleep(0.1)
         t0 = 1000.0
-        for k in range(12):
+        for k in range(N + 7):
             msg = PoseArray(header=Header(stamp=rospy.Time.from_sec(t0 + 0.1 * k), frame_id="odom"))
             msg.poses = [Pose(position=Point(*map(float, p))) for p in walker(0.1 * k)]
             pub.publish(msg)
@@ -137,11 +141,11 @@ def test_the_node_publishes_path_markers_and_goal_through_a_real_roscore(
             assert time.monotonic() < deadline, (counts, (tmp_path / "node.log").read_text())
             time.sleep(0.1)
         path, goal = got["path"][-1], got["goal"][-1]
-        newest = t0 + 1.1
+        newest = t0 + 0.1 * (N + 6)
         assert path.header.frame_id == "odom" and len(path.poses) == 20
         stamps = [p.header.stamp.to_sec() for p in path.poses]
         np.testing.assert_allclose(stamps, newest + 0.1 * np.arange(1, 21), atol=1e-6)
-        hip = walker(1.1)[0]
+        hip = walker(0.1 * (N + 6))[0]
         assert path.poses[-1].pose.position.x > hip[0] + 1.0  # it predicts the walk goes on
         assert goal.header.frame_id == "odom" and goal.header.stamp.to_sec() > newest
         assert goal.pose.position.x > hip[0] + 0.5 and abs(goal.pose.position.y) < 0.3

@@ -13,6 +13,8 @@ from hypothesis import strategies as st
 import stpotr
 from stpotr.skeleton import DT
 
+N = stpotr.Predictor.load().n_in  # the frames the bundled default reads
+
 
 def walker(t: np.ndarray, seed: int = 0) -> np.ndarray:
     """(T, 17, 3): a body swaying as it walks at 1.3 m/s along a gentle curve (smooth in t)."""
@@ -29,12 +31,12 @@ def walker(t: np.ndarray, seed: int = 0) -> np.ndarray:
 def test_a_10_hz_stream_gives_the_same_bits_as_predict() -> None:
     for start in (0.0, 1.7e9):  # a monotonic clock and a UNIX timestamp
         tracker = stpotr.Tracker()
-        times = start + np.arange(12) * DT
+        times = start + np.arange(N + 7) * DT
         frames = walker(times - start)
         for t, f in zip(times, frames, strict=True):
             tracker.push(float(t), f)
-        np.testing.assert_array_equal(tracker.history(), frames[-5:])
-        assert np.array_equal(tracker.predict().joints, stpotr.predict(frames[-5:]).joints)
+        np.testing.assert_array_equal(tracker.history(), frames[-N:])
+        assert np.array_equal(tracker.predict().joints, stpotr.predict(frames[-N:]).joints)
 
 
 def test_a_30_hz_jittered_stream_with_drops_resamples_to_the_grid() -> None:
@@ -48,14 +50,14 @@ def test_a_30_hz_jittered_stream_with_drops_resamples_to_the_grid() -> None:
         t += 1 / 30 + rng.uniform(-0.005, 0.005)
     newest = tracker.last_time
     assert newest is not None and tracker.ready and tracker.restarts == 0
-    grid = newest - 3.0 - DT * np.arange(4, -1, -1)
+    grid = newest - 3.0 - DT * np.arange(N - 1, -1, -1)
     clean = walker(grid)
     # Linear interpolation of a smooth motion between frames <= 1/15 s apart: millimetres.
     err = np.abs(tracker.history() - clean).max()
     assert err < 0.005, err
     dp = np.abs(tracker.predict().joints - stpotr.predict(clean).joints).max()
     assert dp < 0.05, dp
-    assert len(tracker) < 20  # old frames are dropped as they leave the window
+    assert len(tracker) < 4 * N  # old frames are dropped as they leave the window (30 Hz: ~3 N)
 
 
 def test_bad_streams_raise_value_errors_that_say_why() -> None:
@@ -87,7 +89,7 @@ def test_bad_streams_raise_value_errors_that_say_why() -> None:
 
 def test_missing_joints_are_filled_and_refusals_are_the_documented_ones() -> None:
     tracker = stpotr.Tracker()
-    times = np.arange(8) * DT
+    times = np.arange(N + 3) * DT
     frames = walker(times)
     for k, (t, f) in enumerate(zip(times, frames, strict=True)):
         g = f.copy()
@@ -103,19 +105,19 @@ def test_missing_joints_are_filled_and_refusals_are_the_documented_ones() -> Non
     hip_gone = frames[-1].copy()
     hip_gone[[0, 1]] = np.nan
     with pytest.raises(stpotr.FrameRefused, match="hip is missing"):
-        tracker.push(1.0, hip_gone)
+        tracker.push(float(times[-1]) + DT, hip_gone)
     legs_and_arm = frames[-1].copy()
     legs_and_arm[[1, 2, 3, 4, 5, 6, 11, 12, 13]] = np.nan
     with pytest.raises(stpotr.FrameRefused, match="9 joints missing"):
-        tracker.push(1.0, legs_and_arm)
+        tracker.push(float(times[-1]) + 2 * DT, legs_and_arm)
     assert issubclass(stpotr.FrameRefused, ValueError)
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.lists(st.lists(st.booleans(), min_size=17, max_size=17), min_size=6, max_size=6))
+@given(st.lists(st.lists(st.booleans(), min_size=17, max_size=17), min_size=N + 1, max_size=N + 1))
 def test_any_missing_pattern_predicts_finite_or_is_a_documented_refusal(masks: list[list[bool]]) -> None:
     tracker = stpotr.Tracker()
-    frames = walker(np.arange(6) * DT)
+    frames = walker(np.arange(N + 1) * DT)
     for k, mask in enumerate(masks):
         f = frames[k].copy()
         f[np.asarray(mask)] = np.nan

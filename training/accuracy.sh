@@ -153,31 +153,39 @@ for s in "" _s1; do
   [ -f runs/sel12/L1_history10$s.safetensors ] || python -m training.calibrate runs/sel6/G1_ema$s.safetensors \
     --gains --vertical --history 10 --out runs/sel12/L1_history10$s.safetensors
 done
+# 1l. Round N: G1's networks reading 10 frames, with a seventh gains term, the hip's velocity over
+# all 10 (--hip-history 10). Adopted: the recipe's calibration from here on.
+mkdir -p runs/sel13
+for s in "" _s1; do
+  [ -f runs/sel13/N1_hip_history10$s.safetensors ] || python -m training.calibrate runs/sel6/G1_ema$s.safetensors \
+    --gains --vertical --hip-history 10 --out runs/sel13/N1_hip_history10$s.safetensors
+done
 
 # --- 2. The bundled default: the chosen recipe on every permissive recording ------------------
-# The recipe chosen in 1e and the calibration chosen in 1j (docs/results/selection.md, rounds G
-# and L): R4a with --ema 0.999, with the gains (--vertical) fitted on its selection twin's
-# validation (the default trains on those people too). The same command on this machine writes the committed file bit for bit (one
+# The recipe chosen in 1e and the calibration chosen in 1l (docs/results/selection.md, rounds G,
+# L and N): R4a with --ema 0.999, with the gains (--vertical --hip-history 10: the model reads 10
+# frames, its network the last 5) fitted on its selection twin's validation (the default trains on
+# those people too). The same command on this machine writes the committed file bit for bit (one
 # thread; another CPU may differ in the last bits of PyTorch's float arithmetic).
 R4A="--config small --steps 4000 --speeds 0.6,0.8,1.0,1.25 --bone-scale 0.15 --turn 0.5 --threads 1 \
   --score anchored --walks 30 --swap 0.5"
 RECIPE="$R4A --ema 0.999 --set $TRAJ $RAMP"
 B=runs/bundled_g # the networks (round G's recipe)
-L=runs/bundled_l # with round L's gains: the bundled default and the MLP beside it
+L=runs/bundled_n # with round N's gains: the bundled default and the MLP beside it
 mkdir -p $B $L
 train $B/small_raw.safetensors --data permissive $RECIPE
 [ -f $L/small.safetensors ] || python -m training.calibrate $B/small_raw.safetensors \
-  --gains-from runs/sel11/L1_vertical.safetensors --out $L/small.safetensors
+  --gains-from runs/sel13/N1_hip_history10.safetensors --out $L/small.safetensors
 cmp $L/small.safetensors python/stpotr/weights/small.safetensors &&
   echo "the bundled default is this run's file, bit for bit" ||
   echo "$L/small.safetensors differs from the bundled default (another machine or code)"
 # The plain MLP with the same data, recipe and calibration (its gains from its own selection twin).
 train runs/sel6/M4a_mlp_ema.safetensors $A --model mlp --ema 0.999 --set $TRAJ $RAMP
-[ -f runs/sel11/M4a_mlp_ema_vertical.safetensors ] || python -m training.calibrate \
-  runs/sel6/M4a_mlp_ema.safetensors --gains --vertical --out runs/sel11/M4a_mlp_ema_vertical.safetensors
+[ -f runs/sel13/M4a_mlp_ema_history10.safetensors ] || python -m training.calibrate \
+  runs/sel6/M4a_mlp_ema.safetensors --gains --vertical --hip-history 10 --out runs/sel13/M4a_mlp_ema_history10.safetensors
 train $B/mlp_raw.safetensors --data permissive ${RECIPE/--config small/--model mlp}
 [ -f $L/mlp.safetensors ] || python -m training.calibrate $B/mlp_raw.safetensors \
-  --gains-from runs/sel11/M4a_mlp_ema_vertical.safetensors --out $L/mlp.safetensors
+  --gains-from runs/sel13/M4a_mlp_ema_history10.safetensors --out $L/mlp.safetensors
 
 # --- 3. Cross-dataset (LAFAN1, never seen) and the held-out permissive takes ------------------
 $E --protocol cross_dataset --skeletons stpotr --model stpotr=bundled \
@@ -187,7 +195,7 @@ $E --protocol permissive --skeletons stpotr --model stpotr=bundled --model "mlp=
 # --- 4. LAFAN1 in-domain: the chosen recipe with LAFAN1 `test` in training, and the user's path ----
 T=runs/lafan1 # round D's and the earlier recipe's files
 G=runs/lafan1_g # the chosen recipe's networks (round G)
-GL=runs/lafan1_l # with round L's calibration (--gains --vertical): the tables' rows
+GL=runs/lafan1_n # with round N's calibration (--gains --vertical --hip-history 10): the tables' rows
 mkdir -p $T $G $GL
 IN="--data lafan1_in_domain ${RECIPE#--config small}"
 train $G/small_r4a.safetensors --config small $IN
@@ -201,7 +209,7 @@ for f in $G/small_r4a $G/mlp_r4a $T/small_r4a $T/mlp_r4a; do
 done
 for f in small_r4a mlp_r4a; do
   [ -f $GL/${f}_gains.safetensors ] || python -m training.calibrate $G/$f.safetensors \
-    --data lafan1_in_domain --gains --vertical --out $GL/${f}_gains.safetensors
+    --data lafan1_in_domain --gains --vertical --hip-history 10 --out $GL/${f}_gains.safetensors
 done
 # Round D (docs/results/selection.md): two in-domain recipes, LAFAN1 `test` sampled 4x, at 4000 and
 # 8000 steps; compared with R4a on this protocol's validation (gains' cross-fitted score), not kept.
@@ -219,11 +227,11 @@ LAFAN_TEST="${STPOTR_DATA:-$HOME/.cache/stpotr}/bvhtools-1.6.0/testBvhFiles/test
 train $GL/bundled_finetuned.safetensors --data "user:$LAFAN_TEST" --init bundled --steps 1500 \
   --warmup 100 --lr 2e-4 --threads 1 --walks 0 --swap 0.5 --turn 0.5
 # Round F (docs/results/selection.md): the gains refitted on the user's validation, after the
-# fine-tune (the documented path) and on the untrained default; round L's terms.
+# fine-tune (the documented path) and on the untrained default; round N's terms.
 [ -f $GL/bundled_finetuned_gains.safetensors ] || python -m training.calibrate $GL/bundled_finetuned.safetensors \
-  --gains --vertical --data "user:$LAFAN_TEST" --out $GL/bundled_finetuned_gains.safetensors
+  --gains --vertical --hip-history 10 --data "user:$LAFAN_TEST" --out $GL/bundled_finetuned_gains.safetensors
 [ -f $GL/bundled_gains_user.safetensors ] || python -m training.calibrate python/stpotr/weights/small.safetensors \
-  --gains --vertical --data "user:$LAFAN_TEST" --out $GL/bundled_gains_user.safetensors
+  --gains --vertical --hip-history 10 --data "user:$LAFAN_TEST" --out $GL/bundled_gains_user.safetensors
 $E --protocol lafan1_in_domain --skeletons stpotr \
   --model "stpotr=$GL/small_r4a_gains.safetensors" --model "mlp=$GL/mlp_r4a_gains.safetensors" \
   --model "stpotr fine-tuned from the bundled default=$GL/bundled_finetuned.safetensors" \

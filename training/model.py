@@ -2,7 +2,7 @@
 
 One file, read top to bottom: config, building blocks, the two branches, the model.
 
-Shapes: B batch, M = 5 observed frames, N = 20 predicted frames. The model works in the
+Shapes: B batch, M = n_in observed frames (5), N = 20 predicted frames. The model works in the
 *normalised model frame* (see `stpotr/frame` in Rust and `training/frame.py`): pose is the 48
 hip-relative joint coordinates, trajectory the 3 hip coordinates as an offset from the last
 observed hip, both z-scored with training-split statistics.

@@ -32,8 +32,8 @@ PRECISIONS = get_args(Precision)  # f32 first: the reference
 SETS = ("cross_dataset", "permissive")
 
 
-def held_out() -> list[tuple[str, np.ndarray, np.ndarray]]:
-    """(name, histories, futures) of every held-out set that is on this machine."""
+def held_out(frames: int) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """(name, histories of `frames` frames, futures) of every held-out set on this machine."""
     out = []
     for protocol in SETS:
         try:
@@ -42,7 +42,7 @@ def held_out() -> list[tuple[str, np.ndarray, np.ndarray]]:
             print(f"skipping {protocol}: {e}", file=sys.stderr)
             continue
         for name, recs in sets:
-            x, y = evaluate.windows(recs)
+            x, y = evaluate.windows(recs, frames)
             out.append((name, x, y))
     return out
 
@@ -59,7 +59,7 @@ def numbers(pred: np.ndarray, x: np.ndarray, y: np.ndarray) -> dict[str, float]:
 def study(weights: str | None = None) -> dict[str, Any]:
     models = {p: stpotr.Predictor.load(weights, precision=p) for p in PRECISIONS}  # type: ignore[arg-type]
     result: dict[str, Any] = {}
-    for name, x, y in held_out():
+    for name, x, y in held_out(models["f32"].n_in):
         preds = {
             p: evaluate.predict_all(evaluate.Method(p, lambda h, m=m: m.predict(h).joints, ""), x)
             for p, m in models.items()

@@ -83,10 +83,12 @@ def errors(pred: np.ndarray, truth: np.ndarray) -> dict[str, float]:
 def run(name: str, rng: np.random.Generator) -> dict[str, dict[str, float]]:
     rec = load_recording(name)
     at = sampler(rec.joints, rec.fps)
-    n_out, horizon = 20, 20 * DT
+    model = stpotr.Predictor.load()
+    n_in, n_out = model.n_in, model.n_out
+    horizon = n_out * DT
     grid = at(np.arange(0.0, rec.duration, DT))
-    idx = np.arange(4, len(grid) - n_out)
-    x = np.stack([grid[i - 4 : i + 1] for i in idx])
+    idx = np.arange(n_in - 1, len(grid) - n_out)
+    x = np.stack([grid[i - n_in + 1 : i + 1] for i in idx])
     y = np.stack([grid[i + 1 : i + 1 + n_out] for i in idx])
     out = {"the recording's 10 Hz windows": errors(stpotr.predict(x).joints, y)}
     for condition in CONDITIONS:
@@ -106,7 +108,7 @@ def run(name: str, rng: np.random.Generator) -> dict[str, dict[str, float]]:
             if tracker.ready and k % stride == 0:
                 preds.append(tracker.predict().joints)
                 truths.append(at(times[k] + DT * np.arange(1, n_out + 1)))
-                clean.append(at(times[k] - DT * np.arange(4, -1, -1)))
+                clean.append(at(times[k] - DT * np.arange(n_in - 1, -1, -1)))
         truth = np.stack(truths)
         r = errors(np.stack(preds), truth)
         # The same instants from the exact 10 Hz history (what a perfect front end would give).

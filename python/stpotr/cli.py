@@ -160,7 +160,7 @@ def cmd_demo_real(args: argparse.Namespace, predictor: Predictor) -> int:
         f"each. Robot: {first.config.limits} (`real_paths.FAST_BASE`, a base that keeps up with a "
         f"brisk walker). Planner: {first.config.planner}. Observation noise: Gaussian per coordinate, "
         "one draw per episode shared by every method. Methods: `stpotr`, `no-prediction` (LBGP's "
-        "naive baseline), `constant-velocity`, `fitted-velocity` (least squares over the 5 observed "
+        "naive baseline), `constant-velocity`, `fitted-velocity` (least squares over every observed "
         "frames), `oracle` (the true future).",
         "",
         "## Totals",

@@ -152,7 +152,7 @@ def baselines(
 BASELINE_SOURCES = {
     "zero velocity": "the last observed frame held",
     "constant velocity": "every joint keeps the velocity of the last observed interval",
-    "fitted velocity": "every joint keeps its least-squares velocity over the 5 observed frames",
+    "fitted velocity": "every joint keeps its least-squares velocity over all observed frames",
     DAMPED: "hip and pose velocities damped per frame, decays and fit lengths fitted on the training data",
     BLEND: "per output frame, weighted last-interval and least-squares velocities of hip and pose,"
     " the weights fitted on validation data like the model's gains",

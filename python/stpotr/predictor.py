@@ -107,7 +107,8 @@ class Predictor:
     def predict(self, history: npt.ArrayLike) -> Prediction:
         """Predict the next 2 s from a world-frame history.
 
-        history: (5, 17, 3) or (B, 5, 17, 3) joints in metres, z up, 10 Hz, float32 or float64.
+        history: (n_in, 17, 3) or (B, n_in, 17, 3) joints in metres, z up, 10 Hz, float32 or float64
+            (`n_in`: the frames the model reads, 10 for the bundled default).
         """
         # The core checks the shape and dtype (and every value), once.
         return Prediction(self._model.predict(history), self._times)

@@ -4,7 +4,7 @@ missing joints, resampled to the model's grid.
     tracker = stpotr.Tracker()                    # the bundled model, default TrackerConfig
     for t, joints, confidence in camera:          # e.g. 30 Hz, (17, 3) metres, z up
         tracker.push(t, joints, confidence)       # NaN or low confidence: a missing joint
-        if tracker.ready:                         # 0.4 s buffered (the model's 5 frames)
+        if tracker.ready:                         # (n_in - 1) x 0.1 s buffered (the bundled model: 0.9 s)
             p = tracker.predict()                 # stpotr.Prediction, 0.1 ... 2.0 s after t
 
 The buffering, resampling and filling are the Rust core's (``src/tracker.rs``, which documents
