@@ -227,8 +227,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         "",
         "How: the human walk is bent along each path shape by re-rotating every frame about its hip "
         "(the body motion stays real; see `stpotr/sim.py`). The robot starts 1.75 m from the human "
-        "(left, right, in front, behind), facing the human's way, and acts at 10 Hz on the last 5 "
-        "observed frames. Methods: `stpotr` (the model's 2 s prediction), `no-prediction` (goal ahead "
+        "(left, right, in front, behind), facing the human's way, and acts at 10 Hz on the last "
+        f"{first.window[0]} observed frames (the frames the model reads). Methods: `stpotr` (the model's 2 s prediction), `no-prediction` (goal ahead "
         "of the current heading, the human assumed to stand still: LBGP's naive baseline), "
         "`constant-velocity` (every joint keeps its last velocity), `oracle` (the true future). All "
         "use the same goal rule (the last predicted frame) and planner (hard clearance "

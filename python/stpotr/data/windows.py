@@ -1,4 +1,4 @@
-"""Training windows (5 observed + 20 future frames) and leak-free splits.
+"""Training windows (n_in observed + 20 future frames) and leak-free splits.
 
 Split first (by recording, or by contiguous time segment of one recording), then resample and window
 each part on its own: phase sequences and overlapping windows of one stretch of motion are near
