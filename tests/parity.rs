@@ -127,18 +127,25 @@ fn deterministic_across_calls_threads_and_batch_position() {
         "/python/stpotr/weights/small.safetensors"
     );
     let mut split = Model::load(bundled).unwrap();
-    let one = bits(&split.predict(&history, 3, 1).unwrap());
+    // The bundled model reads more frames than the fixture's samples hold: repeat them.
+    let (frame, held) = (17 * 3, history.len() / 3 / (17 * 3));
+    let long: Vec<f64> = history
+        .chunks(held * frame)
+        .flat_map(|s| (0..split.n_in()).flat_map(move |k| s[k % held * frame..][..frame].to_vec()))
+        .collect();
+    let sample_in = split.n_in() * frame;
+    let one = bits(&split.predict(&long, 3, 1).unwrap());
     split.set_split_products(true);
     for threads in [2, 3, 8, 64] {
         assert_eq!(
-            bits(&split.predict(&history, 3, threads).unwrap()),
+            bits(&split.predict(&long, 3, threads).unwrap()),
             one,
             "split, threads {threads}"
         );
         assert_eq!(
             bits(
                 &split
-                    .predict(&history[SAMPLE_IN..2 * SAMPLE_IN], 1, threads)
+                    .predict(&long[sample_in..2 * sample_in], 1, threads)
                     .unwrap()
             ),
             one[SAMPLE_OUT..2 * SAMPLE_OUT],
@@ -149,16 +156,16 @@ fn deterministic_across_calls_threads_and_batch_position() {
     // may run another's): still the same bits.
     std::thread::scope(|scope| {
         for caller in 0..4 {
-            let (split, history, one) = (&split, &history, &one);
+            let (split, long, one) = (&split, &long, &one);
             scope.spawn(move || {
                 for round in 0..5 {
                     let threads = 2 + (caller + round) % 3;
                     let s = (caller + round) % 3;
                     let out = split
-                        .predict(&history[s * SAMPLE_IN..(s + 1) * SAMPLE_IN], 1, threads)
+                        .predict(&long[s * sample_in..(s + 1) * sample_in], 1, threads)
                         .unwrap();
                     assert_eq!(bits(&out), one[s * SAMPLE_OUT..(s + 1) * SAMPLE_OUT]);
-                    assert_eq!(bits(&split.predict(history, 3, threads).unwrap()), *one);
+                    assert_eq!(bits(&split.predict(long, 3, threads).unwrap()), *one);
                 }
             });
         }

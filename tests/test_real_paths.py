@@ -40,7 +40,7 @@ def study() -> sim.Study:
 def test_a_perfect_robot_on_the_true_future_earns_the_most_reward(study: sim.Study) -> None:
     scenario = next(iter(study.scenarios.values()))
     ideal, steps = real_paths.perfect_tracking_reward(scenario, "oracle", study, 19)
-    assert steps == len(sim.control_steps(len(scenario.joints))) - 19
+    assert steps == len(sim.control_steps(len(scenario.joints), study.window)) - 19
     # Always 1.5 m ahead, on the heading: the reward's maximum (1 per step) but where the
     # walker's heading turns between the goal's making and now.
     assert ideal > 0.9 * steps
