@@ -384,6 +384,7 @@ def compute_stats(x: np.ndarray, y: np.ndarray, fc: FrameConfig | bool) -> Stats
     """Statistics of the model-frame windows (observed and future frames) of the training split;
     with canonical bones, the canonical lengths (the mean person's) and the retargeted poses'."""
     fc = fc if isinstance(fc, FrameConfig) else FrameConfig(canonical_frame=fc)
+    x = x if fc.n_in is None else observed(x, fc.n_in)  # the network's frames, as `prepare`'s
     origin, cs = transform(x, fc.canonical_frame)
     pose, traj = to_model(np.concatenate([x, y], axis=1), origin, cs)
     lengths = None
