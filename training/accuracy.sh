@@ -160,6 +160,9 @@ for s in "" _s1; do
   [ -f runs/sel13/N1_hip_history10$s.safetensors ] || python -m training.calibrate runs/sel6/G1_ema$s.safetensors \
     --gains --vertical --hip-history 10 --out runs/sel13/N1_hip_history10$s.safetensors
 done
+# Measured after the choice: the demo's follow-ahead study on the held-out people's walks.
+python -m training.follow_validation runs/sel11/L1_vertical.safetensors \
+  runs/sel13/N1_hip_history10.safetensors >runs/sel13/follow_validation.md
 
 # --- 2. The bundled default: the chosen recipe on every permissive recording ------------------
 # The recipe chosen in 1e and the calibration chosen in 1l (docs/results/selection.md, rounds G,
