@@ -20,8 +20,18 @@ use crate::skeleton::{
 
 /// Values in one frame.
 pub const FRAME: usize = N_JOINTS * 3;
-/// Frames the buffer holds: the model's history at up to 1 kHz input (0.4 s at 10 Hz).
-pub const CAPACITY: usize = 512;
+/// The input rate the buffer is sized for: a model's whole history at up to 1 kHz.
+pub const MAX_RATE_HZ: f64 = 1000.0;
+/// The most frames a buffer holds (26 MB of frames), whatever the history: a longer history at
+/// 1 kHz is covered at a lower rate only.
+pub const CAPACITY: usize = 1 << 16;
+
+/// Frames the buffer of a model reading `n_in` frames `dt` apart holds: its history at
+/// [`MAX_RATE_HZ`], two frames more, at least 512 and at most [`CAPACITY`].
+pub fn capacity(n_in: usize, dt: f64) -> usize {
+    let span = (n_in.saturating_sub(1)) as f64 * dt * MAX_RATE_HZ;
+    (span.ceil() as usize + 2).clamp(512, CAPACITY)
+}
 /// A grid time this close to a pushed frame's time (s) takes that frame as it is: a stream at
 /// exactly the model's rate gives the same bits as the history it is made of.
 pub const SNAP_S: f64 = 1e-6;
@@ -140,7 +150,8 @@ pub struct Tracker {
     dt: f64,
     times: Vec<f64>,
     frames: Vec<f64>,
-    /// Ring buffer: the oldest frame's slot and the number of frames.
+    /// Ring buffer of `capacity` frames: the oldest frame's slot and the number of frames.
+    capacity: usize,
     start: usize,
     len: usize,
     /// Per joint: when it was last seen (-inf: never since the last restart) and its offset to
@@ -174,8 +185,9 @@ impl Tracker {
             config,
             n_in,
             dt,
-            times: vec![0.0; CAPACITY],
-            frames: vec![0.0; CAPACITY * FRAME],
+            times: vec![0.0; capacity(n_in, dt)],
+            frames: vec![0.0; capacity(n_in, dt) * FRAME],
+            capacity: capacity(n_in, dt),
             start: 0,
             len: 0,
             seen_at: [f64::NEG_INFINITY; N_JOINTS],
@@ -232,7 +244,7 @@ impl Tracker {
     }
 
     fn slot(&self, i: usize) -> usize {
-        (self.start + i) % CAPACITY
+        (self.start + i) % self.capacity
     }
     fn time(&self, i: usize) -> f64 {
         self.times[self.slot(i)]
@@ -299,8 +311,8 @@ impl Tracker {
             self.restarts += 1;
         }
         self.fill(t, &mut frame, &present);
-        if self.len == CAPACITY {
-            self.start = (self.start + 1) % CAPACITY;
+        if self.len == self.capacity {
+            self.start = (self.start + 1) % self.capacity;
             self.len -= 1;
         }
         let s = self.slot(self.len);
@@ -382,7 +394,7 @@ impl Tracker {
     fn drop_old(&mut self) {
         let oldest = self.time(self.len - 1) - self.span() - SNAP_S;
         while self.len >= 2 && self.time(1) <= oldest {
-            self.start = (self.start + 1) % CAPACITY;
+            self.start = (self.start + 1) % self.capacity;
             self.len -= 1;
         }
     }
@@ -613,10 +625,20 @@ mod tests {
             let t = k as f64 / 1000.0;
             tr.push(t, &walker(t), None).unwrap();
         }
-        assert!(tr.ready() && tr.len() <= CAPACITY);
+        assert!(tr.ready() && tr.len() <= capacity(5, 0.1));
         let mut out = vec![0.0; 5 * FRAME];
         tr.history_into(&mut out).unwrap();
         assert!((out[0] - walker(2.999 - 0.4)[0]).abs() < 1e-9);
+        // A second of history at 1 kHz (the bundled model's) fits as well.
+        let mut long = Tracker::new(10, 0.1, TrackerConfig::default()).unwrap();
+        for k in 0..3000 {
+            let t = k as f64 / 1000.0;
+            long.push(t, &walker(t), None).unwrap();
+        }
+        assert!(long.ready() && long.len() <= capacity(10, 0.1));
+        let mut out = vec![0.0; 10 * FRAME];
+        long.history_into(&mut out).unwrap();
+        assert!((out[0] - walker(2.999 - 0.9)[0]).abs() < 1e-9);
     }
 
     #[test]

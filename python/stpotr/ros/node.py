@@ -9,7 +9,8 @@ Topics (private names, remap as usual: `~skeleton:=/body_tracker/poses`):
   (0.1 ... 2.0 s after the input's stamp); `~skeletons` (`visualization_msgs/MarkerArray`): the
   predicted skeletons 0.5, 1.0, 1.5 and 2.0 s ahead as line lists for rviz; `~goal`
   (`geometry_msgs/PoseStamped`): the follow-ahead goal on the ground, facing the person's heading,
-  stamped at the time it is for. One message each per input frame once 0.4 s is buffered.
+  stamped at the time it is for. One message each per input frame once the model's history is
+  buffered (0.9 s for the bundled default).
 
 Parameters: `~format` (`h36m`: the model's 17 joints, or a `stpotr.skeletons` format), `~up`,
 `~units` (the adapter's), `~distance` (m) and `~mode` (`ahead`, `beside-left`, `beside-right`) of
