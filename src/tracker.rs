@@ -181,13 +181,14 @@ impl Tracker {
                 config.max_gap
             )));
         }
+        let ring = capacity(n_in, dt);
         Ok(Tracker {
             config,
             n_in,
             dt,
-            times: vec![0.0; capacity(n_in, dt)],
-            frames: vec![0.0; capacity(n_in, dt) * FRAME],
-            capacity: capacity(n_in, dt),
+            times: vec![0.0; ring],
+            frames: vec![0.0; ring * FRAME],
+            capacity: ring,
             start: 0,
             len: 0,
             seen_at: [f64::NEG_INFINITY; N_JOINTS],
@@ -620,25 +621,19 @@ mod tests {
 
     #[test]
     fn a_full_buffer_at_a_high_rate_still_covers_the_history() {
-        let mut tr = tracker();
-        for k in 0..3000 {
-            let t = k as f64 / 1000.0;
-            tr.push(t, &walker(t), None).unwrap();
+        // 5 frames (0.4 s), and a second of history (the bundled model's 10 frames, 0.9 s).
+        for n_in in [5, 10] {
+            let mut tr = Tracker::new(n_in, 0.1, TrackerConfig::DEFAULT).unwrap();
+            for k in 0..3000 {
+                let t = k as f64 / 1000.0;
+                tr.push(t, &walker(t), None).unwrap();
+            }
+            assert!(tr.ready() && tr.len() <= capacity(n_in, 0.1), "n_in {n_in}");
+            let mut out = vec![0.0; n_in * FRAME];
+            tr.history_into(&mut out).unwrap();
+            let oldest = 2.999 - (n_in - 1) as f64 * 0.1;
+            assert!((out[0] - walker(oldest)[0]).abs() < 1e-9, "n_in {n_in}");
         }
-        assert!(tr.ready() && tr.len() <= capacity(5, 0.1));
-        let mut out = vec![0.0; 5 * FRAME];
-        tr.history_into(&mut out).unwrap();
-        assert!((out[0] - walker(2.999 - 0.4)[0]).abs() < 1e-9);
-        // A second of history at 1 kHz (the bundled model's) fits as well.
-        let mut long = Tracker::new(10, 0.1, TrackerConfig::default()).unwrap();
-        for k in 0..3000 {
-            let t = k as f64 / 1000.0;
-            long.push(t, &walker(t), None).unwrap();
-        }
-        assert!(long.ready() && long.len() <= capacity(10, 0.1));
-        let mut out = vec![0.0; 10 * FRAME];
-        long.history_into(&mut out).unwrap();
-        assert!((out[0] - walker(2.999 - 0.9)[0]).abs() < 1e-9);
     }
 
     #[test]

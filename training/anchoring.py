@@ -14,7 +14,7 @@ import numpy as np
 import torch
 
 from stpotr import metrics
-from training import dataset, export, reference, validation
+from training import export, frame, reference, validation
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -29,8 +29,7 @@ def main(argv: list[str] | None = None) -> int:
     poses = " | ".join(f"pose {t:g} s" for t in validation.ANCHOR_S)
     print(f"| group | method | {hips} | {poses} |")
     print("|---" * (2 + 2 * len(validation.ANCHOR_S)) + "|")
-    data = dataset.load(args.data, dataset.Options(history=model.cfg.n_in))
-    for name, g in validation.val_groups(data).items():
+    for name, g in validation.load_groups(args.data, frame.frames_read(model.cfg)).items():
         if len(g.x) < validation.MIN_SCORED_WINDOWS:
             continue
         n = g.y.shape[1]

@@ -37,7 +37,7 @@ import numpy as np
 import torch
 
 from stpotr import metrics
-from training import dataset, export, frame, reference, validation
+from training import export, frame, reference, validation
 
 GRID = tuple(i / 20 for i in range(21))
 
@@ -48,14 +48,12 @@ def curve(
     """For each s of GRID: the validation score of protocol `data` (`validation.combine`, the score the
     model was trained with) and its parts, on windows of `history` observed frames (the model's n_in)."""
     model, stats, _ = export.load(path)
-    groups = validation.val_groups(load(data, history or frame.frames_read(model.cfg)))
+    groups = validation.load_groups(data, history or frame.frames_read(model.cfg))
     ends = {}
     for name, g in groups.items():
         pair = []
         for s in (0.0, 1.0):
-            m = type(model)(model.cfg.replace(pose_residual_scale=s))
-            m.load_state_dict(model.state_dict())
-            pair.append(reference.predict_world(m, stats, g.x))
+            pair.append(reference.predict_world(replaced(model, pose_residual_scale=s), stats, g.x))
         ends[name] = pair
     scores, parts = [], []
     for s in GRID:
@@ -292,16 +290,11 @@ def fit(
     return full, report
 
 
-def with_frames(model: torch.nn.Module, frames: int) -> torch.nn.Module:
-    """The same network reading `frames` observed frames (config `history`)."""
-    out = type(model)(model.cfg.replace(history=frames))
+def replaced(model: torch.nn.Module, **changes: object) -> torch.nn.Module:
+    """The same network (its weights) with these config fields changed, in eval mode."""
+    out = type(model)(model.cfg.replace(**changes))
     out.load_state_dict(model.state_dict())
     return out.eval()
-
-
-def load(data: str, history: int) -> dataset.Data:
-    """The validation of protocol `data`, its windows of `history` observed frames."""
-    return dataset.load(data, dataset.Options(history=history))
 
 
 def fit_gains(
@@ -319,8 +312,8 @@ def fit_gains(
     report; and the velocity blend baseline's, fitted the same way on the same windows."""
     model, stats, _ = export.load(path)
     if hip_history:
-        model = with_frames(model, hip_history)
-    groups = validation.val_groups(load(data, history or frame.frames_read(model.cfg)))
+        model = replaced(model, history=hip_history)
+    groups = validation.load_groups(data, history or frame.frames_read(model.cfg))
     # The strongest simple baseline gets the same terms as the model's gains (its velocity fit
     # spans every frame of the windows, as the model's `hip_history` does).
     parts, blend_parts = (with_vertical(p) if vertical else p for p in (MODEL_PARTS, BLEND_PARTS))
@@ -401,9 +394,8 @@ def main(argv: list[str] | None = None) -> int:
             )
         info["calibration"] = {**cal, **gains.as_dict()}
         # A `hip_history` row reads more frames than the network (None: n_in).
-        calibrated = type(model)(model.cfg.replace(gains=gains, pose_residual_scale=1.0, history=frames))
-        calibrated.load_state_dict(model.state_dict())
-        export.save(calibrated.eval(), stats, args.out, info)
+        calibrated = replaced(model, gains=gains, pose_residual_scale=1.0, history=frames)
+        export.save(calibrated, stats, args.out, info)
         print(f"wrote {args.out}", file=sys.stderr)
         return 0
     if args.scale is None:
@@ -422,9 +414,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         scale = args.scale
         info["calibration"] = {"pose_residual_scale": scale, "set_by": "--scale"}
-    calibrated = type(model)(model.cfg.replace(pose_residual_scale=scale))
-    calibrated.load_state_dict(model.state_dict())
-    export.save(calibrated.eval(), stats, args.out, info)
+    export.save(replaced(model, pose_residual_scale=scale), stats, args.out, info)
     print(f"wrote {args.out}", file=sys.stderr)
     return 0
 

@@ -60,7 +60,7 @@ class Method:
     n_in: int | None = None
 
     def seen(self, x: np.ndarray) -> np.ndarray:
-        return x if self.n_in is None else x[:, x.shape[1] - self.n_in :]
+        return x if self.n_in is None else frame.observed(x, self.n_in)
 
 
 def calibrated(training: dict, config: dict) -> str:

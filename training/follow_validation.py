@@ -21,7 +21,7 @@ import numpy as np
 import stpotr
 from stpotr import data as sd
 from stpotr import sim
-from training import dataset, walks
+from training import dataset, frame, walks
 
 PLAYBACK = 0.6  # the demo's (`stpotr demo`): its walker played at LBGP's human speed
 SECONDS = 18.0
@@ -38,7 +38,8 @@ class Aligned:
         self.inner, self.n_in, self.n_out = predictor, frames, predictor.n_out
 
     def predict(self, history: np.ndarray) -> stpotr.Prediction:
-        return self.inner.predict(np.ascontiguousarray(history[..., -self.inner.n_in :, :, :]))
+        """Histories (B, frames, 17, 3), as `stpotr.sim` batches them."""
+        return self.inner.predict(np.ascontiguousarray(frame.observed(history, self.inner.n_in)))
 
 
 def scenarios(recordings: list[sd.Recording]) -> list[sim.Scenario]:

@@ -80,13 +80,15 @@ def rescore(paths: list[Path]) -> dict[str, dict]:
     """Each file's exported model scored on today's `selection` validation (PyTorch reference)."""
     import torch
 
-    from training import dataset, export, validation
+    from training import export, frame, validation
 
     torch.set_num_threads(1)
-    groups = validation.val_groups(dataset.load("selection"))
+    models = {p: export.load(p)[:2] for p in paths}
+    # The windows as long as the longest history the models read; each reads its own last frames.
+    frames = max(frame.frames_read(m.cfg) for m, _ in models.values())
+    groups = validation.load_groups("selection", frames)
     out = {}
-    for p in paths:
-        model, stats, _ = export.load(p)
+    for p, (model, stats) in models.items():
         score, parts = validation.validate(model, stats, groups, "cpu")
         out[p.stem] = {"val_score": score, "val_parts": parts}
         print(f"{p.stem}: {score:.4f}", file=sys.stderr)

@@ -25,6 +25,7 @@ import numpy as np
 import stpotr
 from stpotr import metrics
 from stpotr.data import at_frames, load_recording
+from stpotr.predictor import default_predictor
 from stpotr.skeleton import DT
 from training.dataset import PERMISSIVE_TEST
 
@@ -83,7 +84,7 @@ def errors(pred: np.ndarray, truth: np.ndarray) -> dict[str, float]:
 def run(name: str, rng: np.random.Generator) -> dict[str, dict[str, float]]:
     rec = load_recording(name)
     at = sampler(rec.joints, rec.fps)
-    model = stpotr.Predictor.load()
+    model = default_predictor()  # the one `stpotr.predict` and `stpotr.Tracker` use
     n_in, n_out = model.n_in, model.n_out
     horizon = n_out * DT
     grid = at(np.arange(0.0, rec.duration, DT))

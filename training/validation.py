@@ -38,6 +38,12 @@ class ValGroup:
     best_pose_at: tuple[float, ...] = ()
 
 
+def load_groups(data: str, frames: int) -> dict[str, ValGroup]:
+    """The validation groups of protocol `data`, its windows of `frames` observed frames (the
+    frames the models scored read, the most of them where they differ)."""
+    return val_groups(dataset.load(data, dataset.Options(history=frames)))
+
+
 def anchor_frames(n_out: int) -> list[int]:
     return [k for k in (round(t * RATE) - 1 for t in ANCHOR_S) if k < n_out]
 
