@@ -163,6 +163,19 @@ done
 # Measured after the choice: the demo's follow-ahead study on the held-out people's walks.
 python -m training.follow_validation runs/sel11/L1_vertical.safetensors \
   runs/sel13/N1_hip_history10.safetensors >runs/sel13/follow_validation.md
+# 1m. Round O: variants of N1's gains the core cannot run yet (regime gates, the hip residual along
+# the direction of travel, the two seeds averaged), scored on validation. A screening: none shipped.
+python -m training.gains_variants runs/sel13/N1_hip_history10.safetensors \
+  runs/sel13/N1_hip_history10_s1.safetensors >runs/sel13/gains_variants.md
+# 1n. Round P: G1's recipe with each speed of the generated walks held 3-8 s, calibrated as N1.
+mkdir -p runs/sel14
+for s in "" _s1; do
+  train runs/sel14/P1_walk_hold38$s.safetensors $A --ema 0.999 --walk-hold 3,8 --set $TRAJ $RAMP \
+    --seed $([ -z "$s" ] && echo 0 || echo 1)
+  [ -f runs/sel14/P1_walk_hold38${s}_gains.safetensors ] || python -m training.calibrate \
+    runs/sel14/P1_walk_hold38$s.safetensors --gains --vertical --hip-history 10 \
+    --out runs/sel14/P1_walk_hold38${s}_gains.safetensors
+done
 
 # --- 2. The bundled default: the chosen recipe on every permissive recording ------------------
 # The recipe chosen in 1e and the calibration chosen in 1l (docs/results/selection.md, rounds G,
