@@ -257,19 +257,26 @@ impl Config {
                 return bad(format!("{name} is {v}, expected 0 <= {name} <= 1"));
             }
         }
-        for (decay, name, frames) in [
-            (self.traj_prior_decay, "prior_frames", self.prior_frames),
+        // The hip's prior may fit its velocity over every frame read, the pose's over the network's.
+        let priors = [
+            (
+                self.traj_prior_decay,
+                "prior_frames",
+                self.prior_frames,
+                self.history(),
+                "history",
+            ),
             (
                 self.pose_prior_decay,
                 "pose_prior_frames",
                 self.pose_prior_frames,
+                self.n_in,
+                "n_in",
             ),
-        ] {
-            if decay > 0.0 && !(2..=self.n_in).contains(&frames) {
-                return bad(format!(
-                    "{name} is {frames}, expected 2..={} (n_in)",
-                    self.n_in
-                ));
+        ];
+        for (decay, name, frames, most, of) in priors {
+            if decay > 0.0 && !(2..=most).contains(&frames) {
+                return bad(format!("{name} is {frames}, expected 2..={most} ({of})"));
             }
         }
         if self.hip_derivatives && self.n_in < 3 {
@@ -299,14 +306,10 @@ impl Config {
                     ));
                 }
             }
-            for (name, frames) in [
-                ("prior_frames", self.prior_frames),
-                ("pose_prior_frames", self.pose_prior_frames),
-            ] {
-                if !(2..=self.n_in).contains(&frames) {
+            for (_, name, frames, most, of) in priors {
+                if !(2..=most).contains(&frames) {
                     return bad(format!(
-                        "{name} is {frames}, expected 2..={} (n_in) with gains",
-                        self.n_in
+                        "{name} is {frames}, expected 2..={most} ({of}) with gains"
                     ));
                 }
             }
@@ -370,11 +373,29 @@ mod tests {
                 "prior_frames",
             ),
             ("\"residual_ramp\": 21", "residual_ramp"),
+            (
+                "\"traj_prior_decay\": 1.0, \"prior_frames\": 6",
+                "prior_frames is 6, expected 2..=5 (history)",
+            ),
+            (
+                "\"traj_prior_decay\": 1.0, \"history\": 10, \"prior_frames\": 11",
+                "prior_frames is 11, expected 2..=10 (history)",
+            ),
+            (
+                "\"pose_prior_decay\": 0.5, \"history\": 10, \"pose_prior_frames\": 6",
+                "pose_prior_frames is 6, expected 2..=5 (n_in)",
+            ),
         ] {
             let text = SMALL.replace("\"name\"", &format!("{}, \"name\"", bad.0));
             let err = Config::from_json(&text).unwrap_err().to_string();
             assert!(err.contains(bad.1), "{err}");
         }
+        // The hip's prior may fit over every frame read.
+        let long = SMALL.replace(
+            "\"name\"",
+            "\"traj_prior_decay\": 1.0, \"history\": 10, \"prior_frames\": 10, \"name\"",
+        );
+        assert_eq!(Config::from_json(&long).unwrap().prior_frames, 10);
         let derivatives = SMALL.replace("\"name\"", "\"hip_derivatives\": true, \"name\"");
         assert!(Config::from_json(&derivatives).unwrap().hip_derivatives);
         let two_frames = derivatives.replace("\"n_in\": 5", "\"n_in\": 2");

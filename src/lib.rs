@@ -498,8 +498,13 @@ impl Model {
                 history_v: [0.0; 3],
                 last_pose: [0.0; N_POSE],
             };
-            if self.gains.hip_history.is_some() {
+            // The hip of every frame read: for the `hip_history` row, and for a hip prior fitted
+            // over more frames than the network sees.
+            let long_prior = self.config.prior_frames > n_in;
+            if self.gains.hip_history.is_some() || long_prior {
                 frame.hips_to_model(whole, hips);
+            }
+            if self.gains.hip_history.is_some() {
                 frame::slope(hips, read, &mut prep.history_v);
                 prep.history_v[2] = 0.0;
             }
@@ -514,7 +519,8 @@ impl Model {
                 frame::slope(pose, self.config.pose_prior_frames, &mut prep.pose_v);
             }
             if !self.gains.hip_prior.is_empty() {
-                frame::slope(traj, self.config.prior_frames, &mut prep.traj_v);
+                let hip = if long_prior { &hips[..] } else { &traj[..] };
+                frame::slope(hip, self.config.prior_frames, &mut prep.traj_v);
                 prep.traj_v[2] = 0.0; // the ground plane only (training/frame.py)
             }
             if !self.gains.hip_last.is_empty() || self.gains.hip_vertical.is_some() {
@@ -611,7 +617,8 @@ struct Workspace {
     traj32: Vec<f32>,
     pose_out32: Vec<f32>,
     traj_out32: Vec<f32>,
-    /// The hip of every frame read, model frame (`hip_history` only).
+    /// The hip of every frame read, model frame (`hip_history`, or a hip prior over more frames
+    /// than the network's).
     hips: Vec<f64>,
 }
 

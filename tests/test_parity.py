@@ -16,8 +16,8 @@ from training.reference import predict_world, random_history, random_model, rand
 
 # The model frame's options: the canonical frame off; canonical bones with both velocity priors;
 # the same with calibrated per-frame gains, with their optional vertical row, and reading 10
-# frames with the hip's velocity over all of them (`hip_history`); the trajectory branch reading
-# the hip's derivatives.
+# frames with the hip's velocity over all of them (`hip_history`), or with the hip's prior over
+# more of them than the network sees; the trajectory branch reading the hip's derivatives.
 FRAME_CASES: dict[str, dict[str, object]] = {
     "canonical_off": {"canonical_frame": False},
     "frame_priors": FRAME_PRIORS,
@@ -35,6 +35,9 @@ FRAME_CASES: dict[str, dict[str, object]] = {
             hip_history=tuple(0.5 + 0.1 * np.arange(20.0)),
         ),
     },
+    # The hip's prior fitted over more frames than the network sees: without gains and with them.
+    "long_prior": {**FRAME_PRIORS, "history": 10, "prior_frames": 8},
+    "long_prior_gains": {**FRAME_GAINS, "history": 10, "prior_frames": 10},
     "hip_derivatives": {"hip_derivatives": True},
 }
 CASES = [(c, a) for c in ("small", "paper") for a in ABLATIONS] + [("small", k) for k in FRAME_CASES]
@@ -70,6 +73,25 @@ def test_infer_is_the_last_decoder_layer(ablation: str) -> None:
         pose_last, traj_last = model.infer(pose, traj)
     assert len(full_pose) == cfg.dec_layers > 1
     assert torch.equal(pose_last, full_pose[-1]) and torch.equal(traj_last, full_traj[-1])
+
+
+def test_a_long_hip_prior_reads_the_frames_before_the_networks(tmp_path: Path) -> None:
+    """`prior_frames` beyond `n_in`: the hip's prior (and nothing else) sees the earlier frames."""
+    cfg = CONFIGS["small"].replace(**FRAME_CASES["long_prior"])
+    model, stats = random_model(cfg, 12), random_stats(12, bones=True)
+    history = random_history(3, 12, 10)
+    earlier = history.copy()
+    earlier[:, :3, :, :2] -= 0.2  # the same last 7 frames, a faster walk before them
+    for frames, moves in ((8, True), (5, False)):
+        m = type(model)(cfg.replace(prior_frames=frames))
+        m.load_state_dict(model.state_dict())
+        p = stpotr.Predictor.load(export.save(m, stats, tmp_path / f"p{frames}.safetensors"))
+        base, moved = (p.predict(h).joints for h in (history, earlier))
+        assert (np.abs(moved - base).max() > 1e-2) == moves, frames
+    with pytest.raises(ValueError, match=r"prior_frames must be in 2\.\.10"):
+        cfg.replace(prior_frames=11)
+    with pytest.raises(ValueError, match=r"pose_prior_frames must be in 2\.\.5"):
+        cfg.replace(pose_prior_frames=6)
 
 
 def test_frames_before_the_networks_reach_only_the_history_term(tmp_path: Path) -> None:

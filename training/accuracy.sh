@@ -176,6 +176,14 @@ for s in "" _s1; do
     runs/sel14/P1_walk_hold38$s.safetensors --gains --vertical --hip-history 10 \
     --out runs/sel14/P1_walk_hold38${s}_gains.safetensors
 done
+# 1o. Round Q: G1's recipe with the hip's prior fitted over all 10 frames read, calibrated as N1.
+for s in "" _s1; do
+  train runs/sel14/Q1_hip_prior10$s.safetensors $A --ema 0.999 \
+    --set traj_prior_decay=1.0 prior_frames=10 history=10 $RAMP --seed $([ -z "$s" ] && echo 0 || echo 1)
+  [ -f runs/sel14/Q1_hip_prior10${s}_gains.safetensors ] || python -m training.calibrate \
+    runs/sel14/Q1_hip_prior10$s.safetensors --gains --vertical --hip-history 10 \
+    --out runs/sel14/Q1_hip_prior10${s}_gains.safetensors
+done
 
 # --- 2. The bundled default: the chosen recipe on every permissive recording ------------------
 # The recipe chosen in 1e and the calibration chosen in 1l (docs/results/selection.md, rounds G,

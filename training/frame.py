@@ -18,7 +18,8 @@ file is the specification. Steps, for a history of M frames and any number of fr
 
 The network predicts a residual over a prior (`priors`): the pose over the last observed pose
 moved on by its velocity, the hip over the last hip moved on by its ground-plane velocity, each
-velocity a least-squares slope over the last `pose_prior_frames` / `prior_frames` observed frames,
+velocity a least-squares slope over the last `pose_prior_frames` / `prior_frames` observed frames
+(the pose's within the network's `n_in`, the hip's within every frame read, `history`),
 damped per frame by `pose_prior_decay` / `traj_prior_decay` (0: held still, the paper's
 parameterisation; 1: constant velocity). With `residual_ramp` R > 0 the network's residual (its
 output minus the last observed frame, in metres) is scaled by min(1, (k + 1) / R) at output frame
@@ -238,7 +239,8 @@ def slope(x: np.ndarray, frames: int) -> np.ndarray:
 def priors(
     pose_hist: np.ndarray, traj_hist: np.ndarray, fc: FrameConfig, n_out: int
 ) -> tuple[np.ndarray, np.ndarray]:
-    """What the prior adds to the held last frame: pose (B, N, 48) and hip (B, N, 3), model frame."""
+    """What the prior adds to the held last frame: pose (B, N, 48) and hip (B, N, 3), model frame,
+    from the network's poses and the hip of every frame read (`prior_frames` may exceed n_in)."""
     b = len(pose_hist)
     dp, dt = np.zeros((b, n_out, pose_hist.shape[-1])), np.zeros((b, n_out, 3))
     if fc.pose_prior_decay > 0:
@@ -305,17 +307,20 @@ def prepare(
             raise ValueError("canonical bones need the canonical bone_lengths in the stats")
         factors = bone_factors(pose, stats.bone_lengths)
         pose = scale_pose(pose, factors)
-    dp, dt = priors(pose, traj, fc, n_out)
+    # Every frame's hip (the last n_in of them are `traj`'s, to the bit): the hip's prior may fit
+    # its velocity over more frames than the network sees, the `hip_history` row over all.
+    hips = to_model(history[:, :, :1], origin, cs)[1]
+    dp, dt = priors(pose, hips, fc, n_out)
     velocities = None
     if fc.gains is not None:
         if len(fc.gains) != n_out:
             raise ValueError(f"gains have {len(fc.gains)} frames, the model predicts {n_out}")
-        v_hip, v_last = slope(traj, fc.prior_frames), slope(traj, 2)
+        v_hip, v_last = slope(hips, fc.prior_frames), slope(traj, 2)
         v_vertical = np.zeros_like(v_last)
         v_vertical[:, 2] = v_last[:, 2]
         for v in (v_hip, v_last):
             v[:, 2] = 0.0  # the ground plane only, as the prior's
-        v_history = slope(to_model(history[:, :, :1], origin, cs)[1], history.shape[1])  # every frame's hip
+        v_history = slope(hips, history.shape[1])
         v_history[:, 2] = 0.0
         velocities = (slope(pose, fc.pose_prior_frames), v_hip, v_last, v_vertical, v_history)
     prep = Prepared(

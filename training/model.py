@@ -72,9 +72,12 @@ def check_frame_fields(cfg: object) -> None:
         if not 0.0 <= getattr(cfg, name) <= 1.0:
             raise ValueError(f"{name} must be in [0, 1], got {getattr(cfg, name)}")
     n_in = cfg.n_in  # type: ignore[attr-defined]
+    # The hip's prior may fit its velocity over every frame read (`history`), the pose's over the
+    # network's.
+    read = {"prior_frames": cfg.history or n_in, "pose_prior_frames": n_in}  # type: ignore[attr-defined]
     for decay, frames in (("traj_prior_decay", "prior_frames"), ("pose_prior_decay", "pose_prior_frames")):
-        if getattr(cfg, decay) > 0 and not 2 <= getattr(cfg, frames) <= n_in:
-            raise ValueError(f"{frames} must be in 2..n_in, got {getattr(cfg, frames)}")
+        if getattr(cfg, decay) > 0 and not 2 <= getattr(cfg, frames) <= read[frames]:
+            raise ValueError(f"{frames} must be in 2..{read[frames]}, got {getattr(cfg, frames)}")
     if not 0.0 <= cfg.pose_residual_scale <= 1.0:  # type: ignore[attr-defined]
         raise ValueError(f"pose_residual_scale must be in [0, 1], got {cfg.pose_residual_scale}")  # type: ignore[attr-defined]
     if not 0 <= cfg.residual_ramp <= cfg.n_out:  # type: ignore[attr-defined]
@@ -88,8 +91,9 @@ def check_frame_fields(cfg: object) -> None:
         if len(gains) != cfg.n_out:  # type: ignore[attr-defined]
             raise ValueError(f"gains need {cfg.n_out} frames, got {len(gains)}")  # type: ignore[attr-defined]
         for frames in ("prior_frames", "pose_prior_frames"):
-            if not 2 <= getattr(cfg, frames) <= n_in:
-                raise ValueError(f"{frames} must be in 2..n_in with gains, got {getattr(cfg, frames)}")
+            value = getattr(cfg, frames)
+            if not 2 <= value <= read[frames]:
+                raise ValueError(f"{frames} must be in 2..{read[frames]} with gains, got {value}")
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import math
 import os
 import shlex
@@ -127,7 +128,12 @@ def model_config(args: argparse.Namespace) -> STPOTRConfig | baselines.BaselineC
         if not hasattr(cfg, key):
             raise SystemExit(f"--set {item}: {type(cfg).__name__} has no field {key!r}")
         current = getattr(cfg, key)
-        overrides[key] = type(current)(value) if not isinstance(current, bool) else value == "true"
+        if isinstance(current, bool):
+            overrides[key] = value == "true"
+        elif current is None:  # an unset optional field (`history`): its value as JSON
+            overrides[key] = json.loads(value)
+        else:
+            overrides[key] = type(current)(value)
     return cfg.replace(**overrides, name=name)
 
 
