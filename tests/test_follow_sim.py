@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from stpotr import Predictor, sim
+from stpotr import Predictor, sim, viz
 from training.dataset import synthetic_walk
 
 
@@ -58,6 +58,21 @@ def test_study_with_the_rust_model(random_small: Path) -> None:
     assert set(js["totals"]) == set(sim.METHODS)
     again = sim.run_study([sc], cfg=cfg, predictor=predictor, show_progress=False)
     assert [e.rewards for e in again.episodes] == [e.rewards for e in st.episodes]  # deterministic
+
+
+def test_the_study_is_drawn_as_a_top_view_and_a_rerun_recording(random_small: Path, tmp_path: Path) -> None:
+    """The demo's drawings (the `viz` extra, which the test extra installs): a PNG and an .rrd that
+    grows with what it holds."""
+    assert viz.available() == {"png": True, "rrd": True}
+    st = sim.run_study(
+        [walker_scenario(2)], cfg=sim.SimConfig(), predictor=Predictor.load(random_small), show_progress=False
+    )
+    png = viz.plot_study(st, tmp_path / "top.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    one = viz.write_rrd(st, tmp_path / "one.rrd")
+    every = viz.write_rrd(st, tmp_path / "every.rrd", starts=sim.STARTS)
+    assert one.read_bytes()[:4] == b"RRF2" and every.read_bytes()[:4] == b"RRF2"
+    assert every.stat().st_size > 2 * one.stat().st_size > 0  # every start's episodes are in it
 
 
 def test_steer_shapes_keep_the_body() -> None:

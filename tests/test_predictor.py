@@ -40,6 +40,15 @@ def test_bundled_model_loads_and_predicts(bundled: stpotr.Predictor, history: np
     assert batch.joints.shape == (6, 20, 17, 3)
 
 
+def test_public_names_are_listed_and_resolve() -> None:
+    # They are imported lazily: dir() and tab completion must still show them.
+    for name in stpotr.__all__:
+        assert name in dir(stpotr)
+        assert getattr(stpotr, name) is not None
+    with pytest.raises(AttributeError, match="no attribute 'Predicter'"):
+        stpotr.Predicter  # noqa: B018
+
+
 def test_module_level_predict_uses_the_default(history: np.ndarray, bundled: stpotr.Predictor) -> None:
     a = stpotr.predict(history[0]).joints
     b = bundled.predict(history[0]).joints

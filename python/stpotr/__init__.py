@@ -46,3 +46,8 @@ def __getattr__(name: str) -> Any:
     value = getattr(importlib.import_module(f".{module}", __name__), name)
     globals()[name] = value  # later lookups skip this hook (stpotr.predict is on the hot path)
     return value
+
+
+def __dir__() -> list[str]:
+    # The lazy names are not in globals() until first used; list them for dir() and completion.
+    return sorted(set(globals()) | set(__all__))
