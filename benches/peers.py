@@ -486,7 +486,10 @@ def targets(r: dict[str, Any]) -> list[str]:
                 f"p99 {small['p99_ms'] * 1e3:.0f} us (p50 {small['p50_ms'] * 1e3:.0f} us)",
                 small["p99_ms"] <= 0.1,
             )
-    over = r.get("python_overhead_us", {}).get("Predictor.predict overhead, float64 (5,17,3)")
+    overheads = r.get("python_overhead_us", {})  # keyed with the window's shape, which models change
+    over = next(
+        (v for k, v in overheads.items() if k.startswith("Predictor.predict overhead, float64")), None
+    )
     if over is not None:
         row("small b1: Python-side overhead <= 10 us", f"{over:.1f} us", over <= 10)
     for model in r["models"]:

@@ -41,14 +41,15 @@ def overheads() -> dict[str, float]:
     fake = sp.Predictor(StandIn(), None)  # type: ignore[arg-type]
     h64 = np.zeros(frame)
     h32 = h64.astype(np.float32)
+    shape = f"({real.n_in},17,3)"  # the frames the bundled default reads
     r = {
-        "Predictor.predict overhead, float64 (5,17,3)": per_call_us(lambda: fake.predict(h64)),
-        "Predictor.predict overhead, float32 (5,17,3)": per_call_us(lambda: fake.predict(h32)),
+        f"Predictor.predict overhead, float64 {shape}": per_call_us(lambda: fake.predict(h64)),
+        f"Predictor.predict overhead, float32 {shape}": per_call_us(lambda: fake.predict(h32)),
     }
     previous = sp._default
     sp._default = fake
     try:
-        r["stpotr.predict overhead, float64 (5,17,3)"] = per_call_us(lambda: stpotr.predict(h64))
+        r[f"stpotr.predict overhead, float64 {shape}"] = per_call_us(lambda: stpotr.predict(h64))
     finally:
         sp._default = previous
     r["Predictor.predict, bundled model (full call)"] = per_call_us(lambda: real.predict(h64), 3000)

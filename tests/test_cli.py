@@ -53,3 +53,22 @@ def test_eval_without_recording_or_test_split_fails_clearly(
 ) -> None:
     assert cli.main(["eval", "--weights", str(random_small)]) == 2
     assert "--recording" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (
+            ["eval", "--weights", "/nonexistent.safetensors", "--recording", "climb/mocap_climb_seq_0"],
+            "cannot read weights",
+        ),
+        (["demo", "--quick", "--threads", "0"], "threads must be"),
+        (["demo", "--quick", "--playback", "-1"], "playback must be"),
+    ],
+)
+def test_what_a_user_can_fix_is_one_line_not_a_traceback(
+    argv: list[str], message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert cli.main(argv) == 1
+    err = capsys.readouterr().err
+    assert err.startswith(f"stpotr {argv[0]}: error: ") and message in err and "Traceback" not in err

@@ -141,6 +141,12 @@ def test_non_contiguous_input_is_handled(bundled: stpotr.Predictor, history: np.
     assert bundled.predict(strided).joints.tobytes() == bundled.predict(history).joints.tobytes()
 
 
+@pytest.mark.parametrize("args", [(), ("small.safetensors",), (Path("small.safetensors"),)])
+def test_the_constructor_points_to_load(args: tuple[object, ...]) -> None:
+    with pytest.raises(TypeError, match=r"Predictor\.load\(path\)"):
+        stpotr.Predictor(*args)  # type: ignore[arg-type]
+
+
 def test_missing_file(tmp_path: Path) -> None:
     with pytest.raises(FileNotFoundError, match="nope.safetensors"):
         stpotr.Predictor.load(tmp_path / "nope.safetensors")

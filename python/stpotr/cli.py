@@ -332,7 +332,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.ros_args = rest
     elif rest:
         ap.error(f"unrecognized arguments: {' '.join(rest)}")
-    return int(args.func(args))
+    try:
+        return int(args.func(args))
+    except (OSError, ValueError) as err:
+        # What a user can fix (data not fetched, a bad weights file, an option out of range) gets
+        # its message, not a traceback.
+        print(f"stpotr {args.command}: error: {err}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

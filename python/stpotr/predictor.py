@@ -51,7 +51,13 @@ class Prediction:
 class Predictor:
     """A loaded model. Thread-safe; `predict` releases the GIL while Rust computes."""
 
-    def __init__(self, model: _core.Model, path: Path | None) -> None:
+    def __init__(self, model: _core.Model | None = None, path: Path | None = None) -> None:
+        # Made by `load`; `Predictor()` or `Predictor("my.safetensors")` is a natural first guess.
+        if model is None or isinstance(model, str | bytes | os.PathLike):
+            raise TypeError(
+                "make a Predictor with stpotr.Predictor.load(path) (no path: the bundled default), "
+                f"not Predictor({'' if model is None else repr(model)})"
+            )
         self._model = model
         self.path = path
         self.n_in: int = model.n_in
