@@ -56,7 +56,7 @@ sys.path.insert(0, str(ROOT / "benches"))
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 from make_weights import bench_dir, ensure  # noqa: E402
-from python_overhead import overheads  # noqa: E402
+from python_overhead import PREDICTOR_F64, overheads  # noqa: E402
 from torch import Tensor, nn  # noqa: E402
 
 from stpotr.predictor import Precision  # noqa: E402
@@ -486,10 +486,9 @@ def targets(r: dict[str, Any]) -> list[str]:
                 f"p99 {small['p99_ms'] * 1e3:.0f} us (p50 {small['p50_ms'] * 1e3:.0f} us)",
                 small["p99_ms"] <= 0.1,
             )
-    overheads = r.get("python_overhead_us", {})  # keyed with the window's shape, which models change
-    over = next(
-        (v for k, v in overheads.items() if k.startswith("Predictor.predict overhead, float64")), None
-    )
+    # Keyed with the window's shape, which models change.
+    rows = r.get("python_overhead_us", {})
+    over = next((v for k, v in rows.items() if k.startswith(PREDICTOR_F64)), None)
     if over is not None:
         row("small b1: Python-side overhead <= 10 us", f"{over:.1f} us", over <= 10)
     for model in r["models"]:

@@ -26,6 +26,10 @@ def per_call_us(f: Callable[[], object], n: int = 20000) -> float:
     return (time.perf_counter_ns() - t) / n / 1e3
 
 
+# The row `benches/peers.py` checks against its target; the window's shape follows it.
+PREDICTOR_F64 = "Predictor.predict overhead, float64"
+
+
 def overheads() -> dict[str, float]:
     """Microseconds per call: the Python-side work around a stand-in model, then the real calls."""
     real = stpotr.Predictor.load()
@@ -43,7 +47,7 @@ def overheads() -> dict[str, float]:
     h32 = h64.astype(np.float32)
     shape = f"({real.n_in},17,3)"  # the frames the bundled default reads
     r = {
-        f"Predictor.predict overhead, float64 {shape}": per_call_us(lambda: fake.predict(h64)),
+        f"{PREDICTOR_F64} {shape}": per_call_us(lambda: fake.predict(h64)),
         f"Predictor.predict overhead, float32 {shape}": per_call_us(lambda: fake.predict(h32)),
     }
     previous = sp._default

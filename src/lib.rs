@@ -479,6 +479,10 @@ impl Model {
         pose32.resize(b * n_in * N_POSE, 0.0);
         traj32.resize(b * n_in * 3, 0.0);
         hips.resize(read * 3, 0.0);
+        // The hip of every frame read: for the `hip_history` row, and for a hip prior fitted over
+        // more frames than the network sees.
+        let long_prior = !self.gains.hip_prior.is_empty() && self.config.prior_frames > n_in;
+        let need_hips = self.gains.hip_history.is_some() || long_prior;
         for ((h, p32), t32) in history
             .chunks_exact(sample_in)
             .zip(pose32.chunks_exact_mut(n_in * N_POSE))
@@ -498,10 +502,7 @@ impl Model {
                 history_v: [0.0; 3],
                 last_pose: [0.0; N_POSE],
             };
-            // The hip of every frame read: for the `hip_history` row, and for a hip prior fitted
-            // over more frames than the network sees.
-            let long_prior = self.config.prior_frames > n_in;
-            if self.gains.hip_history.is_some() || long_prior {
+            if need_hips {
                 frame.hips_to_model(whole, hips);
             }
             if self.gains.hip_history.is_some() {

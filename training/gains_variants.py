@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from stpotr.skeleton import RATE
+from stpotr.skeleton import N_IN, RATE
 from training import calibrate, export, frame, validation
 
 # Speed (m/s) at which the speed gates open fully.
@@ -39,9 +39,9 @@ AGREE_FLOOR = 0.1
 
 def _ground(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The hip's ground velocity (m/s) fitted over every observed frame and over the network's
-    last 5, for histories (B, M, 17, 3)."""
+    last N_IN, for histories (B, M, 17, 3)."""
     hip = x[:, :, 0, :2]
-    return frame.slope(hip, hip.shape[1]) * RATE, frame.slope(hip, min(5, hip.shape[1])) * RATE
+    return frame.slope(hip, hip.shape[1]) * RATE, frame.slope(hip, min(N_IN, hip.shape[1])) * RATE
 
 
 def speed_gate(full: float) -> Callable[[np.ndarray], np.ndarray]:
@@ -93,7 +93,7 @@ def along(terms: calibrate.Terms, x: np.ndarray, term: str) -> np.ndarray:
     return out
 
 
-def variants(base: calibrate.Parts) -> list[str]:
+def variants() -> list[str]:
     names = [f"gate:{g}" for g in GATES] + [f"gate:{g}:all" for g in ("speed1", "agree")]
     return ["base", *names, "along"]
 
@@ -145,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
         terms.append({n: calibrate.model_terms(model, stats, g.x, names) for n, g in groups.items()})
     print(f"score {score}; groups: " + ", ".join(f"{n} {len(g.x)}" for n, g in groups.items()))
     for path, t in zip(args.weights, terms, strict=True):
-        for name in variants(base):
+        for name in variants():
             pairs = {n: with_variant(name, t[n], groups[n].x, base) for n in groups}
             parts = next(iter(pairs.values()))[1]
             _, report = calibrate.fit({n: p[0] for n, p in pairs.items()}, groups, parts, score)
