@@ -1,6 +1,8 @@
 //! criterion benches of the follow-ahead side of a control step, on the `small` model's
-//! prediction for a bench history: the goal computation (`goal_pose`, ahead) and one planner
-//! step (`Planner::plan` with the default sampling, against the predicted hip path).
+//! prediction for a bench history: the goal computation (`goal_pose`, ahead), one planner step
+//! (`Planner::plan` with the default sampling, against the predicted hip path) and one step of
+//! the receding-horizon controller (`Controller::control` with the default config, warm-started
+//! from its own previous solution, alone and with two bystanders).
 //!
 //!     cargo bench --bench follow
 //!
@@ -13,8 +15,8 @@ use std::hint::black_box;
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::{Point2, Point3};
 use stpotr::follow::{
-    goal::goal_pose, Command, DiffDrive, GoalConfig, Joints, Planner, PlannerConfig, RobotState,
-    HIP, N_JOINTS,
+    goal::goal_pose, Command, Controller, ControllerConfig, DiffDrive, GoalConfig, HeadingConfig,
+    Joints, Person, Planner, PlannerConfig, RobotState, HIP, N_JOINTS,
 };
 
 fn follow(c: &mut Criterion) {
@@ -47,6 +49,49 @@ fn follow(c: &mut Criterion) {
                     goal.position,
                     goal.theta,
                     humans.len() - 1,
+                )
+                .unwrap()
+        })
+    });
+
+    let controller = Controller::new(DiffDrive::default(), ControllerConfig::default()).unwrap();
+    let person = Person::followed(&frames, humans[0], None, &HeadingConfig::default());
+    let warm = controller
+        .control(
+            start,
+            Command::new(0.3, 0.0),
+            std::slice::from_ref(&person),
+            None,
+        )
+        .unwrap()
+        .commands;
+    c.bench_function("follow/control", |b| {
+        b.iter(|| {
+            controller
+                .control(
+                    black_box(start),
+                    Command::new(0.3, 0.0),
+                    std::slice::from_ref(&person),
+                    Some(&warm),
+                )
+                .unwrap()
+        })
+    });
+    // Two bystanders standing 3 m to either side.
+    let bystander = |dy: f64| Person {
+        positions: humans.iter().map(|h| Point2::new(h.x, h.y + dy)).collect(),
+        headings: Vec::new(),
+        now: Point2::new(humans[0].x, humans[0].y + dy),
+    };
+    let crowd = [person.clone(), bystander(3.0), bystander(-3.0)];
+    c.bench_function("follow/control_two_bystanders", |b| {
+        b.iter(|| {
+            controller
+                .control(
+                    black_box(start),
+                    Command::new(0.3, 0.0),
+                    &crowd,
+                    Some(&warm),
                 )
                 .unwrap()
         })

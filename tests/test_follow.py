@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from stpotr import _core, follow
+from stpotr import _core, follow, sim
 
 
 def skeleton(x: float, y: float, yaw: float) -> np.ndarray:
@@ -165,8 +165,6 @@ def test_python_defaults_are_the_rust_defaults() -> None:
     """One source: every default a Python caller sees is the core's `Default` (read through the
     binding, `RobotLimits()` etc.), so none can drift."""
 
-    from stpotr import sim
-
     goal = follow.GoalConfig()
     # The functions are the core's (no Python copy of their defaults); called with every
     # GoalConfig default spelled out they give what they give with none.
@@ -249,3 +247,111 @@ def test_goal_config_places_the_goal_as_goal_pose_does_on_its_own_frame() -> Non
     assert cfg.goal(joints, step_offset=-4).step == 3
     with pytest.raises(ValueError, match="frame"):
         follow.GoalConfig(frame=30).goal(joints)
+
+
+# ---------------------------------------------------------------------------------------------
+# The receding-horizon controller
+
+
+def walker(t0: float, speed: float = 1.2, turn: float = 0.0, frames: int = 20) -> np.ndarray:
+    """The predicted frames t0 + 0.1 .. of a person walking (and turning at `turn` rad/s)."""
+    out = []
+    x = y = 0.0
+    yaw = 0.0
+    for k in range(round(t0 * 10) + frames):
+        x, y, yaw = x + speed * 0.1 * math.cos(yaw), y + speed * 0.1 * math.sin(yaw), yaw + turn * 0.1
+        if k >= round(t0 * 10):
+            out.append(skeleton(x, y, yaw))
+    return np.stack(out)
+
+
+@pytest.mark.parametrize("crowd", [False, True])
+def test_controller_holds_the_pose_ahead_and_never_plans_into_a_person(crowd: bool) -> None:
+    fast = follow.RobotLimits(v_max=1.8, v_min=-0.3, omega_max=2.5, accel_max=1.5, alpha_max=3.0)
+    ctl = follow.Controller(fast)
+    s, c, warm = follow.RobotState(-1.5, 0.5, 0.0), follow.Command(), None
+    zone = []
+    for n in range(150):
+        t = n / 10
+        pred = walker(t, turn=0.15)
+        # A bystander walking across the followed person's path at 1 m/s, 8 m along it.
+        cross = np.array([[8.0, -6.0 + 0.1 * (n + k)] for k in range(1, 21)]) if crowd else None
+        others = [] if cross is None else [cross]
+        warm = ctl.control(s, pred, c, others=others, warm=warm)
+        assert warm.commands.shape == (20, 2) and warm.path.shape == (20, 3)
+        if warm.feasible:  # every planned pose clear of every predicted person
+            grown = ctl.config.clearance_growth * 0.1 * np.arange(1, 21)
+            for p in [pred[:, 0, :2], *others]:
+                gap = np.linalg.norm(warm.path[:, :2] - p, axis=1) - grown
+                assert (gap >= ctl.config.min_clearance - 1e-9).all()
+        s, c = ctl.drive.step(s, c, warm.command)
+        now = pred[0]  # where the person is after this step
+        d, bearing = sim.distance_bearing(s.x - now[0, 0], s.y - now[0, 1], follow.heading(now), 0.0)
+        assert d > 0.5 and (cross is None or math.hypot(s.x - cross[0, 0], s.y - cross[0, 1]) > 0.5)
+        if t >= 6.0:
+            zone.append(follow.in_zone(d, bearing))
+    if not crowd:  # from behind, ahead of a turning walker within 6 s, and held there
+        assert np.mean(zone) > 0.9
+
+
+def test_controller_is_bitwise_deterministic_across_threads() -> None:
+    from concurrent.futures import ThreadPoolExecutor
+
+    ctl = follow.Controller()
+    pred = walker(0.0, speed=0.6)
+    args = (follow.RobotState(0.5, 1.0, 0.2), pred, (0.2, 0.1))
+    first = ctl.control(*args)
+    with ThreadPoolExecutor(4) as pool:
+        outs = list(pool.map(lambda _: ctl.control(*args), range(8)))
+    for o in outs:
+        assert o.command == first.command and o.cost == first.cost
+        assert np.array_equal(o.commands, first.commands) and np.array_equal(o.path, first.path)
+    v, omega = first
+    assert (v, omega) == first.command.as_tuple()
+    # The path is where the drive takes the planned commands.
+    s, prev = args[0], follow.Command(*args[2])
+    for k, cmd in enumerate(first.commands):
+        s, prev = ctl.drive.step(s, prev, tuple(cmd))
+        assert s.as_tuple() == pytest.approx(tuple(first.path[k]), abs=1e-12)
+
+
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda: follow.ControllerConfig(samples=1),
+        lambda: follow.ControllerConfig(temperature=0.0),
+        lambda: follow.ControllerConfig(sigma_v=math.nan),
+        lambda: follow.ControllerConfig(discount=1.5),
+        lambda: follow.ControllerConfig(min_clearance=2.0, safe_clearance=1.0),
+        lambda: follow.ControllerConfig(samples=100_000, horizon=1000),
+        lambda: follow.Controller(follow.RobotLimits(accel_max=-1.0)),
+        lambda: follow.Controller().control((0, 0, 0), np.zeros((0, 17, 3))),
+        lambda: follow.Controller().control((0, 0, 0), np.full((20, 17, 3), np.nan)),
+        lambda: follow.Controller().control((math.nan, 0, 0), walker(0.0)),
+        lambda: follow.Controller().control((0, 0, 0), walker(0.0), (math.inf, 0.0)),
+        lambda: follow.Controller().control((0, 0, 0), walker(0.0), others=[np.full((20, 2), np.nan)]),
+        lambda: follow.Controller().control((0, 0, 0), walker(0.0), others=[np.zeros((20, 5))]),
+        lambda: follow.Controller().control((0, 0, 0), walker(0.0), now=np.zeros((3, 2))),
+        lambda: follow.Controller().control((0, 0, 0), walker(0.0), now=[math.nan, 0.0]),
+        lambda: follow.Controller().control((0, 0, 0), walker(0.0), previous_heading=math.nan),
+    ],
+)
+def test_controller_bad_input_raises_value_error(call: object) -> None:
+    with pytest.raises(ValueError):
+        call()  # type: ignore[operator]
+
+
+def test_controller_defaults_are_the_cores_and_the_goals() -> None:
+    cfg, goal = follow.ControllerConfig(), follow.GoalConfig()
+    assert (cfg.distance, cfg.speed_gain, cfg.min_distance, cfg.max_distance) == (
+        goal.distance,
+        goal.speed_gain,
+        goal.min_distance,
+        goal.max_distance,
+    )
+    ctl = follow.Controller()
+    assert ctl.config == cfg and ctl.limits == follow.RobotLimits() and ctl.dt == follow.DT
+    import pickle
+
+    assert pickle.loads(pickle.dumps(cfg)) == cfg
+    assert follow.lbgp_reward(1.5, 0.0) == 1.0 and follow.in_zone(1.5, 0.0) and not follow.in_zone(2.1, 0.0)

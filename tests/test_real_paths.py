@@ -74,3 +74,51 @@ def test_episode_metrics_and_what_may_be_drawn(study: sim.Study) -> None:
 def test_the_real_study_needs_walking() -> None:
     with pytest.raises(ValueError, match="no episode"):
         real_paths.run(stpotr.Predictor.load(), recordings=(), noises=(0.0,))
+
+
+def test_a_bystander_crosses_where_the_followed_person_will_be() -> None:
+    followed = straight_walk(1.0, 12.0)
+    other = straight_walk(1.2, 12.0) + [5.0, 3.0, 0.0]
+    at, ahead = 40, 12
+    crossed = real_paths.crossing(followed, other, at, 1.0, ahead)
+    assert crossed.shape == followed.shape
+    # At the crossing frame it stands where the followed person is `ahead` frames later ...
+    assert np.allclose(crossed[at, 0, :2], followed[at + ahead, 0, :2])
+    # ... walking across their path (+x) from their right (-y) to their left, at its own speed.
+    step = crossed[at + 1, 0, :2] - crossed[at, 0, :2]
+    assert step[0] == pytest.approx(0.0, abs=1e-9) and step[1] == pytest.approx(0.12)
+    # The body is moved rigidly: its bones keep their lengths.
+    assert np.allclose(
+        np.linalg.norm(crossed[at] - crossed[at, :1], axis=-1),
+        np.linalg.norm(other[0] - other[0, :1], axis=-1),
+    )
+    with pytest.raises(ValueError, match="count"):
+        real_paths.with_bystanders([sim.Scenario("a", followed, "")], 3, (10, 20))
+
+
+def test_bystanders_are_kept_clear_of_and_counted() -> None:
+    walks = [
+        sim.synthetic_scenario(synthetic_walk(np.random.default_rng(i), 16.0), f"synthetic#{i}")
+        for i in (4, 5)
+    ]
+    predictor = stpotr.Predictor.load()
+    crowd = real_paths.with_bystanders(walks, 2, sim.window_of(predictor))
+    assert all(len(sc.others) == 2 for sc in crowd)
+    cfg = replace(sim.SimConfig(), limits=real_paths.FAST_BASE)
+    study = sim.run_study(crowd, ("stpotr", "oracle"), ("front",), cfg, predictor, show_progress=False)
+    for e in study.episodes:
+        assert len(e.bystander) == len(e.distance) and not e.collided
+        assert e.summary()["bystander_near_misses"] == float(np.sum(np.asarray(e.bystander) < 0.5))
+    assert study.totals()["oracle"]["bystander_near_misses"] >= 0.0
+
+
+def test_the_clairvoyant_reference_sees_the_true_future_further(study: sim.Study) -> None:
+    scenario = next(iter(study.scenarios.values()))
+    seen = study.predictions[(scenario.name, sim.CLAIRVOYANT)]
+    assert seen is not None and seen.shape[1] == study.config.clairvoyant.horizon
+    t = sim.control_steps(len(scenario.joints), study.window).start
+    assert np.array_equal(seen[0], sim.future(scenario.joints, t, study.config.clairvoyant.horizon))
+    totals = study.totals()
+    # With the true future, the controller earns more than through the one-goal planner.
+    assert totals["oracle"]["reward"] > totals["oracle:planner"]["reward"]
+    assert 0.0 <= study.wins() <= 1.0

@@ -4,6 +4,7 @@ and says how to install it)."""
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import socket
@@ -12,11 +13,13 @@ import sys
 import time
 import xmlrpc.client
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
 import stpotr
+from stpotr import follow
 from stpotr.ros import FollowCore
 from stpotr.skeletons import FORMATS, Adapter
 
@@ -67,13 +70,89 @@ def test_the_core_takes_a_format_through_its_adapter() -> None:
     assert out is not None and np.isfinite(out.joints).all()
 
 
+def drive(core: FollowCore, frames: int, start: tuple[float, float, float] = (2.0, 0.5, 0.0)) -> list:
+    """Feeds the walker and closes the loop: the robot does exactly what it was told, so its
+    odometry after each frame is the first pose of the plan (with the command as its velocity)."""
+    core.on_odometry(100.0, *start)
+    outs = []
+    for k in range(frames):
+        out = core.on_skeleton(100.0 + 0.1 * k, walker(0.1 * k))
+        if out is not None and out.command is not None and out.plan is not None:
+            core.on_odometry(100.0 + 0.1 * k, *out.plan[0], *out.command)
+        outs.append(out)
+    return outs
+
+
+def test_the_core_commands_nothing_before_odometry() -> None:
+    core = FollowCore()
+    outs = [core.on_skeleton(100.0 + 0.1 * k, walker(0.1 * k)) for k in range(N + 3)]
+    assert all(o is not None and o.command is None and o.plan is None for o in outs[N - 1 :])
+    assert core.solution is None
+
+
+def test_the_core_commands_within_the_limits_once_it_has_odometry() -> None:
+    core = FollowCore()
+    limits, dt = core.controller.limits, core.controller.dt
+    outs = drive(core, N + 15)
+    ready = outs[N - 1 :]
+    assert all(o is not None for o in ready)
+    previous = follow.Command(0.0, 0.0)
+    for out in ready:
+        assert out is not None and isinstance(out.command, follow.Command) and out.plan is not None
+        assert out.plan.shape == (core.controller.horizon, 3) and np.isfinite(out.plan).all()
+        v, omega = out.command
+        assert limits.v_min - 1e-9 <= v <= limits.v_max + 1e-9 and abs(omega) <= limits.omega_max + 1e-9
+        # The command is reachable from the one executed last period.
+        assert abs(v - previous.v) <= limits.accel_max * dt + 1e-9
+        assert abs(omega - previous.omega) <= limits.alpha_max * dt + 1e-9
+        previous = out.command
+    # The walker passes the robot waiting ahead of it: the robot sets off along the walk.
+    last = ready[-1]
+    assert last is not None and last.command is not None and last.command.v > 0.0
+
+
+def test_the_core_is_deterministic() -> None:
+    a, b = drive(FollowCore(), N + 8), drive(FollowCore(), N + 8)
+    for x, y in zip(a[N - 1 :], b[N - 1 :], strict=True):
+        assert x is not None and y is not None and x.command == y.command
+        assert x.plan is not None and y.plan is not None and np.array_equal(x.plan, y.plan)
+
+
+def test_the_core_refuses_bad_odometry_and_forgets_its_plan_on_a_restart() -> None:
+    core = FollowCore()
+    for bad in [(100.0, np.nan, 0.0, 0.0), (100.0, 0.0, 0.0, 0.0, np.inf), (math.nan, 0.0, 0.0, 0.0)]:
+        with pytest.raises(ValueError, match="odometry .* must be finite"):
+            core.on_odometry(*bad)
+    with pytest.raises(ValueError, match="odometry theta must be a number"):
+        core.on_odometry(100.0, 0.0, 0.0, "north")  # type: ignore[arg-type]
+    assert core.odometry is None
+    drive(core, N + 2)
+    assert core.solution is not None
+    # A bag played again: the warm start is for the old run, the odometry is kept.
+    assert core.on_skeleton(100.0, walker(0.0)) is None and core.restarts == 1
+    assert core.solution is None and core.odometry is not None
+
+
+def test_the_default_controller_keeps_the_goals_distance_and_bearing() -> None:
+    for mode, bearing in [("ahead", 0.0), ("beside-left", math.pi / 2), ("beside-right", -math.pi / 2)]:
+        config = FollowCore(goal=follow.GoalConfig(2.0, mode)).controller.config
+        assert config.distance == 2.0 and config.bearing == bearing
+        assert config.horizon == follow.ControllerConfig().horizon
+    assert FollowCore(goal=follow.GoalConfig(1.0, 0.3)).controller.config.bearing == 0.3
+    mine = follow.Controller(config=follow.ControllerConfig(horizon=10))
+    core = FollowCore(controller=mine)
+    assert core.controller is mine
+    out = drive(core, N)[-1]
+    assert out is not None and out.plan is not None and out.plan.shape == (10, 3)
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
 
 
-def test_the_node_publishes_path_markers_and_goal_through_a_real_roscore(
+def test_the_node_publishes_path_markers_goal_and_plan_through_a_real_roscore(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     from stpotr.ros import node
@@ -82,7 +161,8 @@ def test_the_node_publishes_path_markers_and_goal_through_a_real_roscore(
         rospy = node.import_ros()
     except ImportError as e:
         pytest.skip(f"ROS 1 is not installed ({e})")
-    from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped
+    from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion
+    from nav_msgs.msg import Odometry
     from nav_msgs.msg import Path as PathMsg
     from std_msgs.msg import Header
     from visualization_msgs.msg import MarkerArray
@@ -117,26 +197,33 @@ def test_the_node_publishes_path_markers_and_goal_through_a_real_roscore(
             [sys.executable, "-m", "stpotr.ros", "__name:=stpotr"], env=full, stdout=log, stderr=log
         )
         rospy.init_node("stpotr_test", anonymous=True, disable_signals=True)
-        got: dict[str, list] = {"path": [], "goal": [], "markers": []}
+        got: dict[str, list] = {"path": [], "goal": [], "markers": [], "plan": []}
         subs = [
             rospy.Subscriber("/stpotr/path", PathMsg, got["path"].append),
             rospy.Subscriber("/stpotr/goal", PoseStamped, got["goal"].append),
             rospy.Subscriber("/stpotr/skeletons", MarkerArray, got["markers"].append),
+            rospy.Subscriber("/stpotr/plan", PathMsg, got["plan"].append),
         ]
         pub = rospy.Publisher("/stpotr/skeleton", PoseArray, queue_size=20)
+        odom_pub = rospy.Publisher("/stpotr/odom", Odometry, queue_size=20)
         deadline = time.monotonic() + 60
-        while pub.get_num_connections() == 0 or any(s.get_num_connections() == 0 for s in subs):
+        while any(x.get_num_connections() == 0 for x in [pub, odom_pub, *subs]):
             assert stpotr_node.poll() is None, (tmp_path / "node.log").read_text()
             assert time.monotonic() < deadline, "the node never connected"
             time.sleep(0.1)
         t0 = 1000.0
+        robot_yaw = 0.3  # a robot standing 2 m ahead of the walker's start, turned a little left
+        facing = Quaternion(0.0, 0.0, math.sin(robot_yaw / 2), math.cos(robot_yaw / 2))
         for k in range(N + 7):
+            odom = Odometry(header=Header(stamp=rospy.Time.from_sec(t0 + 0.1 * k), frame_id="odom"))
+            odom.pose.pose = Pose(position=Point(2.0, 0.5, 0.0), orientation=facing)
+            odom_pub.publish(odom)
             msg = PoseArray(header=Header(stamp=rospy.Time.from_sec(t0 + 0.1 * k), frame_id="odom"))
             msg.poses = [Pose(position=Point(*map(float, p))) for p in walker(0.1 * k)]
             pub.publish(msg)
             time.sleep(0.05)
         deadline = time.monotonic() + 30
-        while len(got["goal"]) < 8 or len(got["path"]) < 8 or len(got["markers"]) < 8:
+        while any(len(v) < 8 for v in got.values()):
             counts = {k: len(v) for k, v in got.items()}
             assert time.monotonic() < deadline, (counts, (tmp_path / "node.log").read_text())
             time.sleep(0.1)
@@ -150,6 +237,20 @@ def test_the_node_publishes_path_markers_and_goal_through_a_real_roscore(
         assert goal.header.frame_id == "odom" and goal.header.stamp.to_sec() > newest
         assert goal.pose.position.x > hip[0] + 0.5 and abs(goal.pose.position.y) < 0.3
         assert len(got["markers"][-1].markers) == 4
+        # The plan starts where the odometry put the robot: one step of at most 0.1 m and 0.2 rad
+        # from a standstill (the default limits), each pose stamped at the end of its step.
+        plan = got["plan"][-1]
+        assert plan.header.frame_id == "odom" and len(plan.poses) == 20
+        plan_stamps = [p.header.stamp.to_sec() for p in plan.poses]
+        np.testing.assert_allclose(plan_stamps, newest + 0.1 * np.arange(1, 21), atol=1e-6)
+        first = plan.poses[0].pose
+        assert math.hypot(first.position.x - 2.0, first.position.y - 0.5) <= 0.1 * 0.1 + 1e-6
+        first_yaw = 2 * math.atan2(first.orientation.z, first.orientation.w)
+        assert abs(first_yaw - robot_yaw) <= 0.2 * 0.1 + 1e-6
+        # No velocity command unless asked for: not even advertised.
+        state: Any = master.getSystemState("/test")  # [code, message, [publishers, ...]]
+        publishers = {topic for topic, _ in state[2][0]}
+        assert "/stpotr/plan" in publishers and "/stpotr/cmd_vel" not in publishers
     finally:
         if stpotr_node is not None:
             stpotr_node.terminate()

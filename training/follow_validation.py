@@ -1,9 +1,19 @@
-"""The follow-ahead study on validation people: `stpotr demo`'s straight, S and U paths walked by
-the selection protocol's held-out people (their clean gait cycles, looped) instead of the demo's
-walker, which is a test recording. Validation only; it chooses nothing by itself.
+"""The follow-ahead studies on validation people, where follow-ahead controllers and margins are
+chosen. Validation only; the test studies (`stpotr demo`, `stpotr demo --real`) are computed once,
+after a choice.
+
+Two settings, both walked by the selection protocol's held-out people (`dataset.NEW_BODIES`):
+
+- **steered**: `stpotr demo`'s straight, S and U paths walked by their clean gait cycles, looped,
+  at the demo's 0.6x, on the demo's TurtleBot2-class robot;
+- **walks**: 20 s walks generated from the same people's walking (`training/walks.py`: steered
+  along random curves, sharp turns and turns on the spot, re-timed to stop, slow and hurry), those
+  that walk at least half the time (`stpotr.real_paths.walking_share`), at 1x on the fast base of
+  `stpotr demo --real` (`real_paths.FAST_BASE`).
 
     python -m training.follow_validation runs/sel11/L1_vertical.safetensors \\
-        runs/sel13/N1_hip_history10.safetensors
+        runs/sel13/N1_hip_history10.safetensors         # models, steered setting only
+    python -m training.follow_validation --controllers R0 R1 --json runs/follow_sel/r.json
 
 Every model acts on the same control steps: the windows are as long as the longest history of
 the models given, and each reads its own last frames of them (`Aligned`).
@@ -12,21 +22,27 @@ the models given, and each reads its own last frames of them (`Aligned`).
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import json
 import math
 import sys
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 import stpotr
 from stpotr import data as sd
-from stpotr import sim
+from stpotr import follow, real_paths, sim
 from training import dataset, frame, walks
 
 PLAYBACK = 0.6  # the demo's (`stpotr demo`): its walker played at LBGP's human speed
 SECONDS = 18.0
 NOISES = (0.0, 0.01)  # the demo's noise-free table and its main one
 METHODS = ("stpotr", "constant-velocity")
+WALK_MINUTES = 4.0  # generated validation walks (before the walking-share filter)
+WALK_SEED = 0
+WALK_NOISES = real_paths.NOISES
 
 
 class Aligned:
@@ -57,6 +73,15 @@ def scenarios(recordings: list[sd.Recording]) -> list[sim.Scenario]:
     return out
 
 
+def walk_scenarios(recordings: list[sd.Recording], minutes: float = WALK_MINUTES) -> list[sim.Scenario]:
+    """Generated walks of `recordings`' people that walk at least half the time."""
+    out = []
+    for rec in walks.synthetic_walks(walks.sources_of(recordings), minutes, WALK_SEED):
+        if real_paths.walking_share(rec.joints) >= real_paths.MIN_WALKING_SHARE:
+            out.append(sim.Scenario(rec.name, rec.joints, rec.source))
+    return out
+
+
 def study(predictors: dict[str, Any], scenes: list[sim.Scenario]) -> dict[str, dict[str, dict]]:
     """noise -> model -> method -> totals (`sim.Study.totals`), every model on the same steps."""
     frames = max(p.n_in for p in predictors.values())
@@ -72,11 +97,101 @@ def study(predictors: dict[str, Any], scenes: list[sim.Scenario]) -> dict[str, d
     return out
 
 
+# ---------------------------------------------------------------------------------------------
+# Choosing the controller: candidates are registered here (and in docs/results/selection.md)
+# before they are scored; each is a set of `follow.ControllerConfig` fields changed from the
+# core's default.
+
+CANDIDATES: dict[str, dict[str, Any]] = {
+    "R0": {},  # the core's default
+    "R1": {"w_distance": 0.0, "w_bearing": 0.0, "w_reward": 4.0},  # the reward alone
+    "R2": {"w_reward": 0.0},  # the shaped terms alone
+    "R3": {"clearance_growth": 0.0},
+    "R4": {"clearance_growth": 0.3},  # the earlier planner's growth
+    "R5": {"discount": 0.9},
+    "R6": {"temperature": 0.1},
+    "R7": {"samples": 128, "iterations": 3},
+    "R8": {"knot_every": 2},
+    "R9": {"w_heading": 0.0, "w_smooth": 0.05},
+    # Round S: round R's winner (R0) within the compute budget.
+    "S1": {"samples": 128},
+    "S2": {"samples": 96},
+}
+CONTROLLER_METHODS = ("stpotr", "constant-velocity", "oracle")
+
+
+def settings(
+    recordings: list[sd.Recording],
+) -> list[tuple[str, list[sim.Scenario], follow.RobotLimits, float]]:
+    """(name, scenarios, robot, noise) of every validation setting."""
+    steered, generated = scenarios(recordings), walk_scenarios(recordings)
+    out = [(f"steered {n * 100:g} cm", steered, follow.RobotLimits(), n) for n in NOISES]
+    out += [(f"walks {n * 100:g} cm", generated, real_paths.FAST_BASE, n) for n in WALK_NOISES]
+    return out
+
+
+def score_controller(
+    predictor: stpotr.Predictor,
+    changes: dict[str, Any],
+    recordings: list[sd.Recording],
+    methods: tuple[str, ...] = CONTROLLER_METHODS,
+) -> dict[str, dict[str, dict]]:
+    """setting -> method -> totals with the default controller changed by `changes`."""
+    control = sim.replaced(follow.ControllerConfig(), **changes)
+    out = {}
+    for name, scenes, limits, noise in settings(recordings):
+        cfg = dataclasses.replace(sim.SimConfig(noise=noise), limits=limits, control=control)
+        st = sim.run_study(scenes, methods, cfg=cfg, predictor=predictor, show_progress=False)
+        out[name] = st.totals()
+    return out
+
+
+def controller_table(results: dict[str, dict[str, dict[str, dict]]]) -> str:
+    """One row per candidate: STPOTR's reward per setting and in all (the score), the oracle's,
+    STPOTR's time in the zone and collisions."""
+    names = list(next(iter(results.values())))
+    lines = [
+        "| candidate | score (STPOTR, all) | "
+        + " | ".join(f"{n}: STPOTR / CV / oracle" for n in names)
+        + " | STPOTR zone | collisions (any method) |",
+        "|---|---:|" + "---:|" * len(names) + "---:|---:|",
+    ]
+    for cand, res in results.items():
+        score = sum(r["stpotr"]["reward"] for r in res.values())
+        cells = " | ".join(
+            f"{r['stpotr']['reward']:.0f} / {r['constant-velocity']['reward']:.0f} / {r['oracle']['reward']:.0f}"
+            for r in res.values()
+        )
+        zone = np.mean([r["stpotr"]["time_in_zone"] for r in res.values()])
+        coll = sum(m["collisions"] for r in res.values() for m in r.values())
+        lines.append(f"| {cand} | {score:.1f} | {cells} | {zone:.2f} | {coll:.0f} |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("weights", nargs="+")
+    ap.add_argument("weights", nargs="*", help="models to compare on the steered setting")
+    ap.add_argument("--controllers", nargs="+", metavar="NAME", help=f"score candidates {list(CANDIDATES)}")
+    ap.add_argument("--json", type=Path, help="write the controller results here")
     args = ap.parse_args(argv)
-    scenes = scenarios([sd.load_recording(n) for n in dataset.NEW_BODIES])
+    recordings = [sd.load_recording(n) for n in dataset.NEW_BODIES]
+    if args.controllers:
+        unknown = [c for c in args.controllers if c not in CANDIDATES]
+        if unknown:
+            ap.error(f"unknown candidates {unknown}; registered: {list(CANDIDATES)}")
+        predictor = stpotr.Predictor.load(args.weights[0] if args.weights else None)
+        results = {}
+        for c in args.controllers:
+            results[c] = score_controller(predictor, CANDIDATES[c], recordings)
+            print(f"{c}: {sum(r['stpotr']['reward'] for r in results[c].values()):.1f}", file=sys.stderr)
+            if args.json:
+                args.json.parent.mkdir(parents=True, exist_ok=True)
+                args.json.write_text(json.dumps({"candidates": CANDIDATES, "results": results}, indent=1))
+        print(controller_table(results))
+        return 0
+    if not args.weights:
+        ap.error("give weights to compare, or --controllers")
+    scenes = scenarios(recordings)
     print(f"{len(scenes)} scenarios: {sorted({s.name.rsplit(':', 1)[0] for s in scenes})}", file=sys.stderr)
     predictors = {w: stpotr.Predictor.load(w) for w in args.weights}
     print("| noise (m) | weights | stpotr | constant velocity | collisions (stpotr) |")

@@ -11,6 +11,8 @@ __all__ = [
     "MAX_THREADS",
     "Model",
     "Command",
+    "Controller",
+    "ControllerConfig",
     "DiffDrive",
     "FrameRefused",
     "Goal",
@@ -21,6 +23,7 @@ __all__ = [
     "Pushed",
     "RobotLimits",
     "RobotState",
+    "Solution",
     "Tracker",
     "TrackerConfig",
     "WeightsError",
@@ -29,7 +32,9 @@ __all__ = [
     "goal_pose",
     "heading",
     "heading_with_source",
+    "in_zone",
     "kernels",
+    "lbgp_reward",
 ]
 __version__: str
 MAX_THREADS: int
@@ -291,6 +296,108 @@ class Planner:
         previous: Command | tuple[float, float] | None = None,
         hold: int | None = None,
     ) -> npt.NDArray[np.float64]: ...
+
+@final
+class ControllerConfig:
+    """Horizon, sampling and per-step costs of the MPPI follow-ahead controller."""
+
+    def __new__(
+        cls,
+        horizon: int = ...,
+        samples: int = ...,
+        iterations: int = ...,
+        knot_every: int = ...,
+        sigma_v: float = ...,
+        sigma_omega: float = ...,
+        temperature: float = ...,
+        distance: float = ...,
+        speed_gain: float = ...,
+        min_distance: float = ...,
+        max_distance: float = ...,
+        bearing: float = ...,
+        w_distance: float = ...,
+        w_bearing: float = ...,
+        w_reward: float = ...,
+        w_heading: float = ...,
+        w_smooth: float = ...,
+        w_clearance: float = ...,
+        discount: float = ...,
+        min_clearance: float = ...,
+        safe_clearance: float = ...,
+        clearance_growth: float = ...,
+        now_steps: int = ...,
+        seed: int = ...,
+    ) -> ControllerConfig: ...
+    horizon: Final[int]
+    samples: Final[int]
+    iterations: Final[int]
+    knot_every: Final[int]
+    sigma_v: Final[float]
+    sigma_omega: Final[float]
+    temperature: Final[float]
+    distance: Final[float]
+    speed_gain: Final[float]
+    min_distance: Final[float]
+    max_distance: Final[float]
+    bearing: Final[float]
+    w_distance: Final[float]
+    w_bearing: Final[float]
+    w_reward: Final[float]
+    w_heading: Final[float]
+    w_smooth: Final[float]
+    w_clearance: Final[float]
+    discount: Final[float]
+    min_clearance: Final[float]
+    safe_clearance: Final[float]
+    clearance_growth: Final[float]
+    now_steps: Final[int]
+    seed: Final[int]
+    def as_dict(self) -> dict[str, float | int | bool]: ...
+    def __reduce__(self) -> tuple[type[ControllerConfig], tuple[float | int | bool, ...]]: ...
+
+@final
+class Solution:
+    """The controller's answer; unpacks as `v, omega = solution`."""
+
+    command: Final[Command]
+    v: Final[float]
+    omega: Final[float]
+    commands: Final[npt.NDArray[np.float64]]
+    path: Final[npt.NDArray[np.float64]]
+    cost: Final[float]
+    min_clearance: Final[float]
+    feasible: Final[bool]
+    def __iter__(self) -> Iterator[float]: ...
+
+@final
+class Controller:
+    """Receding-horizon follow-ahead (MPPI): immutable, shareable between threads."""
+
+    def __new__(
+        cls, limits: RobotLimits | None = None, config: ControllerConfig | None = None, dt: float = ...
+    ) -> Controller: ...
+    limits: Final[RobotLimits]
+    config: Final[ControllerConfig]
+    dt: Final[float]
+    horizon: Final[int]
+    drive: Final[DiffDrive]
+    def control(
+        self,
+        state: RobotState | tuple[float, float, float],
+        predicted: npt.ArrayLike,
+        previous: Command | tuple[float, float] | None = None,
+        *,
+        others: list[npt.ArrayLike] = ...,
+        now: npt.ArrayLike | None = None,
+        previous_heading: float | None = None,
+        warm: Solution | None = None,
+    ) -> Solution: ...
+
+def lbgp_reward(distance: float, bearing_deg: float) -> float:
+    """LBGP's per-step follow-ahead reward; in [-1, 1]."""
+
+def in_zone(distance: float, bearing_deg: float) -> bool:
+    """LBGP's bonus zone: 1-2 m away and within 25 degrees of the wanted bearing."""
 
 @final
 class TrackerConfig:

@@ -91,7 +91,7 @@ def cmd_fetch(args: argparse.Namespace) -> int:
 
 def _demo_studies(args: argparse.Namespace, predictor: Predictor) -> list[tuple[str, Any, str]]:
     """(file stem, study, what it shows) for the main table and the two variants."""
-    from . import sim
+    from . import real_paths, sim
 
     if args.lafan:
         recording, playback = "lafan1/test2", 1.0
@@ -99,11 +99,12 @@ def _demo_studies(args: argparse.Namespace, predictor: Predictor) -> list[tuple[
         recording, playback = args.recording, args.playback
     scenarios = sim.real_scenarios(recording, seconds=args.seconds, playback=playback)
     base = sim.SimConfig(noise=args.noise, seed=args.seed)
+    fast = dataclasses.replace(base, limits=real_paths.FAST_BASE)
     runs = [
         (
             "follow",
             base,
-            f"follow-ahead, goal 1.5 m ahead of the predicted human (the paper's setting), "
+            f"follow-ahead, 1.5 m ahead of the predicted human (the paper's setting), "
             f"pose-estimator noise {args.noise} m",
         ),
         (
@@ -111,22 +112,36 @@ def _demo_studies(args: argparse.Namespace, predictor: Predictor) -> list[tuple[
             dataclasses.replace(base, noise=0.0),
             "follow-ahead as above, but observing the motion capture without any noise",
         ),
+        ("follow_3cm", dataclasses.replace(base, noise=0.03), "follow-ahead as above, 3 cm of noise"),
         (
             "follow_beside",
             dataclasses.replace(base, mode="beside-left"),
-            "follow-beside: goal 1.5 m to the human's left; bearing scored from +90 degrees",
+            "follow-beside: 1.5 m to the human's left; bearing scored from +90 degrees",
         ),
         (
             "follow_speed",
             dataclasses.replace(base, distance=0.9, speed_gain=1.0, min_distance=1.0, max_distance=2.5),
             "speed-dependent distance: d = clamp(0.9 m + 1.0 s * predicted speed, 1.0, 2.5)",
         ),
+        ("follow_fast", fast, f"follow-ahead on the fast base, noise {args.noise} m"),
+        (
+            "follow_fast_noise_free",
+            dataclasses.replace(fast, noise=0.0),
+            "follow-ahead on the fast base, no noise",
+        ),
+        (
+            "follow_fast_3cm",
+            dataclasses.replace(fast, noise=0.03),
+            "follow-ahead on the fast base, 3 cm of noise",
+        ),
     ]
     if args.quick:
         runs = runs[:1]
     out = []
     for stem, cfg, what in runs:
-        study = sim.run_study(scenarios, cfg=cfg, predictor=predictor, label=f"{stem}: {what}")
+        study = sim.run_study(
+            scenarios, sim.DEMO_METHODS, cfg=cfg, predictor=predictor, label=f"{stem}: {what}"
+        )
         out.append((stem, study, what))
     return out
 
@@ -147,7 +162,7 @@ def _demo_header(args: argparse.Namespace, title: str) -> tuple[Path, str, list[
 def cmd_demo_real(args: argparse.Namespace, predictor: Predictor) -> int:
     """`stpotr demo --real`: follow-ahead on people's own paths (`stpotr.real_paths`)."""
 
-    from . import real_paths, viz
+    from . import follow, real_paths, viz
 
     studies = real_paths.run(predictor, seed=args.seed)
     out_dir, model_name, md = _demo_header(args, "Follow-ahead on people's own paths (`stpotr demo --real`)")
@@ -157,30 +172,46 @@ def cmd_demo_real(args: argparse.Namespace, predictor: Predictor) -> int:
         f"Model: {model_name}. {len(sources)} episodes of {real_paths.EPISODE_S:g} s of control, each "
         "a recording's own path at 1x, unbent, where the hip walks (>= 0.5 m/s over 1 s) at least "
         f"half the time (`stpotr.real_paths.episodes_from`): {'; '.join(sources)}. Four robot starts "
-        f"each. Robot: {first.config.limits} (`real_paths.FAST_BASE`, a base that keeps up with a "
-        f"brisk walker). Planner: {first.config.planner}. Observation noise: Gaussian per coordinate, "
-        "one draw per episode shared by every method. Methods: `stpotr`, `no-prediction` (LBGP's "
-        "naive baseline), `constant-velocity`, `fitted-velocity` (least squares over every observed "
-        "frames), `oracle` (the true future).",
+        "each. Robots: `fast` (`real_paths.FAST_BASE`, a base that keeps up with a brisk walker: "
+        f"{real_paths.FAST_BASE}) and `turtlebot` (`RobotLimits()`: {follow.RobotLimits()}). "
+        f"Controller: {first.config.controller_config()} (`stpotr.follow.Controller`, receding "
+        "horizon, re-planned every 0.1 s against the person predicted for each step). Observation "
+        "noise: Gaussian per coordinate, one draw per episode shared by every method. Methods: "
+        "`stpotr`, `no-prediction` (the person as seen now, standing still: LBGP's naive baseline), "
+        "`constant-velocity`, `fitted-velocity` (least squares over every observed frame), `oracle` "
+        "(the true 2 s future), `clairvoyant` (the reference: the true future of the whole episode, "
+        f"re-planned every step over {first.config.clairvoyant.horizon} steps with "
+        f"{first.config.clairvoyant.samples} samples x {first.config.clairvoyant.iterations} "
+        "iterations), and the earlier pipeline as baseline rows, `stpotr:planner` and "
+        f"`oracle:planner` (one goal on the last predicted frame, `follow.Planner`: {first.config.planner}). "
+        "Bystanders: each episode crossed at right angles by the next episodes' people "
+        f"(`real_paths.with_bystanders`), at {' and '.join(f'{t:g} s' for t in real_paths.CROSSINGS_S)} "
+        f"into the control, where the followed person is {real_paths.CROSS_AHEAD_S:g} s later; each "
+        "bystander observed with the same noise and predicted by the same method.",
         "",
         "## Totals",
         "",
         real_paths.totals_table(studies),
         "",
+        "## Against the references",
+        "",
+        "Each method's total reward as a fraction of the clairvoyant reference's (whole episodes), "
+        "then of the ideal's (the true future executed perfectly: the robot at every step exactly "
+        "where the goal made 1.9 s earlier put it, ignoring the robot's limits; steps from the 20th "
+        "of every episode on, the first a perfect robot can reach).",
+        "",
+        real_paths.reference_table(studies),
+        "",
         "## Where the reward is lost (`real_paths.loss_split`)",
         "",
-        "The ideal: the true future executed perfectly (the robot at every step exactly where the "
-        "goal made 1.9 s earlier put it). Through the planner: the oracle's goals through the "
-        "planner lose the planner's share; STPOTR's through the same planner lose the prediction's "
-        "share on top. Executed literally: STPOTR's goals with a perfect tracker. Steps from the "
-        "20th of every episode on (the first a perfect robot can reach); sums over episodes and "
-        "starts.",
+        "The ideal as above. Oracle and STPOTR: the controller's totals over the same steps; "
+        "executed literally: STPOTR's goals with a perfect tracker. Sums over episodes and starts.",
         "",
         real_paths.split_table(studies),
         "",
     ]
     for rs in studies:
-        md += [f"### per recording, noise {rs.noise * 100:g} cm", "", real_paths.by_recording(rs.study), ""]
+        md += [f"### per recording, {rs.name}", "", real_paths.by_recording(rs.study), ""]
     payload: dict[str, Any] = {
         "model": "bundled (small.safetensors)" if args.weights is None else str(args.weights),
         "studies": [real_paths.study_json(rs) for rs in studies],
@@ -220,20 +251,28 @@ def cmd_demo(args: argparse.Namespace) -> int:
     scenario_sources = sorted({s.source for s in first.scenarios.values()})
     md += [
         f"Model: {model_name}. Human: {'; '.join(scenario_sources)}. Pose-estimator noise: "
-        f"{args.noise} m (Gaussian, per coordinate, the same draw for every method; the second table "
-        f"has none). Robot: {first.config.limits}. Planner: {first.config.planner}.",
-        "Reward: LBGP's per-step reward (SPEC section 5); a collision (d < 0.3 m) ends the episode "
-        "with a further -0.5. (C) marks a collision.",
+        f"{args.noise} m (Gaussian, per coordinate, the same draw for every method; other tables "
+        f"say theirs). Robot: {first.config.limits} (the tables `follow_fast*`: "
+        f"`real_paths.FAST_BASE`). Controller: {first.config.controller_config()}.",
+        "Reward: LBGP's per-step reward (Nikdel et al., ICRA 2021); a collision (d < 0.3 m) ends the "
+        "episode with a further -0.5. (C) marks a collision.",
         "",
         "How: the human walk is bent along each path shape by re-rotating every frame about its hip "
         "(the body motion stays real; see `stpotr/sim.py`). The robot starts 1.75 m from the human "
         "(left, right, in front, behind), facing the human's way, and acts at 10 Hz on the last "
         f"{first.window[0]} observed frames (the frames the model reads). Methods: `stpotr` (the "
-        "model's 2 s prediction), `no-prediction` (goal ahead "
-        "of the current heading, the human assumed to stand still: LBGP's naive baseline), "
-        "`constant-velocity` (every joint keeps its last velocity), `oracle` (the true future). All "
-        "use the same goal rule (the last predicted frame) and planner (hard clearance "
-        f"{first.config.planner.min_clearance} m from the human predicted for the same step).",
+        "model's 2 s prediction), `no-prediction` (the human as seen now, standing still: LBGP's "
+        "naive baseline), `constant-velocity` (every joint keeps its last velocity), `oracle` (the "
+        "true 2 s future), `clairvoyant` (the reference: the true future, re-planned over "
+        f"{first.config.clairvoyant.horizon} steps with more samples). Each drives the receding-horizon "
+        "controller (`stpotr.follow.Controller`): every 0.1 s the robot's commands over the 2 s "
+        "horizon are optimised against the follow pose around the person predicted for each step, "
+        f"with a hard clearance of {first.config.control.min_clearance} m from the person predicted "
+        "for the same step (growing by "
+        f"{first.config.control.clearance_growth} m per second of look-ahead) and from the person as "
+        f"observed now over the first {first.config.control.now_steps} steps. The rows "
+        "`stpotr:planner` and `oracle:planner` are the earlier pipeline (one goal on the last predicted "
+        f"frame through `follow.Planner`: {first.config.planner}), kept as a baseline.",
         "",
     ]
     model = "bundled (small.safetensors)" if args.weights is None else str(args.weights)

@@ -22,6 +22,8 @@ from typing import Literal
 # (`src/python/follow.rs`) and `_core.pyi`, once. Array arguments take any real array-like.
 from ._core import (
     Command,
+    Controller,
+    ControllerConfig,
     DiffDrive,
     Goal,
     GoalConfig,
@@ -30,10 +32,13 @@ from ._core import (
     PlannerConfig,
     RobotLimits,
     RobotState,
+    Solution,
     diff_drive_step,
     goal_pose,
     heading,
     heading_with_source,
+    in_zone,
+    lbgp_reward,
 )
 
 Mode = Literal["ahead", "beside-left", "beside-right"]
@@ -44,6 +49,8 @@ __all__ = [
     "DT",
     "MODES",
     "Command",
+    "Controller",
+    "ControllerConfig",
     "DiffDrive",
     "Goal",
     "GoalConfig",
@@ -53,8 +60,11 @@ __all__ = [
     "PlannerConfig",
     "RobotLimits",
     "RobotState",
+    "Solution",
     "diff_drive_step",
     "goal_pose",
     "heading",
     "heading_with_source",
+    "in_zone",
+    "lbgp_reward",
 ]

@@ -23,7 +23,17 @@ from .skeleton import N_IN, N_OUT, RATE
 
 Array = np.ndarray
 
-METHODS = ("stpotr", "no-prediction", "constant-velocity", "fitted-velocity", "oracle")
+METHODS = (
+    "stpotr",
+    "no-prediction",
+    "constant-velocity",
+    "fitted-velocity",
+    "oracle",
+    sim.CLAIRVOYANT,
+    # The earlier pipeline (one goal 2 s ahead, through `follow.Planner`), kept as a baseline row.
+    "stpotr" + sim.PLANNER_SUFFIX,
+    "oracle" + sim.PLANNER_SUFFIX,
+)
 EPISODE_S = 20.0  # s of control per episode
 # A segment walks "sustainedly" when its hip moves at >= WALKING_SPEED over at least this share
 # of its frames (speed over 1 s, ground plane).
@@ -42,6 +52,8 @@ NOISES = (0.0, 0.01, 0.03)  # m, Gaussian per coordinate on the observed frames
 FAST_BASE = follow.RobotLimits(
     v_max=1.8, v_min=-0.3, omega_max=2.5, accel_max=1.5, alpha_max=3.0, radius=0.25
 )
+ROBOTS = {"fast": FAST_BASE, "turtlebot": follow.RobotLimits()}
+BYSTANDERS = (0, 1, 2)  # bystander variants, on the fast base
 
 
 def walking_share(joints: Array, rate: float = RATE) -> float:
@@ -82,13 +94,80 @@ def episodes_from(
     return out
 
 
+# Bystanders: other held-out people who cross the followed person's path at right angles, where
+# the robot should be, at these seconds into each episode's control (one, then two of them).
+CROSSINGS_S = (7.0, 14.0)
+CROSS_AHEAD_S = 1.2  # s: they cross at the point the followed person reaches this much later
+
+
+def _travel_heading(hip: Array, i: int, half: int = 5) -> float:
+    """The direction of travel on the ground at frame i (over +-half frames)."""
+    a, b = hip[max(0, i - half), :2], hip[min(len(hip) - 1, i + half), :2]
+    return math.atan2(b[1] - a[1], b[0] - a[0])
+
+
+def crossing(followed: Array, other: Array, at: int, side: float, ahead: int) -> Array:
+    """`other` (T, 17, 3), moved rigidly and in time so that at frame `at` its hip is on the
+    ground point the followed person reaches `ahead` frames later, walking across their path
+    (`side` +1: from their right to their left, -1: the other way). Its middle walking frame is
+    the one that crosses; before and after its own frames it stands where it began or ended."""
+    hip = other[:, 0]
+    speed = np.linalg.norm(np.diff(hip[:, :2], axis=0), axis=-1) * RATE
+    walking = np.flatnonzero(speed >= WALKING_SPEED)
+    mid = int(walking[len(walking) // 2]) if len(walking) else len(other) // 2
+    target = followed[min(at + ahead, len(followed) - 1), 0, :2]
+    want = _travel_heading(followed[:, 0], min(at + ahead, len(followed) - 1)) + side * math.pi / 2
+    turn = want - _travel_heading(hip, mid)
+    c, s = math.cos(turn), math.sin(turn)
+    rel = other[..., :2] - hip[mid, :2]
+    moved = other.copy()
+    moved[..., 0] = target[0] + c * rel[..., 0] - s * rel[..., 1]
+    moved[..., 1] = target[1] + s * rel[..., 0] + c * rel[..., 1]
+    frames = np.clip(np.arange(len(followed)) - at + mid, 0, len(other) - 1)
+    return np.ascontiguousarray(moved[frames])
+
+
+def with_bystanders(scenarios: Sequence[sim.Scenario], count: int, window: sim.Window) -> list[sim.Scenario]:
+    """Each episode with `count` (1 or 2) bystanders: the next episodes' people (in the list's
+    order, wrapping), crossing the followed person's path at `CROSSINGS_S`, the first from their
+    right, the second from their left."""
+    if not 1 <= count <= len(CROSSINGS_S):
+        raise ValueError(f"count must be between 1 and {len(CROSSINGS_S)}, got {count}")
+    t0 = sim.control_steps(len(scenarios[0].joints), window).start
+    out = []
+    for i, sc in enumerate(scenarios):
+        others = tuple(
+            crossing(
+                sc.joints,
+                scenarios[(i + 1 + k) % len(scenarios)].joints,
+                t0 + round(CROSSINGS_S[k] * RATE),
+                1.0 if k == 0 else -1.0,
+                round(CROSS_AHEAD_S * RATE),
+            )
+            for k in range(count)
+        )
+        names = ", ".join(scenarios[(i + 1 + k) % len(scenarios)].name for k in range(count))
+        out.append(replace(sc, others=others, source=f"{sc.source}; crossed by {names}"))
+    return out
+
+
 @dataclass
 class RealStudy:
-    """One noise level: the episodes of every method and start, and the loss split."""
+    """One noise level, robot and number of bystanders: the episodes of every method and start,
+    and the loss split."""
 
     noise: float
     study: sim.Study
     split: dict[str, float]
+    robot: str = "fast"
+    bystanders: int = 0
+
+    @property
+    def name(self) -> str:
+        crowd = (
+            f", {self.bystanders} bystander{'s' if self.bystanders > 1 else ''}" if self.bystanders else ""
+        )
+        return f"{self.robot}{crowd}, {self.noise * 100:g} cm"
 
 
 def perfect_tracking_reward(
@@ -164,22 +243,58 @@ def run(
     predictor: Any,
     recordings: Sequence[str] = RECORDINGS,
     noises: Sequence[float] = NOISES,
-    limits: follow.RobotLimits = FAST_BASE,
+    robots: Sequence[str] = tuple(ROBOTS),
+    bystanders: Sequence[int] = BYSTANDERS,
     seconds: float = EPISODE_S,
     methods: Sequence[str] = METHODS,
     seed: int = 0,
 ) -> list[RealStudy]:
+    """Every (robot, bystanders, noise) study. The bystander variants run on the fast base only,
+    without the planner rows (the planner keeps clear of the followed person alone) and the
+    clairvoyant reference."""
     window = sim.window_of(predictor)
     scenarios = [sc for r in recordings for sc in episodes_from(r, seconds, window)]
     if not scenarios:
         raise ValueError(f"no episode of {seconds} s with sustained walking in {list(recordings)}")
     out = []
-    for noise in noises:
-        cfg = replace(sim.SimConfig(noise=noise, seed=seed), limits=limits)
-        label = f"follow_real: own paths, 1x, {len(scenarios)} episodes, noise {noise} m"
-        study = sim.run_study(scenarios, methods, cfg=cfg, predictor=predictor, label=label)
-        out.append(RealStudy(noise, study, loss_split(study)))
+    for robot in robots:
+        for crowd in bystanders:
+            if crowd and robot != "fast":
+                continue
+            scenes = with_bystanders(scenarios, crowd, window) if crowd else scenarios
+            ms = list(methods)
+            if crowd:
+                ms = [m for m in ms if not m.endswith(sim.PLANNER_SUFFIX) and m != sim.CLAIRVOYANT]
+            for noise in noises:
+                cfg = replace(sim.SimConfig(noise=noise, seed=seed), limits=ROBOTS[robot])
+                rs = RealStudy(noise, None, {}, robot, crowd)  # type: ignore[arg-type]
+                label = f"follow_real: own paths, 1x, {len(scenes)} episodes, {rs.name}"
+                rs.study = sim.run_study(scenes, ms, cfg=cfg, predictor=predictor, label=label)
+                rs.split = loss_split(rs.study) if "oracle" in ms and "stpotr" in ms else {}
+                out.append(rs)
     return out
+
+
+def reference_table(studies: Sequence[RealStudy]) -> str:
+    """Each method's total reward as a fraction of the clairvoyant reference's (whole episodes),
+    and of the ideal's (the true future executed perfectly, from the step it can be reached)."""
+    rows = [rs for rs in studies if sim.CLAIRVOYANT in rs.study.totals()]
+    if not rows:
+        return ""
+    methods = [m for m in rows[0].study.totals() if m != sim.CLAIRVOYANT]
+    lines = [
+        "| study | clairvoyant | ideal | " + " | ".join(methods) + " |",
+        "|---|---:|---:|" + "---:|" * len(methods),
+    ]
+    for rs in rows:
+        tot = rs.study.totals()
+        ref = tot[sim.CLAIRVOYANT]["reward"]
+        skip = rs.study.window[1] - 1
+        late = {m: sum(sum(e.rewards[skip:]) for e in rs.study.episodes if e.method == m) for m in methods}
+        ideal = rs.split.get("ideal", math.nan)
+        cells = " | ".join(f"{tot[m]['reward'] / ref:.2f} / {late[m] / ideal:.2f}" for m in methods)
+        lines.append(f"| {rs.name} | {ref:.1f} | {ideal:.1f} | {cells} |")
+    return "\n".join(lines)
 
 
 def drawable(study: sim.Study) -> sim.Study:
@@ -199,33 +314,48 @@ TOTAL_ROWS = (
     ("infeasible_steps", "{:.0f}", "infeasible planner steps"),
     ("time_in_zone", "{:.2f}", "time in zone"),
     ("behind", "{:.2f}", "time behind the person"),
+    ("bystander_near_misses", "{:.0f}", "near-miss steps to a bystander"),
     ("distance_mean", "{:.2f}", "mean distance (m)"),
+    ("distance_p10", "{:.2f}", "distance p10 / p50 / p90 (m)"),
+    ("distance_p50", "{:.2f}", ""),
+    ("distance_p90", "{:.2f}", ""),
     ("bearing_abs_mean", "{:.1f}", "mean abs bearing (deg)"),
+    ("bearing_abs_p50", "{:.1f}", "abs bearing p50 / p90 (deg)"),
+    ("bearing_abs_p90", "{:.1f}", ""),
 )
 
 
 def totals_table(studies: Sequence[RealStudy]) -> str:
-    methods = list(dict.fromkeys(e.method for e in studies[0].study.episodes))
-    lines = ["| noise | | " + " | ".join(methods) + " |", "|---|---|" + "---:|" * len(methods)]
+    methods = list(dict.fromkeys(e.method for rs in studies for e in rs.study.episodes))
+    lines = ["| study | | " + " | ".join(methods) + " |", "|---|---|" + "---:|" * len(methods)]
     for rs in studies:
         tot = rs.study.totals()
+        rows: list[tuple[str, list[str]]] = []
         for key, fmt, name in TOTAL_ROWS:
-            cells = " | ".join(fmt.format(tot[m][key]) for m in methods)
-            lines.append(f"| {rs.noise * 100:g} cm | {name} | {cells} |")
+            cells = [fmt.format(tot[m][key]) if m in tot else "" for m in methods]
+            if name:
+                rows.append((name, cells))
+            else:  # a percentile joins the row above
+                rows[-1] = (rows[-1][0], [f"{a} / {b}" if b else a for a, b in zip(rows[-1][1], cells)])
+        for name, cells in rows:
+            lines.append(f"| {rs.name} | {name} | {' | '.join(cells)} |")
+        lines.append(f"| {rs.name} | oracle beats every predictor | {rs.study.wins():.2f} of the episodes |")
     return "\n".join(lines)
 
 
 def split_table(studies: Sequence[RealStudy]) -> str:
     lines = [
-        "| noise | ideal | oracle (planner) | stpotr (planner) | stpotr executed literally | "
+        "| study | ideal | oracle | stpotr | stpotr executed literally | "
         "planner loss (ideal - oracle) | prediction loss through the planner (oracle - stpotr) | "
         "prediction loss executed literally (ideal - literal) |",
         "|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for rs in studies:
         s = rs.split
+        if not s:
+            continue
         lines.append(
-            f"| {rs.noise * 100:g} cm | {s['ideal']:.1f} | {s['oracle']:.1f} | {s['stpotr']:.1f} | "
+            f"| {rs.name} | {s['ideal']:.1f} | {s['oracle']:.1f} | {s['stpotr']:.1f} | "
             f"{s['stpotr_executed_literally']:.1f} | {s['planner_loss']:.1f} | "
             f"{s['prediction_loss_through_planner']:.1f} | {s['prediction_loss_literally']:.1f} |"
         )
@@ -246,24 +376,36 @@ def by_recording(study: sim.Study) -> str:
 
 
 def study_json(rs: RealStudy) -> dict[str, Any]:
-    return {"noise": rs.noise, "loss_split": rs.split, **sim.study_json(rs.study)}
+    return {
+        "noise": rs.noise,
+        "robot": rs.robot,
+        "bystanders": rs.bystanders,
+        "loss_split": rs.split,
+        **sim.study_json(rs.study),
+    }
 
 
 __all__ = [
+    "BYSTANDERS",
+    "CROSSINGS_S",
     "EPISODE_S",
     "FAST_BASE",
     "METHODS",
     "NOISES",
     "RECORDINGS",
+    "ROBOTS",
     "RealStudy",
     "by_recording",
+    "crossing",
     "drawable",
     "episodes_from",
     "loss_split",
     "perfect_tracking_reward",
+    "reference_table",
     "run",
     "split_table",
     "study_json",
     "totals_table",
     "walking_share",
+    "with_bystanders",
 ]

@@ -1,4 +1,4 @@
-"""Closed-loop follow-ahead simulation at 10 Hz (issue 4), scored with LBGP's reward (SPEC section 5).
+"""Closed-loop follow-ahead simulation at 10 Hz, scored with LBGP's per-step reward (Nikdel et al., ICRA 2021).
 
 The human is real 17-joint motion capture. ``walking_base`` takes a real walk: by default DeepMimic's
 ``walker/0walk_forward`` clip (zlib; the only continuous walking among the permissive recordings:
@@ -31,11 +31,19 @@ from . import follow
 from .skeleton import DT, N_IN, N_OUT, RATE
 
 METHODS = ("stpotr", "no-prediction", "constant-velocity", "oracle")
+# A method name with this suffix runs the earlier goal-and-planner pipeline (one goal 2 s ahead,
+# `follow.Planner`) instead of the receding-horizon controller: the baseline row of each study.
+PLANNER_SUFFIX = ":planner"
+# The clairvoyant reference: the true future of the whole episode, re-planned every step over a
+# longer horizon with more samples (`SimConfig.clairvoyant`).
+CLAIRVOYANT = "clairvoyant"
+# `stpotr demo`'s rows: the methods, the clairvoyant reference and the planner baselines.
+DEMO_METHODS = (*METHODS, CLAIRVOYANT, "stpotr" + PLANNER_SUFFIX, "oracle" + PLANNER_SUFFIX)
 SHAPES = ("straight", "s-shape", "u-shape")
 STARTS = ("left", "right", "front", "behind")
 # Bearing of each start in the human's frame at the first control step (degrees, 0 = ahead).
 START_BEARING = {"front": 0.0, "left": 90.0, "behind": 180.0, "right": -90.0}
-COLLISION_DISTANCE = 0.3  # m, SPEC section 5
+COLLISION_DISTANCE = 0.3  # m: LBGP's collision distance
 END_DISTANCE = 5.0  # m: the episode ends when the robot is farther than this
 COLLISION_PENALTY = -0.5
 NEAR_MISS_DISTANCE = 0.5  # m: closer than this is a near miss (reported, not penalised)
@@ -49,30 +57,14 @@ T = TypeVar("T")
 
 
 def lbgp_reward(d: float, theta_deg: float) -> float:
-    """LBGP's per-step reward, exactly as SPEC section 5 writes it (d in m, theta in degrees)."""
-    r = 0.0
-    if d < 0.3:
-        r -= 1.0
-    if d < 0.5:
-        r = -1.3
-    elif abs(d - 1.5) < 0.5:
-        r += 0.5 * (0.5 - abs(d - 1.5))
-    elif d >= 2.0:
-        r -= 0.25 * (d - 2.0)
-    elif d < 1.0:
-        r -= 1.0 - d
-    if abs(theta_deg) < 25:
-        r += 0.5 * (25 - abs(theta_deg)) / 25
-    else:
-        r -= 0.25 * abs(theta_deg) / 180
-    if abs(d - 1.5) < 0.5 and abs(theta_deg) < 25:
-        r += 0.25
-    return float(min(1.0, max(-1.0, r)))
+    """LBGP's per-step reward (d in m, theta in degrees):
+    the core's, which the controller's cost weighs too."""
+    return follow.lbgp_reward(d, theta_deg)
 
 
 def in_zone(d: float, theta_deg: float) -> bool:
     """LBGP's bonus zone: 1-2 m away and within 25 degrees of the wanted bearing."""
-    return abs(d - 1.5) < 0.5 and abs(theta_deg) < 25
+    return follow.in_zone(d, theta_deg)
 
 
 def wrap_deg(a: float) -> float:
@@ -157,11 +149,13 @@ def steer_along(
 
 @dataclass(frozen=True)
 class Scenario:
-    """A human path at 10 Hz: ``joints`` (T, 17, 3), world frame."""
+    """A human path at 10 Hz: ``joints`` (T, 17, 3), world frame; ``others``: bystanders' joints
+    on the same clock (each (T, 17, 3)), kept clear of but not followed."""
 
     name: str
     joints: Array
     source: str
+    others: tuple[Array, ...] = ()
 
 
 def walking_base(
@@ -235,16 +229,35 @@ def control_steps(n_frames: int, window: Window = (N_IN, N_OUT)) -> range:
     return range(n_in - 1, n_frames - n_out)
 
 
+def base_method(method: str) -> str:
+    """The predictor of a method name (without its planner suffix)."""
+    return method.removesuffix(PLANNER_SUFFIX)
+
+
+def future(truth: Array, t: int, frames: int) -> Array:
+    """The true frames t + 1 .. t + frames, the last one held past the recording's end."""
+    idx = np.minimum(np.arange(t + 1, t + 1 + frames), len(truth) - 1)
+    return truth[idx]
+
+
 def predictions(
-    method: str, truth: Array, observed: Array, predictor: Any | None, batch: int = 256
+    method: str,
+    truth: Array,
+    observed: Array,
+    predictor: Any | None,
+    batch: int = 256,
+    clairvoyant_frames: int = N_OUT,
 ) -> Array | None:
     """(steps, n_out, 17, 3) predicted joints for every control step; None for no-prediction."""
+    method = base_method(method)
     n_in, n_out = window = window_of(predictor)
     steps = control_steps(len(truth), window)
     if method == "no-prediction":
         return None
     if method == "oracle":
         return np.stack([truth[t + 1 : t + 1 + n_out] for t in steps])
+    if method == CLAIRVOYANT:
+        return np.stack([future(truth, t, clairvoyant_frames) for t in steps])
     hist = np.stack([observed[t - n_in + 1 : t + 1] for t in steps])
     if method == "constant-velocity":
         from .metrics import constant_velocity
@@ -260,7 +273,10 @@ def predictions(
         return np.concatenate(
             [predictor.predict(hist[i : i + batch]).joints for i in range(0, len(hist), batch)]
         )
-    raise ValueError(f"method must be one of {(*METHODS, 'fitted-velocity')}, got {method!r}")
+    raise ValueError(
+        f"method must be one of {(*METHODS, 'fitted-velocity', CLAIRVOYANT)}, optionally with "
+        f"{PLANNER_SUFFIX!r}, got {method!r}"
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -270,9 +286,21 @@ def predictions(
 _GOAL = follow.GoalConfig()  # the goal placement's defaults are the Rust core's
 
 
+def replaced(config: Any, **changes: Any) -> Any:
+    """A copy of one of the core's frozen configs with some fields changed."""
+    return type(config)(**{**config.as_dict(), **changes})
+
+
+def clairvoyant_config() -> follow.ControllerConfig:
+    """The clairvoyant reference's controller: the default's costs over 4 s instead of 2, with
+    four times the samples and iterations (it knows the whole episode's future)."""
+    c = follow.ControllerConfig()
+    return replaced(c, horizon=2 * c.horizon, samples=4 * c.samples, iterations=2 * c.iterations)
+
+
 @dataclass(frozen=True)
 class SimConfig:
-    """Goal placement, robot, planner and scenario settings shared by every method."""
+    """Goal placement, robot, controller (or planner) and scenario settings shared by every method."""
 
     distance: float = _GOAL.distance
     mode: follow.Mode | float = "ahead"
@@ -285,6 +313,25 @@ class SimConfig:
     seed: int = 0
     limits: follow.RobotLimits = field(default_factory=follow.RobotLimits)
     planner: follow.PlannerConfig = field(default_factory=follow.PlannerConfig)
+    control: follow.ControllerConfig = field(default_factory=follow.ControllerConfig)
+    clairvoyant: follow.ControllerConfig = field(default_factory=clairvoyant_config)
+
+    def controller_config(self, base: follow.ControllerConfig | None = None) -> follow.ControllerConfig:
+        """``control`` (or ``base``) with this config's follow pose: distance, speed gain, band
+        and the mode's bearing."""
+        return replaced(
+            self.control if base is None else base,
+            distance=self.distance,
+            speed_gain=self.speed_gain,
+            min_distance=self.min_distance,
+            max_distance=self.max_distance,
+            bearing=math.radians(self.bearing_offset_deg()),
+        )
+
+    def controller(self, method: str) -> follow.Controller:
+        """The receding-horizon controller a method runs (the clairvoyant reference its own)."""
+        base = self.clairvoyant if base_method(method) == CLAIRVOYANT else None
+        return follow.Controller(self.limits, self.controller_config(base), DT)
 
     def goal_config(self, frame: int) -> follow.GoalConfig:
         """The core's goal placement with these settings, on predicted frame ``frame``."""
@@ -318,6 +365,7 @@ class Episode:
     human: list[tuple[float, float, float]] = field(default_factory=list)  # x, y, heading
     goals: list[tuple[float, float, float]] = field(default_factory=list)
     commands: list[tuple[float, float]] = field(default_factory=list)
+    bystander: list[float] = field(default_factory=list)  # m to the nearest bystander, per step
     infeasible_steps: int = 0
     collided: bool = False
     ended: str = "path end"
@@ -342,6 +390,8 @@ class Episode:
             "collisions": float(self.collided),
             "infeasible_steps": float(self.infeasible_steps),
             "near_misses": float(np.sum(d < NEAR_MISS_DISTANCE)) if len(d) else 0.0,
+            "bystander_near_misses": float(np.sum(np.asarray(self.bystander) < NEAR_MISS_DISTANCE)),
+            "bystander_min_distance": float(min(self.bystander)) if self.bystander else math.nan,
             "behind": float(np.mean(self.behind)) if self.behind else 0.0,
             **{f"distance_p{q}": float(np.percentile(d, q)) if len(d) else math.nan for q in (10, 50, 90)},
             **{f"bearing_abs_p{q}": float(np.percentile(b, q)) if len(b) else math.nan for q in (50, 90)},
@@ -393,13 +443,23 @@ def run_episode(
     cfg: SimConfig,
     predicted: Array | None,
     observed: Array,
-    planner: follow.Planner | None = None,
+    planner: follow.Planner | follow.Controller | None = None,
     headings: Array | None = None,
     window: Window = (N_IN, N_OUT),
+    others: Sequence[tuple[Array | None, Array]] = (),
 ) -> Episode:
-    """One episode: ``predicted`` from :func:`predictions` (None for no-prediction)."""
+    """One episode: ``predicted`` from :func:`predictions` (None for no-prediction); ``others``:
+    each bystander's (predicted, observed), kept clear of by the receding-horizon controller.
+
+    ``planner`` is a ``follow.Controller`` (receding horizon) or, for a method with the planner
+    suffix, a ``follow.Planner`` (one goal, the earlier pipeline)."""
     truth = scenario.joints
-    planner = planner or follow.Planner(cfg.limits, cfg.planner, DT)
+    if planner is None:
+        planner = (
+            follow.Planner(cfg.limits, cfg.planner, DT)
+            if method.endswith(PLANNER_SUFFIX)
+            else cfg.controller(method)
+        )
     headings = true_headings(truth) if headings is None else headings
     steps = control_steps(len(truth), window)
     n_in = window[0]
@@ -409,12 +469,24 @@ def run_episode(
     cmd = follow.Command()
     prev_heading: float | None = None
     offset = cfg.bearing_offset_deg()
+    warm: follow.Solution | None = None
     ep.robot.append(state.as_tuple())
     ep.human.append((float(truth[t0, 0, 0]), float(truth[t0, 0, 1]), float(headings[t0])))
     for n, t in enumerate(steps):
         goal, humans = goal_at(cfg, observed, predicted, n, t, n_in, prev_heading)
+        if isinstance(planner, follow.Planner):
+            plan: follow.Plan | follow.Solution = planner.plan(state, humans, goal, previous=cmd)
+        else:
+            # No prediction: the person as seen now, standing still.
+            person = observed[t : t + 1] if predicted is None else predicted[n]
+            tracks = [
+                observed_o[t : t + 1, 0, :2] if pred_o is None else pred_o[n] for pred_o, observed_o in others
+            ]
+            now = np.stack([observed[t, 0, :2], *(o[t, 0, :2] for _, o in others)])
+            plan = warm = planner.control(
+                state, person, cmd, others=tracks, now=now, previous_heading=prev_heading, warm=warm
+            )
         prev_heading = goal.theta
-        plan = planner.plan(state, humans, goal, previous=cmd)
         ep.infeasible_steps += not plan.feasible
         state, cmd = planner.drive.step(state, cmd, plan.command)
         # Score against the truth at t + 1, after the robot has moved.
@@ -429,7 +501,13 @@ def run_episode(
         ep.human.append((hx, hy, hh))
         ep.goals.append(goal.as_tuple())
         ep.commands.append(cmd.as_tuple())
-        if d < COLLISION_DISTANCE:
+        nearest = min(
+            (math.hypot(state.x - o[t + 1, 0, 0], state.y - o[t + 1, 0, 1]) for o in scenario.others),
+            default=math.inf,
+        )
+        if scenario.others:
+            ep.bystander.append(nearest)
+        if d < COLLISION_DISTANCE or nearest < COLLISION_DISTANCE:
             ep.collided, ep.ended = True, "collision"
             break
         if d > END_DISTANCE:
@@ -471,11 +549,26 @@ class Study:
     observed: dict[str, Array] = field(default_factory=dict)  # scenario -> observed joints
     window: Window = (N_IN, N_OUT)  # the model's (n_in, n_out)
 
+    def wins(self, method: str = "oracle") -> float:
+        """The share of (scenario, start) episodes in which `method` earns more than every
+        predictor (the methods other than it, the clairvoyant reference and the planner rows)."""
+        rivals = [
+            m
+            for m in dict.fromkeys(e.method for e in self.episodes)
+            if m not in (method, CLAIRVOYANT) and not m.endswith(PLANNER_SUFFIX)
+        ]
+        by = {(e.scenario, e.start, e.method): e.total for e in self.episodes}
+        keys = list(dict.fromkeys((e.scenario, e.start) for e in self.episodes))
+        won = [all(by[(*k, method)] > by[(*k, r)] for r in rivals) for k in keys if (*k, method) in by]
+        return float(np.mean(won)) if won else math.nan
+
     def totals(self) -> dict[str, dict[str, float]]:
         out: dict[str, dict[str, float]] = {}
         for m in dict.fromkeys(e.method for e in self.episodes):
             eps = [e for e in self.episodes if e.method == m]
             s = [e.summary() for e in eps]
+            d = np.concatenate([e.distance for e in eps])
+            b = np.concatenate([e.bearing for e in eps])
             out[m] = {
                 "reward": float(sum(e.total for e in eps)),
                 "collisions": float(sum(e.collided for e in eps)),
@@ -485,7 +578,11 @@ class Study:
                 "time_in_zone": float(np.mean([x["time_in_zone"] for x in s])),
                 "infeasible_steps": float(sum(x["infeasible_steps"] for x in s)),
                 "near_misses": float(sum(x["near_misses"] for x in s)),
+                "bystander_near_misses": float(sum(x["bystander_near_misses"] for x in s)),
                 "behind": float(np.mean([x["behind"] for x in s])),
+                # Pooled over every step of every episode.
+                **{f"distance_p{q}": float(np.percentile(d, q)) for q in (10, 50, 90)},
+                **{f"bearing_abs_p{q}": float(np.percentile(np.abs(b), q)) for q in (50, 90)},
             }
         return out
 
@@ -499,14 +596,20 @@ def run_study(
     label: str = "follow-ahead",
     show_progress: bool = True,
 ) -> Study:
+    """Every (scenario, start, method) episode. Bystanders (``Scenario.others``) are observed
+    with their own noise and predicted by the same method as the person followed."""
     cfg = cfg or SimConfig()
     methods, starts = list(methods), list(starts)
-    planner = follow.Planner(cfg.limits, cfg.planner, DT)
+    controllers = {
+        m: follow.Planner(cfg.limits, cfg.planner, DT) if m.endswith(PLANNER_SUFFIX) else cfg.controller(m)
+        for m in methods
+    }
     window = window_of(predictor)
     episodes: list[Episode] = []
     preds: dict[tuple[str, str], Array | None] = {}
     jobs = [(s, st, m) for s in scenarios for st in starts for m in methods]
-    cache: dict[str, tuple[Array, Array]] = {}
+    cache: dict[str, tuple[Array, Array, list[Array]]] = {}
+    others: dict[tuple[str, str], list[tuple[Array | None, Array]]] = {}
     it: Iterable[tuple[Scenario, str, str]] = progress(jobs, label) if show_progress else jobs
     for scenario, start, method in it:
         if scenario.name not in cache:
@@ -514,15 +617,32 @@ def run_study(
             cache[scenario.name] = (
                 observations(scenario.joints, cfg.noise, seed),
                 true_headings(scenario.joints),
+                [observations(o, cfg.noise, seed + 1000 * (i + 1)) for i, o in enumerate(scenario.others)],
             )
-        observed, headings = cache[scenario.name]
+        observed, headings, observed_others = cache[scenario.name]
         key = (scenario.name, method)
         if key not in preds:
-            preds[key] = predictions(method, scenario.joints, observed, predictor)
+            frames = cfg.clairvoyant.horizon
+            preds[key] = predictions(method, scenario.joints, observed, predictor, clairvoyant_frames=frames)
+            others[key] = [
+                (predictions(method, o, oo, predictor, clairvoyant_frames=frames), oo)
+                for o, oo in zip(scenario.others, observed_others, strict=True)
+            ]
         episodes.append(
-            run_episode(scenario, start, method, cfg, preds[key], observed, planner, headings, window)
+            run_episode(
+                scenario,
+                start,
+                method,
+                cfg,
+                preds[key],
+                observed,
+                controllers[method],
+                headings,
+                window,
+                others[key],
+            )
         )
-    observed_by_name = {name: obs for name, (obs, _) in cache.items()}
+    observed_by_name = {name: obs for name, (obs, _, _) in cache.items()}
     return Study(label, cfg, episodes, preds, {s.name: s for s in scenarios}, observed_by_name, window)
 
 
@@ -598,13 +718,18 @@ def synthetic_scenario(joints: Array, name: str = "synthetic", fps: float = 30.0
 
 
 __all__ = [
+    "CLAIRVOYANT",
+    "DEMO_METHODS",
     "METHODS",
+    "PLANNER_SUFFIX",
     "SHAPES",
     "STARTS",
     "Episode",
     "Scenario",
     "SimConfig",
     "Study",
+    "base_method",
+    "clairvoyant_config",
     "control_steps",
     "distance_bearing",
     "episode_details",
@@ -615,6 +740,7 @@ __all__ = [
     "observations",
     "predictions",
     "progress",
+    "replaced",
     "real_scenarios",
     "run_episode",
     "run_study",

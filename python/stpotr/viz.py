@@ -14,14 +14,24 @@ from typing import Any
 
 import numpy as np
 
-from .sim import DT, Study
+from .sim import DT, PLANNER_SUFFIX, Study
 
 METHOD_COLOURS = {
     "stpotr": "#d62728",
     "no-prediction": "#7f7f7f",
     "constant-velocity": "#1f77b4",
     "oracle": "#2ca02c",
+    "fitted-velocity": "#9467bd",
+    "clairvoyant": "#000000",
 }
+TIME_MARK_S = 2.0  # a dot on every path every this many seconds, the same times on each
+
+
+def colour_of(method: str) -> str | None:
+    """A planner row has its method's colour (and is drawn dashed)."""
+    return METHOD_COLOURS.get(method.split(":")[0])
+
+
 HINT = "install the optional extra: pip install 'stpotr[viz]'"
 
 
@@ -44,6 +54,7 @@ def plot_study(study: Study, path: str | Path, title: str | None = None) -> Path
     rows = list(dict.fromkeys(e.scenario for e in study.episodes))
     cols = list(dict.fromkeys(e.start for e in study.episodes))
     fig, axes = plt.subplots(len(rows), len(cols), figsize=(4.2 * len(cols), 4.0 * len(rows)), squeeze=False)
+    every = max(1, round(TIME_MARK_S / DT))
     for e in study.episodes:
         ax = axes[rows.index(e.scenario)][cols.index(e.start)]
         human = np.asarray(e.human)
@@ -52,9 +63,19 @@ def plot_study(study: Study, path: str | Path, title: str | None = None) -> Path
             full = study.scenarios[e.scenario].joints[:, 0] if e.scenario in study.scenarios else human
             ax.plot(full[:, 0], full[:, 1], color="black", lw=2.5, alpha=0.25, label="human path")
             ax.plot(human[0, 0], human[0, 1], "ko", ms=6)
+            marks = human[::every]
+            ax.plot(marks[:, 0], marks[:, 1], "k.", ms=5)
+            for i, (x, y) in enumerate(marks[:, :2]):
+                ax.annotate(f"{i * TIME_MARK_S:g}s", (x, y), fontsize=6, alpha=0.7)
+            for o in study.scenarios[e.scenario].others if e.scenario in study.scenarios else ():
+                seen = o[e.first_frame : e.first_frame + len(human), 0]
+                ax.plot(seen[:, 0], seen[:, 1], color="brown", lw=1.5, alpha=0.4, label="bystander")
+                ax.plot(seen[::every, 0], seen[::every, 1], ".", color="brown", ms=4)
             ax.set_title(f"{e.scenario}, robot starts {e.start}")
-        colour = METHOD_COLOURS.get(e.method, None)
-        ax.plot(robot[:, 0], robot[:, 1], color=colour, lw=1.3, label=f"{e.method} ({e.total:.0f})")
+        colour = colour_of(e.method)
+        style = "--" if e.method.endswith(PLANNER_SUFFIX) else "-"
+        ax.plot(robot[:, 0], robot[:, 1], style, color=colour, lw=1.3, label=f"{e.method} ({e.total:.0f})")
+        ax.plot(robot[::every, 0], robot[::every, 1], ".", color=colour, ms=4)
         ax.plot(robot[0, 0], robot[0, 1], "s", color=colour, ms=4)
         if e.collided:
             ax.plot(robot[-1, 0], robot[-1, 1], "x", color=colour, ms=10, mew=2)
@@ -156,7 +177,7 @@ def write_rrd(
                 for e in eps:
                     if n >= len(e.robot):
                         continue
-                    colour = METHOD_COLOURS.get(e.method, "#000000")
+                    colour = colour_of(e.method) or "#000000"
                     rgb = tuple(int(colour[i : i + 2], 16) for i in (1, 3, 5))
                     x, y, th = e.robot[n]
                     base = f"{root}/robot/{e.method}"

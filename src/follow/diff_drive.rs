@@ -1,5 +1,5 @@
 //! The differential-drive robot: state (x, y, theta), command (v, omega), the exact
-//! constant-twist update, and TurtleBot2-class velocity and acceleration limits (SPEC section 5).
+//! constant-twist update, and TurtleBot2-class velocity and acceleration limits (LBGP's robot).
 
 use nalgebra::{Point2, Vector2};
 
@@ -70,7 +70,7 @@ pub struct Limits {
 }
 
 impl Limits {
-    /// TurtleBot2-class values of the LBGP planner config (SPEC section 5).
+    /// TurtleBot2-class values of the LBGP planner config.
     /// The default (a `const`, so the Python bindings' defaults are this one value).
     pub const DEFAULT: Self = Self {
         v_max: 0.8,
@@ -122,23 +122,38 @@ impl Limits {
 }
 
 /// `sin(phi) / phi` and `(1 - cos(phi)) / phi`, stable at `phi -> 0`.
-fn turn_factors(phi: f64) -> (f64, f64) {
+fn exact_turn_factors(phi: f64) -> (f64, f64) {
     if phi.abs() < SMALL_TURN {
-        let p2 = phi * phi;
-        (
-            1.0 - p2 / 6.0 + p2 * p2 / 120.0,
-            phi * (0.5 - p2 / 24.0 + p2 * p2 / 720.0),
-        )
+        small_turn_factors(phi)
     } else {
         let half = (0.5 * phi).sin();
         (phi.sin() / phi, 2.0 * half * half / phi)
     }
 }
 
+/// Their Taylor series below `SMALL_TURN`.
+fn small_turn_factors(phi: f64) -> (f64, f64) {
+    let p2 = phi * phi;
+    (
+        1.0 - p2 / 6.0 + p2 * p2 / 120.0,
+        phi * (0.5 - p2 / 24.0 + p2 * p2 / 720.0),
+    )
+}
+
+/// The same factors from `sin(phi)` and `cos(phi)` already computed (a rollout's inner loop):
+/// `1 - cos(phi)` loses relative digits as `phi` shrinks, about 1e-10 at `SMALL_TURN`.
+pub(crate) fn turn_factors(phi: f64, sin_phi: f64, cos_phi: f64) -> (f64, f64) {
+    if phi.abs() < SMALL_TURN {
+        small_turn_factors(phi)
+    } else {
+        (sin_phi / phi, (1.0 - cos_phi) / phi)
+    }
+}
+
 /// The exact pose after holding `cmd` for `dt`: an arc of radius v/omega (a line when omega = 0).
 pub fn exact_step(state: RobotState, cmd: Command, dt: f64) -> RobotState {
     let phi = cmd.omega * dt;
-    let (s, c) = turn_factors(phi);
+    let (s, c) = exact_turn_factors(phi);
     // Body-frame displacement, then rotated into the world by the starting heading.
     let body = Vector2::new(cmd.v * dt * s, cmd.v * dt * c);
     let (sin_t, cos_t) = state.theta.sin_cos();
@@ -240,7 +255,7 @@ mod tests {
         }
         // The series just below the threshold agrees with the closed form there.
         let phi: f64 = 0.999e-3;
-        let (s, c) = turn_factors(phi);
+        let (s, c) = exact_turn_factors(phi);
         assert!((s - phi.sin() / phi).abs() < 1e-15);
         assert!((c - (1.0 - phi.cos()) / phi).abs() < 1e-12);
     }

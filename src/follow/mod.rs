@@ -1,16 +1,23 @@
-//! Robot follow-ahead (issue 4): from a predicted skeleton sequence to a differential-drive
-//! command. `goal` turns a predicted frame into the pose the robot should reach, `diff_drive`
-//! is the robot model and its limits, `planner` rolls out candidate commands against the goal
-//! and the time-indexed predicted human. Ground plane x-y of the z-up world frame, metres,
-//! radians, seconds. Nothing here knows PyO3.
+//! Robot follow-ahead: from a predicted skeleton sequence to a differential-drive
+//! command. `mppi` is the receding-horizon controller (the robot's commands optimised over the
+//! horizon against the follow pose around the person predicted for each step, clear of every
+//! person); `reward` is LBGP's per-step reward it weighs and the studies score; `diff_drive` is
+//! the robot model and its limits; `goal` turns one predicted frame into the pose the robot
+//! should reach and `planner` rolls held commands out against that one goal (the earlier
+//! pipeline, kept as a baseline). Ground plane x-y of the z-up world frame, metres, radians,
+//! seconds. Nothing here knows PyO3.
 
 pub mod diff_drive;
 pub mod goal;
+pub mod mppi;
 pub mod planner;
+pub mod reward;
 
 pub use diff_drive::{Command, DiffDrive, Limits, RobotState};
 pub use goal::{heading, hip_line_heading, Goal, GoalConfig, GoalMode, HeadingConfig, Joints};
+pub use mppi::{Controller, ControllerConfig, Person, Solution};
 pub use planner::{Plan, Planner, PlannerConfig};
+pub use reward::{in_zone, lbgp_reward};
 
 pub use crate::skeleton::{HIP, LEFT_HIP, N_JOINTS, RIGHT_HIP};
 
