@@ -82,6 +82,7 @@ fn follow(c: &mut Criterion) {
         positions: humans.iter().map(|h| Point2::new(h.x, h.y + dy)).collect(),
         headings: Vec::new(),
         now: Point2::new(humans[0].x, humans[0].y + dy),
+        velocity: nalgebra::Vector2::zeros(),
     };
     let crowd = [person.clone(), bystander(3.0), bystander(-3.0)];
     c.bench_function("follow/control_two_bystanders", |b| {

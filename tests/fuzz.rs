@@ -1,12 +1,12 @@
 //! Property-based fuzzing (proptest; `cargo fuzz` needs a nightly toolchain this project does not
-//! use) of the weights parser and the predict / goal / plan entry points: whatever the bytes or
+//! use) of the weights parser and the predict / goal / plan / control entry points: whatever the bytes or
 //! numbers, the result is an `Err` or finite, never a panic, a hang or a NaN.
 
 use nalgebra::{Point2, Point3};
 use proptest::prelude::*;
 use stpotr::follow::{
-    goal::goal_pose, Command, DiffDrive, GoalConfig, GoalMode, HeadingConfig, Joints, Limits,
-    Planner, PlannerConfig, RobotState,
+    goal::goal_pose, Command, Controller, ControllerConfig, DiffDrive, GoalConfig, GoalMode,
+    HeadingConfig, Joints, Limits, Person, Planner, PlannerConfig, RobotState,
 };
 use stpotr::tracker::{Tracker, TrackerConfig};
 use stpotr::Model;
@@ -133,6 +133,52 @@ proptest! {
         );
         if let Ok(p) = result {
             prop_assert!([p.command.v, p.command.omega, p.cost, p.min_clearance].iter().all(|v| v.is_finite()));
+        }
+    }
+
+    #[test]
+    fn control_is_finite_or_an_error(
+        limits in prop::collection::vec(number(), 6..=6),
+        state in prop::collection::vec(number(), 3..=3),
+        previous in prop::collection::vec(number(), 2..=2),
+        person in prop::collection::vec(number(), 3..12),
+        bystander in prop::collection::vec(number(), 2..6),
+        knobs in prop::collection::vec(number(), 4..=4),
+        sizes in (2usize..12, 1usize..25, 1usize..3, 1usize..6),
+    ) {
+        let limits = Limits {
+            v_max: limits[0], v_min: limits[1], omega_max: limits[2],
+            accel_max: limits[3], alpha_max: limits[4], radius: limits[5],
+        };
+        let config = ControllerConfig {
+            samples: sizes.0, horizon: sizes.1, iterations: sizes.2, knot_every: sizes.3,
+            sigma_v: knobs[0], temperature: knobs[1], distance: knobs[2], bearing: knobs[3],
+            ..ControllerConfig::default()
+        };
+        let Ok(drive) = DiffDrive::new(limits, 0.1) else { return Ok(()) };
+        let Ok(controller) = Controller::new(drive, config) else { return Ok(()) };
+        let rows: Vec<&[f64]> = person.chunks_exact(3).collect();
+        let followed = Person {
+            positions: rows.iter().map(|p| Point2::new(p[0], p[1])).collect(),
+            headings: rows.iter().map(|p| p[2]).collect(),
+            now: Point2::new(person[0], person[1]),
+            velocity: nalgebra::Vector2::new(knobs[0], knobs[1]),
+        };
+        let other = Person {
+            positions: bystander.chunks_exact(2).map(|p| Point2::new(p[0], p[1])).collect(),
+            headings: Vec::new(),
+            now: Point2::new(bystander[0], bystander[1]),
+            velocity: nalgebra::Vector2::zeros(),
+        };
+        let result = controller.control(
+            RobotState::new(state[0], state[1], state[2]),
+            Command::new(previous[0], previous[1]),
+            &[followed, other],
+            None,
+        );
+        if let Ok(s) = result {
+            prop_assert!([s.command.v, s.command.omega, s.cost, s.min_clearance].iter().all(|v| v.is_finite()));
+            prop_assert!(s.path.iter().all(|p| p.position.x.is_finite() && p.theta.is_finite()));
         }
     }
 

@@ -355,3 +355,20 @@ def test_controller_defaults_are_the_cores_and_the_goals() -> None:
 
     assert pickle.loads(pickle.dumps(cfg)) == cfg
     assert follow.lbgp_reward(1.5, 0.0) == 1.0 and follow.in_zone(1.5, 0.0) and not follow.in_zone(2.1, 0.0)
+
+
+def test_controller_keeps_clear_of_the_person_moving_as_observed() -> None:
+    """Predicted to stand still but seen walking at the robot: with the observed velocity the plan
+    keeps clear of where they walk over its first `now_steps`."""
+    ctl = follow.Controller()
+    standing = np.stack([skeleton(0.0, 0.0, 0.0)] * 20)
+    state = (0.9, 0.0, 0.0)
+    seen = ctl.control(state, standing, now=[[0.0, 0.0, 1.0, 0.0]])
+    held = ctl.control(state, standing, now=[[0.0, 0.0]])
+    assert seen.feasible
+    k = np.arange(1, ctl.config.now_steps + 1)
+    walked = np.stack([1.0 * 0.1 * k, 0 * k], axis=1)
+    assert (np.linalg.norm(seen.path[: len(k), :2] - walked, axis=1) >= ctl.config.min_clearance - 1e-9).all()
+    assert not np.array_equal(seen.path, held.path)
+    with pytest.raises(ValueError, match="now must have shape"):
+        ctl.control(state, standing, now=[[0.0, 0.0, 1.0]])

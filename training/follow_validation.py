@@ -116,17 +116,26 @@ CANDIDATES: dict[str, dict[str, Any]] = {
     # Round S: round R's winner (R0) within the compute budget.
     "S1": {"samples": 128},
     "S2": {"samples": 96},
+    # Round T: every person as observed now carried on at their velocity over the last 0.5 s
+    # (a `sim.SimConfig` field: what the controller is told), over its first steps.
+    "T1": {"now_velocity_frames": 5},
 }
+SIM_FIELDS = ("now_velocity_frames",)  # candidate fields that are the simulation's, not the core's
 CONTROLLER_METHODS = ("stpotr", "constant-velocity", "oracle")
 
 
-def settings(
-    recordings: list[sd.Recording],
-) -> list[tuple[str, list[sim.Scenario], follow.RobotLimits, float]]:
-    """(name, scenarios, robot, noise) of every validation setting."""
+Setting = tuple[str, list[sim.Scenario], follow.RobotLimits, float, str]
+
+
+def settings(recordings: list[sd.Recording], beside: bool = False) -> list[Setting]:
+    """(name, scenarios, robot, noise, mode) of every validation setting; with `beside`, the
+    steered paths followed beside (left) too, as `stpotr demo`'s follow-beside table."""
     steered, generated = scenarios(recordings), walk_scenarios(recordings)
-    out = [(f"steered {n * 100:g} cm", steered, follow.RobotLimits(), n) for n in NOISES]
-    out += [(f"walks {n * 100:g} cm", generated, real_paths.FAST_BASE, n) for n in WALK_NOISES]
+    fast, slow = real_paths.FAST_BASE, follow.RobotLimits()
+    out: list[Setting] = [(f"steered {n * 100:g} cm", steered, slow, n, "ahead") for n in NOISES]
+    out += [(f"walks {n * 100:g} cm", generated, fast, n, "ahead") for n in WALK_NOISES]
+    if beside:
+        out.append(("steered beside 1 cm", steered, slow, 0.01, "beside-left"))
     return out
 
 
@@ -135,12 +144,16 @@ def score_controller(
     changes: dict[str, Any],
     recordings: list[sd.Recording],
     methods: tuple[str, ...] = CONTROLLER_METHODS,
+    beside: bool = False,
 ) -> dict[str, dict[str, dict]]:
     """setting -> method -> totals with the default controller changed by `changes`."""
-    control = sim.replaced(follow.ControllerConfig(), **changes)
+    core = {k: v for k, v in changes.items() if k not in SIM_FIELDS}
+    own = {k: v for k, v in changes.items() if k in SIM_FIELDS}
+    control = sim.replaced(follow.ControllerConfig(), **core)
     out = {}
-    for name, scenes, limits, noise in settings(recordings):
-        cfg = dataclasses.replace(sim.SimConfig(noise=noise), limits=limits, control=control)
+    for name, scenes, limits, noise, mode in settings(recordings, beside):
+        base = sim.SimConfig(noise=noise, mode=mode, **own)  # type: ignore[arg-type]
+        cfg = dataclasses.replace(base, limits=limits, control=control)
         st = sim.run_study(scenes, methods, cfg=cfg, predictor=predictor, show_progress=False)
         out[name] = st.totals()
     return out
@@ -159,7 +172,7 @@ def controller_table(results: dict[str, dict[str, dict[str, dict]]]) -> str:
     for cand, res in results.items():
         score = sum(r["stpotr"]["reward"] for r in res.values())
         cells = " | ".join(
-            f"{r['stpotr']['reward']:.0f} / {r['constant-velocity']['reward']:.0f} / {r['oracle']['reward']:.0f}"
+            " / ".join(f"{r[m]['reward']:.0f}" for m in ("stpotr", "constant-velocity", "oracle"))
             for r in res.values()
         )
         zone = np.mean([r["stpotr"]["time_in_zone"] for r in res.values()])
@@ -173,6 +186,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("weights", nargs="*", help="models to compare on the steered setting")
     ap.add_argument("--controllers", nargs="+", metavar="NAME", help=f"score candidates {list(CANDIDATES)}")
     ap.add_argument("--json", type=Path, help="write the controller results here")
+    ap.add_argument(
+        "--safety",
+        action="store_true",
+        help="round T's scoring: no prediction among the methods, and the steered paths followed beside too",
+    )
     args = ap.parse_args(argv)
     recordings = [sd.load_recording(n) for n in dataset.NEW_BODIES]
     if args.controllers:
@@ -182,7 +200,8 @@ def main(argv: list[str] | None = None) -> int:
         predictor = stpotr.Predictor.load(args.weights[0] if args.weights else None)
         results = {}
         for c in args.controllers:
-            results[c] = score_controller(predictor, CANDIDATES[c], recordings)
+            methods = (*CONTROLLER_METHODS, "no-prediction") if args.safety else CONTROLLER_METHODS
+            results[c] = score_controller(predictor, CANDIDATES[c], recordings, methods, args.safety)
             print(f"{c}: {sum(r['stpotr']['reward'] for r in results[c].values()):.1f}", file=sys.stderr)
             if args.json:
                 args.json.parent.mkdir(parents=True, exist_ok=True)

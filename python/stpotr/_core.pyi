@@ -327,6 +327,7 @@ class ControllerConfig:
         clearance_growth: float = ...,
         now_steps: int = ...,
         seed: int = ...,
+        threads: int = ...,
     ) -> ControllerConfig: ...
     horizon: Final[int]
     samples: Final[int]
@@ -352,6 +353,7 @@ class ControllerConfig:
     clearance_growth: Final[float]
     now_steps: Final[int]
     seed: Final[int]
+    threads: Final[int]
     def as_dict(self) -> dict[str, float | int | bool]: ...
     def __reduce__(self) -> tuple[type[ControllerConfig], tuple[float | int | bool, ...]]: ...
 

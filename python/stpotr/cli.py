@@ -138,9 +138,10 @@ def _demo_studies(args: argparse.Namespace, predictor: Predictor) -> list[tuple[
     if args.quick:
         runs = runs[:1]
     out = []
+    reuse: dict[tuple[str, ...], sim.Episode] = {}  # the clairvoyant reference, once per setting
     for stem, cfg, what in runs:
         study = sim.run_study(
-            scenarios, sim.DEMO_METHODS, cfg=cfg, predictor=predictor, label=f"{stem}: {what}"
+            scenarios, sim.DEMO_METHODS, cfg=cfg, predictor=predictor, label=f"{stem}: {what}", reuse=reuse
         )
         out.append((stem, study, what))
     return out

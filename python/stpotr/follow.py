@@ -16,6 +16,7 @@ shapes, NaN, negative limits, unknown modes) raises ``ValueError`` naming the pr
 
 from __future__ import annotations
 
+import math
 from typing import Literal
 
 # Every function and class is the core's: its signature, defaults and checks live in Rust
@@ -43,9 +44,23 @@ from ._core import (
 
 Mode = Literal["ahead", "beside-left", "beside-right"]
 MODES: tuple[Mode, ...] = ("ahead", "beside-left", "beside-right")
+BEARINGS: dict[str, float] = {"ahead": 0.0, "beside-left": math.pi / 2, "beside-right": -math.pi / 2}
+
+
+def bearing_of(mode: Mode | float) -> float:
+    """The bearing (rad counter-clockwise from the person's heading) a goal mode puts the robot
+    at: `ControllerConfig.bearing` for `GoalConfig.mode`."""
+    if isinstance(mode, str):
+        if mode not in BEARINGS:
+            raise ValueError(f"mode must be one of {MODES} or an angle in radians, got {mode!r}")
+        return BEARINGS[mode]
+    return float(mode)
+
+
 DT = GoalConfig().dt  # s: the control period and the prediction's frame spacing
 
 __all__ = [
+    "BEARINGS",
     "DT",
     "MODES",
     "Command",
@@ -61,6 +76,7 @@ __all__ = [
     "RobotLimits",
     "RobotState",
     "Solution",
+    "bearing_of",
     "diff_drive_step",
     "goal_pose",
     "heading",

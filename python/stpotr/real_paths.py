@@ -257,6 +257,7 @@ def run(
     if not scenarios:
         raise ValueError(f"no episode of {seconds} s with sustained walking in {list(recordings)}")
     out = []
+    reuse: dict[tuple[str, ...], sim.Episode] = {}  # the clairvoyant reference, once per robot
     for robot in robots:
         for crowd in bystanders:
             if crowd and robot != "fast":
@@ -269,7 +270,7 @@ def run(
                 cfg = replace(sim.SimConfig(noise=noise, seed=seed), limits=ROBOTS[robot])
                 rs = RealStudy(noise, None, {}, robot, crowd)  # type: ignore[arg-type]
                 label = f"follow_real: own paths, 1x, {len(scenes)} episodes, {rs.name}"
-                rs.study = sim.run_study(scenes, ms, cfg=cfg, predictor=predictor, label=label)
+                rs.study = sim.run_study(scenes, ms, cfg=cfg, predictor=predictor, label=label, reuse=reuse)
                 rs.split = loss_split(rs.study) if "oracle" in ms and "stpotr" in ms else {}
                 out.append(rs)
     return out
@@ -336,7 +337,10 @@ def totals_table(studies: Sequence[RealStudy]) -> str:
             if name:
                 rows.append((name, cells))
             else:  # a percentile joins the row above
-                rows[-1] = (rows[-1][0], [f"{a} / {b}" if b else a for a, b in zip(rows[-1][1], cells)])
+                rows[-1] = (
+                    rows[-1][0],
+                    [f"{a} / {b}" if b else a for a, b in zip(rows[-1][1], cells, strict=True)],
+                )
         for name, cells in rows:
             lines.append(f"| {rs.name} | {name} | {' | '.join(cells)} |")
         lines.append(f"| {rs.name} | oracle beats every predictor | {rs.study.wins():.2f} of the episodes |")

@@ -1,4 +1,4 @@
-"""Closed-loop follow-ahead simulation at 10 Hz, scored with LBGP's per-step reward (Nikdel et al., ICRA 2021).
+"""Closed-loop follow-ahead simulation at 10 Hz, scored with LBGP's reward (Nikdel et al., ICRA 2021).
 
 The human is real 17-joint motion capture. ``walking_base`` takes a real walk: by default DeepMimic's
 ``walker/0walk_forward`` clip (zlib; the only continuous walking among the permissive recordings:
@@ -292,10 +292,11 @@ def replaced(config: Any, **changes: Any) -> Any:
 
 
 def clairvoyant_config() -> follow.ControllerConfig:
-    """The clairvoyant reference's controller: the default's costs over 4 s instead of 2, with
-    four times the samples and iterations (it knows the whole episode's future)."""
+    """The clairvoyant reference's controller: the default's costs over 3 s instead of 2, with
+    512 samples x 3 iterations (it knows the whole episode's future, and sees it as it is: the
+    people's true positions, not their noisy observation)."""
     c = follow.ControllerConfig()
-    return replaced(c, horizon=2 * c.horizon, samples=4 * c.samples, iterations=2 * c.iterations)
+    return replaced(c, samples=1024, iterations=4)
 
 
 @dataclass(frozen=True)
@@ -309,6 +310,9 @@ class SimConfig:
     max_distance: float = _GOAL.max_distance
     goal_frame: int = -1  # which predicted frame the goal sits on (-1: the last, 2 s ahead)
     start_distance: float = 1.75
+    # > 0: each person observed now moves on at their velocity over this many observed frames
+    # (the controller keeps clear of that too, over its first steps); 0: held where they are.
+    now_velocity_frames: int = 0
     noise: float = 0.0
     seed: int = 0
     limits: follow.RobotLimits = field(default_factory=follow.RobotLimits)
@@ -325,7 +329,7 @@ class SimConfig:
             speed_gain=self.speed_gain,
             min_distance=self.min_distance,
             max_distance=self.max_distance,
-            bearing=math.radians(self.bearing_offset_deg()),
+            bearing=follow.bearing_of(self.mode),
         )
 
     def controller(self, method: str) -> follow.Controller:
@@ -346,10 +350,7 @@ class SimConfig:
 
     def bearing_offset_deg(self) -> float:
         """The bearing the goal mode wants: the reward measures theta from it."""
-        m = self.mode
-        if isinstance(m, str):
-            return {"ahead": 0.0, "beside-left": 90.0, "beside-right": -90.0}[m]
-        return math.degrees(float(m))
+        return math.degrees(follow.bearing_of(self.mode))
 
 
 @dataclass
@@ -483,6 +484,11 @@ def run_episode(
                 observed_o[t : t + 1, 0, :2] if pred_o is None else pred_o[n] for pred_o, observed_o in others
             ]
             now = np.stack([observed[t, 0, :2], *(o[t, 0, :2] for _, o in others)])
+            f = min(cfg.now_velocity_frames, t)
+            if f > 0:
+                seen = [observed, *(o for _, o in others)]
+                velocity = np.stack([(o[t, 0, :2] - o[t - f, 0, :2]) / (f * DT) for o in seen])
+                now = np.concatenate([now, velocity], axis=1)
             plan = warm = planner.control(
                 state, person, cmd, others=tracks, now=now, previous_heading=prev_heading, warm=warm
             )
@@ -595,9 +601,14 @@ def run_study(
     predictor: Any | None = None,
     label: str = "follow-ahead",
     show_progress: bool = True,
+    reuse: dict[tuple[str, ...], Episode] | None = None,
 ) -> Study:
     """Every (scenario, start, method) episode. Bystanders (``Scenario.others``) are observed
-    with their own noise and predicted by the same method as the person followed."""
+    with their own noise and predicted by the same method as the person followed.
+
+    The clairvoyant reference does not depend on the observation noise: given ``reuse`` (a dict
+    shared between studies), its episodes are computed once per scenario, start, robot and
+    controller and taken from there after."""
     cfg = cfg or SimConfig()
     methods, starts = list(methods), list(starts)
     controllers = {
@@ -628,6 +639,21 @@ def run_study(
                 (predictions(method, o, oo, predictor, clairvoyant_frames=frames), oo)
                 for o, oo in zip(scenario.others, observed_others, strict=True)
             ]
+        if method == CLAIRVOYANT:
+            # It sees the people as they are (no observation noise), so one run serves every noise.
+            sig = (scenario.name, start, repr(cfg.limits), repr(cfg.controller_config(cfg.clairvoyant)))
+            if reuse is not None and sig in reuse:
+                episodes.append(reuse[sig])
+                continue
+            truths = [(p, o) for (p, _), o in zip(others[key], scenario.others, strict=True)]
+            ep = run_episode(
+                scenario, start, method, cfg, preds[key], scenario.joints, controllers[method], headings,
+                window, truths,
+            )  # fmt: skip
+            if reuse is not None:
+                reuse[sig] = ep
+            episodes.append(ep)
+            continue
         episodes.append(
             run_episode(
                 scenario,
@@ -640,7 +666,7 @@ def run_study(
                 headings,
                 window,
                 others[key],
-            )
+            )  # fmt: skip
         )
     observed_by_name = {name: obs for name, (obs, _, _) in cache.items()}
     return Study(label, cfg, episodes, preds, {s.name: s for s in scenarios}, observed_by_name, window)

@@ -108,6 +108,7 @@ impl Limits {
     }
 
     /// `desired` clamped to the velocity box, then to what is reachable from `previous` in `dt`.
+    #[inline]
     pub fn reachable(&self, previous: Command, desired: Command, dt: f64) -> Command {
         let dv = self.accel_max * dt;
         let dw = self.alpha_max * dt;
@@ -192,6 +193,7 @@ impl DiffDrive {
     }
 
     /// The command actually executed when `desired` is asked for after `previous`.
+    #[inline]
     pub fn limit(&self, previous: Command, desired: Command) -> Command {
         self.limits.reachable(previous, desired, self.dt)
     }

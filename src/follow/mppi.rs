@@ -16,14 +16,13 @@
 //! iterations x people` is capped by [`MAX_CONTROL_WORK`], and memory is one command per sample
 //! and step.
 
-use nalgebra::Point2;
+use nalgebra::{Point2, Vector2};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 use super::diff_drive::{exact_step, turn_factors, Command, DiffDrive, RobotState};
 use super::goal::{heading, GoalConfig, HeadingConfig, Joints};
-use super::reward::lbgp_reward;
 use super::{at_least, bounds, finite_result, within, FollowError, HIP};
 
 /// The most rollout steps one control call may take, over all iterations and people.
@@ -89,6 +88,10 @@ pub struct ControllerConfig {
     pub now_steps: usize,
     /// The seed of the perturbations (fixed, so one input gives one output).
     pub seed: usize,
+    /// Threads the samples' rollouts are split over (at most the CPUs there are). Each sample
+    /// is rolled out whole by one thread and every sum is taken after, in sample order: the
+    /// same bits for every thread count.
+    pub threads: usize,
 }
 
 impl ControllerConfig {
@@ -119,6 +122,7 @@ impl ControllerConfig {
         clearance_growth: 0.1,
         now_steps: 10,
         seed: 0,
+        threads: 1,
     };
 }
 
@@ -142,6 +146,7 @@ impl ControllerConfig {
         count("iterations", self.iterations, 1, 100)?;
         count("knot_every", self.knot_every, 1, 10_000)?;
         count("now_steps", self.now_steps, 0, 10_000)?;
+        count("threads", self.threads, 1, crate::pool::MAX_THREADS)?;
         let work = self.samples * self.horizon * self.iterations;
         if work > MAX_CONTROL_WORK {
             return Err(FollowError::OutOfRange {
@@ -193,12 +198,15 @@ impl ControllerConfig {
 
 /// A person as the controller sees them: where they are predicted for steps 1, 2, ... (a
 /// shorter list holds its last entry), which way they face then (only the followed person's
-/// headings are used), and where they are observed now.
+/// headings are used), where they are observed now and how fast they are observed to move
+/// (m/s; zero: held where they are). Over the first `now_steps` the observed person, carried on
+/// at that velocity, is kept clear of whatever the prediction says.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Person {
     pub positions: Vec<Point2<f64>>,
     pub headings: Vec<f64>,
     pub now: Point2<f64>,
+    pub velocity: Vector2<f64>,
 }
 
 impl Person {
@@ -226,6 +234,7 @@ impl Person {
                 .collect(),
             headings,
             now,
+            velocity: Vector2::zeros(),
         }
     }
 
@@ -259,6 +268,13 @@ impl Person {
         if !(ok(self.now.x) && ok(self.now.y)) {
             return Err(FollowError::Shape(format!(
                 "{what}: the position observed now is not finite or beyond +-{p:e} m"
+            )));
+        }
+        let fast = |v: f64| v.abs() <= bounds::SPEED;
+        if !(fast(self.velocity.x) && fast(self.velocity.y)) {
+            return Err(FollowError::Shape(format!(
+                "{what}: the velocity observed now is not finite or beyond +-{} m/s",
+                bounds::SPEED
             )));
         }
         Ok(())
@@ -394,6 +410,7 @@ impl Controller {
     /// and the turn's factors from their series (`turn`): the same arcs to within rounding,
     /// without a library call in the loop, so the lanes' arithmetic overlaps. The plan's
     /// reported path is `exact_step`'s own (`Controller::path`).
+    #[inline(always)]
     fn rollout<const L: usize>(
         &self,
         state: RobotState,
@@ -403,61 +420,95 @@ impl Controller {
         executed: &mut [Command],
     ) -> [Score; L] {
         let cfg = &self.config;
+        let lim = &self.drive.limits;
         let (dt, h) = (self.drive.dt, cfg.horizon);
+        let (dv, dw) = (lim.accel_max * dt, lim.alpha_max * dt);
         let (sin0, cos0) = state.theta.sin_cos();
         let (mut x, mut y) = ([state.position.x; L], [state.position.y; L]);
         let (mut sin_t, mut cos_t) = ([sin0; L], [cos0; L]);
-        let mut u = [previous; L];
+        let (mut v, mut w) = ([previous.v; L], [previous.omega; L]);
         let mut cost = [0.0; L];
         let mut clearance = [f64::INFINITY; L];
         let mut weight = 1.0;
         let people = scene.people.len();
+        // Each step runs as short loops over the lanes without branches or calls, which the
+        // compiler may turn into vector instructions (a rare wide turn is redone after).
         for k in 0..h {
             let st = &scene.steps[k];
             let at = &scene.positions[k * people..][..people];
             let grown = cfg.clearance_growth * (k + 1) as f64 * dt;
+            let (mut a, mut b, mut sin_p, mut cos_p) = ([0.0; L], [0.0; L], [0.0; L], [0.0; L]);
+            let mut c = [0.0; L];
             for l in 0..L {
-                let next = self.drive.limit(u[l], desired[l * h + k]);
-                let du = (next.v - u[l].v).powi(2) + (next.omega - u[l].omega).powi(2);
-                u[l] = next;
-                executed[l * h + k] = next;
-                let phi = next.omega * dt;
-                let (a, b, sin_p, cos_p) = turn(phi);
-                let (bx, by) = (next.v * dt * a, next.v * dt * b);
+                // `Limits::reachable`, with min/max for clamp (the same numbers).
+                let want = desired[l * h + k];
+                let tv = want.v.max(lim.v_min).min(lim.v_max);
+                let tw = want.omega.max(-lim.omega_max).min(lim.omega_max);
+                let nv = (v[l] + (tv - v[l]).max(-dv).min(dv))
+                    .max(lim.v_min)
+                    .min(lim.v_max);
+                let nw = (w[l] + (tw - w[l]).max(-dw).min(dw))
+                    .max(-lim.omega_max)
+                    .min(lim.omega_max);
+                c[l] = cfg.w_smooth * ((nv - v[l]).powi(2) + (nw - w[l]).powi(2));
+                (v[l], w[l]) = (nv, nw);
+                (a[l], b[l], sin_p[l], cos_p[l]) = turn_series(nw * dt);
+            }
+            for l in 0..L {
+                if (w[l] * dt).abs() >= SERIES_TURN {
+                    (a[l], b[l], sin_p[l], cos_p[l]) = turn(w[l] * dt);
+                }
+                executed[l * h + k] = Command::new(v[l], w[l]);
+            }
+            let mut d = [0.0; L];
+            for l in 0..L {
+                let (bx, by) = (v[l] * dt * a[l], v[l] * dt * b[l]);
                 x[l] += cos_t[l] * bx - sin_t[l] * by;
                 y[l] += sin_t[l] * bx + cos_t[l] * by;
                 (cos_t[l], sin_t[l]) = (
-                    cos_t[l] * cos_p - sin_t[l] * sin_p,
-                    sin_t[l] * cos_p + cos_t[l] * sin_p,
+                    cos_t[l] * cos_p[l] - sin_t[l] * sin_p[l],
+                    sin_t[l] * cos_p[l] + cos_t[l] * sin_p[l],
                 );
                 // Where the robot stands around the followed person predicted for this step.
                 let (rx, ry) = (x[l] - st.hip.x, y[l] - st.hip.y);
-                let d = (rx * rx + ry * ry).sqrt();
+                d[l] = (rx * rx + ry * ry).sqrt();
                 let along = rx * st.wanted.0 + ry * st.wanted.1;
-                let cos_beta = if d > 0.0 { along / d } else { 1.0 };
+                let cos_beta = if d[l] > 0.0 { along / d[l] } else { 1.0 };
                 let facing = cos_t[l] * st.facing.0 + sin_t[l] * st.facing.1;
-                let mut c = cfg.w_distance * (d - scene.distance).powi(2)
-                    + cfg.w_bearing * (1.0 - cos_beta)
-                    + cfg.w_heading * (1.0 - facing);
+                c[l] += weight
+                    * (cfg.w_distance * (d[l] - scene.distance).powi(2)
+                        + cfg.w_bearing * (1.0 - cos_beta)
+                        + cfg.w_heading * (1.0 - facing));
                 if cfg.w_reward > 0.0 {
                     let across = st.wanted.0 * ry - st.wanted.1 * rx;
                     let beta = abs_atan2(across.abs(), along).to_degrees();
-                    c += cfg.w_reward * (1.0 - lbgp_reward(d, beta));
+                    c[l] += weight * cfg.w_reward * (1.0 - lbgp_reward_select(d[l], beta));
                 }
-                // Clearance from every person, predicted for this step (grown with look-ahead)
-                // and, over the first steps, as observed now. (`hypot` is exact but several
-                // times slower than the square root.)
-                for (j, p) in at.iter().enumerate() {
-                    let dk = ((x[l] - p.x).powi(2) + (y[l] - p.y).powi(2)).sqrt() - grown;
+            }
+            // Clearance from every person, predicted for this step (grown with look-ahead)
+            // and, over the first steps, as observed now. (`hypot` is exact but several times
+            // slower than the square root.) The followed person's distance is `d`.
+            let with_now = k < cfg.now_steps;
+            for (j, p) in at.iter().enumerate() {
+                let person = &scene.people[j];
+                let now = person.now + person.velocity * ((k + 1) as f64 * dt);
+                for l in 0..L {
+                    let dj = if j == 0 {
+                        d[l]
+                    } else {
+                        ((x[l] - p.x).powi(2) + (y[l] - p.y).powi(2)).sqrt()
+                    };
+                    let dk = dj - grown;
                     let mut near = dk;
-                    if k < cfg.now_steps {
-                        let now = scene.people[j].now;
+                    if with_now {
                         near = near.min(((x[l] - now.x).powi(2) + (y[l] - now.y).powi(2)).sqrt());
                     }
                     clearance[l] = clearance[l].min(near);
-                    c += cfg.w_clearance * (cfg.safe_clearance - dk).max(0.0).powi(2);
+                    c[l] += weight * cfg.w_clearance * (cfg.safe_clearance - dk).max(0.0).powi(2);
                 }
-                cost[l] += cfg.w_smooth * du + weight * c;
+            }
+            for l in 0..L {
+                cost[l] += c[l];
             }
             weight *= cfg.discount;
         }
@@ -466,6 +517,87 @@ impl Controller {
             clearance: clearance[l],
             feasible: clearance[l] >= cfg.min_clearance,
         })
+    }
+
+    /// `rollout::<LANES>`, compiled for AVX2 where the CPU has it (its lanes then run as 4-wide
+    /// vectors). Without FMA, so every operation rounds as the portable build's: the same bits.
+    fn rollout_lanes(
+        &self,
+        state: RobotState,
+        previous: Command,
+        desired: &[Command],
+        scene: &Scene,
+        executed: &mut [Command],
+    ) -> [Score; LANES] {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            #[target_feature(enable = "avx2")]
+            fn avx2(
+                c: &Controller,
+                state: RobotState,
+                previous: Command,
+                desired: &[Command],
+                scene: &Scene,
+                executed: &mut [Command],
+            ) -> [Score; LANES] {
+                c.rollout::<LANES>(state, previous, desired, scene, executed)
+            }
+            // SAFETY: the CPU has AVX2 (detected just above); `avx2` is safe code otherwise.
+            return unsafe { avx2(self, state, previous, desired, scene, executed) };
+        }
+        self.rollout::<LANES>(state, previous, desired, scene, executed)
+    }
+
+    /// Every sample of `desired` rolled out (`samples x horizon` commands), its executed
+    /// commands into `executed` and its score appended to `scores`, in sample order. Split into
+    /// contiguous runs of whole lane groups over `threads` threads when there are enough.
+    fn roll_all(
+        &self,
+        state: RobotState,
+        previous: Command,
+        desired: &[Command],
+        scene: &Scene,
+        executed: &mut [Command],
+        scores: &mut Vec<Score>,
+    ) {
+        let h = self.config.horizon;
+        let n = desired.len() / h;
+        let run = |d: &[Command], out: &mut [Command]| -> Vec<Score> {
+            let m = d.len() / h;
+            let mut got = Vec::with_capacity(m);
+            let lanes = m / LANES * LANES;
+            for i in (0..lanes).step_by(LANES) {
+                let (d, out) = (&d[i * h..][..LANES * h], &mut out[i * h..][..LANES * h]);
+                got.extend(self.rollout_lanes(state, previous, d, scene, out));
+            }
+            for i in lanes..m {
+                let (d, out) = (&d[i * h..][..h], &mut out[i * h..][..h]);
+                got.extend(self.rollout::<1>(state, previous, d, scene, out));
+            }
+            got
+        };
+        let threads = self
+            .config
+            .threads
+            .min(crate::pool::cpus())
+            .min(n / LANES)
+            .max(1);
+        let pool = (threads > 1).then(|| crate::pool::get(threads)).flatten();
+        let Some(pool) = pool else {
+            scores.extend(run(desired, executed));
+            return;
+        };
+        // Contiguous runs of whole lane groups, one per thread.
+        let per = n.div_ceil(threads).div_ceil(LANES) * LANES * h;
+        let parts: Vec<Vec<Score>> = pool.install(|| {
+            use rayon::prelude::*;
+            desired
+                .par_chunks(per)
+                .zip(executed.par_chunks_mut(per))
+                .map(|(d, out)| run(d, out))
+                .collect()
+        });
+        scores.extend(parts.into_iter().flatten());
     }
 
     /// The poses after each of `commands`, as the drive moves (`exact_step`).
@@ -563,29 +695,29 @@ impl Controller {
                         (cfg.sigma_v * a, cfg.sigma_omega * b)
                     };
                 }
-                for (k, c) in seq.iter_mut().enumerate() {
-                    let (j, f) = (k / cfg.knot_every, (k % cfg.knot_every) as f64);
-                    let f = f / cfg.knot_every as f64;
+                // Knot j covers steps j * knot_every.. (walked in order: no division per step).
+                let span = 1.0 / cfg.knot_every as f64;
+                for (j, run) in seq.chunks_mut(cfg.knot_every).enumerate() {
                     let (a, b) = (noise[j], noise[j + 1]);
-                    *c = Command::new(
-                        nominal[k].v + a.0 + f * (b.0 - a.0),
-                        nominal[k].omega + a.1 + f * (b.1 - a.1),
-                    );
+                    for (f, c) in run.iter_mut().enumerate() {
+                        let k = j * cfg.knot_every + f;
+                        let f = f as f64 * span;
+                        *c = Command::new(
+                            nominal[k].v + a.0 + f * (b.0 - a.0),
+                            nominal[k].omega + a.1 + f * (b.1 - a.1),
+                        );
+                    }
                 }
             }
             scores.clear();
-            let lanes = n / LANES * LANES;
-            for i in (0..lanes).step_by(LANES) {
-                let (d, out) = (
-                    &desired[i * h..][..LANES * h],
-                    &mut executed[i * h..][..LANES * h],
-                );
-                scores.extend(self.rollout::<LANES>(state, previous, d, &scene, out));
-            }
-            for i in lanes..n {
-                let (d, out) = (&desired[i * h..][..h], &mut executed[i * h..][..h]);
-                scores.extend(self.rollout::<1>(state, previous, d, &scene, out));
-            }
+            self.roll_all(
+                state,
+                previous,
+                &desired,
+                &scene,
+                &mut executed,
+                &mut scores,
+            );
             for (i, score) in scores.iter().enumerate() {
                 keep(*score, &executed[i * h..][..h]);
             }
@@ -655,6 +787,18 @@ const SERIES_TURN: f64 = 0.5;
 #[inline(always)]
 fn turn(phi: f64) -> (f64, f64, f64, f64) {
     if phi.abs() < SERIES_TURN {
+        turn_series(phi)
+    } else {
+        let (sin_p, cos_p) = phi.sin_cos();
+        let (a, b) = turn_factors(phi, sin_p, cos_p);
+        (a, b, sin_p, cos_p)
+    }
+}
+
+/// `turn`'s series, valid below `SERIES_TURN`.
+#[inline(always)]
+fn turn_series(phi: f64) -> (f64, f64, f64, f64) {
+    {
         let p2 = phi * phi;
         // sin(phi) / phi = sum (-p2)^n / (2n + 1)!, (1 - cos(phi)) / phi = phi sum (-p2)^n / (2n + 2)!
         let a = 1.0
@@ -681,10 +825,6 @@ fn turn(phi: f64) -> (f64, f64, f64, f64) {
                                                 - p2 * (1.0 / 132.0)
                                                     * (1.0 - p2 * (1.0 / 182.0)))))));
         (a, b, phi * a, 1.0 - phi * b)
-    } else {
-        let (sin_p, cos_p) = phi.sin_cos();
-        let (a, b) = turn_factors(phi, sin_p, cos_p);
-        (a, b, sin_p, cos_p)
     }
 }
 
@@ -694,22 +834,7 @@ fn turn(phi: f64) -> (f64, f64, f64, f64) {
 #[inline(always)]
 fn abs_atan2(y: f64, x: f64) -> f64 {
     use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
-    let (ax, ay) = (x.abs(), y);
-    if ax == 0.0 && ay == 0.0 {
-        return 0.0;
-    }
-    // t = min / max in [0, 1]; above tan(pi / 8) use atan(t) = pi / 4 + atan((t - 1) / (t + 1)).
-    let (t, swapped) = if ay > ax {
-        (ax / ay, true)
-    } else {
-        (ay / ax, false)
-    };
-    let (u, base) = if t > 0.414_213_562_373_095_1 {
-        ((t - 1.0) / (t + 1.0), FRAC_PI_4)
-    } else {
-        (t, 0.0)
-    };
-    // 1 / (2n + 1), n = 0..=10: multiplications, not divisions, in the loop.
+    // 1 / (2n + 1), n = 0..=10: multiplications, not divisions, in the series.
     const ODD: [f64; 11] = {
         let mut r = [0.0; 11];
         let mut n = 0;
@@ -719,25 +844,59 @@ fn abs_atan2(y: f64, x: f64) -> f64 {
         }
         r
     };
+    // Written with selects, not branches, so a loop over lanes can run it as vectors.
+    let (ax, ay) = (x.abs(), y);
+    let (lo, hi) = (ax.min(ay), ax.max(ay));
+    // t = min / max in [0, 1]; above tan(pi / 8) use atan(t) = pi / 4 + atan((t - 1) / (t + 1)).
+    let t = if hi > 0.0 { lo / hi } else { 0.0 };
+    let reduce = t > 0.414_213_562_373_095_1;
+    let u = if reduce { (t - 1.0) / (t + 1.0) } else { t };
+    let base = if reduce { FRAC_PI_4 } else { 0.0 };
     let u2 = u * u;
     let mut series = ODD[10];
     for inv in ODD[..10].iter().rev() {
         series = inv - u2 * series;
     }
-    let mut a = base + u * series;
-    if swapped {
-        a = FRAC_PI_2 - a;
-    }
+    let a = base + u * series;
+    let a = if ay > ax { FRAC_PI_2 - a } else { a };
     if x < 0.0 {
-        a = PI - a;
+        PI - a
+    } else {
+        a
     }
-    a
+}
+
+/// `lbgp_reward`, its branches written as selects (the same numbers; a test checks it).
+#[inline(always)]
+fn lbgp_reward_select(d: f64, bearing_deg: f64) -> f64 {
+    let off = (d - 1.5).abs();
+    let band = off < 0.5;
+    let r = if d < 0.5 {
+        -1.3
+    } else if band {
+        0.5 * (0.5 - off)
+    } else if d >= 2.0 {
+        -(0.25 * (d - 2.0))
+    } else if d < 1.0 {
+        -(1.0 - d)
+    } else {
+        0.0
+    };
+    let b = bearing_deg.abs();
+    let zone = b < super::reward::ZONE_BEARING_DEG;
+    let r = r + if zone {
+        0.5 * (super::reward::ZONE_BEARING_DEG - b) / super::reward::ZONE_BEARING_DEG
+    } else {
+        -(0.25 * b / 180.0)
+    };
+    let r = r + if band && zone { 0.25 } else { 0.0 };
+    r.clamp(-1.0, 1.0)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::follow::reward::in_zone;
+    use crate::follow::reward::{in_zone, lbgp_reward};
     use crate::follow::{wrap_angle, Limits};
 
     fn fast() -> DiffDrive {
@@ -766,6 +925,7 @@ mod tests {
             positions,
             headings,
             now,
+            velocity: Vector2::zeros(),
         }
     }
 
@@ -864,6 +1024,7 @@ mod tests {
                 positions: (1..=20).map(|k| cross(t + 0.1 * k as f64)).collect(),
                 headings: vec![],
                 now: cross(t),
+                velocity: Vector2::zeros(),
             };
             let people = [followed.clone(), bystander.clone()];
             let sol = c.control(s, u, &people, warm.as_deref()).unwrap();
@@ -901,6 +1062,18 @@ mod tests {
         for t in threads {
             assert_eq!(t.join().unwrap(), a);
         }
+        // Split over any number of threads, the same bits.
+        for threads in [1, 3, 8] {
+            let cfg = ControllerConfig {
+                threads,
+                samples: 99,
+                ..c.config
+            };
+            let one = Controller::new(c.drive, ControllerConfig { threads: 1, ..cfg }).unwrap();
+            let many = Controller::new(c.drive, cfg).unwrap();
+            let p = std::slice::from_ref(&person);
+            assert_eq!(one.control(s, u, p, None), many.control(s, u, p, None));
+        }
         let l = c.drive.limits;
         assert!((a.command.v - u.v).abs() <= l.accel_max * 0.1 + 1e-12);
         assert!((a.command.omega - u.omega).abs() <= l.alpha_max * 0.1 + 1e-12);
@@ -933,6 +1106,12 @@ mod tests {
             }
         }
         assert_eq!(abs_atan2(0.0, 0.0), 0.0);
+        for i in 0..=400 {
+            for j in 0..=360 {
+                let (d, b) = (i as f64 * 0.0125, j as f64 * 0.5);
+                assert_eq!(lbgp_reward_select(d, b), lbgp_reward(d, b), "{d} {b}");
+            }
+        }
     }
 
     #[test]
@@ -1012,18 +1191,21 @@ mod tests {
             positions: vec![Point2::new(f64::NAN, 0.0)],
             headings: vec![0.0],
             now: Point2::origin(),
+            velocity: Vector2::zeros(),
         };
         assert!(c.control(s, u, &[nan], None).is_err());
         let headless = Person {
             positions: vec![Point2::new(1.0, 0.0)],
             headings: vec![],
             now: Point2::origin(),
+            velocity: Vector2::zeros(),
         };
         assert!(c.control(s, u, &[headless], None).is_err());
         let ok = Person {
             positions: vec![Point2::new(3.0, 0.0)],
             headings: vec![0.0],
             now: Point2::new(3.0, 0.0),
+            velocity: Vector2::zeros(),
         };
         let warm = [Command::new(f64::INFINITY, 0.0)];
         assert!(c.control(s, u, &[ok], Some(&warm)).is_err());

@@ -2,7 +2,7 @@
 //! (one place), every result crosses as a frozen object with named fields, and every argument
 //! is checked once, when the object is made.
 
-use nalgebra::{Point2, Point3};
+use nalgebra::{Point2, Point3, Vector2};
 use numpy::{PyArray2, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -886,6 +886,8 @@ config_class!(
         /// Steps over which every person as observed now is kept clear of too.
         now_steps: usize,
         seed: usize,
+        /// Threads the rollouts are split over (the same bits for every count).
+        threads: usize,
     }
 );
 
@@ -970,15 +972,20 @@ impl PySolution {
     }
 }
 
-/// `(P, 2)` positions observed now, one row per person (followed first).
-fn now_from(array: &PyReadonlyArrayDyn<'_, f64>, people: usize) -> PyResult<Vec<Point2<f64>>> {
+/// Where each person is observed now, one row per person (followed first): `(P, 2)` positions,
+/// or `(P, 4)` positions and velocities (m/s); a single person may be a flat row.
+fn now_from(
+    array: &PyReadonlyArrayDyn<'_, f64>,
+    people: usize,
+) -> PyResult<Vec<(Point2<f64>, Vector2<f64>)>> {
     let shape = array.shape().to_vec();
-    let ok = (shape.len() == 2 && shape[0] == people && (shape[1] == 2 || shape[1] == 3))
-        || (people == 1 && shape.len() == 1 && (shape[0] == 2 || shape[0] == 3));
+    let width_ok = |w: usize| w == 2 || w == 4;
+    let ok = (shape.len() == 2 && shape[0] == people && width_ok(shape[1]))
+        || (people == 1 && shape.len() == 1 && width_ok(shape[0]));
     if !ok {
         return Err(PyValueError::new_err(format!(
-            "now must have shape ({people}, 2): one row per person, the followed one first; \
-             got {shape:?}"
+            "now must have shape ({people}, 2) or ({people}, 4): one row per person, the followed \
+             one first, x, y and optionally vx, vy; got {shape:?}"
         )));
     }
     let width = *shape.last().unwrap_or(&2);
@@ -991,7 +998,14 @@ fn now_from(array: &PyReadonlyArrayDyn<'_, f64>, people: usize) -> PyResult<Vec<
     }
     Ok(data
         .chunks_exact(width)
-        .map(|p| Point2::new(p[0], p[1]))
+        .map(|p| {
+            let v = if width == 4 {
+                Vector2::new(p[2], p[3])
+            } else {
+                Vector2::zeros()
+            };
+            (Point2::new(p[0], p[1]), v)
+        })
         .collect())
 }
 
@@ -1051,7 +1065,9 @@ impl PyController {
     /// 1..K, `(K, 17, 3)` (their hip and heading per step; fewer than `horizon` frames hold the
     /// last). `previous`: the command executed in the last period. `others`: other people to
     /// keep clear of, each `(K, 17, 3)`, `(K, 2)` or `(K, 3)`. `now`: `(1 + len(others), 2)`
-    /// where each person is observed now (default: their first predicted position).
+    /// where each person is observed now (default: their first predicted position), or
+    /// `(1 + len(others), 4)` with their observed velocity too: over the first `now_steps`
+    /// every person so observed, carried on at that velocity, is kept clear of.
     /// `previous_heading`: the followed person's last heading, for frames whose hips give
     /// none. `warm`: the last period's `Solution`.
     #[pyo3(signature = (
@@ -1089,20 +1105,19 @@ impl PyController {
                 frames[0][follow::HIP].y,
             ))
             .chain(tracks.iter().map(|t| t[0]))
+            .map(|p| (p, Vector2::zeros()))
             .collect(),
         };
         let mut people = Vec::with_capacity(1 + tracks.len());
-        people.push(follow::Person::followed(
-            &frames,
-            nows[0],
-            previous_heading,
-            &HEADING,
-        ));
-        for (t, n) in tracks.into_iter().zip(&nows[1..]) {
+        let mut followed = follow::Person::followed(&frames, nows[0].0, previous_heading, &HEADING);
+        followed.velocity = nows[0].1;
+        people.push(followed);
+        for (t, (now, velocity)) in tracks.into_iter().zip(&nows[1..]) {
             people.push(follow::Person {
                 positions: t,
                 headings: Vec::new(),
-                now: *n,
+                now: *now,
+                velocity: *velocity,
             });
         }
         let state = state_arg(state)?;

@@ -16,8 +16,6 @@ from ..predictor import Predictor
 from ..skeletons import Adapter
 from ..tracker import FrameRefused, Tracker, TrackerConfig
 
-BEARINGS = {"ahead": 0.0, "beside-left": math.pi / 2, "beside-right": -math.pi / 2}
-
 
 @dataclass(frozen=True)
 class Outputs:
@@ -48,8 +46,7 @@ class Odometry:
 
 def controller_for(goal: follow.GoalConfig) -> follow.Controller:
     """The default controller, keeping the robot where `goal` puts it around the person."""
-    mode = goal.mode
-    bearing = BEARINGS[mode] if isinstance(mode, str) else float(mode)
+    bearing = follow.bearing_of(goal.mode)
     cfg = follow.ControllerConfig()
     fields: dict[str, Any] = {**cfg.as_dict(), "distance": goal.distance, "bearing": bearing}
     return follow.Controller(config=type(cfg)(**fields))
