@@ -362,13 +362,23 @@ def test_controller_keeps_clear_of_the_person_moving_as_observed() -> None:
     keeps clear of where they walk over its first `now_steps`."""
     ctl = follow.Controller()
     standing = np.stack([skeleton(0.0, 0.0, 0.0)] * 20)
-    state = (0.9, 0.0, 0.0)
-    seen = ctl.control(state, standing, now=[[0.0, 0.0, 1.0, 0.0]])
+    state = (1.2, 0.0, 0.0)
+    seen = ctl.control(state, standing, now=[[0.0, 0.0, 0.6, 0.0]])
     held = ctl.control(state, standing, now=[[0.0, 0.0]])
     assert seen.feasible
     k = np.arange(1, ctl.config.now_steps + 1)
-    walked = np.stack([1.0 * 0.1 * k, 0 * k], axis=1)
+    walked = np.stack([0.6 * 0.1 * k, 0 * k], axis=1)
     assert (np.linalg.norm(seen.path[: len(k), :2] - walked, axis=1) >= ctl.config.min_clearance - 1e-9).all()
-    assert not np.array_equal(seen.path, held.path)
+    # The same plan here, but the walking person comes nearer to it than the held one.
+    assert seen.min_clearance < held.min_clearance
     with pytest.raises(ValueError, match="now must have shape"):
         ctl.control(state, standing, now=[[0.0, 0.0, 1.0]])
+
+
+def test_now_of_is_the_hip_and_its_velocity_over_the_last_half_second() -> None:
+    seen = np.stack([skeleton(0.12 * i, -0.05 * i, 0.0) for i in range(10)])
+    row = follow.now_of(seen)
+    assert row == pytest.approx([1.08, -0.45, 1.2, -0.5])
+    assert follow.now_of(seen[:1]) == pytest.approx([0.0, 0.0, 0.0, 0.0])  # one frame: standing
+    assert follow.now_of(seen, 0)[2:] == pytest.approx([0.0, 0.0])
+    assert sim.SimConfig().now_velocity_frames == follow.NOW_VELOCITY_FRAMES == 5

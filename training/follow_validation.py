@@ -119,6 +119,9 @@ CANDIDATES: dict[str, dict[str, Any]] = {
     # Round T: every person as observed now carried on at their velocity over the last 0.5 s
     # (a `sim.SimConfig` field: what the controller is told), over its first steps.
     "T1": {"now_velocity_frames": 5},
+    # Round U: T1 kept clear of over the whole horizon, or with a wider hard clearance.
+    "U1": {"now_velocity_frames": 5, "now_steps": 20},
+    "U2": {"now_velocity_frames": 5, "min_clearance": 0.8, "safe_clearance": 1.1},
 }
 SIM_FIELDS = ("now_velocity_frames",)  # candidate fields that are the simulation's, not the core's
 CONTROLLER_METHODS = ("stpotr", "constant-velocity", "oracle")
@@ -152,6 +155,8 @@ def score_controller(
     control = sim.replaced(follow.ControllerConfig(), **core)
     out = {}
     for name, scenes, limits, noise, mode in settings(recordings, beside):
+        # Candidates change round R's baseline, in which the person observed now is held still.
+        own = {"now_velocity_frames": 0, **own}
         base = sim.SimConfig(noise=noise, mode=mode, **own)  # type: ignore[arg-type]
         cfg = dataclasses.replace(base, limits=limits, control=control)
         st = sim.run_study(scenes, methods, cfg=cfg, predictor=predictor, show_progress=False)

@@ -19,6 +19,9 @@ from __future__ import annotations
 import math
 from typing import Literal
 
+import numpy as np
+import numpy.typing as npt
+
 # Every function and class is the core's: its signature, defaults and checks live in Rust
 # (`src/python/follow.rs`) and `_core.pyi`, once. Array arguments take any real array-like.
 from ._core import (
@@ -47,7 +50,23 @@ MODES: tuple[Mode, ...] = ("ahead", "beside-left", "beside-right")
 BEARINGS: dict[str, float] = {"ahead": 0.0, "beside-left": math.pi / 2, "beside-right": -math.pi / 2}
 
 
-def bearing_of(mode: Mode | float) -> float:
+# The controller keeps clear of each person as observed now, carried on at their velocity over
+# this many observed frames (0.5 s at 10 Hz), over its first steps (`ControllerConfig.now_steps`).
+NOW_VELOCITY_FRAMES = 5
+
+
+def now_of(observed: npt.ArrayLike, frames: int = NOW_VELOCITY_FRAMES) -> npt.NDArray[np.float64]:
+    """A person's row of `Controller.control`'s `now` from their observed frames (T, 17, 3), the
+    last one now: the hip on the ground and its velocity over the last `frames` frames (m/s; zero
+    with fewer frames or `frames` 0)."""
+    seen = np.asarray(observed, dtype=np.float64)
+    hip = seen[-1, 0, :2]
+    f = min(frames, len(seen) - 1)
+    velocity = (hip - seen[-1 - f, 0, :2]) / (f * DT) if f > 0 else np.zeros(2)
+    return np.concatenate([hip, velocity])
+
+
+def bearing_of(mode: str | float) -> float:
     """The bearing (rad counter-clockwise from the person's heading) a goal mode puts the robot
     at: `ControllerConfig.bearing` for `GoalConfig.mode`."""
     if isinstance(mode, str):
@@ -63,6 +82,7 @@ __all__ = [
     "BEARINGS",
     "DT",
     "MODES",
+    "NOW_VELOCITY_FRAMES",
     "Command",
     "Controller",
     "ControllerConfig",
@@ -83,4 +103,5 @@ __all__ = [
     "heading_with_source",
     "in_zone",
     "lbgp_reward",
+    "now_of",
 ]

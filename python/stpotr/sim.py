@@ -312,7 +312,7 @@ class SimConfig:
     start_distance: float = 1.75
     # > 0: each person observed now moves on at their velocity over this many observed frames
     # (the controller keeps clear of that too, over its first steps); 0: held where they are.
-    now_velocity_frames: int = 0
+    now_velocity_frames: int = follow.NOW_VELOCITY_FRAMES
     noise: float = 0.0
     seed: int = 0
     limits: follow.RobotLimits = field(default_factory=follow.RobotLimits)
@@ -483,12 +483,8 @@ def run_episode(
             tracks = [
                 observed_o[t : t + 1, 0, :2] if pred_o is None else pred_o[n] for pred_o, observed_o in others
             ]
-            now = np.stack([observed[t, 0, :2], *(o[t, 0, :2] for _, o in others)])
-            f = min(cfg.now_velocity_frames, t)
-            if f > 0:
-                seen = [observed, *(o for _, o in others)]
-                velocity = np.stack([(o[t, 0, :2] - o[t - f, 0, :2]) / (f * DT) for o in seen])
-                now = np.concatenate([now, velocity], axis=1)
+            seen = [observed, *(o for _, o in others)]
+            now = np.stack([follow.now_of(o[: t + 1], cfg.now_velocity_frames) for o in seen])
             plan = warm = planner.control(
                 state, person, cmd, others=tracks, now=now, previous_heading=prev_heading, warm=warm
             )

@@ -125,7 +125,8 @@ class FollowCore:
         odometry = self.odometry
         if odometry is None:
             return Outputs(stamp, stamp + p.times, p.joints, goal)
-        now = history[-1:, 0, :2]  # the hip as observed, not as predicted a step on
+        # The hip as observed, not as predicted a step on, and how it moves.
+        now = follow.now_of(history)[None]
         self.solution = self.controller.control(
             odometry.state, p.joints, odometry.executed, now=now, warm=self.solution
         )
