@@ -152,7 +152,7 @@ def score_controller(
     """setting -> method -> totals with the default controller changed by `changes`."""
     core = {k: v for k, v in changes.items() if k not in SIM_FIELDS}
     own = {k: v for k, v in changes.items() if k in SIM_FIELDS}
-    control = sim.replaced(follow.ControllerConfig(), **core)
+    control = follow.replaced(follow.ControllerConfig(), **core)
     out = {}
     for name, scenes, limits, noise, mode in settings(recordings, beside):
         # Candidates change round R's baseline, in which the person observed now is held still.

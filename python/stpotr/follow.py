@@ -17,7 +17,7 @@ shapes, NaN, negative limits, unknown modes) raises ``ValueError`` naming the pr
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -66,6 +66,24 @@ def now_of(observed: npt.ArrayLike, frames: int = NOW_VELOCITY_FRAMES) -> npt.ND
     return np.concatenate([hip, velocity])
 
 
+def replaced(config: Any, **changes: Any) -> Any:
+    """A copy of one of the core's frozen configs with some fields changed."""
+    return type(config)(**{**config.as_dict(), **changes})
+
+
+def controller_config_for(goal: GoalConfig, base: ControllerConfig | None = None) -> ControllerConfig:
+    """`base` (default `ControllerConfig()`) keeping the robot where `goal` puts it around the
+    person: its distance, speed gain and band, and its mode's bearing."""
+    return replaced(
+        ControllerConfig() if base is None else base,
+        distance=goal.distance,
+        speed_gain=goal.speed_gain,
+        min_distance=goal.min_distance,
+        max_distance=goal.max_distance,
+        bearing=bearing_of(goal.mode),
+    )
+
+
 def bearing_of(mode: str | float) -> float:
     """The bearing (rad counter-clockwise from the person's heading) a goal mode puts the robot
     at: `ControllerConfig.bearing` for `GoalConfig.mode`."""
@@ -97,6 +115,7 @@ __all__ = [
     "RobotState",
     "Solution",
     "bearing_of",
+    "controller_config_for",
     "diff_drive_step",
     "goal_pose",
     "heading",
@@ -104,4 +123,5 @@ __all__ = [
     "in_zone",
     "lbgp_reward",
     "now_of",
+    "replaced",
 ]

@@ -286,17 +286,12 @@ def predictions(
 _GOAL = follow.GoalConfig()  # the goal placement's defaults are the Rust core's
 
 
-def replaced(config: Any, **changes: Any) -> Any:
-    """A copy of one of the core's frozen configs with some fields changed."""
-    return type(config)(**{**config.as_dict(), **changes})
-
-
 def clairvoyant_config() -> follow.ControllerConfig:
-    """The clairvoyant reference's controller: the default's costs over 3 s instead of 2, with
-    512 samples x 3 iterations (it knows the whole episode's future, and sees it as it is: the
-    people's true positions, not their noisy observation)."""
+    """The clairvoyant reference's controller: the default's costs and horizon with four times
+    the samples and twice the iterations (it knows the whole episode's future, and sees it as it
+    is: the people's true positions, not their noisy observation)."""
     c = follow.ControllerConfig()
-    return replaced(c, samples=1024, iterations=4)
+    return follow.replaced(c, samples=4 * c.samples, iterations=2 * c.iterations)
 
 
 @dataclass(frozen=True)
@@ -323,17 +318,13 @@ class SimConfig:
     def controller_config(self, base: follow.ControllerConfig | None = None) -> follow.ControllerConfig:
         """``control`` (or ``base``) with this config's follow pose: distance, speed gain, band
         and the mode's bearing."""
-        return replaced(
-            self.control if base is None else base,
-            distance=self.distance,
-            speed_gain=self.speed_gain,
-            min_distance=self.min_distance,
-            max_distance=self.max_distance,
-            bearing=follow.bearing_of(self.mode),
-        )
+        return follow.controller_config_for(self.goal_config(-1), self.control if base is None else base)
 
-    def controller(self, method: str) -> follow.Controller:
-        """The receding-horizon controller a method runs (the clairvoyant reference its own)."""
+    def controller(self, method: str) -> follow.Controller | follow.Planner:
+        """What drives a method's robot: the receding-horizon controller (the clairvoyant
+        reference its own), or for a method with the planner suffix the earlier planner."""
+        if method.endswith(PLANNER_SUFFIX):
+            return follow.Planner(self.limits, self.planner, DT)
         base = self.clairvoyant if base_method(method) == CLAIRVOYANT else None
         return follow.Controller(self.limits, self.controller_config(base), DT)
 
@@ -455,12 +446,7 @@ def run_episode(
     ``planner`` is a ``follow.Controller`` (receding horizon) or, for a method with the planner
     suffix, a ``follow.Planner`` (one goal, the earlier pipeline)."""
     truth = scenario.joints
-    if planner is None:
-        planner = (
-            follow.Planner(cfg.limits, cfg.planner, DT)
-            if method.endswith(PLANNER_SUFFIX)
-            else cfg.controller(method)
-        )
+    planner = planner or cfg.controller(method)
     headings = true_headings(truth) if headings is None else headings
     steps = control_steps(len(truth), window)
     n_in = window[0]
@@ -607,10 +593,7 @@ def run_study(
     controller and taken from there after."""
     cfg = cfg or SimConfig()
     methods, starts = list(methods), list(starts)
-    controllers = {
-        m: follow.Planner(cfg.limits, cfg.planner, DT) if m.endswith(PLANNER_SUFFIX) else cfg.controller(m)
-        for m in methods
-    }
+    controllers = {m: cfg.controller(m) for m in methods}
     window = window_of(predictor)
     episodes: list[Episode] = []
     preds: dict[tuple[str, str], Array | None] = {}
@@ -762,7 +745,6 @@ __all__ = [
     "observations",
     "predictions",
     "progress",
-    "replaced",
     "real_scenarios",
     "run_episode",
     "run_study",

@@ -224,14 +224,17 @@ pub fn check_frames(frames: &[Joints]) -> Result<(), FollowError> {
 
 /// Mean ground speed of the hip along the frames (0 for a single frame).
 pub fn walking_speed(frames: &[Joints], dt: f64) -> f64 {
-    if frames.len() < 2 {
+    let hips: Vec<Point2<f64>> = frames.iter().map(|f| ground(&f[HIP])).collect();
+    path_speed(&hips, dt)
+}
+
+/// Mean speed along ground points `dt` apart (0 for fewer than two).
+pub(crate) fn path_speed(points: &[Point2<f64>], dt: f64) -> f64 {
+    if points.len() < 2 {
         return 0.0;
     }
-    let path: f64 = frames
-        .windows(2)
-        .map(|w| (ground(&w[1][HIP]) - ground(&w[0][HIP])).norm())
-        .sum();
-    path / ((frames.len() - 1) as f64 * dt)
+    let path: f64 = points.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
+    path / ((points.len() - 1) as f64 * dt)
 }
 
 /// The goal pose for a predicted (or observed) frame sequence.

@@ -92,6 +92,19 @@ pub(crate) fn finite_result(what: &str, values: &[f64]) -> Result<(), FollowErro
     }
 }
 
+/// Checks that the count `n` is within `min..=max`.
+pub(crate) fn count(what: &str, n: usize, min: usize, max: usize) -> Result<usize, FollowError> {
+    if (min..=max).contains(&n) {
+        Ok(n)
+    } else {
+        Err(FollowError::OutOfRange {
+            what: what.to_string(),
+            rule: format!("between {min} and {max}"),
+            value: n as f64,
+        })
+    }
+}
+
 /// Checks that `value` is finite.
 pub(crate) fn finite(what: &str, value: f64) -> Result<f64, FollowError> {
     if value.is_finite() {

@@ -22,8 +22,8 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 use super::diff_drive::{exact_step, turn_factors, Command, DiffDrive, RobotState};
-use super::goal::{heading, GoalConfig, HeadingConfig, Joints};
-use super::{at_least, bounds, finite_result, within, FollowError, HIP};
+use super::goal::{heading, path_speed, GoalConfig, HeadingConfig, Joints};
+use super::{at_least, bounds, count, finite_result, within, FollowError, HIP};
 
 /// The most rollout steps one control call may take, over all iterations and people.
 pub const MAX_CONTROL_WORK: usize = 4_000_000;
@@ -130,17 +130,6 @@ default_is_const!(ControllerConfig);
 
 impl ControllerConfig {
     pub fn check(&self) -> Result<(), FollowError> {
-        let count = |what: &str, n: usize, min: usize, max: usize| {
-            if n < min || n > max {
-                Err(FollowError::OutOfRange {
-                    what: what.into(),
-                    rule: format!("between {min} and {max}"),
-                    value: n as f64,
-                })
-            } else {
-                Ok(())
-            }
-        };
         count("horizon", self.horizon, 1, 10_000)?;
         count("samples", self.samples, 2, 100_000)?;
         count("iterations", self.iterations, 1, 100)?;
@@ -287,19 +276,6 @@ impl Person {
     fn heading_at(&self, k: usize) -> f64 {
         self.headings[k.min(self.headings.len() - 1)]
     }
-
-    /// Mean ground speed along the predicted positions (m/s; 0 for one position).
-    fn speed(&self, dt: f64) -> f64 {
-        if self.positions.len() < 2 {
-            return 0.0;
-        }
-        let path: f64 = self
-            .positions
-            .windows(2)
-            .map(|w| (w[1] - w[0]).norm())
-            .sum();
-        path / ((self.positions.len() - 1) as f64 * dt)
-    }
 }
 
 /// The controller's answer for this period.
@@ -342,8 +318,9 @@ impl Score {
     }
 }
 
-/// What one call scores against, resolved once: per step, the followed person's hip, the unit
-/// vectors of the wanted bearing and of their heading, and every person's position.
+/// What one call scores against, resolved once: per step, every person's position (the
+/// followed person first) and the unit vectors of the wanted bearing and of the followed
+/// person's heading.
 struct Scene<'a> {
     people: &'a [Person],
     distance: f64,
@@ -353,7 +330,6 @@ struct Scene<'a> {
 }
 
 struct Step {
-    hip: Point2<f64>,
     wanted: (f64, f64),
     facing: (f64, f64),
 }
@@ -367,7 +343,6 @@ impl<'a> Scene<'a> {
                 let (ws, wc) = (psi + bearing).sin_cos();
                 let (fs, fc) = psi.sin_cos();
                 Step {
-                    hip: followed.at(k),
                     wanted: (wc, ws),
                     facing: (fc, fs),
                 }
@@ -422,7 +397,6 @@ impl Controller {
         let cfg = &self.config;
         let lim = &self.drive.limits;
         let (dt, h) = (self.drive.dt, cfg.horizon);
-        let (dv, dw) = (lim.accel_max * dt, lim.alpha_max * dt);
         let (sin0, cos0) = state.theta.sin_cos();
         let (mut x, mut y) = ([state.position.x; L], [state.position.y; L]);
         let (mut sin_t, mut cos_t) = ([sin0; L], [cos0; L]);
@@ -431,25 +405,19 @@ impl Controller {
         let mut clearance = [f64::INFINITY; L];
         let mut weight = 1.0;
         let people = scene.people.len();
-        // Each step runs as short loops over the lanes without branches or calls, which the
-        // compiler may turn into vector instructions (a rare wide turn is redone after).
+        // Each step runs as short loops over the lanes without library calls or data-dependent
+        // branches, which the compiler may turn into vector instructions (a rare wide turn is
+        // redone after).
         for k in 0..h {
             let st = &scene.steps[k];
             let at = &scene.positions[k * people..][..people];
+            let hip = at[0];
             let grown = cfg.clearance_growth * (k + 1) as f64 * dt;
             let (mut a, mut b, mut sin_p, mut cos_p) = ([0.0; L], [0.0; L], [0.0; L], [0.0; L]);
             let mut c = [0.0; L];
             for l in 0..L {
-                // `Limits::reachable`, with min/max for clamp (the same numbers).
-                let want = desired[l * h + k];
-                let tv = want.v.max(lim.v_min).min(lim.v_max);
-                let tw = want.omega.max(-lim.omega_max).min(lim.omega_max);
-                let nv = (v[l] + (tv - v[l]).max(-dv).min(dv))
-                    .max(lim.v_min)
-                    .min(lim.v_max);
-                let nw = (w[l] + (tw - w[l]).max(-dw).min(dw))
-                    .max(-lim.omega_max)
-                    .min(lim.omega_max);
+                let next = lim.reachable(Command::new(v[l], w[l]), desired[l * h + k], dt);
+                let (nv, nw) = (next.v, next.omega);
                 c[l] = cfg.w_smooth * ((nv - v[l]).powi(2) + (nw - w[l]).powi(2));
                 (v[l], w[l]) = (nv, nw);
                 (a[l], b[l], sin_p[l], cos_p[l]) = turn_series(nw * dt);
@@ -470,7 +438,7 @@ impl Controller {
                     sin_t[l] * cos_p[l] + cos_t[l] * sin_p[l],
                 );
                 // Where the robot stands around the followed person predicted for this step.
-                let (rx, ry) = (x[l] - st.hip.x, y[l] - st.hip.y);
+                let (rx, ry) = (x[l] - hip.x, y[l] - hip.y);
                 d[l] = (rx * rx + ry * ry).sqrt();
                 let along = rx * st.wanted.0 + ry * st.wanted.1;
                 let cos_beta = if d[l] > 0.0 { along / d[l] } else { 1.0 };
@@ -656,8 +624,9 @@ impl Controller {
             }
         }
         let h = cfg.horizon;
-        let distance = (cfg.distance + cfg.speed_gain * followed.speed(self.drive.dt))
-            .clamp(cfg.min_distance, cfg.max_distance);
+        let distance = (cfg.distance
+            + cfg.speed_gain * path_speed(&followed.positions, self.drive.dt))
+        .clamp(cfg.min_distance, cfg.max_distance);
         let scene = Scene::new(people, distance, cfg.bearing, h);
 
         // The nominal sequence: the last solution moved on by one step, its last command held.

@@ -6,7 +6,7 @@
 use nalgebra::Point2;
 
 use super::diff_drive::{exact_step, Command, DiffDrive, RobotState};
-use super::{at_least, bounds, finite_result, within, wrap_angle, FollowError};
+use super::{at_least, bounds, count, finite_result, within, wrap_angle, FollowError};
 
 /// The most rollout steps one plan call may take (`v_samples * omega_samples * horizon`; the
 /// default is 3300): about a second on a laptop core.
@@ -65,20 +65,9 @@ default_is_const!(PlannerConfig);
 
 impl PlannerConfig {
     pub fn check(&self) -> Result<(), FollowError> {
-        let count = |what: &str, n: usize, min: usize| {
-            if n < min || n > 10_000 {
-                Err(FollowError::OutOfRange {
-                    what: what.into(),
-                    rule: format!("between {min} and 10000"),
-                    value: n as f64,
-                })
-            } else {
-                Ok(())
-            }
-        };
-        count("horizon", self.horizon, 1)?;
-        count("v_samples", self.v_samples, 2)?;
-        count("omega_samples", self.omega_samples, 2)?;
+        count("horizon", self.horizon, 1, 10_000)?;
+        count("v_samples", self.v_samples, 2, 10_000)?;
+        count("omega_samples", self.omega_samples, 2, 10_000)?;
         // Memory is bounded by design (candidates are scored as they are made); the work of one
         // plan call is bounded here, so no setting can stall a control loop for minutes.
         let work = self.v_samples * self.omega_samples * self.horizon;

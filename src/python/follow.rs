@@ -727,34 +727,6 @@ impl PyPlanner {
         Ok(Self { inner })
     }
 
-    #[getter]
-    fn limits(&self) -> PyLimits {
-        self.inner.drive.limits.into()
-    }
-
-    #[getter]
-    fn config(&self) -> PyPlannerConfig {
-        self.inner.config.into()
-    }
-
-    #[getter]
-    fn dt(&self) -> f64 {
-        self.inner.drive.dt
-    }
-
-    #[getter]
-    fn horizon(&self) -> usize {
-        self.inner.config.horizon
-    }
-
-    /// The robot model the planner rolls out.
-    #[getter]
-    fn drive(&self) -> PyDiffDrive {
-        PyDiffDrive {
-            inner: self.inner.drive,
-        }
-    }
-
     /// Choose the command to send now. `predicted`: the human for steps 1..K (fewer than
     /// `horizon` entries hold the last one). `goal`: a `Goal` (its `step` is the default
     /// `goal_step`) or `(x, y, theta)` (default step: the horizon's end). `previous`: the
@@ -1033,34 +1005,6 @@ impl PyController {
         Ok(Self { inner })
     }
 
-    #[getter]
-    fn limits(&self) -> PyLimits {
-        self.inner.drive.limits.into()
-    }
-
-    #[getter]
-    fn config(&self) -> PyControllerConfig {
-        self.inner.config.into()
-    }
-
-    #[getter]
-    fn dt(&self) -> f64 {
-        self.inner.drive.dt
-    }
-
-    #[getter]
-    fn horizon(&self) -> usize {
-        self.inner.config.horizon
-    }
-
-    /// The robot model the controller rolls out.
-    #[getter]
-    fn drive(&self) -> PyDiffDrive {
-        PyDiffDrive {
-            inner: self.inner.drive,
-        }
-    }
-
     /// Choose the command to send now. `predicted`: the followed person's joints for steps
     /// 1..K, `(K, 17, 3)` (their hip and heading per step; fewer than `horizon` frames hold the
     /// last). `previous`: the command executed in the last period. `others`: other people to
@@ -1155,6 +1099,46 @@ fn lbgp_reward(distance: f64, bearing_deg: f64) -> f64 {
 fn in_zone(distance: f64, bearing_deg: f64) -> bool {
     follow::in_zone(distance, bearing_deg)
 }
+
+/// The getters `Planner` and `Controller` share over their drive and config (a second
+/// `#[pymethods]` block of each class).
+macro_rules! drive_getters {
+    ($py:ty, $config:ty) => {
+        #[pymethods]
+        impl $py {
+            #[getter]
+            fn limits(&self) -> PyLimits {
+                self.inner.drive.limits.into()
+            }
+
+            #[getter]
+            fn config(&self) -> $config {
+                self.inner.config.into()
+            }
+
+            #[getter]
+            fn dt(&self) -> f64 {
+                self.inner.drive.dt
+            }
+
+            #[getter]
+            fn horizon(&self) -> usize {
+                self.inner.config.horizon
+            }
+
+            /// The robot model it rolls out.
+            #[getter]
+            fn drive(&self) -> PyDiffDrive {
+                PyDiffDrive {
+                    inner: self.inner.drive,
+                }
+            }
+        }
+    };
+}
+
+drive_getters!(PyPlanner, PyPlannerConfig);
+drive_getters!(PyController, PyControllerConfig);
 
 pub fn add(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyControllerConfig>()?;

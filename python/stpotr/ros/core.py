@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -46,10 +45,7 @@ class Odometry:
 
 def controller_for(goal: follow.GoalConfig) -> follow.Controller:
     """The default controller, keeping the robot where `goal` puts it around the person."""
-    bearing = follow.bearing_of(goal.mode)
-    cfg = follow.ControllerConfig()
-    fields: dict[str, Any] = {**cfg.as_dict(), "distance": goal.distance, "bearing": bearing}
-    return follow.Controller(config=type(cfg)(**fields))
+    return follow.Controller(config=follow.controller_config_for(goal))
 
 
 class FollowCore:
