@@ -382,3 +382,6 @@ def test_now_of_is_the_hip_and_its_velocity_over_the_last_half_second() -> None:
     assert follow.now_of(seen[:1]) == pytest.approx([0.0, 0.0, 0.0, 0.0])  # one frame: standing
     assert follow.now_of(seen, 0)[2:] == pytest.approx([0.0, 0.0])
     assert sim.SimConfig().now_velocity_frames == follow.NOW_VELOCITY_FRAMES == 5
+    for bad, frames in [(np.zeros((0, 17, 3)), 5), (np.zeros((4, 3)), 5), (seen, -1), (seen * np.nan, 5)]:
+        with pytest.raises(ValueError):
+            follow.now_of(bad, frames)

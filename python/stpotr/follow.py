@@ -60,10 +60,17 @@ def now_of(observed: npt.ArrayLike, frames: int = NOW_VELOCITY_FRAMES) -> npt.ND
     last one now: the hip on the ground and its velocity over the last `frames` frames (m/s; zero
     with fewer frames or `frames` 0)."""
     seen = np.asarray(observed, dtype=np.float64)
+    if seen.ndim != 3 or len(seen) < 1 or seen.shape[1:] != (17, 3):
+        raise ValueError(f"observed must have shape (T, 17, 3) with T >= 1, got {seen.shape}")
+    if isinstance(frames, bool) or not isinstance(frames, int) or frames < 0:
+        raise ValueError(f"frames must be an int >= 0, got {frames!r}")
     hip = seen[-1, 0, :2]
     f = min(frames, len(seen) - 1)
     velocity = (hip - seen[-1 - f, 0, :2]) / (f * DT) if f > 0 else np.zeros(2)
-    return np.concatenate([hip, velocity])
+    row = np.concatenate([hip, velocity])
+    if not np.isfinite(row).all():
+        raise ValueError("observed hips of the last frames must be finite")
+    return row
 
 
 def replaced(config: Any, **changes: Any) -> Any:
