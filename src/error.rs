@@ -68,6 +68,10 @@ pub enum Error {
     #[error("a weight ({value:e}) is beyond the range of {precision}: load at another precision")]
     Precision { precision: &'static str, value: f32 },
 
+    /// The environment asks for a kernel path that does not exist (`STPOTR_KERNELS`).
+    #[error("{0}")]
+    Kernels(String),
+
     /// A bad argument to `predict` / `predict_into` (the weights are fine).
     #[error(transparent)]
     Input(#[from] InputError),

@@ -236,6 +236,7 @@ impl Model {
         release: Option<weights::Release<'_>>,
         precision: Precision,
     ) -> Result<Model, Error> {
+        kernels::requested().map_err(Error::Kernels)?;
         let mut file = WeightsFile::parse(bytes)?;
         file.tensors.release = release;
         let net = arena::with_arena(precision, || Network::load(file.tensors, &file.config))

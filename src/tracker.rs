@@ -20,17 +20,29 @@ use crate::skeleton::{
 
 /// Values in one frame.
 pub const FRAME: usize = N_JOINTS * 3;
-/// The input rate the buffer is sized for: a model's whole history at up to 1 kHz.
-pub const MAX_RATE_HZ: f64 = 1000.0;
-/// The most frames a buffer holds (26 MB of frames), whatever the history: a longer history at
-/// 1 kHz is covered at a lower rate only.
+/// The rate the buffer keeps frames at, at most: a newest frame less than `1 / KEEP_RATE_HZ`
+/// after the one before it is replaced by the next frame instead of kept. Any input rate works; a stream whose
+/// frames are at least that far apart (1 kHz with jitter under +-0.25 ms) keeps every frame.
+pub const KEEP_RATE_HZ: f64 = 2000.0;
+/// The most frames a buffer holds (26 MB of frames), whatever the history: a longer history is
+/// kept at a lower rate.
 pub const CAPACITY: usize = 1 << 16;
+/// Frames beyond the history's span at [`KEEP_RATE_HZ`] a buffer holds: the frame before the
+/// oldest grid time, the newest (which may be closer than the keep period to the last kept one)
+/// and rounding.
+const SLACK: usize = 4;
 
 /// Frames the buffer of a model reading `n_in` frames `dt` apart holds: its history at
-/// [`MAX_RATE_HZ`], two frames more, at least 512 and at most [`CAPACITY`].
+/// [`KEEP_RATE_HZ`] and [`SLACK`] more, at least 512 and at most [`CAPACITY`].
 pub fn capacity(n_in: usize, dt: f64) -> usize {
-    let span = (n_in.saturating_sub(1)) as f64 * dt * MAX_RATE_HZ;
-    (span.ceil() as usize + 2).clamp(512, CAPACITY)
+    let span = (n_in.saturating_sub(1)) as f64 * dt * KEEP_RATE_HZ;
+    (span.ceil() as usize + SLACK).clamp(512, CAPACITY)
+}
+
+/// The shortest time (s) between two kept frames of a buffer of `capacity` frames for a history
+/// of `span` seconds: `1 / KEEP_RATE_HZ`, longer when the span would not fit.
+fn keep_period(span: f64, capacity: usize) -> f64 {
+    (1.0 / KEEP_RATE_HZ).max(span / (capacity - SLACK) as f64)
 }
 /// A grid time this close to a pushed frame's time (s) takes that frame as it is: a stream at
 /// exactly the model's rate gives the same bits as the history it is made of.
@@ -139,7 +151,7 @@ pub enum TrackError {
 pub struct Pushed {
     /// The pause since the previous frame was longer than `max_gap`: the buffer restarted.
     pub restarted: bool,
-    /// Joints that were missing and filled.
+    /// Joints that were missing and filled (the hip from the hip joints counts).
     pub filled: usize,
 }
 
@@ -154,6 +166,8 @@ pub struct Tracker {
     capacity: usize,
     start: usize,
     len: usize,
+    /// s: see [`keep_period`].
+    keep: f64,
     /// Per joint: when it was last seen (-inf: never since the last restart) and its offset to
     /// the hip then.
     seen_at: [f64; N_JOINTS],
@@ -189,6 +203,7 @@ impl Tracker {
             times: vec![0.0; ring],
             frames: vec![0.0; ring * FRAME],
             capacity: ring,
+            keep: keep_period((n_in - 1) as f64 * dt, ring),
             start: 0,
             len: 0,
             seen_at: [f64::NEG_INFINITY; N_JOINTS],
@@ -298,6 +313,7 @@ impl Tracker {
             }
         }
         let missing = present[1..].iter().filter(|p| !**p).count();
+        let filled = missing + usize::from(!present[HIP]);
         if missing > self.config.max_missing {
             return Err(TrackError::TooManyMissing {
                 t,
@@ -312,7 +328,14 @@ impl Tracker {
             self.restarts += 1;
         }
         self.fill(t, &mut frame, &present);
+        // The newest frame came too soon after the one before: this one takes its place, so
+        // every frame but the newest is `keep` after the one before it and the ring covers the
+        // history at any input rate.
+        if self.len >= 2 && self.time(self.len - 1) - self.time(self.len - 2) < self.keep {
+            self.len -= 1;
+        }
         if self.len == self.capacity {
+            // Only when the history is longer than the ring at `keep` (never, by `capacity`).
             self.start = (self.start + 1) % self.capacity;
             self.len -= 1;
         }
@@ -321,10 +344,7 @@ impl Tracker {
         self.frames[s * FRAME..(s + 1) * FRAME].copy_from_slice(&frame);
         self.len += 1;
         self.drop_old();
-        Ok(Pushed {
-            restarted,
-            filled: missing,
-        })
+        Ok(Pushed { restarted, filled })
     }
 
     /// Fill the missing joints of `frame` (parents come before children in the joint order) and
@@ -634,6 +654,61 @@ mod tests {
             let oldest = 2.999 - (n_in - 1) as f64 * 0.1;
             assert!((out[0] - walker(oldest)[0]).abs() < 1e-9, "n_in {n_in}");
         }
+    }
+
+    #[test]
+    fn any_input_rate_covers_the_history() {
+        // Above the keep rate frames are merged, so the ring never runs short of the span (it
+        // held 0.9 s at exactly 1 kHz, and lost readiness at 1002 Hz and above).
+        for rate in [
+            1000.0, 1001.0, 1002.0, 1010.0, 2000.0, 2001.0, 10_000.0, 100_000.0,
+        ] {
+            for jitter in [0.0, 0.1e-3, 0.4 / rate] {
+                let mut tr = Tracker::new(10, 0.1, TrackerConfig::DEFAULT).unwrap();
+                let mut out = vec![0.0; 10 * FRAME];
+                let n = (3.0 * rate) as u64;
+                for k in 0..n {
+                    // A fixed pattern of +-jitter around the nominal time.
+                    let wobble = jitter * (((k * 7919) % 11) as f64 / 5.0 - 1.0);
+                    let t = k as f64 / rate + wobble.clamp(-0.45 / rate, 0.45 / rate);
+                    tr.push(t, &walker(t), None).unwrap();
+                    if t >= 0.9 + 1.0 / rate {
+                        assert!(tr.ready(), "{rate} Hz, jitter {jitter}: not ready at {t} s");
+                    }
+                }
+                assert!(tr.len() < tr.capacity, "{rate} Hz: {} frames", tr.len());
+                tr.history_into(&mut out).unwrap();
+                let newest = tr.last_time().unwrap();
+                for g in [0, 5, 9] {
+                    let want = walker(newest - (9 - g) as f64 * 0.1)[0];
+                    let got = out[g * FRAME];
+                    assert!(
+                        (got - want).abs() < 1e-9,
+                        "{rate} Hz grid {g}: {got} vs {want}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_repeated_stamp_is_refused_and_leaves_the_buffer() {
+        let mut tr = tracker();
+        for k in 0..5 {
+            let t = k as f64 * 0.1;
+            tr.push(t, &walker(t), None).unwrap();
+            assert!(tr.push(t, &walker(t), None).is_err());
+        }
+        assert!(tr.ready() && tr.len() == 5 && tr.restarts() == 0);
+    }
+
+    #[test]
+    fn a_filled_hip_counts_as_filled() {
+        let mut conf = [1.0; N_JOINTS];
+        conf[HIP] = 0.0;
+        conf[12] = 0.0;
+        let p = tracker().push(0.0, &walker(0.0), Some(&conf)).unwrap();
+        assert_eq!(p.filled, 2);
     }
 
     #[test]

@@ -206,3 +206,59 @@ proptest! {
         }
     }
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig {
+        cases: 200,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0x5708),
+        failure_persistence: None,
+        ..ProptestConfig::default()
+    })]
+
+    /// Rates from 1 Hz to 10 kHz, jitter up to 45 % of the period, stamps sent twice: once the
+    /// stream spans the history the tracker is ready, and stays so; a repeated stamp is refused
+    /// and changes nothing.
+    #[test]
+    fn tracker_is_ready_at_any_rate(
+        log_rate in 0.0..4.0f64,
+        jitter in 0.0..0.45f64,
+        repeat in 0.0..0.5f64,
+        n_in in prop_oneof![Just(5usize), Just(10usize)],
+        seed in any::<u64>(),
+    ) {
+        let rate = 10f64.powf(log_rate);
+        let period = 1.0 / rate;
+        // The longest pause between two frames is 1.9 periods: no gap restarts the buffer.
+        let config = TrackerConfig { max_gap: (2.0 * period).max(0.3), ..TrackerConfig::DEFAULT };
+        let mut tracker = Tracker::new(n_in, 0.1, config).unwrap();
+        let span = tracker.span();
+        let mut rng = seed;
+        let mut uniform = || {
+            // SplitMix64: enough randomness for jitter, no dependency.
+            rng = rng.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = rng;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let frame = [0.5; 51];
+        let mut first = None;
+        let mut out = vec![0.0; n_in * 51];
+        let frames = ((span + 3.0 * period) * rate).ceil() as u64;
+        for k in 0..frames {
+            let t = 1000.0 + (k as f64 + jitter * (2.0 * uniform() - 1.0)) * period;
+            tracker.push(t, &frame, None).unwrap();
+            let t0 = *first.get_or_insert(t);
+            if uniform() < repeat {
+                let len = tracker.len();
+                prop_assert!(tracker.push(t, &frame, None).is_err());
+                prop_assert_eq!(tracker.len(), len);
+            }
+            if t - t0 >= span + 1e-9 {
+                prop_assert!(tracker.ready(), "{rate} Hz: not ready {} s in", t - t0);
+                prop_assert!(tracker.history_into(&mut out).is_ok());
+            }
+        }
+        prop_assert!(tracker.ready() && tracker.restarts() == 0);
+    }
+}

@@ -126,6 +126,7 @@ def test_bad_arguments_say_what_is_wrong() -> None:
     with pytest.raises(ValueError, match="min_confidence"):
         skeletons.Adapter("coco17", min_confidence=float("nan"))
     # Finite input never comes out non-finite: it raises instead.
+    far = np.eye(4)
+    far[0, 3] = 1e308
     with pytest.raises(ValueError, match="overflow"):
-        huge = skeletons.Adapter("coco17", world_from_camera=np.diag([1e300, 1e300, 1e300, 1.0]))
-        huge(np.full((17, 3), 1e10))
+        skeletons.Adapter("coco17", world_from_camera=far)(np.full((17, 3), 1e308))

@@ -250,23 +250,55 @@ _TURN = {
 }
 
 
+# A rigid transform's rotation is orthonormal and its bottom row 0 0 0 1 to within this (a
+# transform made from a float32 quaternion is, to about 1e-7).
+RIGID_TOLERANCE = 1e-5
+
+
+def _rigid(value: npt.ArrayLike) -> np.ndarray:
+    """`value` as a 4 x 4 rigid transform (a rotation with determinant +1 and a translation), or
+    ValueError saying what it is not: anything else (a mirror, a scale, a projection) would put
+    the joints somewhere no body is and still give a prediction."""
+    try:
+        m = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"world_from_camera must be a 4 x 4 matrix of numbers: {e}") from None
+    if m.shape != (4, 4) or not np.isfinite(m).all():
+        raise ValueError(f"world_from_camera must be a finite 4 x 4 matrix, got shape {m.shape}")
+    if np.abs(m[3] - (0.0, 0.0, 0.0, 1.0)).max() > RIGID_TOLERANCE:
+        raise ValueError(f"world_from_camera's bottom row must be 0 0 0 1, got {m[3].tolist()}")
+    r = m[:3, :3]
+    off = np.abs(r @ r.T - np.eye(3)).max()
+    if off > RIGID_TOLERANCE:
+        raise ValueError(
+            f"world_from_camera's rotation is not orthonormal (R R^T is off the identity by {off:.3g}): "
+            "a rigid transform has no scale or shear; put units in `units`"
+        )
+    if np.linalg.det(r) < 0:
+        raise ValueError("world_from_camera is a mirror (determinant -1): a rigid transform never reflects")
+    return m
+
+
 @dataclass(frozen=True)
 class Adapter:
     """Converts one format's joints (..., J, 3) and confidences (..., J) to the model's 17."""
 
     format: str
-    up: str = "+z"
+    up: str | None = None  # the source's up axis: one of UP; None: "+z" (or world_from_camera's)
     units: str = "m"
+    # Stored as a tuple of 4 rows, so that adapters compare and hash by value.
     world_from_camera: npt.ArrayLike | None = None
     min_confidence: float = 0.3  # a source joint below this is missing
-    _weights: np.ndarray = field(init=False, repr=False)
-    _needs: np.ndarray = field(init=False, repr=False)
-    _affine: np.ndarray = field(init=False, repr=False)
+    _weights: np.ndarray = field(init=False, repr=False, compare=False)
+    _needs: np.ndarray = field(init=False, repr=False, compare=False)
+    _affine: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if self.format not in FORMATS:
             raise ValueError(f"unknown skeleton format {self.format!r}: one of {sorted(FORMATS)}")
-        if self.up not in UP:
+        if self.up is not None and self.world_from_camera is not None:
+            raise ValueError("give either up or world_from_camera: the transform says where up is")
+        if self.up is not None and self.up not in UP:
             raise ValueError(f"up must be one of {UP}, got {self.up!r}")
         if self.units not in UNITS:
             raise ValueError(f"units must be one of {tuple(UNITS)}, got {self.units!r}")
@@ -278,11 +310,10 @@ class Adapter:
             for source, weight in RULES[self.format][joint]:
                 w[j, names.index(source)] += weight
         affine = np.eye(4)
-        affine[:3, :3] = _TURN[self.up] * UNITS[self.units]
+        affine[:3, :3] = _TURN[self.up or "+z"] * UNITS[self.units]
         if self.world_from_camera is not None:
-            m = np.asarray(self.world_from_camera, dtype=np.float64)
-            if m.shape != (4, 4) or not np.isfinite(m).all():
-                raise ValueError(f"world_from_camera must be a finite 4 x 4 matrix, got shape {m.shape}")
+            m = _rigid(self.world_from_camera)
+            object.__setattr__(self, "world_from_camera", tuple(tuple(float(v) for v in row) for row in m))
             scale = np.eye(4)
             scale[:3, :3] *= UNITS[self.units]
             affine = m @ scale

@@ -19,6 +19,9 @@ was; input of the wrong shape or type raises a plain ``ValueError``.
 
 from __future__ import annotations
 
+import copy
+import os
+
 import numpy.typing as npt
 
 from ._core import FrameRefused, Pushed, TrackerConfig
@@ -30,12 +33,31 @@ __all__ = ["FrameRefused", "Pushed", "Tracker", "TrackerConfig"]
 
 
 class Tracker:
-    """A streaming front end for one person and one model (``predictor``: the bundled default
-    if None). Shareable between threads: calls take turns."""
+    """A streaming front end for one person and one model (``predictor``: a ``Predictor``, a
+    weights file's path, or None for the bundled default). Shareable between threads: calls take
+    turns; ``copy.copy`` gives an independent tracker with the same frames."""
 
-    def __init__(self, predictor: Predictor | None = None, config: TrackerConfig | None = None) -> None:
+    def __init__(
+        self, predictor: Predictor | str | os.PathLike[str] | None = None, config: TrackerConfig | None = None
+    ) -> None:
+        if isinstance(predictor, str | os.PathLike):
+            predictor = Predictor.load(predictor)
+        elif predictor is not None and not isinstance(predictor, Predictor):
+            raise TypeError(
+                "predictor must be a stpotr.Predictor, a weights file's path or None, "
+                f"got {type(predictor).__name__}"
+            )
         self.predictor = predictor or default_predictor()
         self._core = _CoreTracker(self.predictor.n_in, DT, config)
+
+    def __copy__(self) -> Tracker:
+        """A tracker with this one's frames that goes on alone (the model, immutable, is shared)."""
+        other = Tracker.__new__(Tracker)
+        other.predictor, other._core = self.predictor, copy.copy(self._core)
+        return other
+
+    def __deepcopy__(self, memo: dict[int, object]) -> Tracker:
+        return self.__copy__()
 
     def push(self, t: float, joints: npt.ArrayLike, confidence: npt.ArrayLike | None = None) -> Pushed:
         """Add the frame seen at ``t`` seconds: ``joints`` (17, 3), NaN where missing;

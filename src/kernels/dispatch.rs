@@ -48,21 +48,44 @@ impl Isa {
     }
 }
 
-/// The path used by [`Matrix::gemm`]: the fastest available, or the one `STPOTR_KERNELS`
-/// (`portable`, `avx2`, `avx512`) names if this CPU has it. Fixed at first use.
+/// The names `STPOTR_KERNELS` takes: each path's short name and the one [`Isa::name`] prints.
+const NAMES: [(&str, Isa); 5] = [
+    ("portable", Isa::Portable),
+    ("avx2", Isa::Avx2),
+    ("avx2+fma", Isa::Avx2),
+    ("avx512", Isa::Avx512),
+    ("avx512f", Isa::Avx512),
+];
+
+/// The path `STPOTR_KERNELS` names (None: unset or empty), or an error naming the variable's
+/// value and the names it takes. Loading a model and `kernels()` in Python check it, so a
+/// misspelt name is refused rather than ignored.
+pub fn requested() -> Result<Option<Isa>, String> {
+    let wanted = match std::env::var("STPOTR_KERNELS") {
+        Ok(w) if !w.is_empty() => w,
+        _ => return Ok(None),
+    };
+    NAMES
+        .iter()
+        .find(|(n, _)| *n == wanted)
+        .map(|&(_, isa)| Some(isa))
+        .ok_or_else(|| {
+            let names: Vec<&str> = NAMES.iter().map(|(n, _)| *n).collect();
+            format!(
+                "STPOTR_KERNELS={wanted:?} is not a kernel path: one of {}",
+                names.join(", ")
+            )
+        })
+}
+
+/// The path used by [`Matrix::gemm`]: the one `STPOTR_KERNELS` names if this CPU has it, else
+/// the fastest available. Fixed at first use.
 pub fn isa() -> Isa {
     static ISA: OnceLock<Isa> = OnceLock::new();
     *ISA.get_or_init(|| {
         let available = Isa::available();
-        let wanted = std::env::var("STPOTR_KERNELS").ok();
-        let named = match wanted.as_deref() {
-            Some("portable") => Some(Isa::Portable),
-            Some("avx2") => Some(Isa::Avx2),
-            Some("avx512") => Some(Isa::Avx512),
-            _ => None,
-        };
-        match named {
-            Some(i) if available.contains(&i) => i,
+        match requested() {
+            Ok(Some(i)) if available.contains(&i) => i,
             _ => *available.last().unwrap_or(&Isa::Portable),
         }
     })

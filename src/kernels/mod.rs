@@ -33,7 +33,7 @@ pub mod pointwise;
 mod simd;
 
 pub(crate) use dispatch::with_avx2;
-pub use dispatch::{isa, Isa};
+pub use dispatch::{isa, requested, Isa};
 pub use gemm::{gemm_packed, pack_strided_into, Act, Matrix, PackedRef, Precision, KC, NR};
 pub use pointwise::{
     add_assign, axpy, dot, exp, layer_norm, matmul, scale_shift_tanh, softmax, tanh, transpose,

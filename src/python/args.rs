@@ -1,7 +1,7 @@
 //! Arguments and results shared by the bindings: integers, array-likes, float reprs, getters.
 
-use numpy::PyReadonlyArrayDyn;
-use pyo3::exceptions::PyValueError;
+use numpy::{PyReadonlyArrayDyn, PyUntypedArrayMethods};
+use pyo3::exceptions::{PyMemoryError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyFloat};
 
@@ -248,4 +248,66 @@ pub(super) fn f64_array<'py>(
 
 pub(super) fn count(what: &str, n: i64) -> PyResult<usize> {
     usize::try_from(n).map_err(|_| PyValueError::new_err(format!("{what} must be >= 0, got {n}")))
+}
+
+/// An empty vector with room for `n` values, or Python's `MemoryError`: an allocation sized by
+/// the caller's input must not abort the process when the system refuses it.
+pub(super) fn try_vec<T>(n: usize, what: &str) -> PyResult<Vec<T>> {
+    let mut v = Vec::new();
+    v.try_reserve_exact(n).map_err(|_| {
+        PyMemoryError::new_err(format!(
+            "cannot allocate {what}: {n} values of {} bytes",
+            std::mem::size_of::<T>()
+        ))
+    })?;
+    Ok(v)
+}
+
+/// The values of an array of any layout and byte order, in C order, as an owned copy (allocated
+/// fallibly): the computation that follows (without the GIL) reads memory no other thread can
+/// change.
+pub(super) fn owned<D: numpy::ndarray::Dimension>(
+    array: &numpy::PyReadonlyArray<'_, f64, D>,
+) -> PyResult<Vec<f64>> {
+    let mut v = try_vec(array.len(), "a copy of the input")?;
+    v.extend(array.as_array().iter().copied());
+    Ok(v)
+}
+
+/// A time in seconds: any real Python number (int, float, numpy scalar) that is a finite
+/// float64; a string, a bool or an int beyond float64 is a ValueError naming `t` (never a
+/// TypeError or an OverflowError, so callers catching ValueError see every bad stamp).
+pub(super) struct Seconds(pub(super) f64);
+
+impl<'a, 'py> FromPyObject<'a, 'py> for Seconds {
+    type Error = PyErr;
+
+    fn extract(obj: pyo3::Borrowed<'a, 'py, PyAny>) -> PyResult<Self> {
+        let shown = || {
+            let r = obj
+                .repr()
+                .map(|r| r.to_string())
+                .unwrap_or_else(|_| "?".into());
+            match r.char_indices().nth(40) {
+                Some((i, _)) => format!("{}...", &r[..i]),
+                None => r,
+            }
+        };
+        if obj.is_instance_of::<pyo3::types::PyBool>() {
+            return Err(PyValueError::new_err(format!(
+                "t must be a real number of seconds, got {}",
+                shown()
+            )));
+        }
+        match obj.extract::<f64>() {
+            Ok(t) => Ok(Seconds(t)),
+            Err(e) if e.is_instance_of::<pyo3::exceptions::PyOverflowError>(obj.py()) => Err(
+                PyValueError::new_err(format!("t = {} s is beyond float64's range", shown())),
+            ),
+            Err(_) => Err(PyValueError::new_err(format!(
+                "t must be a real number of seconds, got {}",
+                shown()
+            ))),
+        }
+    }
 }

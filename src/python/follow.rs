@@ -8,8 +8,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyFloat, PyIterator, PyString, PyTuple};
 
-use super::args::{count, fmt, real_array, repr, Int};
-use super::owned;
+use super::args::{count, fmt, owned, real_array, repr, try_vec, Int};
 use crate::follow::{self, FollowError, Joints};
 
 fn follow_err(err: FollowError) -> PyErr {
@@ -256,7 +255,8 @@ fn diff_drive_step(
 ) -> PyResult<PyRobotState> {
     let state = state_arg(state)?;
     let cmd = command_arg(command, "command")?;
-    follow::within("dt", dt, 0.0, follow::bounds::DT.1).map_err(follow_err)?;
+    // The same range as a DiffDrive's period.
+    follow::within("dt", dt, follow::bounds::DT.0, follow::bounds::DT.1).map_err(follow_err)?;
     let s = follow::diff_drive::exact_step(state, cmd, dt);
     follow::finite_result("step", &[s.position.x, s.position.y, s.theta]).map_err(follow_err)?;
     Ok(PyRobotState::from_rust(s))
@@ -278,11 +278,12 @@ fn frames_from(array: &PyReadonlyArrayDyn<'_, f64>, what: &str) -> PyResult<Vec<
             "{what} must have shape (T, 17, 3) with T >= 1 or (17, 3), got {shape:?}"
         )));
     }
-    let data = owned(array);
-    let frames: Vec<Joints> = data
-        .chunks_exact(follow::N_JOINTS * 3)
-        .map(|f| std::array::from_fn(|j| Point3::new(f[3 * j], f[3 * j + 1], f[3 * j + 2])))
-        .collect();
+    let data = owned(array)?;
+    let mut frames: Vec<Joints> = try_vec(data.len() / (follow::N_JOINTS * 3), "the frames")?;
+    frames.extend(
+        data.chunks_exact(follow::N_JOINTS * 3)
+            .map(|f| std::array::from_fn(|j| Point3::new(f[3 * j], f[3 * j + 1], f[3 * j + 2]))),
+    );
     follow::goal::check_frames(&frames).map_err(follow_err)?;
     Ok(frames)
 }
@@ -676,7 +677,7 @@ impl PyPlan {
 /// be finite), `(17, 3)`, or `(K, 2)` / `(K, 3)` positions.
 fn humans_from(array: &PyReadonlyArrayDyn<'_, f64>) -> PyResult<Vec<Point2<f64>>> {
     let shape = array.shape().to_vec();
-    let data = owned(array);
+    let data = owned(array)?;
     if let Some(i) = data.iter().position(|v| !v.is_finite()) {
         let mut index = Vec::with_capacity(shape.len());
         let mut rest = i;
@@ -702,10 +703,9 @@ fn humans_from(array: &PyReadonlyArrayDyn<'_, f64>) -> PyResult<Vec<Point2<f64>>
         }
     };
     // The hip is joint 0: the first two values of every row.
-    Ok(data
-        .chunks_exact(width)
-        .map(|p| Point2::new(p[0], p[1]))
-        .collect())
+    let mut hips = try_vec(data.len() / width, "the predicted positions")?;
+    hips.extend(data.chunks_exact(width).map(|p| Point2::new(p[0], p[1])));
+    Ok(hips)
 }
 
 /// Sampling planner: rolls out candidate commands over the horizon against the goal pose and
@@ -961,7 +961,7 @@ fn now_from(
         )));
     }
     let width = *shape.last().unwrap_or(&2);
-    let data = owned(array);
+    let data = owned(array)?;
     if let Some(i) = data.iter().position(|v| !v.is_finite()) {
         return Err(PyValueError::new_err(format!(
             "now contains NaN or infinite values at row {}",

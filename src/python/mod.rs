@@ -75,7 +75,7 @@ fn to_py(err: Error) -> PyErr {
             ..
         } => PyIsADirectoryError::new_err(msg),
         Error::NotAFile { .. } => PyOSError::new_err(msg),
-        Error::Input(_) => PyValueError::new_err(msg),
+        Error::Input(_) | Error::Kernels(_) => PyValueError::new_err(msg),
         _ => WeightsError::new_err(msg),
     }
 }
@@ -112,12 +112,6 @@ impl<'a, 'py> FromPyObject<'a, 'py> for Threads {
 /// Predictions of at most this many samples run between checks for Ctrl-C (a huge batch stays
 /// interruptible; results do not depend on it).
 const INTERRUPT_SAMPLES: usize = 1024;
-
-/// The values of an array of any layout and byte order, in C order, as an owned copy: the
-/// computation that follows (without the GIL) reads memory no other thread can change.
-fn owned<D: numpy::ndarray::Dimension>(array: &numpy::PyReadonlyArray<'_, f64, D>) -> Vec<f64> {
-    array.as_array().iter().copied().collect()
-}
 
 fn precision_arg(name: &str) -> PyResult<crate::Precision> {
     crate::Precision::from_name(name).ok_or_else(|| {
@@ -229,9 +223,10 @@ impl PyModel {
             )));
         }
         let batch = if single { 1 } else { shape[0] };
-        let input = owned(&history);
         let (sample_in, sample_out) = (n_in * N_JOINTS * 3, n_out * N_JOINTS * 3);
-        let mut result = vec![0.0; batch * sample_out];
+        let mut result = args::try_vec(batch.saturating_mul(sample_out), "the predictions")?;
+        result.resize(batch * sample_out, 0.0);
+        let input = args::owned(&history)?;
         let threads = self.threads;
         for (k, (hs, os)) in input
             .chunks(INTERRUPT_SAMPLES * sample_in)
@@ -265,10 +260,12 @@ mod follow;
 mod tracker;
 
 /// The instruction set the weight products run on: `avx512f`, `avx2+fma` or `portable` (the
-/// fastest this CPU has, or the one `STPOTR_KERNELS` names; fixed for the process).
+/// one `STPOTR_KERNELS` names if this CPU has it, else the fastest it has; fixed for the
+/// process). A name `STPOTR_KERNELS` does not know is a ValueError.
 #[pyfunction]
-fn kernels() -> &'static str {
-    crate::kernels::isa().name()
+fn kernels() -> PyResult<&'static str> {
+    crate::kernels::requested().map_err(PyValueError::new_err)?;
+    Ok(crate::kernels::isa().name())
 }
 
 #[pymodule]

@@ -7,7 +7,7 @@ use numpy::{PyArray1, PyArray3, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
-use super::args::{count, fmt, real_array, Int};
+use super::args::{count, fmt, real_array, Int, Seconds};
 use crate::skeleton::N_JOINTS;
 use crate::tracker::{self, TrackError, FRAME};
 
@@ -108,7 +108,7 @@ impl PyTracker {
     #[pyo3(signature = (t, joints, confidence = None))]
     fn push(
         &self,
-        t: f64,
+        t: Seconds,
         joints: &Bound<'_, PyAny>,
         confidence: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<PyPushed> {
@@ -118,7 +118,7 @@ impl PyTracker {
             .transpose()?;
         let p = self
             .lock()
-            .push(t, &frame, conf.as_ref())
+            .push(t.0, &frame, conf.as_ref())
             .map_err(track_err)?;
         Ok(PyPushed {
             restarted: p.restarted,
@@ -138,6 +138,17 @@ impl PyTracker {
     /// Forget every frame.
     fn reset(&self) {
         self.lock().reset();
+    }
+
+    /// An independent tracker with this one's frames and state (a copy shares nothing).
+    fn __copy__(&self) -> Self {
+        Self {
+            inner: Mutex::new(self.lock().clone()),
+        }
+    }
+
+    fn __deepcopy__(&self, _memo: &Bound<'_, PyAny>) -> Self {
+        self.__copy__()
     }
 
     #[getter]

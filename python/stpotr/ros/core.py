@@ -43,6 +43,19 @@ class Odometry:
     executed: follow.Command
 
 
+def _seconds(stamp: object) -> float:
+    """A stamp as seconds, or ValueError naming it (never TypeError or OverflowError)."""
+    if isinstance(stamp, bool | str | bytes):  # a real number, as the tracker takes
+        raise ValueError(f"stamp must be a number of seconds, got {stamp!r}")
+    try:
+        t = float(stamp)  # type: ignore[arg-type]
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"stamp must be a number of seconds, got {stamp!r}") from None
+    if not math.isfinite(t):
+        raise ValueError(f"stamp must be finite, got {stamp!r}")
+    return t
+
+
 def controller_for(goal: follow.GoalConfig) -> follow.Controller:
     """The default controller, keeping the robot where `goal` puts it around the person."""
     return follow.Controller(config=follow.controller_config_for(goal))
@@ -55,8 +68,10 @@ class FollowCore:
     model's 17 joints without an adapter) and returns `Outputs` once the tracker is ready, else
     None. A refused frame (the hip lost, too many joints missing: `stpotr.Tracker`) returns None
     too and is counted in `refused`; a malformed one (wrong shape or type) raises `ValueError`, as
-    it is a bug upstream, not a hard frame; timestamps that go backwards restart the tracker (a
-    bag played again, a clock reset) and are counted in `restarts`.
+    it is a bug upstream, not a hard frame. A frame stamped like the one before (a driver that
+    publishes each camera frame twice) is dropped and counted in `duplicates`; a stamp before the
+    last one restarts the tracker (a bag played again, a clock reset) and is counted in
+    `restarts` (a pause longer than the tracker's `max_gap` restarts it too: `tracker.restarts`).
 
     `on_odometry(stamp, x, y, theta, v, omega)` gives the robot's pose in the skeletons' frame and
     the velocity it executed; from then on every `Outputs` carries the controller's command and
@@ -79,6 +94,7 @@ class FollowCore:
         self.solution: follow.Solution | None = None  # the last period's, to warm-start the next
         self.refused = 0
         self.restarts = 0
+        self.duplicates = 0
 
     def on_odometry(
         self, stamp: float, x: float, y: float, theta: float, v: float = 0.0, omega: float = 0.0
@@ -101,8 +117,12 @@ class FollowCore:
     ) -> Outputs | None:
         if self.adapter is not None:
             points, confidence = self.adapter(points, confidence)
+        stamp = _seconds(stamp)
         last = self.tracker.last_time
-        if last is not None and stamp <= last:
+        if last is not None and stamp == last:  # a driver publishing a frame again: it is in
+            self.duplicates += 1
+            return None
+        if last is not None and stamp < last:
             self.tracker.reset()
             self.restarts += 1
             self.solution = None

@@ -99,11 +99,23 @@ class RosNode:
 
     def on_message(self, msg: Any) -> None:
         points = np.array([[p.position.x, p.position.y, p.position.z] for p in msg.poses], dtype=np.float64)
+        core = self.core
+        before = (core.restarts, core.tracker.restarts, core.duplicates)
         try:
-            out = self.core.on_skeleton(msg.header.stamp.to_sec(), points)
+            out = core.on_skeleton(msg.header.stamp.to_sec(), points)
         except ValueError as e:  # a message of the wrong size or format: say so, keep running
             self.rospy.logwarn_throttle(5.0, f"stpotr: skeleton message skipped: {e}")
             return
+        if core.restarts > before[0]:
+            self.rospy.logwarn(f"stpotr: skeleton stamps went back: restarted ({core.restarts} so far)")
+        if core.tracker.restarts > before[1]:
+            self.rospy.logwarn_throttle(
+                5.0, f"stpotr: a pause over {core.tracker.config.max_gap} s between skeletons: restarted"
+            )
+        if core.duplicates > before[2]:
+            self.rospy.loginfo_throttle(
+                30.0, f"stpotr: {core.duplicates} skeleton messages repeated the last stamp and were dropped"
+            )
         if out is not None:
             if self.odom_frame is not None and self.odom_frame != msg.header.frame_id:
                 self.rospy.logwarn_throttle(
