@@ -1,7 +1,8 @@
 //! stpotr: human trajectory and pose prediction (STPOTR) for robots that walk ahead of people.
 //!
 //! The pure-Rust inference core: load a weights file exported by `training/export.py`, then
-//! predict 20 future frames of a 17-joint skeleton from 5 observed ones, in the world frame.
+//! predict 20 future frames of a 17-joint skeleton from the last observed ones (10 for the
+//! bundled model), in the world frame.
 //! `training/model.py`, `training/frame.py` and `training/reference.py` are the specification.
 
 /// `impl Default` for types whose default is their `const DEFAULT` (a `const`, so the Python

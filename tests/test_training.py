@@ -52,7 +52,7 @@ def test_short_run_learns_and_exports(tmp_path: Path) -> None:
     cfg = json.loads(predictor.metadata["config"])
     assert cfg["d_pose"] == 32 and cfg["dec_layers"] == 2
     # Options left unset are left out, so a recipe that predates them still writes the same bits.
-    assert "pose_path_drop" not in meta and "hip_derivatives" not in cfg
+    assert "hip_derivatives" not in cfg
 
 
 def assert_resumes_exactly(
@@ -98,34 +98,6 @@ def test_ema_exports_the_average_and_resumes_exactly(
         run(tmp_path, "bad", "--ema", "1.0")
     with pytest.raises(SystemExit, match="written without --ema"):  # no average to resume
         run(tmp_path, "raw", "--ema", "0.9", "--resume")
-
-
-def test_pose_path_drop_trains_the_trajectory_on_the_hip_alone_and_resumes_exactly(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    import torch
-
-    from training.model import STPOTR
-
-    # In the model: a window whose path is dropped has a trajectory that does not read the pose.
-    model = STPOTR(CONFIGS["small"].replace(dropout=0.0)).eval()
-    torch.manual_seed(0)
-    pose, traj = torch.randn(2, 5, 48), torch.randn(2, 5, 3)
-    other = pose.clone()
-    other[0] += 1.0
-    keep = torch.tensor([0.0, 1.0])
-    with torch.no_grad():
-        a = model(pose, traj, pose_path=keep)[1][-1]
-        b = model(other, traj, pose_path=keep)[1][-1]
-        full = model(pose, traj)[1][-1]
-    assert torch.equal(a[0], b[0])  # dropped: the pose changed, the trajectory did not
-    assert torch.equal(a[1], full[1]) and not torch.equal(a[0], full[0])
-    # In training: the option changes what is learnt, is recorded, and a resumed run is exact.
-    assert_option_trains(tmp_path, capsys, "pose_path_drop", 0.5, "--pose-path-drop")
-    with pytest.raises(SystemExit, match="--pose-path-drop 1.0"):
-        run(tmp_path, "bad", "--pose-path-drop", "1.0")
-    with pytest.raises(SystemExit, match="shared attention"):  # no path to drop
-        run(tmp_path, "alone", "--pose-path-drop", "0.5", "--ablation", "no_shared_attention")
 
 
 def test_warmup_really_warms_up() -> None:
@@ -311,28 +283,24 @@ def test_anchored_score_weighs_the_start_and_only_it() -> None:
     assert off["g"]["anchor_ratio"] == pytest.approx(np.mean([0.05 / 0.1, 0.0, 0.0, 0.0]))
 
 
-def test_each_loss_is_zero_at_the_targets_and_grows_as_its_name_says() -> None:
-    """`mse` squares both parts, `norm` takes both error norms (metres), `norm_pose` the pose's
-    norm and the trajectory's square: doubling an error doubles a norm part and quadruples a
-    squared one, averaged over the decoder layers (deep supervision)."""
+def test_the_loss_is_zero_at_the_targets_and_squares_each_part() -> None:
+    """Doubling an error of the pose or of the trajectory quadruples the loss, averaged over the
+    decoder layers (deep supervision)."""
     import torch
 
     rng = np.random.default_rng(0)
     t = lambda *s: torch.from_numpy(rng.normal(0, 1, s)).float()  # noqa: E731
     b = train.Batch(t(4, 5, 48), t(4, 5, 3), t(4, 20, 48), t(4, 20, 3))
-    scale = (torch.full((48,), 0.5), torch.full((3,), 2.0))
     dp, dt = t(4, 20, 48), t(4, 20, 3)
 
-    def loss(kind: str, fp: float, ft: float) -> float:
+    def loss(fp: float, ft: float) -> float:
         outs = ([b.pose_y + fp * dp] * 2, [b.traj_y + ft * dt] * 2)
-        return float(train.loss_fn(lambda *_: outs, b, kind, scale))  # type: ignore[arg-type]
+        return float(train.loss_fn(lambda *_: outs, b))  # type: ignore[arg-type]
 
-    growth = {"mse": (4, 4), "norm": (2, 2), "norm_pose": (2, 4)}
-    assert set(growth) == set(train.LOSSES)
-    for kind, (gp, gt) in growth.items():
-        assert loss(kind, 0, 0) == 0.0
-        assert loss(kind, 2, 0) == pytest.approx(gp * loss(kind, 1, 0), rel=1e-5)
-        assert loss(kind, 0, 2) == pytest.approx(gt * loss(kind, 0, 1), rel=1e-5)
+    assert loss(0, 0) == 0.0
+    assert loss(2, 0) == pytest.approx(4 * loss(1, 0), rel=1e-5)
+    assert loss(0, 2) == pytest.approx(4 * loss(0, 1), rel=1e-5)
+    assert loss(1, 1) == pytest.approx(loss(1, 0) + loss(0, 1), rel=1e-5)
 
 
 def test_a_longer_history_trains_on_its_own_windows_and_runs_in_the_rust_core(tmp_path: Path) -> None:

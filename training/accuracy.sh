@@ -91,23 +91,9 @@ for m in runs/sel3/*_gains.safetensors; do
 done
 python -m training.selection runs/sel3/*.safetensors >runs/sel3/selection_table.md
 
-# 1d. Round E (docs/results/selection.md): fitting the error norms the tables report. E0: R4a's
-# gains by the norm; E1: R4a trained on the norm (seeds 0, 1); E2: the pose on the norm, the hip
-# on the square. Each network with least-squares and norm gains.
-mkdir -p runs/sel5
-for seed in 0 1; do
-  sfx=$([ $seed = 1 ] && echo _s1 || true)
-  train runs/sel5/E1_norm$sfx.safetensors $A --loss norm --seed $seed --set $TRAJ $RAMP
-  train runs/sel5/E2_norm_pose$sfx.safetensors $A --loss norm_pose --seed $seed --set $TRAJ $RAMP
-done
-[ -f runs/sel5/R4a_gains_norm.safetensors ] || python -m training.calibrate runs/sel2/R4a.safetensors \
-  --gains --loss norm --out runs/sel5/R4a_gains_norm.safetensors
-for m in E1_norm E1_norm_s1 E2_norm_pose E2_norm_pose_s1; do
-  [ -f runs/sel5/${m}_gains.safetensors ] ||
-    python -m training.calibrate runs/sel5/$m.safetensors --gains --out runs/sel5/${m}_gains.safetensors
-  [ -f runs/sel5/${m}_gains_norm.safetensors ] || python -m training.calibrate runs/sel5/$m.safetensors \
-    --gains --loss norm --out runs/sel5/${m}_gains_norm.safetensors
-done
+# 1d. Round E (docs/results/selection.md): fitting the error norms the tables report (the loss
+# options `--loss norm`, `--loss norm_pose`). Not adopted; the options are gone. Its commands ran
+# at commit ae4f208 (`git show ae4f208:training/accuracy.sh`).
 
 # Rounds G-K: a candidate is trained, then its gains fitted as in 1c; G-J on seeds 0 and 1.
 candidate() { # candidate DIR/NAME ARGS...: skipped where the files exist
@@ -126,8 +112,7 @@ seeds runs/sel6/G1_ema $A --ema 0.999 --set $TRAJ $RAMP
 # 1f. Round H: G1 with more body swaps (--swap 0.8). Not adopted.
 seeds runs/sel7/H1_swap08 $S --score anchored --walks 30 --swap 0.8 --ema 0.999 --set $TRAJ $RAMP
 # 1g. Round I: G1 with the trajectory branch trained without the pose in half the windows
-# (--pose-path-drop 0.5). Not adopted.
-seeds runs/sel8/I1_path_drop $A --ema 0.999 --pose-path-drop 0.5 --set $TRAJ $RAMP
+# (--pose-path-drop 0.5). Not adopted; the option is gone (its command ran at commit ae4f208).
 # 1h. Round J: G1 with the hip's velocity and acceleration as inputs of the trajectory branch
 # (hip_derivatives=true). Not adopted.
 seeds runs/sel9/J1_hip_derivatives $A --ema 0.999 --set $TRAJ $RAMP hip_derivatives=true
@@ -163,10 +148,9 @@ done
 # Measured after the choice: the demo's follow-ahead study on the held-out people's walks.
 python -m training.follow_validation runs/sel11/L1_vertical.safetensors \
   runs/sel13/N1_hip_history10.safetensors >runs/sel13/follow_validation.md
-# 1m. Round O: variants of N1's gains the core cannot run yet (regime gates, the hip residual along
-# the direction of travel, the two seeds averaged), scored on validation. A screening: none shipped.
-python -m training.gains_variants runs/sel13/N1_hip_history10.safetensors \
-  runs/sel13/N1_hip_history10_s1.safetensors >runs/sel13/gains_variants.md
+# 1m. Round O: variants of N1's gains the core cannot run (regime gates, the hip residual along the
+# direction of travel, the two seeds averaged), scored on validation. A screening: none shipped;
+# its script is gone (it ran at commit ae4f208: `training/gains_variants.py`).
 # 1n. Round P: G1's recipe with each speed of the generated walks held 3-8 s, calibrated as N1.
 mkdir -p runs/sel14
 for s in "" _s1; do

@@ -387,17 +387,14 @@ class STPOTR(nn.Module):
             self.shared_attn = Attention(cfg.d_pose, cfg.heads_pose, cfg.dropout)
 
     def forward(
-        self, pose: Tensor, traj: Tensor, last_only: bool = False, pose_path: Tensor | None = None
+        self, pose: Tensor, traj: Tensor, last_only: bool = False
     ) -> tuple[list[Tensor], list[Tensor]]:
         """Normalised (B, M, 48), (B, M, 3) -> per decoder layer (B, N, 48), (B, N, 3) (only the
-        last layer's with `last_only`). `pose_path` (training only, (B,) of 0 / 1) multiplies what
-        the trajectory branch reads from the pose: 0 trains that window's trajectory on the hip's
-        history alone (`train.py --pose-path-drop`)."""
+        last layer's with `last_only`)."""
         pose_mem, pose_q = self.pose.encode(pose)
         traj_mem, traj_q = self.traj.encode(hip_nodes(traj) if self.cfg.hip_derivatives else traj)
         if self.cfg.shared_attention == "pose_to_traj":
-            shared = self.shared_attn(traj_mem, self.shared_proj(pose_mem))
-            traj_mem = traj_mem + (shared if pose_path is None else pose_path[:, None, None] * shared)
+            traj_mem = traj_mem + self.shared_attn(traj_mem, self.shared_proj(pose_mem))
         elif self.cfg.shared_attention == "traj_to_pose":
             t = self.shared_proj(traj_mem)
             pose_mem = pose_mem + self.shared_attn(pose_mem, t)

@@ -61,48 +61,14 @@ def to_model_frame(
     return Batch(f(px), f(tx), f(py), f(ty))
 
 
-def error_m(
-    pose: torch.Tensor, traj: torch.Tensor, b: Batch, scale: tuple[torch.Tensor, ...]
-) -> torch.Tensor:
-    """The metric in metres: mean per-frame error norm of the pose (48 values) plus that of the
-    trajectory; `scale` is (pose std, trajectory std) on the batch's device."""
-    ps, ts = scale
-    return norm_m(pose, b.pose_y, ps) + norm_m(traj, b.traj_y, ts)
-
-
-def norm_m(out: torch.Tensor, target: torch.Tensor, std: torch.Tensor) -> torch.Tensor:
-    """Mean per-frame error norm in metres of normalised outputs (`std`: their units)."""
-    return ((out - target) * std).norm(dim=-1).mean()
-
-
-LOSSES = ("mse", "norm", "norm_pose")
-
-
-def loss_fn(
-    model: nn.Module,
-    b: Batch,
-    kind: str = "mse",
-    scale: tuple[torch.Tensor, ...] = (),
-    pose_path: torch.Tensor | None = None,
-) -> torch.Tensor:
-    """`mse`: mean squared error of the normalised coordinates. `norm`: the metric itself
-    (`error_m`), which aims at the median rather than the mean of the futures. `norm_pose`: the
-    pose's error norm in metres, the trajectory's squared error (selection round E). `pose_path`:
-    see `STPOTR.forward` (None: every window's trajectory reads the pose)."""
-    extra = {} if pose_path is None else {"pose_path": pose_path}
-    pose_out, traj_out = model(b.pose, b.traj, **extra)
-    if kind == "norm":
-        layers = [error_m(p, t, b, scale) for p, t in zip(pose_out, traj_out, strict=True)]
-    elif kind == "norm_pose":
-        layers = [
-            norm_m(p, b.pose_y, scale[0]) + torch.mean((t - b.traj_y) ** 2)
-            for p, t in zip(pose_out, traj_out, strict=True)
-        ]
-    else:
-        layers = [
-            torch.mean((p - b.pose_y) ** 2) + torch.mean((t - b.traj_y) ** 2)
-            for p, t in zip(pose_out, traj_out, strict=True)
-        ]
+def loss_fn(model: nn.Module, b: Batch) -> torch.Tensor:
+    """The mean squared error of the normalised coordinates, pose and trajectory, averaged over
+    the decoder layers (deep supervision)."""
+    pose_out, traj_out = model(b.pose, b.traj)
+    layers = [
+        torch.mean((p - b.pose_y) ** 2) + torch.mean((t - b.traj_y) ** 2)
+        for p, t in zip(pose_out, traj_out, strict=True)
+    ]
     return torch.stack(layers).mean()
 
 
@@ -192,12 +158,6 @@ def main(argv: list[str] | None = None) -> None:
         "--swap", type=float, default=0.0, help="fraction of windows with another window's body on their path"
     )
     ap.add_argument(
-        "--pose-path-drop",
-        type=float,
-        default=0.0,
-        help="fraction of windows whose trajectory branch trains without reading the pose",
-    )
-    ap.add_argument(
         "--walks", type=float, default=0.0, help="minutes of synthetic steered walks (training/walks.py)"
     )
     ap.add_argument(
@@ -226,7 +186,6 @@ def main(argv: list[str] | None = None) -> None:
         choices=validation.SCORES,
         help="checkpoint choice: 2 s hip and pose ADE ratios (fde), plus how the start fits (anchored)",
     )
-    ap.add_argument("--loss", default="mse", choices=LOSSES, help="see loss_fn")
     ap.add_argument(
         "--ema",
         type=float,
@@ -265,10 +224,6 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(f"--walk-hold {args.walk_hold}: expected MIN,MAX seconds")
     if not 0.0 <= args.ema < 1.0:
         raise SystemExit(f"--ema {args.ema}: expected a decay in [0, 1)")
-    if not 0.0 <= args.pose_path_drop < 1.0:
-        raise SystemExit(f"--pose-path-drop {args.pose_path_drop}: expected a fraction in [0, 1)")
-    if args.pose_path_drop and getattr(cfg, "shared_attention", None) != "pose_to_traj":
-        raise SystemExit("--pose-path-drop needs STPOTR's pose-to-trajectory shared attention")
     opts = dataset.Options(
         speeds=speeds,
         walk_minutes=args.walks,
@@ -339,7 +294,6 @@ def main(argv: list[str] | None = None) -> None:
     )  # device_ids: the current one
 
     n = len(data.train_x)
-    scale = tuple(torch.from_numpy(v).float().to(device) for v in (stats.pose_std, stats.traj_std))
     weights = {k: float(v) for k, _, v in (w.partition("=") for w in args.weight)}
     cdf = None if (p := data.sampling_weights(weights)) is None else np.cumsum(p)
     model.train()
@@ -370,11 +324,7 @@ def main(argv: list[str] | None = None) -> None:
         b = to_model_frame(x[rank::world], y[rank::world], stats, fc, device)
         for g in opt.param_groups:
             g["lr"] = lr_at(step, args.lr, args.warmup, args.steps)
-        # Drawn from the step's torch seed, and only when asked: other recipes keep their bits.
-        keep = None
-        if args.pose_path_drop:
-            keep = (torch.rand(len(b.pose), device=device) >= args.pose_path_drop).float()
-        loss = loss_fn(trained, b, args.loss, scale, keep)
+        loss = loss_fn(trained, b)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), args.clip)
@@ -431,7 +381,7 @@ def main(argv: list[str] | None = None) -> None:
         "weights": weights,
         "val_on": args.val_on,
         "init": args.init,
-        "loss": args.loss,
+        "loss": "mse",  # what loss_fn is (files written when others were options say which)
         "ema": args.ema,
         "processes": world,
         "train_recordings": data.train_names,
@@ -446,8 +396,6 @@ def main(argv: list[str] | None = None) -> None:
         "val_history": history,
         "seed": args.seed,
     }
-    if args.pose_path_drop:  # recorded only when used: other recipes' files keep their bits
-        info["pose_path_drop"] = args.pose_path_drop
     export.save(model, stats, args.out, info)
     # The time is printed, not stored: the same command on the same machine writes the same file.
     print(

@@ -69,7 +69,7 @@ class Model:
     metadata: Final[dict[str, str]]
     def predict(self, history: npt.ArrayLike) -> npt.NDArray[np.float64]: ...
 
-# Follow-ahead (src/follow, bound in src/python/follow.rs), re-exported by stpotr.follow. Every
+# Follow-ahead (src/follow, bound in src/python/follow/), re-exported by stpotr.follow. Every
 # default is the Rust `Default` (written `...` here; `RobotLimits()` etc. show the values).
 
 @final

@@ -1,6 +1,6 @@
 """Robot follow-ahead: the human's heading, the goal pose, a differential-drive robot and its planner.
 
-The types and the rules are the Rust core's (``src/follow``, bound in ``src/python/follow.rs``):
+The types and the rules are the Rust core's (``src/follow``, bound in ``src/python/follow/``):
 every default below is the Rust ``Default``, every result a frozen object with named fields.
 World frame: right-handed, z up, metres; the robot lives on the ground plane x-y, angles in
 radians counter-clockwise from +x. Bad input (wrong
@@ -23,7 +23,7 @@ import numpy as np
 import numpy.typing as npt
 
 # Every function and class is the core's: its signature, defaults and checks live in Rust
-# (`src/python/follow.rs`) and `_core.pyi`, once. Array arguments take any real array-like.
+# (`src/python/follow/`) and `_core.pyi`, once. Array arguments take any real array-like.
 from ._core import (
     Command,
     Controller,

@@ -81,7 +81,7 @@ macro_rules! config_class {
                 Ok((slf.get_type().into_any(), pyo3::types::PyTuple::new(py, values)?))
             }
 
-            fn __repr__(&self, py: Python<'_>) -> String {
+            pub(crate) fn __repr__(&self, py: Python<'_>) -> String {
                 let c = &self.inner;
                 let parts = [$(format!("{}={}", stringify!($field), $crate::python::args::Field::repr(&c.$field, py))),*];
                 format!("{}({})", $name, parts.join(", "))

@@ -1,6 +1,7 @@
-//! The PyO3 bindings: the only module that knows Python (`follow.rs`: the follow-ahead types;
-//! `tracker.rs`: the streaming front end; `args.rs`: what they share). `stpotr._core` is wrapped by
-//! `python/stpotr/predictor.py`; `Model.predict` checks Python's input, once.
+//! The PyO3 bindings: the only module that knows Python (`follow/`: the follow-ahead types, a
+//! file per `src/follow` module; `tracker.rs`: the streaming front end; `args.rs`: what they
+//! share). `stpotr._core` is wrapped by `python/stpotr/predictor.py`; `Model.predict` checks
+//! Python's input, once.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;

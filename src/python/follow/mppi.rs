@@ -1,0 +1,275 @@
+//! `ControllerConfig`, `Solution` and `Controller`: the receding-horizon controller (`src/follow/mppi.rs`).
+
+use super::*;
+
+config_class!(
+    /// Horizon, sampling and per-step costs of the MPPI follow-ahead controller (see
+    /// `src/follow/mppi.rs`).
+    PyControllerConfig = "ControllerConfig" over follow::ControllerConfig, errors follow_err {
+        /// Steps of dt: 20 is the 2 s prediction.
+        horizon: usize,
+        /// Command sequences sampled per iteration.
+        samples: usize,
+        iterations: usize,
+        /// Steps between the knots the perturbations are drawn at.
+        knot_every: usize,
+        /// m/s.
+        sigma_v: f64,
+        /// rad/s.
+        sigma_omega: f64,
+        temperature: f64,
+        /// m from the person's hip.
+        distance: f64,
+        /// Extra m per m/s of the person's predicted speed.
+        speed_gain: f64,
+        /// m: the wanted distance is clamped to [min_distance, max_distance].
+        min_distance: f64,
+        max_distance: f64,
+        /// rad counter-clockwise from the person's heading (0 = ahead).
+        bearing: f64,
+        w_distance: f64,
+        w_bearing: f64,
+        w_reward: f64,
+        w_heading: f64,
+        w_smooth: f64,
+        w_clearance: f64,
+        discount: f64,
+        /// m, hard: robot centre to every person's hip at the same step.
+        min_clearance: f64,
+        /// m, soft.
+        safe_clearance: f64,
+        /// m/s: both clearances grow with look-ahead time.
+        clearance_growth: f64,
+        /// Steps over which every person as observed now is kept clear of too.
+        now_steps: usize,
+        seed: usize,
+        /// Threads the rollouts are split over (the same bits for every count).
+        threads: usize,
+    }
+);
+
+pub(super) const CONTROLLER: follow::ControllerConfig = follow::ControllerConfig::DEFAULT;
+
+/// The controller's answer: `command` to send now, the planned `commands` `(horizon, 2)` and
+/// robot `path` `(horizon, 3)` (x, y, theta after each step), its cost, the smallest clearance
+/// (m, less the growth of each step), and whether it kept the hard clearance. Unpacks as
+/// `v, omega = solution`; pass it back as `warm` in the next period.
+#[pyclass(module = "stpotr._core", name = "Solution", frozen)]
+pub(super) struct PySolution {
+    inner: follow::Solution,
+}
+
+#[pymethods]
+impl PySolution {
+    #[getter]
+    fn command(&self) -> PyCommand {
+        PyCommand::from_rust(self.inner.command)
+    }
+
+    #[getter]
+    fn v(&self) -> f64 {
+        self.inner.command.v
+    }
+
+    #[getter]
+    fn omega(&self) -> f64 {
+        self.inner.command.omega
+    }
+
+    #[getter]
+    fn commands<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let rows: Vec<Vec<f64>> = self
+            .inner
+            .commands
+            .iter()
+            .map(|c| vec![c.v, c.omega])
+            .collect();
+        PyArray2::from_vec2(py, &rows).map_err(|e| PyValueError::new_err(e.to_string()))
+    }
+
+    #[getter]
+    fn path<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let rows: Vec<Vec<f64>> = self
+            .inner
+            .path
+            .iter()
+            .map(|s| vec![s.position.x, s.position.y, s.theta])
+            .collect();
+        PyArray2::from_vec2(py, &rows).map_err(|e| PyValueError::new_err(e.to_string()))
+    }
+
+    #[getter]
+    fn cost(&self) -> f64 {
+        self.inner.cost
+    }
+
+    #[getter]
+    fn min_clearance(&self) -> f64 {
+        self.inner.min_clearance
+    }
+
+    #[getter]
+    fn feasible(&self) -> bool {
+        self.inner.feasible
+    }
+
+    fn __iter__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyIterator>> {
+        self.command().__iter__(py)
+    }
+
+    fn __repr__(&self, py: Python<'_>) -> String {
+        format!(
+            "Solution(command={}, steps={}, cost={}, min_clearance={}, feasible={})",
+            self.command().__repr__(py),
+            self.inner.commands.len(),
+            fmt(py, self.inner.cost),
+            fmt(py, self.inner.min_clearance),
+            if self.inner.feasible { "True" } else { "False" }
+        )
+    }
+}
+
+/// Where each person is observed now, one row per person (followed first): `(P, 2)` positions,
+/// or `(P, 4)` positions and velocities (m/s); a single person may be a flat row.
+pub(super) fn now_from(
+    array: &PyReadonlyArrayDyn<'_, f64>,
+    people: usize,
+) -> PyResult<Vec<(Point2<f64>, Vector2<f64>)>> {
+    let shape = array.shape().to_vec();
+    let width_ok = |w: usize| w == 2 || w == 4;
+    let ok = (shape.len() == 2 && shape[0] == people && width_ok(shape[1]))
+        || (people == 1 && shape.len() == 1 && width_ok(shape[0]));
+    if !ok {
+        return Err(PyValueError::new_err(format!(
+            "now must have shape ({people}, 2) or ({people}, 4): one row per person, the followed \
+             one first, x, y and optionally vx, vy; got {shape:?}"
+        )));
+    }
+    let width = *shape.last().unwrap_or(&2);
+    let data = owned(array)?;
+    if let Some(i) = data.iter().position(|v| !v.is_finite()) {
+        return Err(PyValueError::new_err(format!(
+            "now contains NaN or infinite values at row {}",
+            i / width
+        )));
+    }
+    Ok(data
+        .chunks_exact(width)
+        .map(|p| {
+            let v = if width == 4 {
+                Vector2::new(p[2], p[3])
+            } else {
+                Vector2::zeros()
+            };
+            (Point2::new(p[0], p[1]), v)
+        })
+        .collect())
+}
+
+/// Receding-horizon follow-ahead (MPPI): every period it optimises the robot's commands over
+/// the horizon against the follow pose around the person predicted for *each* step, keeping
+/// clear of every predicted person. Deterministic (a fixed seed per call); immutable and
+/// shareable between threads; `control` releases the GIL.
+#[pyclass(module = "stpotr._core", name = "Controller", frozen)]
+pub(super) struct PyController {
+    inner: follow::Controller,
+}
+
+#[pymethods]
+impl PyController {
+    #[new]
+    #[pyo3(signature = (limits = None, config = None, dt = DT))]
+    fn new(
+        limits: Option<PyLimits>,
+        config: Option<PyControllerConfig>,
+        dt: f64,
+    ) -> PyResult<Self> {
+        let drive = follow::DiffDrive::new(limits_arg(limits), dt).map_err(follow_err)?;
+        let config = config.map_or(CONTROLLER, |c| c.inner);
+        let inner = follow::Controller::new(drive, config).map_err(follow_err)?;
+        Ok(Self { inner })
+    }
+
+    /// Choose the command to send now. `predicted`: the followed person's joints for steps
+    /// 1..K, `(K, 17, 3)` (their hip and heading per step; fewer than `horizon` frames hold the
+    /// last). `previous`: the command executed in the last period. `others`: other people to
+    /// keep clear of, each `(K, 17, 3)`, `(K, 2)` or `(K, 3)`. `now`: `(1 + len(others), 2)`
+    /// where each person is observed now (default: their first predicted position), or
+    /// `(1 + len(others), 4)` with their observed velocity too: over the first `now_steps`
+    /// every person so observed, carried on at that velocity, is kept clear of.
+    /// `previous_heading`: the followed person's last heading, for frames whose hips give
+    /// none. `warm`: the last period's `Solution`.
+    #[pyo3(signature = (
+        state, predicted, previous = None, *, others = Vec::new(), now = None,
+        previous_heading = None, warm = None
+    ))]
+    #[allow(clippy::too_many_arguments)]
+    fn control(
+        &self,
+        py: Python<'_>,
+        state: &Bound<'_, PyAny>,
+        predicted: &Bound<'_, PyAny>,
+        previous: Option<&Bound<'_, PyAny>>,
+        others: Vec<Bound<'_, PyAny>>,
+        now: Option<&Bound<'_, PyAny>>,
+        previous_heading: Option<f64>,
+        warm: Option<PyRef<'_, PySolution>>,
+    ) -> PyResult<PySolution> {
+        let frames = frames_from(&real_array(predicted, "predicted")?, "predicted")?;
+        if let Some(p) = previous_heading {
+            follow::finite("previous_heading", p).map_err(follow_err)?;
+        }
+        let mut tracks = Vec::with_capacity(others.len());
+        for (i, o) in others.iter().enumerate() {
+            let arr = real_array(o, &format!("others[{i}]"))?;
+            tracks.push(
+                humans_from(&arr)
+                    .map_err(|e| PyValueError::new_err(format!("others[{i}]: {}", e.value(py))))?,
+            );
+        }
+        let nows = match now {
+            Some(n) => now_from(&real_array(n, "now")?, 1 + others.len())?,
+            None => std::iter::once(Point2::new(
+                frames[0][follow::HIP].x,
+                frames[0][follow::HIP].y,
+            ))
+            .chain(tracks.iter().map(|t| t[0]))
+            .map(|p| (p, Vector2::zeros()))
+            .collect(),
+        };
+        let mut people = Vec::with_capacity(1 + tracks.len());
+        let mut followed = follow::Person::followed(&frames, nows[0].0, previous_heading, &HEADING);
+        followed.velocity = nows[0].1;
+        people.push(followed);
+        for (t, (now, velocity)) in tracks.into_iter().zip(&nows[1..]) {
+            people.push(follow::Person {
+                positions: t,
+                headings: Vec::new(),
+                now: *now,
+                velocity: *velocity,
+            });
+        }
+        let state = state_arg(state)?;
+        let previous = match previous {
+            Some(p) => command_arg(p, "previous")?,
+            None => follow::Command::new(0.0, 0.0),
+        };
+        let warm: Option<Vec<follow::Command>> = warm.map(|w| w.inner.commands.clone());
+        let controller = self.inner;
+        let inner = py
+            .detach(|| controller.control(state, previous, &people, warm.as_deref()))
+            .map_err(follow_err)?;
+        Ok(PySolution { inner })
+    }
+
+    fn __repr__(&self, py: Python<'_>) -> String {
+        format!(
+            "Controller(limits={}, config={}, dt={})",
+            self.limits().__repr__(py),
+            self.config().__repr__(py),
+            fmt(py, self.inner.drive.dt)
+        )
+    }
+}
+
+drive_getters!(PyController, PyControllerConfig);
