@@ -452,7 +452,7 @@ def case(r: dict[str, Any], model: str, engine: str, batch: int, threads: int) -
 
 def targets(r: dict[str, Any]) -> list[str]:
     """Issue 5's "done when", measured in this run: (target, measured, met) rows."""
-    out = ["## Targets (issue 5), this run", "", "| target | measured | met |", "|---|---|---|"]
+    out = ["## Targets, this run", "", "| target | measured | met |", "|---|---|---|"]
 
     def row(target: str, measured: str, met: bool) -> None:
         out.append(f"| {target} | {measured} | {'yes' if met else 'no'} |")
