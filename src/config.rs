@@ -161,6 +161,87 @@ pub const MAX_OUT_FRAMES: usize = 256;
 const MAX_WIDTH: usize = 1 << 16;
 const MAX_LAYERS: usize = 64;
 
+/// The values a float field may take: `lo <= v` (`lo < v` where `open_lo`) and `v <= hi` (`<`
+/// where `open_hi`). Every bound is finite in f32, so a value in range is too.
+#[derive(Debug, Clone, Copy)]
+pub struct Range {
+    pub lo: f64,
+    pub open_lo: bool,
+    pub hi: f64,
+    pub open_hi: bool,
+}
+
+impl Range {
+    const fn closed(lo: f64, hi: f64) -> Range {
+        Range {
+            lo,
+            open_lo: false,
+            hi,
+            open_hi: false,
+        }
+    }
+
+    pub fn contains(&self, v: f64) -> bool {
+        // false for NaN
+        (if self.open_lo {
+            v > self.lo
+        } else {
+            v >= self.lo
+        }) && (if self.open_hi {
+            v < self.hi
+        } else {
+            v <= self.hi
+        })
+    }
+
+    fn check(&self, name: &str, v: f64) -> Result<(), Error> {
+        if self.contains(v) {
+            return Ok(());
+        }
+        let (lo, hi) = (
+            if self.open_lo { "<" } else { "<=" },
+            if self.open_hi { "<" } else { "<=" },
+        );
+        Err(Error::Config(format!(
+            "{name} is {}, expected {} {lo} {name} {hi} {}",
+            number(v),
+            number(self.lo),
+            number(self.hi)
+        )))
+    }
+}
+
+/// `v` as a person reads it: 1000, 0.5, 1e-12, 1e300 (not 301 digits).
+fn number(v: f64) -> String {
+    if v != 0.0 && !(1e-4..1e6).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
+/// The positional encoding's angle scale (`model::positional_encoding`): 10 in the paper; far
+/// above that the sinusoids of neighbouring frames are unrelated.
+pub const PE_ALPHA: Range = Range {
+    open_lo: true,
+    ..Range::closed(0.0, 1e3)
+};
+/// Its frequency base: 500 in the paper, 1e4 in the original transformer; below 1 the
+/// frequencies would rise with the channel.
+pub const PE_BETA: Range = Range::closed(1.0, 1e6);
+/// LayerNorm's and BatchNorm's epsilon (1e-5 in PyTorch): positive as an f32 and small beside a
+/// unit variance.
+pub const EPS: Range = Range {
+    open_hi: true,
+    ..Range::closed(1e-12, 1.0)
+};
+/// Decays and the residual scale.
+pub const UNIT: Range = Range::closed(0.0, 1.0);
+pub const DROPOUT: Range = Range {
+    open_hi: true,
+    ..Range::closed(0.0, 1.0)
+};
+
 impl Config {
     /// Parses and validates the JSON that `Config.to_json` writes.
     pub fn from_json(text: &str) -> Result<Config, Error> {
@@ -238,24 +319,17 @@ impl Config {
                 self.d_traj, self.heads_traj
             ));
         }
-        for (name, v) in [
-            ("pe_alpha", self.pe_alpha),
-            ("pe_beta", self.pe_beta),
-            ("ln_eps", self.ln_eps),
-            ("bn_eps", self.bn_eps),
+        for (name, v, range) in [
+            ("pe_alpha", self.pe_alpha, PE_ALPHA),
+            ("pe_beta", self.pe_beta, PE_BETA),
+            ("ln_eps", self.ln_eps, EPS),
+            ("bn_eps", self.bn_eps, EPS),
+            ("pose_prior_decay", self.pose_prior_decay, UNIT),
+            ("traj_prior_decay", self.traj_prior_decay, UNIT),
+            ("pose_residual_scale", self.pose_residual_scale, UNIT),
+            ("dropout", self.dropout, DROPOUT),
         ] {
-            if !(v.is_finite() && v > 0.0) {
-                return bad(format!("{name} is {v}, expected a finite positive number"));
-            }
-        }
-        for (name, v) in [
-            ("pose_prior_decay", self.pose_prior_decay),
-            ("traj_prior_decay", self.traj_prior_decay),
-            ("pose_residual_scale", self.pose_residual_scale),
-        ] {
-            if !(0.0..=1.0).contains(&v) {
-                return bad(format!("{name} is {v}, expected 0 <= {name} <= 1"));
-            }
+            range.check(name, v)?;
         }
         // The hip's prior may fit its velocity over every frame read, the pose's over the network's.
         let priors = [
@@ -313,12 +387,6 @@ impl Config {
                     ));
                 }
             }
-        }
-        if !(0.0..1.0).contains(&self.dropout) {
-            return bad(format!(
-                "dropout is {}, expected 0 <= dropout < 1",
-                self.dropout
-            ));
         }
         Ok(())
     }
@@ -495,6 +563,80 @@ mod tests {
             let err = Config::from_json(&text).unwrap_err().to_string();
             assert!(err.contains(expected), "{err}");
         }
+    }
+
+    #[test]
+    fn float_fields_are_finite_in_f32_and_in_range() {
+        // SMALL with `field` set to `value` (replaced where SMALL has it: a field given twice is
+        // a serde error).
+        let with = |field: &str, value: &str| match SMALL.find(&format!("\"{field}\":")) {
+            Some(at) => {
+                let end = at + SMALL[at..].find([',', '}']).unwrap();
+                SMALL.replace(&SMALL[at..end], &format!("\"{field}\": {value}"))
+            }
+            None => SMALL.replace("\"name\"", &format!("\"{field}\": {value}, \"name\"")),
+        };
+        for (field, value, expected) in [
+            (
+                "pe_alpha",
+                "1e300",
+                "pe_alpha is 1e300, expected 0 < pe_alpha <= 1000",
+            ),
+            (
+                "pe_alpha",
+                "0.0",
+                "pe_alpha is 0, expected 0 < pe_alpha <= 1000",
+            ),
+            ("pe_alpha", "1e39", "pe_alpha is 1e39"),
+            (
+                "pe_beta",
+                "0.5",
+                "pe_beta is 0.5, expected 1 <= pe_beta <= 1e6",
+            ),
+            ("pe_beta", "1e7", "pe_beta is 1e7"),
+            (
+                "ln_eps",
+                "1e300",
+                "ln_eps is 1e300, expected 1e-12 <= ln_eps < 1",
+            ),
+            ("ln_eps", "1.0", "ln_eps is 1, expected 1e-12 <= ln_eps < 1"),
+            ("ln_eps", "1e-50", "ln_eps is 1e-50"),
+            ("bn_eps", "-1e-5", "bn_eps is -1e-5"),
+            ("dropout", "1.0", "dropout is 1, expected 0 <= dropout < 1"),
+            (
+                "pose_residual_scale",
+                "1e300",
+                "pose_residual_scale is 1e300, expected 0 <= ",
+            ),
+            ("traj_prior_decay", "-0.5", "traj_prior_decay is -0.5"),
+        ] {
+            let text = with(field, value);
+            assert_ne!(text, SMALL);
+            let err = Config::from_json(&text).unwrap_err().to_string();
+            assert!(err.contains(expected), "{field} = {value}: {err}");
+        }
+        // The ends of each range, and the shipped values (SMALL's: 10, 500, 1e-5).
+        for (field, value) in [
+            ("pe_alpha", "1000.0"),
+            ("pe_alpha", "1e-3"),
+            ("pe_beta", "1.0"),
+            ("pe_beta", "1e6"),
+            ("ln_eps", "1e-12"),
+            ("bn_eps", "0.5"),
+            ("dropout", "0.0"),
+            ("pose_residual_scale", "1.0"),
+        ] {
+            let cfg = Config::from_json(&with(field, value));
+            assert!(cfg.is_ok(), "{field} = {value}: {cfg:?}");
+        }
+        // Every bound is finite and, for the epsilons, positive in f32.
+        for r in [PE_ALPHA, PE_BETA, EPS, UNIT, DROPOUT] {
+            assert!(
+                (r.lo as f32).is_finite() && (r.hi as f32).is_finite(),
+                "{r:?}"
+            );
+        }
+        assert!(EPS.lo as f32 >= f32::MIN_POSITIVE);
     }
 
     #[test]

@@ -30,6 +30,18 @@ pub enum Error {
         found: String,
     },
 
+    #[error(
+        "weights metadata has no `digest` entry: the file was not written by training/export.py \
+         (if its content is trusted, seal it: `python -m training.export seal FILE`)"
+    )]
+    MissingDigest,
+
+    #[error(
+        "weights digest {found} does not match the content's {computed}: the file was changed \
+         after export"
+    )]
+    DigestMismatch { found: String, computed: String },
+
     #[error("invalid model config: {0}")]
     Config(String),
 
@@ -119,4 +131,28 @@ pub enum InputError {
          model knows (joints metres from the hip, or kilometres per frame)"
     )]
     NonFinitePrediction { batch: usize },
+
+    /// The hip moves farther than [`crate::MAX_HIP_SPEED`] allows in the time predicted.
+    #[error(
+        "the prediction for batch {batch} puts the hip {} m from its last observed position at \
+         output frame {frame}, farther than a person can move in that time ({limit:.2} m at {} \
+         m/s): its history is far outside any motion the model knows, or the weights are corrupt",
+        metres(*distance),
+        crate::MAX_HIP_SPEED
+    )]
+    ImplausiblePrediction {
+        batch: usize,
+        frame: usize,
+        distance: f64,
+        limit: f64,
+    },
+}
+
+/// A distance as a person reads it: 12.34, 2.45e15.
+fn metres(v: f64) -> String {
+    if v.abs() < 1e6 {
+        format!("{v:.2}")
+    } else {
+        format!("{v:.2e}")
+    }
 }

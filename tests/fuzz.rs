@@ -56,11 +56,16 @@ proptest! {
         if let Some(c) = cut {
             bytes.truncate(c % n);
         }
-        if let Ok(m) = Model::from_bytes(&bytes) {
-            // A file that still parses must predict finite numbers or refuse.
-            let h = vec![0.1; m.n_in() * 17 * 3];
-            if let Ok(out) = m.predict(&h, 1, 1) {
-                prop_assert!(out.iter().all(|v| v.is_finite()));
+        // Sealed again too: most flips break the digest, and the checks behind it must hold
+        // without it.
+        let resealed = stpotr::weights::seal(&bytes).ok();
+        for bytes in std::iter::once(bytes).chain(resealed) {
+            if let Ok(m) = Model::from_bytes(&bytes) {
+                // A file that still parses must predict finite numbers or refuse.
+                let h = vec![0.1; m.n_in() * 17 * 3];
+                if let Ok(out) = m.predict(&h, 1, 1) {
+                    prop_assert!(out.iter().all(|v| v.is_finite()));
+                }
             }
         }
     }

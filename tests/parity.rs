@@ -265,7 +265,7 @@ struct Owned {
     data: Vec<u8>,
 }
 
-/// The fixture `full.safetensors`, changed by `edit`, serialised again.
+/// The fixture `full.safetensors`, changed by `edit`, serialised and sealed again.
 fn rewrite(edit: impl FnOnce(&mut Vec<Owned>, &mut HashMap<String, String>)) -> Vec<u8> {
     let bytes = std::fs::read(fixture("full.safetensors")).unwrap();
     let st = SafeTensors::deserialize(&bytes).unwrap();
@@ -290,7 +290,9 @@ fn rewrite(edit: impl FnOnce(&mut Vec<Owned>, &mut HashMap<String, String>)) -> 
             )
         })
         .collect();
-    safetensors::serialize(views, Some(metadata)).unwrap()
+    let bytes = safetensors::serialize(views, Some(metadata)).unwrap();
+    // Sealed: each edit is refused for what it changed, not by the digest.
+    stpotr::weights::seal(&bytes).unwrap()
 }
 
 fn load_err(bytes: &[u8]) -> String {
@@ -469,17 +471,21 @@ fn hostile_bytes_never_panic() {
             };
             b[i] ^= 1 << (next() % 8);
         }
-        match Model::from_bytes(&b) {
-            Ok(model) => {
-                ok += 1;
-                let (history, _) = io(&fixture("full.io.safetensors"));
-                let _ = model.predict(&history, 3, 2);
+        // Almost every flip breaks the digest; sealed again, the flip reaches the checks behind it.
+        let resealed = stpotr::weights::seal(&b).ok();
+        for b in std::iter::once(b).chain(resealed) {
+            match Model::from_bytes(&b) {
+                Ok(model) => {
+                    ok += 1;
+                    let (history, _) = io(&fixture("full.io.safetensors"));
+                    let _ = model.predict(&history, 3, 2);
+                }
+                Err(_) => err += 1,
             }
-            Err(_) => err += 1,
         }
     }
-    println!("flipped files: {ok} loaded, {err} rejected");
-    assert!(err > 0);
+    println!("flipped files (and those sealed again): {ok} loaded, {err} rejected");
+    assert!(ok > 0 && err > 0);
 
     // A header that declares a huge tensor.
     let header = br#"{"pose.head.weight":{"dtype":"F32","shape":[4294967296,4294967296],"data_offsets":[0,16]}}"#;

@@ -1,10 +1,12 @@
 """Property test over the Python API's inputs: any shape, dtype, byte order, strides and magnitude
 gives a finite prediction equal to that of the contiguous float64 copy, or a documented exception
-(ValueError for shapes and values, TypeError for dtypes)."""
+(ValueError for shapes and values, and for predictions no person could follow; TypeError for
+dtypes)."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -23,7 +25,9 @@ def histories(draw: st.DrawFn) -> np.ndarray:
     frames = draw(st.sampled_from([n, n, n, n - 1, n + 1]))
     joints = draw(st.sampled_from([17, 17, 17, 16]))
     shape = (frames, joints, 3) if batch is None else (batch, frames, joints, 3)
-    scale = draw(st.sampled_from([1.0, 1e3, 1e8, 1e10, 1e37]))
+    # Centimetres and decimetres of jitter: histories a person could make, whose predictions are
+    # returned; from metres on the hips jump faster than any person and most are refused.
+    scale = draw(st.sampled_from([0.01, 0.01, 0.1, 0.1, 1.0, 1e3, 1e8, 1e10, 1e37]))
     rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
     x = rng.normal(size=shape) * scale
     if draw(st.booleans()):
@@ -60,7 +64,15 @@ def test_predict_is_exact_finite_or_a_documented_error(x: np.ndarray) -> None:
         assert x.dtype.kind != "f" or x.dtype.itemsize not in (4, 8)
         return
     except ValueError as e:
-        assert not valid(x) or "not finite" in str(e), (x.dtype, x.shape, str(e))
+        # A valid history may still be one no person made (hips a metre apart from frame to frame
+        # at scale 1, kilometres beyond): its prediction is refused as not finite, or as moving the
+        # hip faster than any person.
+        refused = "not finite" in str(e) or "farther than a person can move" in str(e)
+        assert not valid(x) or refused, (x.dtype, x.shape, str(e))
+        if valid(x):  # refused like the contiguous float64 copy, word for word
+            with pytest.raises(ValueError) as again:
+                PREDICTOR.predict(np.ascontiguousarray(x, dtype=np.float64))
+            assert str(again.value) == str(e)
         return
     assert valid(x)
     assert np.isfinite(got).all()

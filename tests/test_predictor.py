@@ -208,17 +208,20 @@ def test_mismatched_tensor_is_named(tmp_path: Path) -> None:
     reshaped = dict(tensors)
     reshaped[name] = torch.zeros(3, 3)
     save_file(reshaped, str(tmp_path / "reshaped.safetensors"), metadata=meta)
+    export.seal(tmp_path / "reshaped.safetensors")  # refused for the change, not the digest
     with pytest.raises(_core.WeightsError, match=name.replace(".", r"\.")):
         stpotr.Predictor.load(tmp_path / "reshaped.safetensors")
 
     missing = {k: v for k, v in tensors.items() if k != name}
     save_file(missing, str(tmp_path / "missing.safetensors"), metadata=meta)
+    export.seal(tmp_path / "missing.safetensors")
     with pytest.raises(_core.WeightsError, match=name.replace(".", r"\.")):
         stpotr.Predictor.load(tmp_path / "missing.safetensors")
 
     half = dict(tensors)
     half[name] = tensors[name].half()
     save_file(half, str(tmp_path / "f16.safetensors"), metadata=meta)
+    export.seal(tmp_path / "f16.safetensors")
     with pytest.raises(_core.WeightsError, match=name.replace(".", r"\.")):
         stpotr.Predictor.load(tmp_path / "f16.safetensors")
 
@@ -226,6 +229,7 @@ def test_mismatched_tensor_is_named(tmp_path: Path) -> None:
     nan[name] = tensors[name].clone()
     nan[name][0, 0] = float("nan")
     save_file(nan, str(tmp_path / "nan.safetensors"), metadata=meta)
+    export.seal(tmp_path / "nan.safetensors")
     with pytest.raises(_core.WeightsError, match=name.replace(".", r"\.")):
         stpotr.Predictor.load(tmp_path / "nan.safetensors")
 
@@ -263,6 +267,8 @@ def test_float16_refuses_weights_beyond_its_range(tmp_path: Path, random_small: 
     from safetensors import safe_open
     from safetensors.numpy import load_file, save_file
 
+    from training import export
+
     tensors = load_file(str(random_small))
     with safe_open(str(random_small), "np") as f:
         meta = f.metadata()
@@ -271,6 +277,7 @@ def test_float16_refuses_weights_beyond_its_range(tmp_path: Path, random_small: 
     tensors[name].flat[3] = 1e5
     path = tmp_path / "big.safetensors"
     save_file(tensors, str(path), metadata=meta)
+    export.seal(path)
     with pytest.raises(stpotr.WeightsError, match="beyond the range of f16"):
         stpotr.Predictor.load(path, precision="f16")
     assert stpotr.Predictor.load(path, precision="bf16").precision == "bf16"

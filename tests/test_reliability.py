@@ -19,6 +19,7 @@ from safetensors.numpy import load_file, save_file
 
 import stpotr
 from stpotr import _core, follow
+from training import export
 from training.reference import random_history
 
 BUNDLED = stpotr.Predictor.load().path
@@ -209,7 +210,7 @@ def corrupt(tmp_path: Path, tensor: str | None = None, value: float = 0.0, stats
         meta["stats"] = json.dumps(s)
     out = tmp_path / "bad.safetensors"
     save_file(tensors, str(out), metadata=meta)
-    return out
+    return export.seal(out)  # refused for the corruption, not the digest
 
 
 @pytest.mark.parametrize(
@@ -238,6 +239,7 @@ def test_configs_are_bounded(tmp_path: Path) -> None:
     meta["config"] = json.dumps(cfg)
     out = tmp_path / "huge.safetensors"
     save_file(load_file(str(BUNDLED)), str(out), metadata=meta)
+    export.seal(out)
     with pytest.raises(stpotr.WeightsError, match="n_in is 4096"):
         stpotr.Predictor.load(out)
 
@@ -284,7 +286,9 @@ def test_a_huge_batch_is_interruptible() -> None:
             # background job), which a child Python would otherwise keep.
             "import signal; signal.signal(signal.SIGINT, signal.default_int_handler)\n"
             "import numpy as np, stpotr, sys\n"
-            f"x = np.random.default_rng(0).normal(size=(100000, {N}, 17, 3))\n"
+            # Centimetres of jitter: a history a person could make (hips metres apart from frame to
+            # frame would be refused as faster than any person before the interrupt arrives).
+            f"x = np.random.default_rng(0).normal(scale=0.01, size=(100000, {N}, 17, 3))\n"
             "print('go', flush=True)\n"
             "try:\n    stpotr.predict(x)\nexcept KeyboardInterrupt:\n    print('interrupted')\n",
         ],

@@ -8,6 +8,7 @@ import numpy.typing as npt
 
 __all__ = [
     "MAX_COORDINATE",
+    "MAX_HIP_SPEED",
     "MAX_THREADS",
     "Model",
     "Command",
@@ -39,6 +40,8 @@ __all__ = [
 __version__: str
 MAX_THREADS: int
 MAX_COORDINATE: float
+# m/s: a hip predicted farther from the last observed one than this x its frame's time: ValueError.
+MAX_HIP_SPEED: float
 
 def kernels() -> str:
     """The instruction set the weight products run on: `avx512f`, `avx2+fma` or `portable`."""

@@ -115,6 +115,10 @@ class Predictor:
 
         history: (n_in, 17, 3) or (B, n_in, 17, 3) joints in metres, z up, 10 Hz, float32 or float64
             (`n_in`: the frames the model reads, 10 for the bundled default).
+
+        ValueError for a bad history, and for a prediction no person could follow: a non-finite
+        one, or a hip farther from the last observed one than `_core.MAX_HIP_SPEED` times the
+        time ahead (a history no person made, or corrupt weights).
         """
         # The core checks the shape and dtype (and every value), once.
         return Prediction(self._model.predict(history), self._times)

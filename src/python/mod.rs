@@ -59,6 +59,18 @@ fn offset_batch(err: Error, offset: usize) -> Error {
             batch: batch + offset,
         }
         .into(),
+        Error::Input(E::ImplausiblePrediction {
+            batch,
+            frame,
+            distance,
+            limit,
+        }) => E::ImplausiblePrediction {
+            batch: batch + offset,
+            frame,
+            distance,
+            limit,
+        }
+        .into(),
         other => other,
     }
 }
@@ -281,6 +293,7 @@ fn core_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("MAX_THREADS", crate::pool::MAX_THREADS)?;
     m.add("MAX_COORDINATE", crate::MAX_COORDINATE)?;
+    m.add("MAX_HIP_SPEED", crate::MAX_HIP_SPEED)?;
     follow::add(m)?;
     tracker::add(m)?;
     Ok(())
