@@ -251,6 +251,31 @@ def test_the_node_publishes_path_markers_goal_and_plan_through_a_real_roscore(
         state: Any = master.getSystemState("/test")  # [code, message, [publishers, ...]]
         publishers = {topic for topic, _ in state[2][0]}
         assert "/stpotr/plan" in publishers and "/stpotr/cmd_vel" not in publishers
+        # Several people on ~bodies, in the Azure Kinect driver's marker ids (body id * 100 +
+        # joint index; here the model's 17 joints): everyone's predicted skeletons.
+        from visualization_msgs.msg import Marker
+
+        bodies = rospy.Publisher("/stpotr/bodies", MarkerArray, queue_size=20)
+        deadline = time.monotonic() + 60
+        while bodies.get_num_connections() == 0:
+            assert time.monotonic() < deadline, "the node never subscribed ~bodies"
+            time.sleep(0.1)
+        seen = len(got["markers"])
+        for k in range(N + 2):
+            array = MarkerArray()
+            stamp = rospy.Time.from_sec(t0 + 100.0 + 0.1 * k)
+            for body, y in [(1, -1.5), (2, 1.5)]:
+                for j, p in enumerate(walker(0.1 * k) + [0.0, y, 0.0]):
+                    m = Marker(header=Header(stamp=stamp, frame_id="odom"), id=body * 100 + j)
+                    m.pose = Pose(position=Point(*map(float, p)), orientation=Quaternion(0.0, 0.0, 0.0, 1.0))
+                    array.markers.append(m)
+            bodies.publish(array)
+            time.sleep(0.05)
+        deadline = time.monotonic() + 30
+        while len(got["markers"]) < seen + 3:
+            assert time.monotonic() < deadline, (tmp_path / "node.log").read_text()
+            time.sleep(0.1)
+        assert sorted(m.id for m in got["markers"][-1].markers) == [100, 101, 102, 103, 200, 201, 202, 203]
     finally:
         if stpotr_node is not None:
             stpotr_node.terminate()

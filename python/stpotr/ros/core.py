@@ -1,10 +1,12 @@
-"""The node's work without any middleware: skeleton frames and the robot's odometry in, the
-predicted hip path, the predicted skeletons, the follow-ahead goal and the robot's command and
-planned path out, as plain values (tested alone; `node.py` is the thin ROS 1 adapter around it)."""
+"""The node's work without any middleware: skeleton frames (of one person, or of several with a
+body id each) and the robot's odometry in, the predicted hip path, the predicted skeletons, the
+follow-ahead goal and the robot's command and planned path out, as plain values (tested alone;
+`node.py` and `stpotr.ros2.node` are the thin ROS 1 and ROS 2 adapters around it)."""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -12,6 +14,7 @@ import numpy.typing as npt
 
 from .. import follow
 from ..predictor import Predictor
+from ..skeleton import NUM_JOINTS
 from ..skeletons import Adapter
 from ..tracker import FrameRefused, Tracker, TrackerConfig
 
@@ -32,6 +35,28 @@ class Outputs:
     def path(self) -> npt.NDArray[np.float64]:
         """(N, 3): the predicted hip."""
         return self.joints[:, 0, :]
+
+
+@dataclass(frozen=True)
+class People:
+    """One message of several bodies: everyone predicted from it, and the followed person's
+    `Outputs` (the same as `FollowCore.on_skeleton` gives for them alone, but for the controller,
+    which keeps clear of the others too)."""
+
+    stamp: float  # s: the message's time
+    times: npt.NDArray[np.float64]  # (N,): the predicted frames' times
+    joints: dict[int, npt.NDArray[np.float64]]  # body id -> (N, 17, 3), in increasing id order
+    followed: int | None  # the followed body's id; None until someone is chosen
+    outputs: Outputs | None = None  # the followed person's; None unless predicted from this message
+
+
+@dataclass
+class Person:
+    """One tracked body: its tracker, the newest message it was in, its plan's warm start."""
+
+    tracker: Tracker
+    seen: float
+    solution: follow.Solution | None = None
 
 
 @dataclass(frozen=True)
@@ -56,6 +81,37 @@ def _seconds(stamp: object) -> float:
     return t
 
 
+def _body_id(value: object) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
+        raise ValueError(f"a body id must be an int >= 0, got {value!r}")
+    return int(value)
+
+
+MARKER_STRIDE = 100  # the Azure Kinect driver's marker ids: body id * 100 + joint index
+
+
+def bodies_from_markers(
+    ids: Sequence[int], points: npt.ArrayLike, joints: int
+) -> dict[int, npt.NDArray[np.float64]]:
+    """Group one marker per joint into bodies, by the Azure Kinect ROS driver's marker ids
+    (`body id * 100 + joint index`): {body id: (joints, 3)}, NaN for a joint without a marker.
+    ValueError for a negative id, a joint index out of the format's range or a joint given twice."""
+    p = np.asarray(points, dtype=np.float64)
+    if p.shape != (len(ids), 3):
+        raise ValueError(f"need one (x, y, z) per marker id: {len(ids)} ids, points of shape {p.shape}")
+    bodies: dict[int, npt.NDArray[np.float64]] = {}
+    given: set[int] = set()
+    for marker, xyz in zip(ids, p, strict=True):
+        body, joint = divmod(_body_id(marker), MARKER_STRIDE)
+        if joint >= joints:
+            raise ValueError(f"marker id {marker}: joint {joint} of body {body}, the format has {joints}")
+        if marker in given:
+            raise ValueError(f"marker id {marker}: joint {joint} of body {body} given twice")
+        given.add(marker)
+        bodies.setdefault(body, np.full((joints, 3), np.nan))[joint] = xyz
+    return dict(sorted(bodies.items()))
+
+
 def controller_for(goal: follow.GoalConfig) -> follow.Controller:
     """The default controller, keeping the robot where `goal` puts it around the person."""
     return follow.Controller(config=follow.controller_config_for(goal))
@@ -71,11 +127,22 @@ class FollowCore:
     it is a bug upstream, not a hard frame. A frame stamped like the one before (a driver that
     publishes each camera frame twice) is dropped and counted in `duplicates`; a stamp before the
     last one restarts the tracker (a bag played again, a clock reset) and is counted in
-    `restarts` (a pause longer than the tracker's `max_gap` restarts it too: `tracker.restarts`).
+    `restarts` (a pause longer than the tracker's `max_gap` restarts it too: `tracker.restarts`,
+    and `gaps` for everyone tracked).
 
     `on_odometry(stamp, x, y, theta, v, omega)` gives the robot's pose in the skeletons' frame and
     the velocity it executed; from then on every `Outputs` carries the controller's command and
     planned path too (`controller`: default `controller_for(goal)`).
+
+    `on_bodies(stamp, {body id: points}, confidences)` takes one message of several people (a body
+    tracker's ids): one tracker per id, made when the id is first seen and dropped once the id has
+    been in no message for more than `timeout` seconds of message time (counted in `dropped`).
+    Everyone ready is predicted in one batched call; the followed one is `follow_id`, or with
+    None the one chosen when following starts (`choose`); the controller keeps clear of everyone
+    else in the message (predicted, or standing where seen while their tracker fills). Stamps are
+    taken per message: a repeated one is dropped (`duplicates`), one that goes back forgets
+    everyone (`restarts`). A message with a malformed body raises `ValueError` and changes nothing.
+    Use one of `on_skeleton` and `on_bodies` per core: they share only the odometry.
     """
 
     def __init__(
@@ -85,6 +152,8 @@ class FollowCore:
         tracker: TrackerConfig | None = None,
         goal: follow.GoalConfig | None = None,
         controller: follow.Controller | None = None,
+        follow_id: int | None = None,
+        timeout: float = 1.0,
     ) -> None:
         self.tracker = Tracker(predictor, tracker)
         self.adapter = adapter
@@ -95,6 +164,59 @@ class FollowCore:
         self.refused = 0
         self.restarts = 0
         self.duplicates = 0
+        self.gaps = 0  # pauses over the tracker's max_gap that restarted someone's history
+        self.people: dict[int, Person] = {}
+        self.bodies_time: float | None = None  # the newest `on_bodies` message's stamp
+        self.dropped = 0
+        self.followed: int | None = None
+        self._follow_id: int | None = None
+        self.follow_id = follow_id
+        self._timeout = 1.0
+        self.timeout = timeout
+
+    @property
+    def joint_count(self) -> int:
+        """The joints of one frame in: the adapter's format's, or the model's 17."""
+        return NUM_JOINTS if self.adapter is None else len(self.adapter.joints)
+
+    @property
+    def follow_id(self) -> int | None:
+        """The body followed in `on_bodies`; None: the one `choose` picks when following starts."""
+        return self._follow_id
+
+    @follow_id.setter
+    def follow_id(self, value: int | None) -> None:
+        self._follow_id = None if value is None else _body_id(value)
+        if self.followed != self._follow_id:
+            self.followed = self._follow_id
+            self._forget_plan(self.followed)
+
+    @property
+    def timeout(self) -> float:
+        """s of message time a body may be missing before its tracker is dropped."""
+        return self._timeout
+
+    @timeout.setter
+    def timeout(self, value: float) -> None:
+        t = _seconds(value)
+        if t <= 0.0:
+            raise ValueError(f"timeout must be > 0 s, got {value!r}")
+        self._timeout = t
+
+    def set_goal(self, goal: follow.GoalConfig) -> None:
+        """A new goal rule, and the controller kept to it (its other settings as they were)."""
+        c = self.controller
+        config = follow.controller_config_for(goal, c.config)
+        self.controller = follow.Controller(limits=c.limits, config=config, dt=c.dt)
+        self.goal = goal
+        self.solution = None  # the warm starts aimed elsewhere
+        for person in self.people.values():
+            person.solution = None
+
+    def _forget_plan(self, body: int | None) -> None:
+        person = self.people.get(body) if body is not None else None
+        if person is not None:  # a plan made while someone else was followed
+            person.solution = None
 
     def on_odometry(
         self, stamp: float, x: float, y: float, theta: float, v: float = 0.0, omega: float = 0.0
@@ -133,17 +255,141 @@ class FollowCore:
             return None
         if pushed.restarted:  # a gap: the last plan is for another stretch of the walk
             self.solution = None
+            self.gaps += 1
         if not self.tracker.ready:
             return None
         history = self.tracker.history()
         p = self.tracker.predictor.predict(history)
-        goal = self.goal.goal(p.joints)
+        out, solution = self._answer(stamp, stamp + p.times, p.joints, history, self.solution)
+        self.solution = solution if solution is not None else self.solution
+        return out
+
+    def _answer(
+        self,
+        stamp: float,
+        times: npt.NDArray[np.float64],
+        joints: npt.NDArray[np.float64],
+        history: npt.NDArray[np.float64],
+        warm: follow.Solution | None,
+        others: Sequence[npt.NDArray[np.float64]] = (),
+        others_now: Sequence[npt.NDArray[np.float64]] = (),
+    ) -> tuple[Outputs, follow.Solution | None]:
+        """The goal and (with odometry) the controller's answer for the followed person."""
+        goal = self.goal.goal(joints)
         odometry = self.odometry
         if odometry is None:
-            return Outputs(stamp, stamp + p.times, p.joints, goal)
-        # The hip as observed, not as predicted a step on, and how it moves.
-        now = follow.now_of(history)[None]
-        self.solution = self.controller.control(
-            odometry.state, p.joints, odometry.executed, now=now, warm=self.solution
+            return Outputs(stamp, times, joints, goal), None
+        # The hip as observed, not as predicted a step on, and how it moves; the others' after it.
+        now = np.stack([follow.now_of(history), *others_now])
+        solution = self.controller.control(
+            odometry.state, joints, odometry.executed, others=list(others), now=now, warm=warm
         )
-        return Outputs(stamp, stamp + p.times, p.joints, goal, self.solution.command, self.solution.path)
+        return Outputs(stamp, times, joints, goal, solution.command, solution.path), solution
+
+    def on_bodies(
+        self,
+        stamp: float,
+        bodies: Mapping[int, npt.ArrayLike],
+        confidences: Mapping[int, npt.ArrayLike] | None = None,
+    ) -> People | None:
+        """One message of several people: `People` once anyone in it is predicted, else None."""
+        stamp = _seconds(stamp)
+        frames = self._frames(bodies, confidences)  # every body checked before anything changes
+        last = self.bodies_time
+        if last is not None and stamp == last:
+            self.duplicates += 1
+            return None
+        if last is not None and stamp < last:  # a bag played again: nobody is where they were
+            self.people.clear()
+            self.restarts += 1
+            self.followed = self._follow_id
+        self.bodies_time = stamp
+        for body in [b for b in self.people if b not in frames]:
+            if stamp - self.people[body].seen > self._timeout:
+                del self.people[body]
+                self.dropped += 1
+                if self.followed == body and self._follow_id is None:
+                    self.followed = None
+        predictor = self.tracker.predictor
+        ready: list[int] = []
+        waiting: list[npt.NDArray[np.float64]] = []  # hips of those whose history is filling
+        for body, (points, confidence) in frames.items():
+            person = self.people.get(body)
+            if person is None:
+                person = self.people[body] = Person(Tracker(predictor, self.tracker.config), stamp)
+            person.seen = stamp
+            try:
+                pushed = person.tracker.push(stamp, points, confidence)
+            except FrameRefused:
+                self.refused += 1
+                continue
+            if pushed.restarted:
+                person.solution = None
+                self.gaps += 1
+            if person.tracker.ready:
+                ready.append(body)
+            elif np.isfinite(points[0, :2]).all():
+                waiting.append(points[0, :2])
+        if not ready:
+            return None
+        histories = np.stack([self.people[b].tracker.history() for b in ready])
+        p = predictor.predict(histories)  # one batched call: the same bits as one by one
+        joints = {b: p.joints[k] for k, b in enumerate(ready)}
+        latest = {b: histories[k] for k, b in enumerate(ready)}
+        if self.followed is None:
+            self.followed = self.choose({b: h[-1, 0, :2] for b, h in latest.items()})
+            self._forget_plan(self.followed)
+        times = stamp + p.times
+        f = self.followed
+        if f not in joints:
+            return People(stamp, times, joints, f)
+        others = [joints[b] for b in ready if b != f]
+        others_now = [follow.now_of(latest[b]) for b in ready if b != f]
+        others += [hip[None] for hip in waiting]  # standing where seen: (1, 2)
+        others_now += [np.concatenate([hip, [0.0, 0.0]]) for hip in waiting]
+        person = self.people[f]
+        out, solution = self._answer(stamp, times, joints[f], latest[f], person.solution, others, others_now)
+        person.solution = solution if solution is not None else person.solution
+        return People(stamp, times, joints, f, out)
+
+    def choose(self, hips: Mapping[int, npt.NDArray[np.float64]]) -> int:
+        """The body to follow when following starts, from each one's hip on the ground now: with
+        odometry the nearest to the robot of those in front of it (its heading's half-plane),
+        the nearest behind if nobody is in front; without, the nearest to the frame's origin (a
+        camera's frame: the nearest to the camera). Ties go to the lower id."""
+        odometry = self.odometry
+        if odometry is None:
+            return min(hips, key=lambda b: (math.hypot(*hips[b]), b))
+        s = odometry.state
+        c, si = math.cos(s.theta), math.sin(s.theta)
+
+        def rank(b: int) -> tuple[bool, float, int]:
+            dx, dy = float(hips[b][0]) - s.x, float(hips[b][1]) - s.y
+            return (dx * c + dy * si < 0.0, math.hypot(dx, dy), b)
+
+        return min(hips, key=rank)
+
+    def _frames(
+        self, bodies: Mapping[int, npt.ArrayLike], confidences: Mapping[int, npt.ArrayLike] | None
+    ) -> dict[int, tuple[npt.NDArray[np.float64], npt.NDArray[np.float64] | None]]:
+        """Each body's frame as the model's 17 joints (and confidences), by increasing id."""
+        if not isinstance(bodies, Mapping):
+            raise ValueError(f"bodies must map body ids to points, got {type(bodies).__name__}")
+        extra = set(confidences or {}) - set(bodies)
+        if extra:
+            raise ValueError(f"confidences for bodies not in the message: {sorted(extra)}")
+        frames = {}
+        for body in sorted(bodies, key=_body_id):
+            points, confidence = bodies[body], None if confidences is None else confidences.get(body)
+            try:
+                if self.adapter is not None:
+                    points, confidence = self.adapter(points, confidence)
+                p = np.asarray(points, dtype=np.float64)
+                c = None if confidence is None else np.asarray(confidence, dtype=np.float64)
+            except (TypeError, ValueError) as e:  # not numbers, or the format's shape
+                raise ValueError(f"body {body}: {e}") from None
+            if p.shape != (NUM_JOINTS, 3) or (c is not None and c.shape != (NUM_JOINTS,)):
+                got = f"{p.shape}" + ("" if c is None else f" and confidences of shape {c.shape}")
+                raise ValueError(f"body {body}: joints must have shape ({NUM_JOINTS}, 3), got {got}")
+            frames[_body_id(body)] = (p, c)
+        return frames
