@@ -317,6 +317,12 @@ def cmd_ros(args: argparse.Namespace) -> int:
     return node.main(["stpotr", *args.ros_args])
 
 
+def cmd_ros2(args: argparse.Namespace) -> int:
+    from .ros2 import node
+
+    return node.main(["stpotr", *args.ros_args])
+
+
 PRECISIONS = get_args(Precision)  # the weight precisions `Predictor.load` takes
 
 
@@ -367,8 +373,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         "ROS arguments (remaps, _param:=value) pass through",
     )
     r.set_defaults(func=cmd_ros)
+    r2 = sub.add_parser("ros2", help="the ROS 2 node (stpotr.ros2.node); --ros-args pass through")
+    r2.set_defaults(func=cmd_ros2)
     args, rest = ap.parse_known_args(argv)
-    if args.command == "ros":
+    if args.command in ("ros", "ros2"):
         args.ros_args = rest
     elif rest:
         ap.error(f"unrecognized arguments: {' '.join(rest)}")
