@@ -22,6 +22,7 @@ from .core import MARKER_STRIDE, FollowCore, Outputs, bodies_from_markers
 
 MARKED_FRAMES = (4, 9, 14, 19)  # 0.5, 1.0, 1.5, 2.0 s ahead
 BONES = [(PARENTS[j], j) for j in range(1, len(PARENTS))]
+BONE_ENDS = np.array(BONES).ravel()  # a line list's points: each bone's two ends
 FRAME_NS = round(1e9 / FRAME_RATE)  # the predicted frames' spacing
 FOLLOWED_RGB, OTHERS_RGB = (0.1, 0.5, 1.0), (0.6, 0.6, 0.6)
 MARKER_LIFETIME_NS = 500_000_000
@@ -201,10 +202,6 @@ class Bridge:
     def header(self, ns: int, frame: str) -> Any:
         return self.Header(stamp=self.time(ns), frame_id=frame)
 
-    def point(self, p: npt.ArrayLike) -> Any:
-        x, y, z = np.asarray(p, dtype=np.float64).tolist()
-        return self.Point(x=x, y=y, z=z)
-
     def pose(self, x: float, y: float, z: float, theta: float = 0.0) -> Any:
         """A pose at x, y, z facing `theta` about z."""
         q = self.Quaternion(x=0.0, y=0.0, z=math.sin(theta / 2), w=math.cos(theta / 2))
@@ -242,7 +239,7 @@ class Bridge:
                 m.scale.x = 0.02
                 m.color = self.ColorRGBA(r=r, g=g, b=b, a=1.0 - 0.2 * i)
                 m.lifetime = self.duration(MARKER_LIFETIME_NS)
-                m.points = [self.point(frames[k, j]) for bone in BONES for j in bone]
+                m.points = [self.Point(x=x, y=y, z=z) for x, y, z in frames[k, BONE_ENDS].tolist()]
                 markers.markers.append(m)
         return markers
 
