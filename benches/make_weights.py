@@ -15,6 +15,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from training.export import check_digest  # noqa: E402
 from training.make_fixtures import write  # noqa: E402
 from training.model import PAPER, SMALL  # noqa: E402
 
@@ -26,7 +27,10 @@ def bench_dir() -> Path:
 def ensure(directory: Path) -> Path:
     directory.mkdir(parents=True, exist_ok=True)
     for cfg, seed in ((SMALL, 100), (PAPER, 101)):
-        if not (directory / f"{cfg.name}.safetensors").exists():
+        path = directory / f"{cfg.name}.safetensors"
+        try:
+            check_digest(path)  # a file from before digests (or changed since) is written again
+        except (OSError, ValueError):
             write(cfg, seed, directory, cfg.name)
     return directory
 

@@ -45,40 +45,23 @@ pub struct Config {
     /// Training only: inference runs in eval mode, where dropout is the identity.
     pub dropout: f64,
     pub shared_attention: SharedAttention,
-    /// The trajectory branch also reads the hip's velocity and acceleration as graph nodes
-    /// (`model::hip_nodes`). Absent in older files: off.
-    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
-    pub hip_derivatives: bool,
     pub end_attention: bool,
     pub norm: Norm,
     pub canonical_frame: bool,
-    /// Retarget every person to the training bodies' mean bone lengths before the network and
-    /// restore theirs after (`frame::bone_factors`). Absent in older files: off.
-    #[serde(default)]
-    pub canonical_bones: bool,
-    /// The pose is a residual over its velocity damped by this per frame (0: over the held last
-    /// pose, the paper's parameterisation; 1: constant velocity). Absent in older files: 0.
-    #[serde(default)]
-    pub pose_prior_decay: f64,
-    /// The same for the hip's ground-plane velocity (0: the hip held still).
+    /// The hip is a residual over its ground-plane velocity damped by this per frame (0: over
+    /// the hip held still, the paper's parameterisation; 1: constant velocity).
     #[serde(default)]
     pub traj_prior_decay: f64,
-    /// The hip prior's velocity is a least-squares slope over this many last observed frames.
+    /// The hip's velocity (the prior's, the gains' `hip_prior`) is a least-squares slope over
+    /// this many last observed frames of the network's, `2..=n_in`.
     #[serde(default = "default_prior_frames")]
     pub prior_frames: usize,
-    /// The same for the pose prior.
-    #[serde(default = "default_prior_frames")]
-    pub pose_prior_frames: usize,
     /// The network's residual grows linearly to full over this many output frames (0: off).
     #[serde(default)]
     pub residual_ramp: usize,
-    /// The pose residual is further scaled by this (<= 1; calibrated after training on
-    /// validation data, `training/calibrate.py`). Absent in older files: 1.
-    #[serde(default = "one")]
-    pub pose_residual_scale: f64,
     /// Per-output-frame weights of the prediction's terms, fitted on validation data after
-    /// training (`training/calibrate.py`); they replace the ramp, the prior gains and
-    /// `pose_residual_scale`. Absent in older and uncalibrated files.
+    /// training (`training/calibrate.py`); they replace the ramp and the prior's gains. Absent
+    /// in uncalibrated files.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub gains: Option<Gains>,
     /// Observed frames a prediction reads, `n_in..=MAX_IN_FRAMES`: the network and every term
@@ -99,7 +82,7 @@ pub struct Config {
 ///         [+ hip_vertical_k v_vertical] [+ hip_history_k v_history]
 /// ```
 ///
-/// `v_pose` / `v_hip`: the least-squares velocities over `pose_prior_frames` / `prior_frames`
+/// `v_pose` / `v_hip`: the least-squares velocities over [`POSE_PRIOR_FRAMES`] / `prior_frames`
 /// observed frames; `v_last`: the hip's over the last observed interval (ground plane for both);
 /// `v_vertical`: that interval's vertical part (an optional row); `v_history`: the hip's
 /// ground-plane least-squares velocity over every frame read ([`Config::history`]; optional).
@@ -148,9 +131,9 @@ fn default_prior_frames() -> usize {
     2
 }
 
-fn one() -> f64 {
-    1.0
-}
+/// The pose's least-squares velocity (the gains' `pose_prior` term) is fitted over this many last
+/// observed frames.
+pub const POSE_PRIOR_FRAMES: usize = 2;
 
 /// Upper bounds that keep a hostile config from asking for absurd allocations or work (the
 /// positional tables and the attention over frames depend on `n_in`/`n_out` alone, no tensor
@@ -235,7 +218,7 @@ pub const EPS: Range = Range {
     open_hi: true,
     ..Range::closed(1e-12, 1.0)
 };
-/// Decays and the residual scale.
+/// The prior's decay.
 pub const UNIT: Range = Range::closed(0.0, 1.0);
 pub const DROPOUT: Range = Range {
     open_hi: true,
@@ -324,39 +307,15 @@ impl Config {
             ("pe_beta", self.pe_beta, PE_BETA),
             ("ln_eps", self.ln_eps, EPS),
             ("bn_eps", self.bn_eps, EPS),
-            ("pose_prior_decay", self.pose_prior_decay, UNIT),
             ("traj_prior_decay", self.traj_prior_decay, UNIT),
-            ("pose_residual_scale", self.pose_residual_scale, UNIT),
             ("dropout", self.dropout, DROPOUT),
         ] {
             range.check(name, v)?;
         }
-        // The hip's prior may fit its velocity over every frame read, the pose's over the network's.
-        let priors = [
-            (
-                self.traj_prior_decay,
-                "prior_frames",
-                self.prior_frames,
-                self.history(),
-                "history",
-            ),
-            (
-                self.pose_prior_decay,
-                "pose_prior_frames",
-                self.pose_prior_frames,
-                self.n_in,
-                "n_in",
-            ),
-        ];
-        for (decay, name, frames, most, of) in priors {
-            if decay > 0.0 && !(2..=most).contains(&frames) {
-                return bad(format!("{name} is {frames}, expected 2..={most} ({of})"));
-            }
-        }
-        if self.hip_derivatives && self.n_in < 3 {
+        if !(2..=self.n_in).contains(&self.prior_frames) {
             return bad(format!(
-                "hip_derivatives needs n_in >= 3 (an acceleration), got {}",
-                self.n_in
+                "prior_frames is {}, expected 2..={} (n_in)",
+                self.prior_frames, self.n_in
             ));
         }
         if self.residual_ramp > self.n_out {
@@ -377,13 +336,6 @@ impl Config {
                 if let Some(g) = row.iter().find(|g| !(g.is_finite() && g.abs() <= MAX_GAIN)) {
                     return bad(format!(
                         "gains.{name} holds {g}, expected finite values within +-{MAX_GAIN}"
-                    ));
-                }
-            }
-            for (_, name, frames, most, of) in priors {
-                if !(2..=most).contains(&frames) {
-                    return bad(format!(
-                        "{name} is {frames}, expected 2..={most} ({of}) with gains"
                     ));
                 }
             }
@@ -420,55 +372,46 @@ mod tests {
     #[test]
     fn model_frame_fields_default_to_the_paper_and_are_checked() {
         let cfg = Config::from_json(SMALL).unwrap();
-        assert!(!cfg.canonical_bones);
-        assert_eq!((cfg.pose_prior_decay, cfg.traj_prior_decay), (0.0, 0.0));
-        assert_eq!(cfg.prior_frames, 2);
+        assert_eq!((cfg.traj_prior_decay, cfg.prior_frames), (0.0, 2));
         let with = SMALL.replace(
             "\"name\"",
-            "\"canonical_bones\": true, \"traj_prior_decay\": 1.0, \"prior_frames\": 5, \"name\"",
+            "\"traj_prior_decay\": 1.0, \"prior_frames\": 5, \"name\"",
         );
         let cfg = Config::from_json(&with).unwrap();
-        assert!(cfg.canonical_bones && cfg.traj_prior_decay == 1.0 && cfg.prior_frames == 5);
+        assert!(cfg.traj_prior_decay == 1.0 && cfg.prior_frames == 5);
         for bad in [
             ("\"traj_prior_decay\": 1.5", "traj_prior_decay"),
-            ("\"pose_prior_decay\": -0.1", "pose_prior_decay"),
             (
-                "\"pose_prior_decay\": 0.5, \"pose_prior_frames\": 6",
-                "pose_prior_frames",
-            ),
-            (
-                "\"traj_prior_decay\": 0.5, \"prior_frames\": 1",
-                "prior_frames",
+                "\"prior_frames\": 1",
+                "prior_frames is 1, expected 2..=5 (n_in)",
             ),
             ("\"residual_ramp\": 21", "residual_ramp"),
             (
-                "\"traj_prior_decay\": 1.0, \"prior_frames\": 6",
-                "prior_frames is 6, expected 2..=5 (history)",
+                "\"traj_prior_decay\": 1.0, \"history\": 10, \"prior_frames\": 6",
+                "prior_frames is 6, expected 2..=5 (n_in)",
+            ),
+            // Options that lost their selection rounds are gone: a file naming one is refused.
+            (
+                "\"canonical_bones\": false",
+                "unknown field `canonical_bones`",
             ),
             (
-                "\"traj_prior_decay\": 1.0, \"history\": 10, \"prior_frames\": 11",
-                "prior_frames is 11, expected 2..=10 (history)",
+                "\"hip_derivatives\": true",
+                "unknown field `hip_derivatives`",
             ),
             (
-                "\"pose_prior_decay\": 0.5, \"history\": 10, \"pose_prior_frames\": 6",
-                "pose_prior_frames is 6, expected 2..=5 (n_in)",
+                "\"pose_residual_scale\": 1.0",
+                "unknown field `pose_residual_scale`",
+            ),
+            (
+                "\"pose_prior_decay\": 0.0",
+                "unknown field `pose_prior_decay`",
             ),
         ] {
             let text = SMALL.replace("\"name\"", &format!("{}, \"name\"", bad.0));
             let err = Config::from_json(&text).unwrap_err().to_string();
             assert!(err.contains(bad.1), "{err}");
         }
-        // The hip's prior may fit over every frame read.
-        let long = SMALL.replace(
-            "\"name\"",
-            "\"traj_prior_decay\": 1.0, \"history\": 10, \"prior_frames\": 10, \"name\"",
-        );
-        assert_eq!(Config::from_json(&long).unwrap().prior_frames, 10);
-        let derivatives = SMALL.replace("\"name\"", "\"hip_derivatives\": true, \"name\"");
-        assert!(Config::from_json(&derivatives).unwrap().hip_derivatives);
-        let two_frames = derivatives.replace("\"n_in\": 5", "\"n_in\": 2");
-        let err = Config::from_json(&two_frames).unwrap_err().to_string();
-        assert!(err.contains("hip_derivatives needs n_in >= 3"), "{err}");
     }
 
     fn gains_json(n: usize, last: &str) -> String {
@@ -604,9 +547,9 @@ mod tests {
             ("bn_eps", "-1e-5", "bn_eps is -1e-5"),
             ("dropout", "1.0", "dropout is 1, expected 0 <= dropout < 1"),
             (
-                "pose_residual_scale",
+                "traj_prior_decay",
                 "1e300",
-                "pose_residual_scale is 1e300, expected 0 <= ",
+                "traj_prior_decay is 1e300, expected 0 <= ",
             ),
             ("traj_prior_decay", "-0.5", "traj_prior_decay is -0.5"),
         ] {
@@ -624,7 +567,7 @@ mod tests {
             ("ln_eps", "1e-12"),
             ("bn_eps", "0.5"),
             ("dropout", "0.0"),
-            ("pose_residual_scale", "1.0"),
+            ("traj_prior_decay", "1.0"),
         ] {
             let cfg = Config::from_json(&with(field, value));
             assert!(cfg.is_ok(), "{field} = {value}: {cfg:?}");

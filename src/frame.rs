@@ -1,8 +1,7 @@
 //! World frame <-> normalised model frame, in f64, step for step as `training/frame.py` (the
 //! specification): the same operations in the same order, so results agree to the last bit or
-//! nearly so. That file says what each step is for: the canonical frame, the canonical bones
-//! (`bone_factors`, `scale_pose`) and the velocity priors the network's output is a residual over
-//! (`slope`, `prior_gain`).
+//! nearly so. That file says what each step is for: the canonical frame and the velocity prior the
+//! network's output is a residual over (`slope`, `prior_gain`).
 //!
 //! Joint arrays are row-major `[frame][joint][xyz]`, 17 joints, z up, metres.
 
@@ -11,18 +10,12 @@ use serde::Deserialize;
 use crate::Error;
 
 pub use crate::skeleton::N_JOINTS;
-use crate::skeleton::{LEFT_HIP as LHIP, PARENTS, RIGHT_HIP as RHIP};
+use crate::skeleton::{LEFT_HIP as LHIP, RIGHT_HIP as RHIP};
 pub const N_POSE: usize = (N_JOINTS - 1) * 3;
-/// The pose's bones: one per joint but the hip.
-pub const N_BONES: usize = N_JOINTS - 1;
 /// Bounds of the statistics (model-frame metres): |mean| <= STATS_MAX, STATS_MIN_SCALE <= std
-/// (and bone length) <= STATS_MAX. A file beyond them is corrupt.
+/// <= STATS_MAX. A file beyond them is corrupt.
 pub const STATS_MAX: f64 = 100.0;
 pub const STATS_MIN_SCALE: f64 = 1e-6;
-/// A bone shorter than this (m) has no length to rescale: its factor is 1.
-const MIN_BONE: f64 = 1e-6;
-/// Bone factors are clipped to this range (a person 3x the training bodies is broken input).
-const BONE_FACTOR_RANGE: (f64, f64) = (1.0 / 3.0, 3.0);
 /// A heading vector shorter than this (metres, summed over the observed frames) means the hips
 /// give no direction: the rotation is the identity.
 pub const MIN_HEADING: f64 = 1e-9;
@@ -35,9 +28,6 @@ pub struct Stats {
     pub pose_std: Vec<f64>,
     pub traj_mean: Vec<f64>,
     pub traj_std: Vec<f64>,
-    /// The training bodies' mean bone lengths (joints 1..17), for canonical bones.
-    #[serde(default)]
-    pub bone_lengths: Option<Vec<f64>>,
 }
 
 impl Stats {
@@ -49,15 +39,8 @@ impl Stats {
             ("pose_std", &stats.pose_std, N_POSE, true),
             ("traj_mean", &stats.traj_mean, 3, false),
             ("traj_std", &stats.traj_std, 3, true),
-        ]
-        .into_iter()
-        .chain(
-            stats
-                .bone_lengths
-                .as_ref()
-                .map(|b| ("bone_lengths", b, N_BONES, true)),
-        ) {
-            // Model-frame metres: means within a room, spreads and bones between 1 um and 100 m.
+        ] {
+            // Model-frame metres: means within a room, spreads between 1 um and 100 m.
             let (lo, hi) = if positive {
                 (STATS_MIN_SCALE, STATS_MAX)
             } else {
@@ -88,55 +71,6 @@ impl Stats {
             pose_std: vec![1.0; N_POSE],
             traj_mean: vec![0.0; 3],
             traj_std: vec![1.0; 3],
-            bone_lengths: None,
-        }
-    }
-}
-
-/// Factors that give the person of an observed model-frame pose (`frames * 48`) the `canonical`
-/// bone lengths: canonical over the person's mean length over the frames, clipped to
-/// [`BONE_FACTOR_RANGE`]; 1 for a bone shorter than [`MIN_BONE`].
-pub fn bone_factors(pose: &[f64], canonical: &[f64]) -> [f64; N_BONES] {
-    let frames = pose.len() / N_POSE;
-    let mut sum = [0.0f64; N_BONES];
-    for row in pose.chunks_exact(N_POSE) {
-        for (j, s) in sum.iter_mut().enumerate() {
-            let p = PARENTS[j + 1];
-            let mut d2 = 0.0;
-            for k in 0..3 {
-                let parent = if p == 0 { 0.0 } else { row[(p - 1) * 3 + k] };
-                let d = row[j * 3 + k] - parent;
-                d2 += d * d;
-            }
-            *s += d2.sqrt();
-        }
-    }
-    let mut out = [1.0f64; N_BONES];
-    for ((o, s), c) in out.iter_mut().zip(sum).zip(canonical) {
-        let length = s / frames.max(1) as f64;
-        if length >= MIN_BONE {
-            *o = (c / length).clamp(BONE_FACTOR_RANGE.0, BONE_FACTOR_RANGE.1);
-        }
-    }
-    out
-}
-
-/// Every bone of model-frame poses (`frames * 48`) times `factors` (or 1 / factors with
-/// `invert`), rebuilt outward from the hip, in place.
-pub fn scale_pose(pose: &mut [f64], factors: &[f64; N_BONES], invert: bool) {
-    let f = factors.map(|f| if invert { 1.0 / f } else { f });
-    for row in pose.chunks_exact_mut(N_POSE) {
-        let old: [f64; N_POSE] = row.try_into().unwrap_or([0.0; N_POSE]);
-        for j in 0..N_BONES {
-            let p = PARENTS[j + 1];
-            for k in 0..3 {
-                let (old_parent, new_parent) = if p == 0 {
-                    (0.0, 0.0)
-                } else {
-                    (old[(p - 1) * 3 + k], row[(p - 1) * 3 + k])
-                };
-                row[j * 3 + k] = new_parent + f[j] * (old[j * 3 + k] - old_parent);
-            }
         }
     }
 }
@@ -341,7 +275,6 @@ mod tests {
                 pose_std: (0..48).map(|i| 0.1 + i as f64 * 0.01).collect(),
                 traj_mean: vec![0.1, -0.2, 0.3],
                 traj_std: vec![0.5, 0.4, 0.3],
-                bone_lengths: None,
             };
             normalise(&mut pose, &stats.pose_mean, &stats.pose_std);
             normalise(&mut traj, &stats.traj_mean, &stats.traj_std);
@@ -400,32 +333,6 @@ mod tests {
     }
 
     #[test]
-    fn canonical_bones_round_trip_and_give_the_canonical_lengths() {
-        let h = history(11, 5);
-        let (_, pose, _) = in_model_frame(&h, true);
-        let canonical: Vec<f64> = (0..N_BONES).map(|j| 0.1 + 0.02 * j as f64).collect();
-        let factors = bone_factors(&pose, &canonical);
-        let mut scaled = pose.clone();
-        scale_pose(&mut scaled, &factors, false);
-        // A second measurement finds the canonical lengths wherever the factor was not clipped.
-        let again = bone_factors(&scaled, &canonical);
-        for (j, (&a, &b)) in again.iter().zip(&factors).enumerate() {
-            if b > BONE_FACTOR_RANGE.0 && b < BONE_FACTOR_RANGE.1 {
-                assert!((a - 1.0).abs() < 1e-12, "bone {j}: {a}");
-            }
-        }
-        scale_pose(&mut scaled, &factors, true);
-        for (a, b) in pose.iter().zip(&scaled) {
-            assert!((a - b).abs() < 1e-12, "{a} vs {b}");
-        }
-        // A person whose bones have no length keeps them (factor 1).
-        assert_eq!(
-            bone_factors(&vec![0.0; 5 * N_POSE], &canonical),
-            [1.0; N_BONES]
-        );
-    }
-
-    #[test]
     fn slope_and_gain() {
         // Rows of 2 values moving at (0.5, -2) per frame plus an offset: the slope is exact.
         let values: Vec<f64> = (0..5)
@@ -475,16 +382,12 @@ mod tests {
             assert!(err.contains(name), "{err}");
         }
         assert!(Stats::from_json("{}").is_err());
+        // Canonical bones lost their selection round: statistics naming bone lengths are refused.
         let mut bones = ok.clone();
         bones["bone_lengths"] = serde_json::json!(vec![0.2; 16]);
-        assert_eq!(
-            Stats::from_json(&bones.to_string()).unwrap().bone_lengths,
-            Some(vec![0.2; 16])
-        );
-        bones["bone_lengths"][3] = serde_json::json!(-0.1);
         assert!(Stats::from_json(&bones.to_string())
             .unwrap_err()
             .to_string()
-            .contains("bone_lengths[3]"));
+            .contains("unknown field `bone_lengths`"));
     }
 }

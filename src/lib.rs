@@ -41,7 +41,7 @@ pub use frame::Stats;
 pub use kernels::Precision;
 
 use config::Gains;
-use frame::{Frame, N_BONES, N_JOINTS, N_POSE};
+use frame::{Frame, N_JOINTS, N_POSE};
 use model::Network;
 use weights::WeightsFile;
 
@@ -61,8 +61,9 @@ pub struct Model {
     precision: Precision,
 }
 
-/// The config's calibrated gains, else those its decays, ramp and scale give. An empty row: the
-/// residuals at weight 1 everywhere; no prior, no last-interval velocity.
+/// The config's calibrated gains, else those its ramp and prior give (`recipe_gains` in
+/// `training/frame.py`). An empty row: the residuals at weight 1 everywhere; no prior, no
+/// last-interval velocity.
 fn frame_gains(cfg: &Config) -> Gains {
     if let Some(g) = &cfg.gains {
         return g.clone();
@@ -74,29 +75,17 @@ fn frame_gains(cfg: &Config) -> Gains {
             Vec::new()
         }
     };
-    let ramp = |scale: f64| -> Vec<f64> {
-        if cfg.residual_ramp == 0 && scale == 1.0 {
-            return Vec::new();
-        }
+    let ramp: Vec<f64> = if cfg.residual_ramp == 0 {
+        Vec::new()
+    } else {
         (0..cfg.n_out)
-            .map(|k| {
-                let r = if cfg.residual_ramp == 0 {
-                    1.0
-                } else {
-                    ((k + 1) as f64 / cfg.residual_ramp as f64).min(1.0)
-                };
-                scale * r
-            })
+            .map(|k| ((k + 1) as f64 / cfg.residual_ramp as f64).min(1.0))
             .collect()
     };
     Gains {
-        pose_residual: ramp(cfg.pose_residual_scale),
-        // The calibrated scale shrinks the pose's prior with its residual (training/frame.py).
-        pose_prior: prior(cfg.pose_prior_decay)
-            .into_iter()
-            .map(|g| cfg.pose_residual_scale * g)
-            .collect(),
-        hip_residual: ramp(1.0),
+        pose_residual: ramp.clone(),
+        pose_prior: Vec::new(),
+        hip_residual: ramp,
         hip_prior: prior(cfg.traj_prior_decay),
         hip_last: Vec::new(),
         hip_vertical: None,
@@ -252,15 +241,9 @@ impl Model {
                 precision: precision.name(),
                 value: x,
             })??;
-        let cfg = &file.config;
-        if cfg.canonical_bones && file.stats.bone_lengths.is_none() {
-            return Err(Error::Stats(
-                "canonical_bones needs bone_lengths in the stats".to_string(),
-            ));
-        }
         Ok(Model {
             precision,
-            gains: frame_gains(cfg),
+            gains: frame_gains(&file.config),
             config: file.config,
             metadata: file.metadata,
             stats: file.stats,
@@ -510,10 +493,8 @@ impl Model {
         pose32.resize(b * n_in * N_POSE, 0.0);
         traj32.resize(b * n_in * 3, 0.0);
         hips.resize(read * 3, 0.0);
-        // The hip of every frame read: for the `hip_history` row, and for a hip prior fitted over
-        // more frames than the network sees.
-        let long_prior = !self.gains.hip_prior.is_empty() && self.config.prior_frames > n_in;
-        let need_hips = self.gains.hip_history.is_some() || long_prior;
+        // The hip of every frame read: for the `hip_history` row.
+        let need_hips = self.gains.hip_history.is_some();
         for ((h, p32), t32) in history
             .chunks_exact(sample_in)
             .zip(pose32.chunks_exact_mut(n_in * N_POSE))
@@ -525,7 +506,6 @@ impl Model {
             frame.to_model(h, pose, traj);
             let mut prep = Prepared {
                 frame,
-                factors: None,
                 pose_v: [0.0; N_POSE],
                 traj_v: [0.0; 3],
                 last_v: [0.0; 3],
@@ -540,19 +520,13 @@ impl Model {
                 frame::slope(hips, read, &mut prep.history_v);
                 prep.history_v[2] = 0.0;
             }
-            if let (true, Some(lengths)) = (self.config.canonical_bones, &s.bone_lengths) {
-                let f = frame::bone_factors(pose, lengths);
-                frame::scale_pose(pose, &f, false);
-                prep.factors = Some(f);
-            }
             prep.last_pose
                 .copy_from_slice(&pose[(n_in - 1) * N_POSE..n_in * N_POSE]);
             if !self.gains.pose_prior.is_empty() {
-                frame::slope(pose, self.config.pose_prior_frames, &mut prep.pose_v);
+                frame::slope(pose, config::POSE_PRIOR_FRAMES, &mut prep.pose_v);
             }
             if !self.gains.hip_prior.is_empty() {
-                let hip = if long_prior { &hips[..] } else { &traj[..] };
-                frame::slope(hip, self.config.prior_frames, &mut prep.traj_v);
+                frame::slope(traj, self.config.prior_frames, &mut prep.traj_v);
                 prep.traj_v[2] = 0.0; // the ground plane only (training/frame.py)
             }
             if !self.gains.hip_last.is_empty() || self.gains.hip_vertical.is_some() {
@@ -608,9 +582,6 @@ impl Model {
             if let Some(g) = &self.gains.hip_history {
                 add_velocity(traj, g, &prep.history_v);
             }
-            if let Some(f) = &prep.factors {
-                frame::scale_pose(pose, f, true);
-            }
             prep.frame.to_world(pose, traj, o);
         }
     }
@@ -620,11 +591,10 @@ impl Model {
 /// enough that the activations stay in cache.
 const CHUNK: usize = 16;
 
-/// One sample's way back from the model frame: its frame, bone factors and prior velocities.
+/// One sample's way back from the model frame: its frame and prior velocities.
 #[derive(Debug, Clone, Copy)]
 struct Prepared {
     frame: Frame,
-    factors: Option<[f64; N_BONES]>,
     pose_v: [f64; N_POSE],
     traj_v: [f64; 3],
     /// The hip's ground velocity over the last observed interval (calibrated gains only).
@@ -633,7 +603,7 @@ struct Prepared {
     vertical_v: [f64; 3],
     /// The hip's ground velocity over every frame read (gains with a `hip_history` row only).
     history_v: [f64; 3],
-    /// The last observed pose, model frame (bones scaled): the base of the residual ramp.
+    /// The last observed pose, model frame: the base of the residual ramp.
     last_pose: [f64; N_POSE],
 }
 

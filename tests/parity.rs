@@ -8,7 +8,7 @@ use safetensors::tensor::TensorView;
 use safetensors::{Dtype, SafeTensors};
 use stpotr::{Error, InputError, Model};
 
-const VARIANTS: [&str; 8] = [
+const VARIANTS: [&str; 9] = [
     "full",
     "no_shared_attention",
     "traj_to_pose",
@@ -17,6 +17,7 @@ const VARIANTS: [&str; 8] = [
     "no_canonical_frame",
     "frame_priors",
     "frame_gains",
+    "shipped",
 ];
 const TOLERANCE: f64 = 1e-4;
 const SAMPLE_IN: usize = 5 * 17 * 3;
@@ -61,7 +62,8 @@ fn matches_pytorch_reference() {
     for name in VARIANTS {
         let model = Model::load(fixture(&format!("{name}.safetensors"))).unwrap();
         let (history, expected) = io(&fixture(&format!("{name}.io.safetensors")));
-        let batch = history.len() / SAMPLE_IN;
+        // The frames each model reads: 5, or 10 for the shipped combination.
+        let batch = history.len() / (model.n_in() * 17 * 3);
         assert_eq!(batch, 3);
         let out = model.predict(&history, batch, 1).unwrap();
         let err = max_error(&out, &expected);

@@ -19,7 +19,7 @@ from training.reference import random_history, random_model, random_stats
 def test_models_of_different_history_are_scored_on_the_same_steps(random_small: Path, tmp_path: Path) -> None:
     gains = dataclasses.replace(GAINS, hip_history=(0.5,) * 20)
     cfg = SMALL.replace(**{**FRAME_GAINS, "history": 10, "gains": gains})
-    ten = export.save(random_model(cfg, 3), random_stats(3, bones=True), tmp_path / "ten.safetensors")
+    ten = export.save(random_model(cfg, 3), random_stats(3), tmp_path / "ten.safetensors")
     five = stpotr.Predictor.load(random_small)
     aligned = follow_validation.Aligned(five, 10)
     x = random_history(2, 9, 10)

@@ -67,8 +67,8 @@ def test_no_test_recording_reaches_training_or_validation(fake_recordings: None,
     assert set(data.test_names) <= held
     # Statistics come from the training windows alone: recomputing them from those windows only
     # gives the same numbers, whatever the test data.
-    stats = compute_stats(data.train_x, data.train_y, FrameConfig(canonical_bones=True))
-    assert stats.bone_lengths is not None and np.isfinite(stats.pose_std).all()
+    stats = compute_stats(data.train_x, data.train_y, FrameConfig())
+    assert np.isfinite(stats.pose_std).all()
 
 
 def test_lafan1_never_trains_the_shipped_protocols(fake_recordings: None) -> None:
@@ -86,31 +86,6 @@ def test_selection_validation_has_new_bodies_and_steady_walks(fake_recordings: N
         assert sources(groups[name][0]) and sources(groups[name][0]) <= set(dataset.NEW_BODIES)
     # The score's groups are those with enough windows to choose by.
     assert validation.MIN_SCORED_WINDOWS >= 100
-
-
-def test_calibration_picks_the_scale_by_the_score_it_was_trained_with(
-    fake_recordings: None, tmp_path: Path
-) -> None:
-    from safetensors import safe_open
-
-    from tests.test_training import run
-    from training import calibrate, export
-
-    raw = run(tmp_path, "raw", "--score", "anchored")
-    out = tmp_path / "cal.safetensors"
-    assert calibrate.main([str(raw), "--out", str(out)]) == 0
-    with safe_open(str(out), framework="np") as f:
-        info = json.loads((f.metadata() or {})["training"])
-    cal = info["calibration"]
-    assert info["score"] == "anchored" and cal["validation"] == "selection"
-    i = list(cal["grid"]).index(cal["pose_residual_scale"])
-    assert cal["scores"][i] == min(cal["scores"]) == info["val_score"]
-    assert info["val_score"] == pytest.approx(validation.combine(info["val_parts"], "anchored"), rel=1e-12)
-    # The stored score is the calibrated model's own (the blend of the two ends is exact to rounding).
-    model, stats, _ = export.load(out)
-    groups = validation.val_groups(dataset.load("selection"))
-    again, _ = validation.validate(model, stats, groups, "cpu", "anchored")
-    assert again == pytest.approx(info["val_score"], rel=1e-5)
 
 
 def test_gain_calibration_scores_cross_fitted_and_the_core_predicts_the_same(
@@ -219,7 +194,7 @@ def test_the_vertical_gains_row_carries_the_last_intervals_vertical_velocity(ver
     history[:, :, :, 2] += 0.03 * np.arange(history.shape[1])[None, :, None]  # the hip rises
     k1, zero = tuple(np.arange(1.0, n + 1)), (0.0,) * n
     gains = frame.Gains(zero, zero, zero, zero, k1, k1 if vertical else None)
-    cfg = SMALL.replace(gains=gains, prior_frames=2, pose_prior_frames=2)
+    cfg = SMALL.replace(gains=gains, prior_frames=2)
     stats = random_stats(4)
     prep, px, tx = frame.prepare(history, frame.FrameConfig.of(cfg), stats, n)
     out = frame.finish(np.zeros((3, n, 48)), np.zeros((3, n, 3)), prep, stats)

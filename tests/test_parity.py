@@ -10,14 +10,13 @@ import pytest
 
 import stpotr
 from training import export, frame
-from training.make_fixtures import FRAME_GAINS, FRAME_PRIORS, GAINS
+from training.make_fixtures import FRAME_GAINS, FRAME_PRIORS, GAINS, SHIPPED
 from training.model import ABLATIONS, CONFIGS
 from training.reference import predict_world, random_history, random_model, random_stats
 
-# The model frame's options: the canonical frame off; canonical bones with both velocity priors;
-# the same with calibrated per-frame gains, with their optional vertical row, and reading 10
-# frames with the hip's velocity over all of them (`hip_history`), or with the hip's prior over
-# more of them than the network sees; the trajectory branch reading the hip's derivatives.
+# The model frame's options: the canonical frame off; the hip's prior and the residual ramp; the
+# same with calibrated per-frame gains, with their optional vertical row, and reading 10 frames
+# with the hip's velocity over all of them (`hip_history`); the shipped combination.
 FRAME_CASES: dict[str, dict[str, object]] = {
     "canonical_off": {"canonical_frame": False},
     "frame_priors": FRAME_PRIORS,
@@ -35,10 +34,7 @@ FRAME_CASES: dict[str, dict[str, object]] = {
             hip_history=tuple(0.5 + 0.1 * np.arange(20.0)),
         ),
     },
-    # The hip's prior fitted over more frames than the network sees: without gains and with them.
-    "long_prior": {**FRAME_PRIORS, "history": 10, "prior_frames": 8},
-    "long_prior_gains": {**FRAME_GAINS, "history": 10, "prior_frames": 10},
-    "hip_derivatives": {"hip_derivatives": True},
+    "shipped": SHIPPED,
 }
 CASES = [(c, a) for c in ("small", "paper") for a in ABLATIONS] + [("small", k) for k in FRAME_CASES]
 
@@ -48,7 +44,7 @@ def test_rust_matches_pytorch(tmp_path: Path, config: str, ablation: str) -> Non
     changes = FRAME_CASES.get(ablation) or ABLATIONS[ablation]
     cfg = CONFIGS[config].replace(**changes)
     seed = len(ablation) + 7 * len(config)
-    model, stats = random_model(cfg, seed), random_stats(seed, bones=cfg.canonical_bones)
+    model, stats = random_model(cfg, seed), random_stats(seed)
     path = export.save(model, stats, tmp_path / "m.safetensors")
     history = random_history(4, seed, frame.frames_read(cfg))
     expected = predict_world(model, stats, history)
@@ -75,30 +71,19 @@ def test_infer_is_the_last_decoder_layer(ablation: str) -> None:
     assert torch.equal(pose_last, full_pose[-1]) and torch.equal(traj_last, full_traj[-1])
 
 
-def test_a_long_hip_prior_reads_the_frames_before_the_networks(tmp_path: Path) -> None:
-    """`prior_frames` beyond `n_in`: the hip's prior (and nothing else) sees the earlier frames."""
-    cfg = CONFIGS["small"].replace(**FRAME_CASES["long_prior"])
-    model, stats = random_model(cfg, 12), random_stats(12, bones=True)
-    history = random_history(3, 12, 10)
-    earlier = history.copy()
-    earlier[:, :3, :, :2] -= 0.2  # the same last 7 frames, a faster walk before them
-    for frames, moves in ((8, True), (5, False)):
-        m = type(model)(cfg.replace(prior_frames=frames))
-        m.load_state_dict(model.state_dict())
-        p = stpotr.Predictor.load(export.save(m, stats, tmp_path / f"p{frames}.safetensors"))
-        base, moved = (p.predict(h).joints for h in (history, earlier))
-        assert (np.abs(moved - base).max() > 1e-2) == moves, frames
-    with pytest.raises(ValueError, match=r"prior_frames must be in 2\.\.10"):
-        cfg.replace(prior_frames=11)
-    with pytest.raises(ValueError, match=r"pose_prior_frames must be in 2\.\.5"):
-        cfg.replace(pose_prior_frames=6)
+def test_the_hip_prior_reads_only_the_networks_frames() -> None:
+    """`prior_frames` is at most `n_in`: a prior over more frames than the network sees lost its
+    selection round and is gone."""
+    cfg = CONFIGS["small"].replace(**FRAME_PRIORS)
+    with pytest.raises(ValueError, match=r"prior_frames must be in 2\.\.5"):
+        cfg.replace(history=10, prior_frames=6)
 
 
 def test_frames_before_the_networks_reach_only_the_history_term(tmp_path: Path) -> None:
     """A model reading 10 frames whose network sees 5: the first 5 frames move the prediction
     through the gains' `hip_history` row alone, in the Rust core as in the reference."""
     cfg = CONFIGS["small"].replace(**FRAME_CASES["history_gains"])
-    model, stats = random_model(cfg, 11), random_stats(11, bones=True)
+    model, stats = random_model(cfg, 11), random_stats(11)
     path = export.save(model, stats, tmp_path / "m.safetensors")
     predictor = stpotr.Predictor.load(path)
     assert predictor.n_in == 10

@@ -131,14 +131,10 @@ def test_config_round_trips_through_rust(random_small: Path) -> None:
     predictor = stpotr.Predictor.load(random_small)
     from training.model import OPTIONAL_FIELDS
 
-    # Uncalibrated: every field but `gains` and an unset `hip_derivatives`, which such files leave
-    # out (their schema predates them).
+    # Uncalibrated: every field but `gains` and an unset `history`, which such files leave out.
     fields = {k: v for k, v in dataclasses.asdict(SMALL).items() if k not in OPTIONAL_FIELDS}
     assert json.loads(predictor.metadata["config"]) == fields
     assert json.loads(predictor._model.config_json) == fields
-    derivatives = SMALL.replace(hip_derivatives=True)
-    assert json.loads(derivatives.to_json())["hip_derivatives"] is True
-    assert type(derivatives).from_json(derivatives.to_json()) == derivatives
     for config in CONFIGS.values():
         for changes in ABLATIONS.values():
             cfg = config.replace(**changes)

@@ -32,14 +32,10 @@ train() { # train OUT ARGS...: skipped when OUT exists
 S="--data selection --config small --steps 4000 --speeds 0.6,0.8,1.0,1.25 --bone-scale 0.15 --turn 0.5 --threads 1"
 TRAJ="traj_prior_decay=1.0 prior_frames=5"
 RAMP="residual_ramp=5"
-POSE="pose_prior_decay=0.8 pose_prior_frames=2"
 mkdir -p runs/sel runs/sel1
 train runs/sel/F_current.safetensors $S
-train runs/sel/A_full.safetensors $S --walks 30 --swap 0.5 --set canonical_bones=true $TRAJ
-train runs/sel1/R1_full.safetensors $S --walks 30 --swap 0.5 --set canonical_bones=true $TRAJ $POSE $RAMP
-train runs/sel1/R2_no_bones.safetensors $S --walks 30 --swap 0.5 --set $TRAJ $POSE $RAMP
-train runs/sel1/R3_hip_only_traj.safetensors $S --walks 30 --swap 0.5 --ablation no_shared_attention \
-  --set $TRAJ $POSE $RAMP
+# A, R1, R2 and R3 used canonical bones or the pose's damped prior, options deleted after this
+# round (their rows stay in docs/results/selection.md; their commands ran at commit e35e7f8).
 train runs/sel1/R4_no_pose_prior.safetensors $S --walks 30 --swap 0.5 --set $TRAJ $RAMP
 train runs/sel1/R5_no_swap.safetensors $S --walks 30 --set $TRAJ $RAMP
 train runs/sel1/R6_no_walks.safetensors $S --swap 0.5 --set $TRAJ $RAMP
@@ -114,8 +110,7 @@ seeds runs/sel7/H1_swap08 $S --score anchored --walks 30 --swap 0.8 --ema 0.999 
 # 1g. Round I: G1 with the trajectory branch trained without the pose in half the windows
 # (--pose-path-drop 0.5). Not adopted; the option is gone (its command ran at commit ae4f208).
 # 1h. Round J: G1 with the hip's velocity and acceleration as inputs of the trajectory branch
-# (hip_derivatives=true). Not adopted.
-seeds runs/sel9/J1_hip_derivatives $A --ema 0.999 --set $TRAJ $RAMP hip_derivatives=true
+# (hip_derivatives=true). Not adopted; the option is gone (its command ran at commit e35e7f8).
 # 1i. Round K: G1 with twice the generated walks (K1) and with dropout 0.2 (K2), seed 0 first.
 # Neither passed on seed 0, so neither has a second seed.
 K="$S --score anchored --swap 0.5 --ema 0.999"

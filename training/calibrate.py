@@ -1,16 +1,4 @@
-"""Calibrate a trained model's pose residual on validation data (never on a test set).
-
-    python -m training.calibrate runs/sel/x.safetensors --out runs/sel/x_cal.safetensors
-    python -m training.calibrate runs/bundled/small.safetensors --scale 0.4 --out ...
-
-A network trained on a few bodies is over-confident about a new one: the pose motion it predicts
-(its residual and the prior, what is added to the held last pose, training/frame.py) is worth
-only part of its word. The config field `pose_residual_scale` s shrinks it towards the held pose
-at inference (s = 0: zero velocity's pose); training never sees it. Without `--scale`, s is
-the value in `GRID` that minimises the validation score the model was trained with
-(`validation.combine` over the validation groups of `--data`, default `selection`). The chosen value,
-the curve and the uncalibrated score are stored in the file's `training` metadata, whose
-`val_score` / `val_parts` become the calibrated model's.
+"""Calibrate a trained model's output terms on validation data (never on a test set).
 
     python -m training.calibrate runs/sel/x.safetensors --gains --out runs/sel/x_gains.safetensors
     python -m training.calibrate runs/bundled/raw.safetensors --gains-from runs/sel/x_gains.safetensors ...
@@ -37,32 +25,7 @@ import numpy as np
 import torch
 
 from stpotr import metrics
-from training import export, frame, reference, validation
-
-GRID = tuple(i / 20 for i in range(21))
-
-
-def curve(
-    path: Path, data: str = "selection", score: str = "fde", history: int | None = None
-) -> tuple[list[float], list[dict]]:
-    """For each s of GRID: the validation score of protocol `data` (`validation.combine`, the score the
-    model was trained with) and its parts, on windows of `history` observed frames (the model's n_in)."""
-    model, stats, _ = export.load(path)
-    groups = validation.load_groups(data, history or frame.frames_read(model.cfg))
-    ends = {}
-    for name, g in groups.items():
-        pair = []
-        for s in (0.0, 1.0):
-            pair.append(reference.predict_world(replaced(model, pose_residual_scale=s), stats, g.x))
-        ends[name] = pair
-    scores, parts = [], []
-    for s in GRID:
-        # The pose part is affine in s (the hip does not depend on it): blend the two ends.
-        p = {n: validation.group_ratios(a + s * (b - a), groups[n]) for n, (a, b) in ends.items()}
-        scores.append(validation.combine(p, score))
-        parts.append(p)
-    return scores, parts
-
+from training import export, frame, validation
 
 # The smoothness penalty's grid (`solve`), chosen by the cross-fitted score.
 SMOOTH_GRID = (0.0, 0.1, 1.0, 10.0, 100.0, 1000.0)
@@ -333,9 +296,10 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("weights", type=Path)
     ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--scale", type=float, default=None, help="set s instead of fitting it")
-    ap.add_argument("--data", default="selection", help="the protocol whose validation s is fitted on")
-    ap.add_argument("--gains", action="store_true", help="fit per-frame gains instead of s")
+    ap.add_argument(
+        "--data", default="selection", help="the protocol whose validation the gains are fitted on"
+    )
+    ap.add_argument("--gains", action="store_true", help="fit per-frame gains")
     ap.add_argument("--gains-from", type=Path, default=None, help="copy the gains of this file")
     ap.add_argument("--loss", choices=LOSSES, default="squared", help="what --gains minimises")
     ap.add_argument(
@@ -360,61 +324,43 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     model, stats, meta = export.load(args.weights)
     info = json.loads(meta.get("training", "{}"))
-    if args.gains or args.gains_from:
-        if args.gains_from:
-            source_model, _, source_meta = export.load(args.gains_from)
-            if source_model.cfg.gains is None:
-                raise SystemExit(f"{args.gains_from} has no gains")
-            gains, cal = source_model.cfg.gains, {"gains_from": str(args.gains_from)}
-            frames = source_model.cfg.history
-            source_info = json.loads(source_meta.get("training", "{}"))
-            if "velocity_blend" in source_info:
-                info["velocity_blend"] = source_info["velocity_blend"]
-        else:
-            gains, report, info["velocity_blend"] = fit_gains(
-                args.weights,
-                args.data,
-                info.get("score", "fde"),
-                args.loss,
-                args.vertical,
-                args.history,
-                args.hip_history,
-            )
-            frames = args.hip_history
-            how = "least squares" if args.loss == "squared" else "error norms (reweighted least squares)"
-            cal = {"gains": f"{how} per output frame", "validation": args.data}
-            if args.history:
-                cal["history"] = args.history
-            cal.update({k: report[k] for k in ("fitted_score", "smooth", "smooth_scores", "loss")})
-            cal["uncalibrated"] = {"val_score": info.get("val_score"), "val_parts": info.get("val_parts")}
-            info["val_score"], info["val_parts"] = report["val_score"], report["val_parts"]
-            print(
-                f"gains: cross-fitted score {report['val_score']:.4f}, fitted {report['fitted_score']:.4f}",
-                file=sys.stderr,
-            )
-        info["calibration"] = {**cal, **gains.as_dict()}
-        # A `hip_history` row reads more frames than the network (None: n_in).
-        calibrated = replaced(model, gains=gains, pose_residual_scale=1.0, history=frames)
-        export.save(calibrated, stats, args.out, info)
-        print(f"wrote {args.out}", file=sys.stderr)
-        return 0
-    if args.scale is None:
-        scores, parts = curve(args.weights, args.data, info.get("score", "fde"), args.history)
-        i = int(np.argmin(scores))
-        scale = GRID[i]
-        info["calibration"] = {
-            "pose_residual_scale": scale,
-            "validation": args.data,
-            "grid": GRID,
-            "scores": scores,
-            "uncalibrated": {"val_score": info.get("val_score"), "val_parts": info.get("val_parts")},
-        }
-        info["val_score"], info["val_parts"] = scores[i], parts[i]
-        print(f"pose_residual_scale {scale} (score {scores[i]:.4f}; 1.0: {scores[-1]:.4f})", file=sys.stderr)
+    if not (args.gains or args.gains_from):
+        raise SystemExit("say --gains to fit per-frame gains, or --gains-from FILE to copy them")
+    if args.gains_from:
+        source_model, _, source_meta = export.load(args.gains_from)
+        if source_model.cfg.gains is None:
+            raise SystemExit(f"{args.gains_from} has no gains")
+        gains, cal = source_model.cfg.gains, {"gains_from": str(args.gains_from)}
+        frames = source_model.cfg.history
+        source_info = json.loads(source_meta.get("training", "{}"))
+        if "velocity_blend" in source_info:
+            info["velocity_blend"] = source_info["velocity_blend"]
     else:
-        scale = args.scale
-        info["calibration"] = {"pose_residual_scale": scale, "set_by": "--scale"}
-    export.save(replaced(model, pose_residual_scale=scale), stats, args.out, info)
+        gains, report, info["velocity_blend"] = fit_gains(
+            args.weights,
+            args.data,
+            info.get("score", "fde"),
+            args.loss,
+            args.vertical,
+            args.history,
+            args.hip_history,
+        )
+        frames = args.hip_history
+        how = "least squares" if args.loss == "squared" else "error norms (reweighted least squares)"
+        cal = {"gains": f"{how} per output frame", "validation": args.data}
+        if args.history:
+            cal["history"] = args.history
+        cal.update({k: report[k] for k in ("fitted_score", "smooth", "smooth_scores", "loss")})
+        cal["uncalibrated"] = {"val_score": info.get("val_score"), "val_parts": info.get("val_parts")}
+        info["val_score"], info["val_parts"] = report["val_score"], report["val_parts"]
+        print(
+            f"gains: cross-fitted score {report['val_score']:.4f}, fitted {report['fitted_score']:.4f}",
+            file=sys.stderr,
+        )
+    info["calibration"] = {**cal, **gains.as_dict()}
+    # A `hip_history` row reads more frames than the network (None: n_in).
+    calibrated = replaced(model, gains=gains, history=frames)
+    export.save(calibrated, stats, args.out, info)
     print(f"wrote {args.out}", file=sys.stderr)
     return 0
 

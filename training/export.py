@@ -123,11 +123,38 @@ def sealed(data: bytes) -> bytes:
     return _join(header, body)
 
 
+# Config fields of options deleted after they lost their selection rounds, at the values that
+# left them off: a file that holds one at that value loses it when sealed; any other value is a
+# model the code no longer runs.
+REMOVED = {
+    "canonical_bones": False,
+    "hip_derivatives": False,
+    "pose_prior_decay": 0.0,
+    "pose_prior_frames": 2,
+    "pose_residual_scale": 1.0,
+}
+
+
+def without_removed(data: bytes) -> bytes:
+    """`data` with the config fields of removed options dropped (ValueError if one is in use)."""
+    header, body = _split(data)
+    meta = header.get("__metadata__") or {}
+    if "config" not in meta:
+        return data
+    config = json.loads(meta["config"])
+    for key, off in REMOVED.items():
+        if key in config and config.pop(key) != off:
+            raise ValueError(f"the config uses {key}, an option since removed: this code cannot run it")
+    meta["config"] = json.dumps(config, sort_keys=True)
+    return _join(header, body)
+
+
 def seal(path: str | Path) -> Path:
     """Adds (or renews) the digest of an existing weights file, in place: for files written
-    before digests, and for tests that craft files. Nothing else in the file changes."""
+    before digests, and for tests that craft files. The config fields of removed options, off,
+    are dropped (`REMOVED`); nothing else in the file changes."""
     path = Path(path)
-    path.write_bytes(sealed(path.read_bytes()))
+    path.write_bytes(sealed(without_removed(path.read_bytes())))
     return path
 
 

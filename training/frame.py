@@ -9,32 +9,23 @@ file is the specification. Steps, for a history of M frames and any number of fr
    degrees; cos/sin come from normalising that vector (no trigonometry, so Rust and numpy agree to
    the last bit). If it is shorter than 1e-9 m the rotation is the identity.
 3. trajectory = hip (3 values); pose = the 16 other joints minus the hip of the same frame (48).
-4. With canonical bones on, every bone (PARENTS[j] -> j) is scaled by `bone_factors`: the
-   training bodies' mean length over this person's, measured as the mean over the observed frames
-   (clipped to [1/3, 3]; 1 for a bone shorter than 1e-6 m), rebuilt outward from the hip. The
-   model sees every person with the same proportions; the prediction gets the person's back (the
-   exact inverse).
-5. z-score each with the training-split statistics.
+4. z-score each with the training-split statistics.
 
-The network predicts a residual over a prior (`priors`): the pose over the last observed pose
-moved on by its velocity, the hip over the last hip moved on by its ground-plane velocity, each
-velocity a least-squares slope over the last `pose_prior_frames` / `prior_frames` observed frames
-(the pose's within the network's `n_in`, the hip's within every frame read, `history`),
-damped per frame by `pose_prior_decay` / `traj_prior_decay` (0: held still, the paper's
-parameterisation; 1: constant velocity). With `residual_ramp` R > 0 the network's residual (its
-output minus the last observed frame, in metres) is scaled by min(1, (k + 1) / R) at output frame
-k: the prediction starts where the person is and the network's noise cannot move its first
-frames. `pose_residual_scale` (s <= 1, set after training on validation data by
-training/calibrate.py, never seen by training) shrinks the pose's motion (residual and prior)
-towards the held pose: what a network trained on a few bodies predicts for a new one is worth
-only part of its word. Prior and ramp apply after de-normalising (and before restoring the bone
-lengths); for the pose (the hip: the same with s = 1 and its last position 0):
+The network predicts a residual over a prior (`priors`): the pose over the last observed pose,
+the hip over the last hip moved on by its ground-plane velocity, a least-squares slope over the
+last `prior_frames` observed frames, damped per frame by `traj_prior_decay` (0: held still, the
+paper's parameterisation; 1: constant velocity). With `residual_ramp` R > 0 the network's
+residual (its output minus the last observed frame, in metres) is scaled by min(1, (k + 1) / R)
+at output frame k: the prediction starts where the person is and the network's noise cannot move
+its first frames. Prior and ramp apply after de-normalising; for the pose (the hip: the same with
+its last position 0):
 
-    pred_k = last + s (ramp_k (denormalise(output_k) - last) + prior_k)
+    pred_k = last + ramp_k (denormalise(output_k) - last) + prior_k
 
-`gains` (a `Gains`, also fitted after training by training/calibrate.py) replaces the ramp, the
-prior's gains and s by one fitted number per output frame and term, and adds the hip's velocity
-over the last observed interval (constant velocity's) as a third term of the hip:
+That is what training learns against. At inference every model's output is one formula, the
+gains': one weight per output frame and term (`Gains`, fitted after training by
+training/calibrate.py; without fitted gains, `recipe_gains`, the ramp and the prior's as gains),
+with the hip's velocity over the last observed interval (constant velocity's) as a third term:
 
     pose_k = last + pose_residual_k (denormalise(output_k) - last) + pose_prior_k v_pose
     hip_k = hip_residual_k denormalise(output_k) + hip_prior_k v_hip + hip_last_k v_last
@@ -50,16 +41,17 @@ or two of walking the fit averages the gait's sway away.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from stpotr.skeleton import LHIP, PARENTS, RHIP
+from stpotr.skeleton import LHIP, RHIP
 
 STD_FLOOR = 1e-3  # metres: a dimension that never moves must not blow up the normalisation
-MIN_BONE = 1e-6  # m: a shorter bone has no length to rescale
-BONE_FACTOR_RANGE = (1.0 / 3.0, 3.0)
+# The pose's least-squares velocity (the gains' `pose_prior` term) is fitted over this many last
+# observed frames.
+POSE_PRIOR_FRAMES = 2
 
 
 @dataclass(frozen=True)
@@ -68,17 +60,15 @@ class Stats:
     pose_std: np.ndarray
     traj_mean: np.ndarray  # (3,)
     traj_std: np.ndarray
-    bone_lengths: np.ndarray | None = field(default=None)  # (16,) for joints 1..16: canonical bones
 
     def to_dict(self) -> dict[str, list[float]]:
         keys = ["pose_mean", "pose_std", "traj_mean", "traj_std"]
-        keys += ["bone_lengths"] if self.bone_lengths is not None else []
         return {k: [float(x) for x in getattr(self, k)] for k in keys}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Stats:
-        keys = ("pose_mean", "pose_std", "traj_mean", "traj_std", "bone_lengths")
-        return cls(**{k: np.asarray(d[k], dtype=np.float64) for k in keys if k in d})
+        keys = ("pose_mean", "pose_std", "traj_mean", "traj_std")
+        return cls(**{k: np.asarray(d[k], dtype=np.float64) for k in keys})
 
     @classmethod
     def identity(cls) -> Stats:
@@ -173,14 +163,10 @@ class FrameConfig:
     (the paper's), which both configs take from here."""
 
     canonical_frame: bool = True  # translate to the last observed hip, rotate the heading to +x
-    canonical_bones: bool = False  # every person seen with the training bodies' mean proportions
-    pose_prior_decay: float = 0.0  # pose: residual over its damped velocity (0: the last pose)
     traj_prior_decay: float = 0.0  # hip: residual over its damped ground velocity (0: held still)
     prior_frames: int = 2  # the hip's velocity: a least-squares slope over this many last frames
-    pose_prior_frames: int = 2  # the pose's
     residual_ramp: int = 0  # the network's residual grows to full over this many output frames
-    pose_residual_scale: float = 1.0  # inference only: the pose residual shrunk (training/calibrate.py)
-    gains: Gains | None = None  # inference only: per-frame gains in place of the three above
+    gains: Gains | None = None  # inference only: per-frame gains in place of the ramp and prior
     # Frames a prediction reads (None: n_in); the network sees the last n_in of them, the gains'
     # `hip_history` row all (inference only).
     history: int | None = None
@@ -189,32 +175,6 @@ class FrameConfig:
     @classmethod
     def of(cls, cfg: object) -> FrameConfig:
         return cls(**{k: getattr(cfg, k) for k in cls.__dataclass_fields__ if hasattr(cfg, k)})
-
-
-def bone_lengths(pose: np.ndarray) -> np.ndarray:
-    """Mean bone lengths over the frames of model-frame poses (B, T, 48) -> (B, 16)."""
-    q = pose.reshape(*pose.shape[:2], 16, 3)
-    parent = np.stack([np.zeros_like(q[:, :, 0]) if p == 0 else q[:, :, p - 1] for p in PARENTS[1:]], 2)
-    return np.sqrt(((q - parent) ** 2).sum(-1)).mean(axis=1)
-
-
-def bone_factors(pose_history: np.ndarray, canonical: np.ndarray) -> np.ndarray:
-    """Per-sample factors (B, 16) that give the observed person the canonical bone lengths."""
-    length = bone_lengths(pose_history)
-    ok = length >= MIN_BONE
-    f = np.where(ok, canonical / np.where(ok, length, 1.0), 1.0)
-    return np.clip(f, *BONE_FACTOR_RANGE)
-
-
-def scale_pose(pose: np.ndarray, factors: np.ndarray) -> np.ndarray:
-    """Every bone of model-frame poses (B, T, 48) times `factors` (B, 16), rebuilt from the hip."""
-    q = pose.reshape(*pose.shape[:2], 16, 3)
-    out = np.empty_like(q)
-    for j in range(16):
-        p = PARENTS[j + 1] - 1  # index of the parent in the pose (-1: the hip, at the origin)
-        bone = q[:, :, j] - (q[:, :, p] if p >= 0 else 0.0)
-        out[:, :, j] = (out[:, :, p] if p >= 0 else 0.0) + factors[:, None, j, None] * bone
-    return out.reshape(pose.shape)
 
 
 def prior_gain(decay: float, n_out: int) -> np.ndarray:
@@ -236,21 +196,14 @@ def slope(x: np.ndarray, frames: int) -> np.ndarray:
     return (tau[None, :, None] * centred).sum(axis=1) / float((tau * tau).sum())
 
 
-def priors(
-    pose_hist: np.ndarray, traj_hist: np.ndarray, fc: FrameConfig, n_out: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """What the prior adds to the held last frame: pose (B, N, 48) and hip (B, N, 3), model frame,
-    from the network's poses and the hip of every frame read (`prior_frames` may exceed n_in)."""
-    b = len(pose_hist)
-    dp, dt = np.zeros((b, n_out, pose_hist.shape[-1])), np.zeros((b, n_out, 3))
-    if fc.pose_prior_decay > 0:
-        gain = prior_gain(fc.pose_prior_decay, n_out)[:, None]
-        dp = slope(pose_hist, fc.pose_prior_frames)[:, None, :] * gain
+def prior(traj: np.ndarray, fc: FrameConfig, n_out: int) -> np.ndarray:
+    """What the prior adds to the held last hip (B, N, 3), model frame, from the network's frames."""
+    dt = np.zeros((len(traj), n_out, 3))
     if fc.traj_prior_decay > 0:
-        v = slope(traj_hist, fc.prior_frames)
+        v = slope(traj, fc.prior_frames)
         v[:, 2] = 0.0  # the ground plane only: a gait's vertical bob does not extrapolate
         dt = v[:, None, :] * prior_gain(fc.traj_prior_decay, n_out)[:, None]
-    return dp, dt
+    return dt
 
 
 @dataclass
@@ -259,16 +212,24 @@ class Prepared:
 
     origin: np.ndarray  # (B, 3)
     cs: np.ndarray  # (B, 2)
-    factors: np.ndarray | None  # (B, 16) bone factors, None without canonical bones
-    prior_pose: np.ndarray  # (B, N, 48)
-    prior_traj: np.ndarray  # (B, N, 3)
+    prior_traj: np.ndarray  # (B, N, 3): the training targets' hip prior
     last_pose: np.ndarray  # (B, 1, 48): the last observed pose, model frame (the hip's is 0)
     ramp: np.ndarray | None  # (N,) the residual's scale per output frame; None: 1 everywhere
-    pose_scale: float = 1.0  # the calibrated shrinkage of the pose residual (inference only)
-    gains: Gains | None = None  # per-frame gains (inference only) and the velocities they weigh
+    gains: Gains  # the output's terms: the config's fitted gains, else `recipe_gains`
+    fitted: bool  # whether `gains` were fitted (inference only: no training targets)
     # v_pose, v_hip, v_last (ground plane), v_vertical (the last interval's vertical part) and
-    # v_history (ground plane, over every frame read)
-    velocities: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+    # v_history (ground plane, over every frame read): the velocities the gains weigh
+    velocities: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+def recipe_gains(fc: FrameConfig, n_out: int) -> Gains:
+    """The training recipe's output as gains: the residual scaled by the ramp, the hip's prior
+    velocity damped by `traj_prior_decay`; no other term."""
+    r = ramp(fc.residual_ramp, n_out)
+    r = np.ones(n_out) if r is None else r
+    zero = np.zeros(n_out)
+    hip_prior = prior_gain(fc.traj_prior_decay, n_out) if fc.traj_prior_decay > 0 else zero
+    return Gains(r, zero, r, hip_prior, zero)
 
 
 def ramp(frames: int, n_out: int) -> np.ndarray | None:
@@ -301,52 +262,39 @@ def prepare(
     seen = history if fc.n_in is None else observed(history, fc.n_in)
     origin, cs = transform(seen, fc.canonical_frame)
     pose, traj = to_model(seen, origin, cs)
-    factors = None
-    if fc.canonical_bones:
-        if stats.bone_lengths is None:
-            raise ValueError("canonical bones need the canonical bone_lengths in the stats")
-        factors = bone_factors(pose, stats.bone_lengths)
-        pose = scale_pose(pose, factors)
-    # Every frame's hip (the last n_in of them are `traj`'s, to the bit): the hip's prior may fit
-    # its velocity over more frames than the network sees, the `hip_history` row over all.
+    # Every frame's hip (the last n_in of them are `traj`'s, to the bit): the `hip_history` row
+    # fits its velocity over all of them.
     hips = to_model(history[:, :, :1], origin, cs)[1]
-    dp, dt = priors(pose, hips, fc, n_out)
-    velocities = None
-    if fc.gains is not None:
-        if len(fc.gains) != n_out:
-            raise ValueError(f"gains have {len(fc.gains)} frames, the model predicts {n_out}")
-        v_hip, v_last = slope(hips, fc.prior_frames), slope(traj, 2)
-        v_vertical = np.zeros_like(v_last)
-        v_vertical[:, 2] = v_last[:, 2]
-        for v in (v_hip, v_last):
-            v[:, 2] = 0.0  # the ground plane only, as the prior's
-        v_history = slope(hips, history.shape[1])
-        v_history[:, 2] = 0.0
-        velocities = (slope(pose, fc.pose_prior_frames), v_hip, v_last, v_vertical, v_history)
+    gains = fc.gains if fc.gains is not None else recipe_gains(fc, n_out)
+    if len(gains) != n_out:
+        raise ValueError(f"gains have {len(gains)} frames, the model predicts {n_out}")
+    v_hip, v_last = slope(traj, fc.prior_frames), slope(traj, 2)
+    v_vertical = np.zeros_like(v_last)
+    v_vertical[:, 2] = v_last[:, 2]
+    for v in (v_hip, v_last):
+        v[:, 2] = 0.0  # the ground plane only, as the prior's
+    v_history = slope(hips, history.shape[1])
+    v_history[:, 2] = 0.0
     prep = Prepared(
         origin,
         cs,
-        factors,
-        dp,
-        dt,
+        prior(traj, fc, n_out),
         pose[:, -1:].copy(),
         ramp(fc.residual_ramp, n_out),
-        fc.pose_residual_scale,
-        fc.gains,
-        velocities,
+        gains,
+        fc.gains is not None,
+        (slope(pose, POSE_PRIOR_FRAMES), v_hip, v_last, v_vertical, v_history),
     )
     return prep, *normalise(pose, traj, stats)
 
 
 def targets(future: np.ndarray, prep: Prepared, stats: Stats) -> tuple[np.ndarray, np.ndarray]:
     """World future (B, N, 17, 3) -> the normalised targets of the network (training)."""
-    if prep.gains is not None:
+    if prep.fitted:
         raise ValueError("gains are fitted after training: train without them")
     pose, traj = to_model(future, prep.origin, prep.cs)
-    if prep.factors is not None:
-        pose = scale_pose(pose, prep.factors)
-    pose, traj = pose - prep.prior_pose, traj - prep.prior_traj
-    if prep.ramp is not None:  # the inverse of finish's ramp
+    traj = traj - prep.prior_traj
+    if prep.ramp is not None:  # the inverse of the recipe's ramp
         r = prep.ramp[None, :, None]
         pose = prep.last_pose + (pose - prep.last_pose) / r
         traj = traj / r
@@ -356,24 +304,15 @@ def targets(future: np.ndarray, prep: Prepared, stats: Stats) -> tuple[np.ndarra
 def finish(pose: np.ndarray, traj: np.ndarray, prep: Prepared, stats: Stats) -> np.ndarray:
     """Normalised network output (B, N, 48), (B, N, 3) -> world joints (B, N, 17, 3)."""
     p, t = denormalise(pose, traj, stats)
-    if prep.gains is not None and prep.velocities is not None:
-        g, (v_pose, v_hip, v_last, v_vertical, v_history) = prep.gains, prep.velocities
-        p = prep.last_pose + g.column("pose_residual") * (p - prep.last_pose)
-        p = p + g.column("pose_prior") * v_pose[:, None]
-        t = g.column("hip_residual") * t + g.column("hip_prior") * v_hip[:, None]
-        t = t + g.column("hip_last") * v_last[:, None]
-        if g.hip_vertical is not None:
-            t = t + g.column("hip_vertical") * v_vertical[:, None]
-        if g.hip_history is not None:
-            t = t + g.column("hip_history") * v_history[:, None]
-    else:
-        if prep.ramp is not None or prep.pose_scale != 1.0:
-            r = (np.ones(pose.shape[1]) if prep.ramp is None else prep.ramp)[None, :, None]
-            p = prep.last_pose + (prep.pose_scale * r) * (p - prep.last_pose)
-            t = r * t
-        p, t = p + prep.pose_scale * prep.prior_pose, t + prep.prior_traj
-    if prep.factors is not None:
-        p = scale_pose(p, 1.0 / prep.factors)
+    g, (v_pose, v_hip, v_last, v_vertical, v_history) = prep.gains, prep.velocities
+    p = prep.last_pose + g.column("pose_residual") * (p - prep.last_pose)
+    p = p + g.column("pose_prior") * v_pose[:, None]
+    t = g.column("hip_residual") * t + g.column("hip_prior") * v_hip[:, None]
+    t = t + g.column("hip_last") * v_last[:, None]
+    if g.hip_vertical is not None:
+        t = t + g.column("hip_vertical") * v_vertical[:, None]
+    if g.hip_history is not None:
+        t = t + g.column("hip_history") * v_history[:, None]
     return to_world(p, t, prep.origin, prep.cs)
 
 
@@ -386,21 +325,15 @@ def denormalise(pose: np.ndarray, traj: np.ndarray, stats: Stats) -> tuple[np.nd
 
 
 def compute_stats(x: np.ndarray, y: np.ndarray, fc: FrameConfig | bool) -> Stats:
-    """Statistics of the model-frame windows (observed and future frames) of the training split;
-    with canonical bones, the canonical lengths (the mean person's) and the retargeted poses'."""
+    """Statistics of the model-frame windows (observed and future frames) of the training split."""
     fc = fc if isinstance(fc, FrameConfig) else FrameConfig(canonical_frame=fc)
     x = x if fc.n_in is None else observed(x, fc.n_in)  # the network's frames, as `prepare`'s
     origin, cs = transform(x, fc.canonical_frame)
     pose, traj = to_model(np.concatenate([x, y], axis=1), origin, cs)
-    lengths = None
-    if fc.canonical_bones:
-        lengths = bone_lengths(pose[:, : x.shape[1]]).mean(axis=0)
-        pose = scale_pose(pose, bone_factors(pose[:, : x.shape[1]], lengths))
     pose, traj = pose.reshape(-1, pose.shape[-1]), traj.reshape(-1, 3)
     return Stats(
         pose.mean(0),
         np.maximum(pose.std(0), STD_FLOOR),
         traj.mean(0),
         np.maximum(traj.std(0), STD_FLOOR),
-        lengths,
     )

@@ -1,7 +1,7 @@
 """Write the Rust parity fixtures to tests/fixtures/: tiny random-weight models, one per ablation.
 
 For each variant NAME: `NAME.safetensors` (the weights file, via `training.export.save`) and
-`NAME.io.safetensors` (float64 `history` (3, 5, 17, 3) and the PyTorch reference `output`
+`NAME.io.safetensors` (float64 `history` (3, frames read, 17, 3) and the PyTorch reference `output`
 (3, 20, 17, 3) of `training.reference.predict_world`). Deterministic: rerunning rewrites the same
 files (the weights files' header may list the metadata in another order). `--paper DIR` also
 writes random models of the shipped sizes, `small` and `paper`, with their io files to DIR
@@ -13,13 +13,14 @@ writes random models of the shipped sizes, `small` and `paper`, with their io fi
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 
 import numpy as np
 from safetensors.numpy import save_file
 
 from training.export import save
-from training.frame import Gains
+from training.frame import Gains, frames_read
 from training.model import PAPER, SMALL, Config
 from training.reference import predict_world, random_history, random_model, random_stats
 
@@ -42,20 +43,12 @@ TINY = Config(
 # variant covers the layer loop).
 ONE_LAYER = {"enc_layers": 1, "dec_layers": 1}
 
-# Every model-frame option on at once: canonical bones with both velocity priors, the residual
-# ramp and the pose shrink (the fixture here, the live parity test in tests/test_parity.py).
-FRAME_PRIORS: dict[str, object] = {
-    "canonical_bones": True,
-    "pose_prior_decay": 0.6,
-    "traj_prior_decay": 1.0,
-    "prior_frames": 5,
-    "pose_prior_frames": 3,
-    "residual_ramp": 4,
-    "pose_residual_scale": 0.7,
-}
+# The training recipe's model-frame options: the hip's prior velocity over 5 frames and the
+# residual ramp (the fixture here, the live parity test in tests/test_parity.py).
+FRAME_PRIORS: dict[str, object] = {"traj_prior_decay": 1.0, "prior_frames": 5, "residual_ramp": 4}
 
-# Calibrated per-frame gains (training/calibrate.py) over canonical bones and both priors: smooth,
-# in the fitted gains' ranges, none of them trivial.
+# Calibrated per-frame gains (training/calibrate.py) over the priors: smooth, in the fitted gains'
+# ranges, none of them trivial.
 _K = np.arange(1.0, 21.0)
 GAINS = Gains(
     pose_residual=0.1 + 0.02 * _K,
@@ -66,6 +59,16 @@ GAINS = Gains(
 )
 FRAME_GAINS: dict[str, object] = {**FRAME_PRIORS, "gains": GAINS}
 
+# The shipped combination: the bundled model's frame options and every gains row, reading 10
+# frames of which the network sees 5.
+SHIPPED: dict[str, object] = {
+    "traj_prior_decay": 1.0,
+    "prior_frames": 5,
+    "residual_ramp": 5,
+    "history": 10,
+    "gains": dataclasses.replace(GAINS, hip_vertical=1.2 - 0.05 * _K, hip_history=0.5 + 0.1 * _K),
+}
+
 VARIANTS: dict[str, dict[str, object]] = {
     "full": {},
     "no_shared_attention": {"shared_attention": "none", **ONE_LAYER},
@@ -75,14 +78,15 @@ VARIANTS: dict[str, dict[str, object]] = {
     "no_canonical_frame": {"canonical_frame": False, **ONE_LAYER},
     "frame_priors": {**FRAME_PRIORS, **ONE_LAYER},
     "frame_gains": {**FRAME_GAINS, **ONE_LAYER},
+    "shipped": SHIPPED,
 }
 
 
 def write(cfg: Config, seed: int, directory: Path, name: str, batch: int = 3) -> None:
     model = random_model(cfg, seed)
-    stats = random_stats(seed, bones=cfg.canonical_bones)
+    stats = random_stats(seed)
     save(model, stats, directory / f"{name}.safetensors", training={"fixture": name, "seed": seed})
-    history = random_history(batch, seed)
+    history = random_history(batch, seed, frames_read(cfg))
     output = predict_world(model, stats, history)
     save_file(
         {"history": np.ascontiguousarray(history), "output": np.ascontiguousarray(output)},

@@ -36,7 +36,7 @@ Norm = Literal["pre", "post"]
 
 
 # Config fields left out of a file's JSON at these values (the Rust core reads them as defaults).
-OPTIONAL_FIELDS: dict[str, object] = {"gains": None, "hip_derivatives": False, "history": None}
+OPTIONAL_FIELDS: dict[str, object] = {"gains": None, "history": None}
 
 
 class JsonConfig:
@@ -68,18 +68,13 @@ MAX_HISTORY = 64
 
 def check_frame_fields(cfg: object) -> None:
     """The model-frame fields shared by STPOTR's and the baselines' configs."""
-    for name in ("pose_prior_decay", "traj_prior_decay"):
-        if not 0.0 <= getattr(cfg, name) <= 1.0:
-            raise ValueError(f"{name} must be in [0, 1], got {getattr(cfg, name)}")
+    if not 0.0 <= cfg.traj_prior_decay <= 1.0:  # type: ignore[attr-defined]
+        raise ValueError(f"traj_prior_decay must be in [0, 1], got {cfg.traj_prior_decay}")  # type: ignore[attr-defined]
     n_in = cfg.n_in  # type: ignore[attr-defined]
-    # The hip's prior may fit its velocity over every frame read (`history`), the pose's over the
-    # network's.
-    read = {"prior_frames": cfg.history or n_in, "pose_prior_frames": n_in}  # type: ignore[attr-defined]
-    for decay, frames in (("traj_prior_decay", "prior_frames"), ("pose_prior_decay", "pose_prior_frames")):
-        if getattr(cfg, decay) > 0 and not 2 <= getattr(cfg, frames) <= read[frames]:
-            raise ValueError(f"{frames} must be in 2..{read[frames]}, got {getattr(cfg, frames)}")
-    if not 0.0 <= cfg.pose_residual_scale <= 1.0:  # type: ignore[attr-defined]
-        raise ValueError(f"pose_residual_scale must be in [0, 1], got {cfg.pose_residual_scale}")  # type: ignore[attr-defined]
+    # The hip's velocity (the prior's and the gains' `hip_prior` term) is fitted over the
+    # network's frames.
+    if not 2 <= cfg.prior_frames <= n_in:  # type: ignore[attr-defined]
+        raise ValueError(f"prior_frames must be in 2..{n_in}, got {cfg.prior_frames}")  # type: ignore[attr-defined]
     if not 0 <= cfg.residual_ramp <= cfg.n_out:  # type: ignore[attr-defined]
         raise ValueError(f"residual_ramp must be in 0..n_out, got {cfg.residual_ramp}")  # type: ignore[attr-defined]
     history = cfg.history  # type: ignore[attr-defined]
@@ -87,13 +82,8 @@ def check_frame_fields(cfg: object) -> None:
         raise ValueError(f"history must be in n_in..{MAX_HISTORY} ({n_in}..), got {history}")
     gains = Gains.coerce(cfg.gains)  # type: ignore[attr-defined]
     object.__setattr__(cfg, "gains", gains)  # JSON gives a dict; frozen configs hold a Gains
-    if gains is not None:
-        if len(gains) != cfg.n_out:  # type: ignore[attr-defined]
-            raise ValueError(f"gains need {cfg.n_out} frames, got {len(gains)}")  # type: ignore[attr-defined]
-        for frames in ("prior_frames", "pose_prior_frames"):
-            value = getattr(cfg, frames)
-            if not 2 <= value <= read[frames]:
-                raise ValueError(f"{frames} must be in 2..{read[frames]} with gains, got {value}")
+    if gains is not None and len(gains) != cfg.n_out:  # type: ignore[attr-defined]
+        raise ValueError(f"gains need {cfg.n_out} frames, got {len(gains)}")  # type: ignore[attr-defined]
 
 
 @dataclass(frozen=True)
@@ -117,10 +107,6 @@ class Config(FrameConfig, JsonConfig):
     dec_layers: int = 2
     dropout: float = 0.1
     shared_attention: SharedAttention = "pose_to_traj"
-    # The trajectory branch's graph also has the hip's velocity and acceleration as nodes (their
-    # last-interval differences, normalised units): attention mixes frames but cannot subtract
-    # them sharply, so a small branch is given the derivatives (issue 10 part 5; round J).
-    hip_derivatives: bool = False
     end_attention: bool = True
     norm: Norm = "pre"
     pe_alpha: float = 10.0
@@ -135,8 +121,6 @@ class Config(FrameConfig, JsonConfig):
             raise ValueError(f"unknown shared_attention {self.shared_attention!r}")
         if self.norm not in ("pre", "post"):
             raise ValueError(f"unknown norm {self.norm!r}")
-        if self.hip_derivatives and self.n_in < 3:
-            raise ValueError("hip_derivatives needs n_in >= 3 (an acceleration)")
         check_frame_fields(self)
 
     @property
@@ -359,16 +343,6 @@ class Branch(nn.Module):
         return outputs
 
 
-def hip_nodes(traj: Tensor) -> Tensor:
-    """(B, M, 3) hip positions -> (B, M, 9): position, velocity, acceleration per frame (backward
-    differences; the first frames, which have none, repeat the first that has)."""
-    vel = traj[:, 1:] - traj[:, :-1]
-    vel = torch.cat([vel[:, :1], vel], dim=1)
-    acc = vel[:, 2:] - vel[:, 1:-1]
-    acc = torch.cat([acc[:, :1], acc[:, :1], acc], dim=1)
-    return torch.cat([traj, vel, acc], dim=-1)
-
-
 class STPOTR(nn.Module):
     def __init__(self, cfg: Config) -> None:
         super().__init__()
@@ -376,8 +350,7 @@ class STPOTR(nn.Module):
         self.pose = Branch(
             cfg.n_pose, cfg.gcn_pose, cfg.d_pose, cfg.ffn_pose, cfg.heads_pose, cfg.n_pose * 3, cfg
         )
-        traj_nodes = 3 if cfg.hip_derivatives else 1
-        self.traj = Branch(traj_nodes, cfg.gcn_traj, cfg.d_traj, cfg.ffn_traj, cfg.heads_traj, 3, cfg)
+        self.traj = Branch(1, cfg.gcn_traj, cfg.d_traj, cfg.ffn_traj, cfg.heads_traj, 3, cfg)
         if cfg.shared_attention == "pose_to_traj":
             # P' = Linear(D -> d)(pose memory); query = trajectory memory; result added to it.
             self.shared_proj = nn.Linear(cfg.d_pose, cfg.d_traj)
@@ -392,7 +365,7 @@ class STPOTR(nn.Module):
         """Normalised (B, M, 48), (B, M, 3) -> per decoder layer (B, N, 48), (B, N, 3) (only the
         last layer's with `last_only`)."""
         pose_mem, pose_q = self.pose.encode(pose)
-        traj_mem, traj_q = self.traj.encode(hip_nodes(traj) if self.cfg.hip_derivatives else traj)
+        traj_mem, traj_q = self.traj.encode(traj)
         if self.cfg.shared_attention == "pose_to_traj":
             traj_mem = traj_mem + self.shared_attn(traj_mem, self.shared_proj(pose_mem))
         elif self.cfg.shared_attention == "traj_to_pose":

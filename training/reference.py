@@ -36,15 +36,11 @@ def random_model(cfg: Config, seed: int) -> STPOTR:
     return model.eval()
 
 
-def random_stats(seed: int, bones: bool = False) -> frame.Stats:
-    """Random statistics; with `bones`, canonical bone lengths too (for canonical-bone configs)."""
+def random_stats(seed: int) -> frame.Stats:
+    """Random statistics."""
     rng = np.random.default_rng(seed)
     return frame.Stats(
-        rng.normal(0, 0.2, 48),
-        rng.uniform(0.05, 0.4, 48),
-        rng.normal(0, 0.1, 3),
-        rng.uniform(0.1, 0.6, 3),
-        rng.uniform(0.1, 0.5, 16) if bones else None,
+        rng.normal(0, 0.2, 48), rng.uniform(0.05, 0.4, 48), rng.normal(0, 0.1, 3), rng.uniform(0.1, 0.6, 3)
     )
 
 

@@ -245,7 +245,7 @@ def main(argv: list[str] | None = None) -> None:
     damped = baselines.fit_damped(data.train_x, data.train_y) if not args.synthetic else {}
     if args.fit_decay:
         fit = baselines.fit_damped(data.train_x, data.train_y, cfg.prior_frames)
-        cfg = cfg.replace(pose_prior_decay=fit["pose_decay"], traj_prior_decay=fit["traj_decay"])
+        cfg = cfg.replace(traj_prior_decay=fit["traj_decay"])
     # The targets never see calibrated gains (inference only): fine-tuning a calibrated model trains
     # its network as it was trained, and the gains stay in its config for validation and export.
     fc = dataclasses.replace(frame.FrameConfig.of(cfg), gains=None)

@@ -62,35 +62,6 @@ impl Scratch {
     }
 }
 
-/// Each sample's `n_in` hip positions `traj (b * n_in, 3)` -> `out (b * n_in, 9)`: position,
-/// velocity and acceleration per frame, backward differences, the first frames (which have none)
-/// repeating the first that has; the same f32 subtractions as `training/model.py::hip_nodes`.
-pub fn hip_nodes(traj: &[f32], n_in: usize, out: &mut [f32]) {
-    assert!(
-        n_in >= 3,
-        "hip_nodes: {n_in} frames, the acceleration needs 3"
-    );
-    for (x, y) in traj
-        .chunks_exact(n_in * 3)
-        .zip(out.chunks_exact_mut(n_in * 9))
-    {
-        for t in 0..n_in {
-            let v = t.max(1);
-            for c in 0..3 {
-                y[t * 9 + c] = x[t * 3 + c];
-                y[t * 9 + 3 + c] = x[v * 3 + c] - x[(v - 1) * 3 + c];
-            }
-        }
-        // The velocities are written: each acceleration is the difference of two of them.
-        for t in 0..n_in {
-            let a = t.max(2);
-            for c in 0..3 {
-                y[t * 9 + 6 + c] = y[a * 9 + 3 + c] - y[(a - 1) * 9 + 3 + c];
-            }
-        }
-    }
-}
-
 /// Fixed sinusoids, computed in f64 and rounded to f32 like `positional_encoding`:
 /// angle = alpha p / beta^(2 floor(i/2) / dim); sin on even channels, cos on odd.
 pub fn positional_encoding(length: usize, dim: usize, alpha: f64, beta: f64) -> Vec<f32> {
@@ -287,7 +258,6 @@ struct Shared {
 /// The two branches and their Shared Attention: immutable after load.
 #[derive(Debug, Clone)]
 pub struct Network {
-    hip_derivatives: bool,
     n_in: usize,
     n_out: usize,
     pose: Branch,
@@ -328,7 +298,7 @@ impl Network {
             &mut t,
             "traj",
             BranchShape {
-                nodes: if cfg.hip_derivatives { 3 } else { 1 },
+                nodes: 1,
                 hidden: cfg.gcn_traj,
                 layer: traj_layer,
                 out: 3,
@@ -352,7 +322,6 @@ impl Network {
         };
         t.finish()?;
         Ok(Network {
-            hip_derivatives: cfg.hip_derivatives,
             n_in: cfg.n_in,
             n_out: cfg.n_out,
             pose,
@@ -375,15 +344,7 @@ impl Network {
         let n_in = self.n_in;
         let b = traj.len() / (n_in * 3);
         let (mut pose_mem, pose_q) = self.pose.encode(pose, b, ws);
-        let (mut traj_mem, traj_q) = if self.hip_derivatives {
-            let mut nodes = ws.get(b * n_in * 9);
-            hip_nodes(traj, n_in, &mut nodes);
-            let encoded = self.traj.encode(&nodes, b, ws);
-            ws.put(nodes);
-            encoded
-        } else {
-            self.traj.encode(traj, b, ws)
-        };
+        let (mut traj_mem, traj_q) = self.traj.encode(traj, b, ws);
         if let Some(s) = &self.shared {
             let (src, dst) = match s.mode {
                 SharedAttention::PoseToTraj => (&pose_mem, &mut traj_mem),
@@ -416,26 +377,7 @@ impl Network {
 
 #[cfg(test)]
 mod tests {
-    use super::{hip_nodes, positional_encoding};
-
-    #[test]
-    fn hip_nodes_are_backward_differences() {
-        // x = t^2 on every axis of two samples (the second offset by 10): velocity 2t - 1,
-        // acceleration 2; the first frames repeat the first that has one.
-        let traj: Vec<f32> = (0..2)
-            .flat_map(|s| (0..5).flat_map(move |t| [(t * t + 10 * s) as f32; 3]))
-            .collect();
-        let mut out = vec![f32::NAN; 2 * 5 * 9];
-        hip_nodes(&traj, 5, &mut out);
-        for (s, sample) in out.chunks_exact(45).enumerate() {
-            for (t, row) in sample.chunks_exact(9).enumerate() {
-                let vel = (2 * t.max(1) - 1) as f32;
-                assert_eq!(row[..3], [(t * t + 10 * s) as f32; 3]);
-                assert_eq!(row[3..6], [vel; 3]);
-                assert_eq!(row[6..], [2.0; 3]);
-            }
-        }
-    }
+    use super::positional_encoding;
 
     #[test]
     fn positional_encoding_values() {
