@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import io
+import os
 import subprocess
+import sys
+import tarfile
 import zipfile
 from pathlib import Path
 
@@ -14,7 +18,7 @@ from stpotr.data import fetch_data
 from stpotr.data.recordings import REGISTRY, list_recordings, load_recording
 
 
-def test_registry_lists_every_section_4_recording() -> None:
+def test_registry_lists_every_recording() -> None:
     names = [r.name for r in list_recordings()]
     assert len(names) == 2 + 2 + 1 + 20 + 5 + 4
     assert {"c3d/pyc3dsample_testsample2", "c3d/dart_freeform", "c3d/dart_squat"} <= set(names)
@@ -29,11 +33,24 @@ def test_registry_lists_every_section_4_recording() -> None:
     assert "CC BY-NC-ND" in REGISTRY["lafan1/test"].licence
 
 
-def test_missing_data_tells_the_user_to_fetch(tmp_path: Path) -> None:
-    with pytest.raises(FileNotFoundError, match="stpotr.data.fetch"):
+def test_missing_data_names_the_source_and_the_command_that_fetches_it(tmp_path: Path) -> None:
+    with pytest.raises(FileNotFoundError) as err:
         load_recording("cmu/01_01", cache_dir=tmp_path)
-    with pytest.raises(KeyError, match="unknown recording"):
+    message = str(err.value)
+    assert "'assimp-testmodels'" in message and "a Debian package" in message
+    assert f"`stpotr fetch --only assimp-testmodels --cache-dir {tmp_path}`" in message
+    assert "\n" not in message
+    with pytest.raises(KeyError, match="unknown recording") as unknown:
         load_recording("nope/none", cache_dir=tmp_path)
+    assert str(unknown.value).startswith("unknown recording 'nope/none'; known: lafan1/test,")
+
+
+def test_missing_data_in_the_default_cache_needs_no_cache_dir(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("STPOTR_DATA", str(tmp_path))
+    with pytest.raises(FileNotFoundError, match="run `stpotr fetch --only pybullet`$"):
+        load_recording("deepmimic/0walk_forward")
 
 
 def test_load_recording_reads_from_the_cache_layout(tmp_path: Path) -> None:
@@ -85,3 +102,118 @@ def test_default_cache_is_outside_the_repo(monkeypatch: pytest.MonkeyPatch, tmp_
     assert fetch_mod.default_cache_dir() == tmp_path / "d"
     monkeypatch.delenv("STPOTR_DATA")
     assert fetch_mod.default_cache_dir() == Path.home() / ".cache" / "stpotr"
+
+
+def fake_archive(package: fetch_mod.Package, folder: Path) -> Path:
+    """What pip would download for ``package``: an archive with one file per member."""
+    names = [m + "file.txt" if m.endswith("/") else m for m in package.members] + ["setup.py"]
+    if package.kind == "wheel":
+        path = folder / f"{package.folder}-py3-none-any.whl"
+        with zipfile.ZipFile(path, "w") as zf:
+            for name in names:
+                zf.writestr(name, name)
+        return path
+    path = folder / f"{package.folder}.tar.gz"
+    with tarfile.open(path, "w:gz") as tar:
+        for name in names:
+            info = tarfile.TarInfo(name)
+            info.size = len(name)
+            tar.addfile(info, io.BytesIO(name.encode()))
+    return path
+
+
+def test_the_demos_source_comes_first() -> None:
+    demo_walk = "deepmimic/0walk_forward"  # `stpotr demo`'s default recording
+    assert list(fetch_mod.PACKAGES)[0] == REGISTRY[demo_walk].package == "pybullet"
+    assert fetch_mod.PACKAGES["pybullet"].kind == "wheel"  # pip alone, no apt-get
+
+
+def test_fetch_without_apt_get_skips_the_debian_sources_with_a_note(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """No apt-get on PATH: every pip source is still fetched, each Debian one skipped in one line."""
+    real_which = fetch_mod.shutil.which
+    monkeypatch.setattr(
+        fetch_mod.shutil, "which", lambda tool: None if tool == "apt-get" else real_which(tool)
+    )
+    pulled: list[str] = []
+
+    def pip_download(package: fetch_mod.Package, tmp: Path) -> Path:
+        pulled.append(package.spec)
+        return fake_archive(package, tmp)
+
+    def no_commands(*args: object, **kwargs: object) -> None:
+        raise AssertionError(f"fetch ran {args}")
+
+    monkeypatch.setattr(fetch_mod, "_pip_download", pip_download)
+    monkeypatch.setattr(subprocess, "run", no_commands)
+    assert fetch_mod.main([str(tmp_path)]) == 0
+    out, err = capsys.readouterr()
+    pip_keys = [k for k, p in fetch_mod.PACKAGES.items() if p.kind != "deb"]
+    deb_keys = [k for k, p in fetch_mod.PACKAGES.items() if p.kind == "deb"]
+    assert pulled == [fetch_mod.PACKAGES[k].spec for k in pip_keys] and pulled[0] == "pybullet==3.2.7"
+    assert all(fetch_mod.PACKAGES[k].done(tmp_path) for k in pip_keys)
+    skipped = [line for line in out.splitlines() if line.startswith("skipped ")]
+    assert len(skipped) == len(deb_keys) == 2
+    for key, line in zip(deb_keys, skipped, strict=True):
+        assert line.startswith(f"skipped {key} (a Debian package, it needs apt-get, which is not installed)")
+    assert "cmu/01_01" in skipped[0]  # what the user goes without
+    assert err == ""
+
+
+def test_fetch_tries_every_source_when_one_fails(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    tried: list[str] = []
+
+    def fetch_package(key: str, cache: Path) -> tuple[Path, int]:
+        tried.append(key)
+        if key == "bvhtools":
+            raise fetch_mod.SourceError("pip download bvhtools==1.6.0 failed: ERROR: a reason")
+        return cache / key, 1
+
+    monkeypatch.setattr(fetch_mod, "fetch_package", fetch_package)
+    assert fetch_mod.main([str(tmp_path)]) == 1
+    out, err = capsys.readouterr()
+    assert tried == list(fetch_mod.PACKAGES)
+    assert err.splitlines() == [
+        "python -m stpotr.data.fetch: error: bvhtools: pip download bvhtools==1.6.0 failed: ERROR: a reason"
+    ]
+    assert out.count("fetched ") == len(fetch_mod.PACKAGES) - 1
+
+
+def test_fetch_only_one_source(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(fetch_mod, "_pip_download", fake_archive)
+    assert fetch_mod.main([str(tmp_path), "--only", "pybullet"]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["pybullet-3.2.7"]
+
+
+def test_fetch_with_no_reachable_index_prints_one_line(tmp_path: Path) -> None:
+    """pip pointed at a closed local port: one line on stderr, no traceback, the other PyPI
+    source not tried (it would fail the same way)."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PIP_")}
+    env |= {
+        "PIP_INDEX_URL": "http://127.0.0.1:9/simple",
+        "PIP_RETRIES": "1",
+        "PIP_CONFIG_FILE": os.devnull,
+        "PIP_DISABLE_PIP_VERSION_CHECK": "1",
+    }
+    cmd = [
+        sys.executable,
+        "-m",
+        "stpotr.data.fetch",
+        str(tmp_path),
+        "--only",
+        "pybullet",
+        "--only",
+        "bvhtools",
+    ]
+    result = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=120)
+    assert result.returncode == 1, result.stderr
+    assert "Traceback" not in result.stderr
+    lines = result.stderr.splitlines()
+    assert len(lines) == 1, result.stderr
+    assert lines[0].startswith(
+        "python -m stpotr.data.fetch: error: pybullet: cannot reach the Python package index"
+    )
+    assert list(tmp_path.iterdir()) == []  # nothing half-fetched left

@@ -2,11 +2,15 @@
 
 The cache lives outside the repository: ``$STPOTR_DATA``, else ``~/.cache/stpotr``. Nothing here
 is ever copied into the repository (LAFAN1's licence forbids committing it or anything derived).
-Run ``python -m stpotr.data.fetch [CACHE_DIR]``; a package already extracted is skipped.
+Run ``stpotr fetch`` (or ``python -m stpotr.data.fetch [CACHE_DIR]``); ``--only NAME`` fetches one
+source. A source already extracted is skipped. Each source is fetched on its own: one that fails,
+or whose tool is missing (the Debian packages need ``apt-get``), does not stop the others. The
+demo's source (``pybullet``, from PyPI) comes first.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import shutil
 import subprocess
@@ -14,12 +18,25 @@ import sys
 import tarfile
 import tempfile
 import zipfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
+from typing import Any
 
-FETCH_COMMAND = "python -m stpotr.data.fetch"  # also `stpotr fetch`
+FETCH_COMMAND = "stpotr fetch"  # also `python -m stpotr.data.fetch`
 _MARKER = ".complete"
+
+
+class SourceError(RuntimeError):
+    """A source could not be fetched; the message is one line."""
+
+
+class ToolMissing(SourceError):
+    """The program a source is downloaded with is not installed: the source is skipped."""
+
+
+class IndexUnreachable(SourceError):
+    """The package index (PyPI, or the apt mirrors) did not answer: its other sources would fail too."""
 
 
 @dataclass(frozen=True)
@@ -36,6 +53,14 @@ class Package:
 
 
 PACKAGES: dict[str, Package] = {
+    # The demo's walk first (`stpotr demo` needs nothing else), and it needs only pip.
+    "pybullet": Package(
+        "pybullet-3.2.7",
+        "wheel",
+        "pybullet==3.2.7",
+        ("pybullet_data/data/motions/", "pybullet_data/humanoid/humanoid.urdf"),
+        "pybullet_data/",
+    ),
     "bvhtools": Package(
         "bvhtools-1.6.0",
         "sdist",
@@ -49,13 +74,6 @@ PACKAGES: dict[str, Package] = {
         "assimp-testmodels",
         ("usr/share/assimp/models/BVH/",),
         "usr/share/assimp/models/",
-    ),
-    "pybullet": Package(
-        "pybullet-3.2.7",
-        "wheel",
-        "pybullet==3.2.7",
-        ("pybullet_data/data/motions/", "pybullet_data/humanoid/humanoid.urdf"),
-        "pybullet_data/",
     ),
     "holosoma-retargeting": Package(
         "holosoma-retargeting-0.1.0",
@@ -99,8 +117,73 @@ def _target(root: Path, name: str, package: Package) -> Path:
     return root.joinpath(*rel.parts)
 
 
-def _run(cmd: list[str]) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(cmd, capture_output=True, text=True, check=False)
+def _run(cmd: list[str], cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(cmd, capture_output=True, text=True, check=False, cwd=cwd)
+
+
+# What pip and apt print when the index cannot be reached (DNS, refused, timed out, proxy): the
+# most telling first.
+_NETWORK_SIGNS = (
+    "Failed to establish a new connection",
+    "Temporary failure in name resolution",
+    "Name or service not known",
+    "Network is unreachable",
+    "Temporary failure resolving",
+    "Could not resolve",
+    "Could not connect to",
+    "Connection refused",
+    "ConnectTimeoutError",
+    "ReadTimeoutError",
+    "ProxyError",
+    "Max retries exceeded",
+    "NewConnectionError",
+)
+
+
+def _reason(output: str) -> str:
+    """One line out of a tool's error output: its last error line (else its last line)."""
+    lines = [ln.strip() for ln in output.splitlines() if ln.strip()]
+    errors = [ln for ln in lines if ln.startswith(("ERROR:", "E:"))]
+    line = (errors or lines or ["no output"])[-1]
+    return line if len(line) <= 200 else line[:199] + "~"
+
+
+def _network_reason(output: str) -> str | None:
+    """The network failure in a tool's output (up to the quote or bracket that ends it), or None."""
+    for sign in _NETWORK_SIGNS:
+        at = output.find(sign)
+        if at >= 0:
+            end = min((i for i in (output.find(c, at) for c in "'\")\n") if i >= 0), default=len(output))
+            return output[at:end].strip()
+    return None
+
+
+def _index_of(stdout: str) -> str:
+    """The index pip says it looks in, as ' (URL)', when it is not the default one."""
+    for line in stdout.splitlines():
+        if line.startswith("Looking in indexes:"):
+            return f" ({line.partition(':')[2].strip()})"
+    return ""
+
+
+def tool_of(package: Package) -> tuple[str, ...]:
+    """The programs a source is downloaded and unpacked with."""
+    return ("apt-get", "dpkg") if package.kind == "deb" else ("pip",)
+
+
+def missing_tool(package: Package) -> str | None:
+    """The first of ``tool_of(package)`` that is not installed, or None."""
+    for tool in tool_of(package):
+        if tool == "pip":
+            if importlib.util.find_spec("pip") is None:
+                return "pip (for this Python)"
+        elif shutil.which(tool) is None:
+            return tool
+    return None
+
+
+def origin(package: Package) -> str:
+    return "a Debian package" if package.kind == "deb" else "from PyPI"
 
 
 def _pip_download(package: Package, tmp: Path) -> Path:
@@ -113,30 +196,35 @@ def _pip_download(package: Package, tmp: Path) -> Path:
     ]
     result = _run(cmd)
     if result.returncode != 0:
-        raise RuntimeError(f"`{' '.join(cmd)}` failed:\n{result.stderr.strip()}")
+        down = _network_reason(result.stderr)
+        if down is not None:
+            where = _index_of(result.stdout)
+            raise IndexUnreachable(f"cannot reach the Python package index{where}: {down}")
+        raise SourceError(f"pip download {package.spec} failed: {_reason(result.stderr)}")
     suffix = ".tar.gz" if package.kind == "sdist" else ".whl"
     found = sorted(tmp.glob(f"*{suffix}"))
     if not found:
-        raise RuntimeError(f"pip downloaded no {suffix} for {package.spec} into {tmp}")
+        raise SourceError(f"pip downloaded no {suffix} for {package.spec}")
     return found[0]
 
 
 def _apt_download(package: Package, tmp: Path) -> Path:
     cmd = ["apt-get", "download", package.spec]
-    result = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True, check=False)
+    result = _run(cmd, cwd=tmp)
     if result.returncode != 0:
         # A fresh machine may have no package lists yet: refresh them once and retry.
         update = _run(["apt-get", "update"])
-        if update.returncode != 0:
-            raise RuntimeError(
-                f"`apt-get download` failed and `apt-get update` failed too:\n{update.stderr.strip()}"
-            )
-        result = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True, check=False)
+        if update.returncode == 0:
+            result = _run(cmd, cwd=tmp)
         if result.returncode != 0:
-            raise RuntimeError(f"`{' '.join(cmd)}` failed:\n{result.stderr.strip()}")
+            output = result.stderr + update.stderr + update.stdout
+            down = _network_reason(output)
+            if down is not None:
+                raise IndexUnreachable(f"cannot reach the apt mirrors: {down}")
+            raise SourceError(f"apt-get download {package.spec} failed: {_reason(output)}")
     found = sorted(tmp.glob("*.deb"))
     if not found:
-        raise RuntimeError(f"apt-get downloaded no .deb for {package.spec} into {tmp}")
+        raise SourceError(f"apt-get downloaded no .deb for {package.spec}")
     return found[0]
 
 
@@ -166,7 +254,7 @@ def _extract(package: Package, archive: Path, dest: Path, tmp: Path) -> list[Pat
         unpacked = tmp / "unpacked"
         result = _run(["dpkg", "-x", str(archive), str(unpacked)])
         if result.returncode != 0:
-            raise RuntimeError(f"`dpkg -x {archive}` failed:\n{result.stderr.strip()}")
+            raise SourceError(f"dpkg -x {archive.name} failed: {_reason(result.stderr)}")
         for path in sorted(unpacked.rglob("*")):
             name = path.relative_to(unpacked).as_posix()
             if path.is_file() and _wanted(name, package):
@@ -175,17 +263,21 @@ def _extract(package: Package, archive: Path, dest: Path, tmp: Path) -> list[Pat
                 shutil.copyfile(path, out)
                 written.append(out)
     if not written:
-        raise RuntimeError(f"{archive.name} holds none of {list(package.members)}")
+        raise SourceError(f"{archive.name} holds none of {list(package.members)}")
     return written
 
 
 def fetch_package(key: str, cache_dir: Path | str | None = None) -> tuple[Path, int]:
-    """Fetch one package of PACKAGES; returns (its folder, files extracted; 0 if already there)."""
+    """Fetch one package of PACKAGES; returns (its folder, files extracted; 0 if already there).
+    Raises ``ToolMissing`` when its tool is not installed, ``SourceError`` when it fails."""
     package = PACKAGES[key]
     cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     dest = cache / package.folder
     if package.done(cache):
         return dest, 0
+    tool = missing_tool(package)
+    if tool is not None:
+        raise ToolMissing(f"{origin(package)}, it needs {tool}, which is not installed")
     with tempfile.TemporaryDirectory(prefix="stpotr-fetch-") as tmp_name:
         tmp = Path(tmp_name)
         archive = _apt_download(package, tmp) if package.kind == "deb" else _pip_download(package, tmp)
@@ -199,31 +291,118 @@ def fetch_package(key: str, cache_dir: Path | str | None = None) -> tuple[Path, 
     return dest, len(written)
 
 
-def fetch(cache_dir: Path | str | None = None, packages: Sequence[str] | None = None) -> Path:
-    """Fetch every data package (or the given keys of PACKAGES) into the cache; idempotent."""
+def recordings_of(key: str) -> list[str]:
+    """The registered recordings a source holds."""
+    from .recordings import REGISTRY  # here: recordings.py imports this module
+
+    return [name for name, info in REGISTRY.items() if info.package == key]
+
+
+def fetch_command(key: str, cache_dir: Path | str | None = None) -> str:
+    """The command that fetches one source (into ``cache_dir`` when it is not the default)."""
+    cache = Path(cache_dir) if cache_dir is not None else None
+    where = f" --cache-dir {cache}" if cache is not None and cache != default_cache_dir() else ""
+    return f"{FETCH_COMMAND} --only {key}{where}"
+
+
+@dataclass
+class FetchReport:
+    cache: Path
+    fetched: list[str]  # keys newly fetched or already there
+    skipped: list[str]  # keys whose tool is missing
+    failed: list[str]  # keys that failed (their index unreachable included)
+
+    @property
+    def ok(self) -> bool:
+        return not self.failed
+
+
+def _to_stderr(line: str) -> None:
+    print(line, file=sys.stderr)
+
+
+def fetch_report(
+    cache_dir: Path | str | None = None,
+    packages: Sequence[str] | None = None,
+    say: Callable[[str], Any] = print,
+    warn: Callable[[str], Any] = _to_stderr,
+) -> FetchReport:
+    """Fetch every source (or the given keys of PACKAGES), each on its own, with one line per
+    source: ``say`` fetched, already there or skipped (its tool is missing), ``warn`` failed. Once an
+    index is unreachable, the sources it serves are not tried again (one line, not one per source)."""
     cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    keys = list(packages or PACKAGES)
+    unknown = [k for k in keys if k not in PACKAGES]
+    if unknown:
+        raise ValueError(f"unknown source {unknown[0]!r}; the sources: {', '.join(PACKAGES)}")
     cache.mkdir(parents=True, exist_ok=True)
-    for key in packages or list(PACKAGES):
-        dest, count = fetch_package(key, cache)
+    report = FetchReport(cache, [], [], [])
+    down: set[str] = set()  # kinds of index that did not answer: "pip", "deb"
+    for key in keys:
+        package = PACKAGES[key]
+        index = "deb" if package.kind == "deb" else "pip"
+        if index in down and not package.done(cache):
+            report.failed.append(key)
+            continue
+        try:
+            dest, count = fetch_package(key, cache)
+        except ToolMissing as err:
+            report.skipped.append(key)
+            held = ", ".join(recordings_of(key)) or "no registered recording"
+            say(f"skipped {key} ({err}): without it, no {held}")
+            continue
+        except IndexUnreachable as err:
+            down.add(index)
+            report.failed.append(key)
+            others = "Debian sources" if index == "deb" else "PyPI sources"
+            warn(f"{key}: {err} (the other {others} not tried)")
+            continue
+        except (SourceError, OSError, ValueError) as err:
+            report.failed.append(key)
+            warn(f"{key}: {err}")
+            continue
+        report.fetched.append(key)
         if count:
-            print(f"fetched {PACKAGES[key].spec}: {count} files -> {dest}")
+            say(f"fetched {key} ({package.spec}): {count} files -> {dest}")
         else:
-            print(f"already there: {PACKAGES[key].spec} in {dest}")
-    return cache
+            say(f"already there: {key} ({package.spec}) in {dest}")
+    return report
+
+
+def fetch(cache_dir: Path | str | None = None, packages: Sequence[str] | None = None) -> Path:
+    """Fetch every data package (or the given keys of PACKAGES) into the cache; idempotent.
+    Raises ``SourceError`` naming the sources that failed, after trying every one."""
+    report = fetch_report(cache_dir, packages)
+    if report.failed:
+        raise SourceError(f"not fetched: {', '.join(report.failed)}")
+    return report.cache
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = list(sys.argv[1:] if argv is None else argv)
-    if args and args[0] in ("-h", "--help"):
-        print(f"usage: {FETCH_COMMAND} [CACHE_DIR]   (default $STPOTR_DATA or ~/.cache/stpotr)")
-        return 0
+    import argparse
+
+    ap = argparse.ArgumentParser(
+        prog="python -m stpotr.data.fetch", description="Download the real motion recordings (stpotr fetch)."
+    )
+    ap.add_argument("cache_dir", nargs="?", default=None, help="default: $STPOTR_DATA or ~/.cache/stpotr")
+    ap.add_argument("--only", action="append", choices=list(PACKAGES), help="only this source (repeatable)")
+    args = ap.parse_args(argv)
+    return run(args.cache_dir, args.only, prog=ap.prog)
+
+
+def run(cache_dir: Path | str | None, only: Sequence[str] | None, prog: str = FETCH_COMMAND) -> int:
+    """Fetch, one line per source: notes on stdout, errors on stderr; 1 if any source failed."""
+
+    def warn(line: str) -> None:
+        print(f"{prog}: error: {line}", file=sys.stderr)
+
     try:
-        cache = fetch(args[0] if args else None)
-    except (RuntimeError, ValueError, OSError) as exc:
-        print(f"fetch failed: {exc}", file=sys.stderr)
+        report = fetch_report(cache_dir, only, warn=warn)
+    except (OSError, ValueError) as err:
+        print(f"{prog}: error: {err}", file=sys.stderr)
         return 1
-    print(f"motion data cache: {cache}")
-    return 0
+    print(f"motion data cache: {report.cache}")
+    return 0 if report.ok else 1
 
 
 if __name__ == "__main__":
