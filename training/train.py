@@ -5,7 +5,7 @@
     torchrun --nproc_per_node 2 -m training.train ...   # DDP, unchanged otherwise
 
 AdamW, a linear warm-up stepped every optimisation step (the released code stepped it once per
-50 epochs: SPEC defect 3), cosine decay, gradient-norm clipping, deep supervision (the loss is
+50 epochs), cosine decay, gradient-norm clipping, deep supervision (the loss is
 the mean over every decoder layer's output), seeded, resumable from `<run>/last.pt`.
 Augmentation: mirroring and `--speeds` (in the dataset), and per batch (`training/augmentation.py`)
 `--swap` (another window's body on this one's path), `--turn` (the body turned away from its path),
@@ -34,9 +34,9 @@ import torch
 from torch import distributed as dist
 from torch import nn
 from torch.optim import swa_utils
-from tqdm import tqdm
 
 import stpotr
+from stpotr.progress import bar as progress_bar
 from training import augmentation, baselines, dataset, export, frame, validation
 from training.model import ABLATIONS, CONFIGS, STPOTR
 from training.model import Config as STPOTRConfig
@@ -297,7 +297,8 @@ def main(argv: list[str] | None = None) -> None:
     weights = {k: float(v) for k, _, v in (w.partition("=") for w in args.weight)}
     cdf = None if (p := data.sampling_weights(weights)) is None else np.cumsum(p)
     model.train()
-    bar = tqdm(
+    # tqdm sized to the terminal; plain lines now and then in a log file (`stpotr.progress`).
+    bar = progress_bar(
         total=args.steps,
         initial=step,
         desc=f"train {cfg.name}",

@@ -19,7 +19,6 @@ bit-deterministic in a batch).
 from __future__ import annotations
 
 import math
-import sys
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field, fields
 from typing import Any, TypeVar
@@ -509,20 +508,10 @@ def run_episode(
 
 
 def progress(items: Sequence[T], desc: str = "") -> Iterator[T]:
-    """tqdm when installed, else a plain one-line bar on stderr."""
-    try:
-        from tqdm import tqdm  # type: ignore[import-untyped]
+    """A progress bar on stderr that fits the terminal, plain lines without one (`stpotr.progress`)."""
+    from .progress import progress as bar_over
 
-        yield from tqdm(items, desc=desc, leave=False)
-        return
-    except ImportError:
-        pass
-    n = len(items)
-    for i, item in enumerate(items):
-        done = int(30 * i / max(n, 1))
-        print(f"\r{desc} [{'#' * done}{'.' * (30 - done)}] {i}/{n}", end="", file=sys.stderr, flush=True)
-        yield item
-    print(f"\r{desc} [{'#' * 30}] {n}/{n}", file=sys.stderr, flush=True)
+    yield from bar_over(items, desc)
 
 
 @dataclass
