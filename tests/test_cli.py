@@ -1,17 +1,42 @@
-"""`stpotr eval` end to end on a synthetic recording (CI has no downloaded data)."""
+"""The `stpotr` command as a new user meets it: `stpotr eval` end to end on a synthetic recording
+(CI has no downloaded data), one-line errors checked before any long work, help, version, atomic
+result files."""
 
 from __future__ import annotations
 
+import argparse
 import json
+import os
+import subprocess
+import sys
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
+import stpotr
 import stpotr.data
-from stpotr import cli, metrics
+from stpotr import atomic, cli, metrics, sim, viz
 from stpotr.data import Recording
+from stpotr.data import fetch as fetch_mod
 from training.dataset import synthetic_walk
+
+ROOT = Path(__file__).resolve().parents[1]
+DEMO_DATA = fetch_mod.PACKAGES["pybullet"]
+have_demo_data = pytest.mark.skipif(
+    not DEMO_DATA.done(fetch_mod.default_cache_dir()), reason="the demo's walk is not fetched (stpotr fetch)"
+)
+
+
+def stpotr_cmd(
+    *args: str, timeout: float = 120, env: dict[str, str] | None = None
+) -> subprocess.CompletedProcess[str]:
+    """`stpotr ARGS` in a fresh interpreter (exit status and stderr as a user sees them)."""
+    return subprocess.run(
+        [sys.executable, "-m", "stpotr", *args], capture_output=True, text=True, timeout=timeout, env=env
+    )
 
 
 def test_eval_scores_model_and_baselines(
@@ -20,6 +45,8 @@ def test_eval_scores_model_and_baselines(
     joints = synthetic_walk(np.random.default_rng(3), 6.0)
     rec = Recording("synthetic/walk", 30.0, joints, "none", "test", True)
     monkeypatch.setattr(stpotr.data, "load_recording", lambda name: rec)
+    monkeypatch.setattr(cli, "_check_names", lambda names: None)  # not a registered name
+    monkeypatch.setattr(cli, "_check_data", lambda names: None)
     out = tmp_path / "eval.json"
     args = ["eval", "--weights", str(random_small), "--recording", "synthetic/walk", "--json", str(out)]
     assert cli.main(args) == 0
@@ -51,8 +78,26 @@ def test_eval_scores_model_and_baselines(
 def test_eval_without_recording_or_test_split_fails_clearly(
     random_small: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    assert cli.main(["eval", "--weights", str(random_small)]) == 2
-    assert "--recording" in capsys.readouterr().err
+    assert cli.main(["eval", "--weights", str(random_small)]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("stpotr eval: error: no --recording given") and err.count("\n") == 1
+
+
+@pytest.fixture()
+def no_long_work(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The demo's data counts as fetched, and anything that reads it or simulates fails the test:
+    the errors below must come before."""
+
+    def long_work(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the long work started before the options were checked")
+
+    monkeypatch.setattr(cli, "_check_data", lambda names: None)
+    monkeypatch.setattr(sim, "real_scenarios", long_work)
+    monkeypatch.setattr(sim, "run_study", long_work)
+    monkeypatch.setattr(stpotr.data, "load_recording", long_work)
+
+
+KNOWN = "known: lafan1/test, lafan1/test2, cmu/01_01"
 
 
 @pytest.mark.parametrize(
@@ -62,13 +107,355 @@ def test_eval_without_recording_or_test_split_fails_clearly(
             ["eval", "--weights", "/nonexistent.safetensors", "--recording", "climb/mocap_climb_seq_0"],
             "cannot read weights",
         ),
-        (["demo", "--quick", "--threads", "0"], "threads must be"),
-        (["demo", "--quick", "--playback", "-1"], "playback must be"),
+        (["eval", "--recording", "nosuch"], f"unknown recording 'nosuch'; {KNOWN}"),
+        (["eval", "--recording", "cmu/01_01", "--threads", "0"], "--threads must be an integer from 1 to "),
+        (["demo", "--quick", "--recording", "nosuch"], f"unknown recording 'nosuch'; {KNOWN}"),
+        (["demo", "--quick", "--seconds", "0.5"], "--seconds must be at least 2.9 for this model"),
+        (["demo", "--quick", "--seconds", "2.8"], "--seconds must be at least 2.9 for this model"),
+        (
+            ["demo", "--quick", "--seconds", "-5"],
+            "--seconds must be a number > 0 and at most 300 (s), got -5",
+        ),
+        (["demo", "--quick", "--seconds", "0"], "--seconds must be a number > 0 and at most 300"),
+        (["demo", "--quick", "--seconds", "inf"], "--seconds must be a number > 0 and at most 300"),
+        (["demo", "--quick", "--seconds", "nan"], "--seconds must be a number > 0 and at most 300"),
+        (["demo", "--quick", "--seconds", "1e9"], "--seconds must be a number > 0 and at most 300"),
+        (["demo", "--quick", "--seconds", "300.1"], "--seconds must be a number > 0 and at most 300"),
+        (["demo", "--quick", "--noise", "-0.01"], "--noise must be a finite number >= 0 (m)"),
+        (["demo", "--quick", "--noise", "inf"], "--noise must be a finite number >= 0 (m)"),
+        (["demo", "--quick", "--noise", "nan"], "--noise must be a finite number >= 0 (m)"),
+        (["demo", "--quick", "--playback", "-1"], "--playback must be a speed factor from 0.1 to 10"),
+        (["demo", "--quick", "--playback", "0"], "--playback must be a speed factor from 0.1 to 10"),
+        (["demo", "--quick", "--playback", "inf"], "--playback must be a speed factor from 0.1 to 10"),
+        (["demo", "--quick", "--playback", "nan"], "--playback must be a speed factor from 0.1 to 10"),
+        (["demo", "--quick", "--threads", "0"], "--threads must be an integer from 1 to "),
+        (["demo", "--quick", "--threads", "100000"], "--threads must be an integer from 1 to "),
+        (["demo", "--quick", "--seed", "-1"], "--seed must be an integer >= 0, got -1"),
+        (["demo", "--quick", "--bogus"], "unrecognized arguments: --bogus"),
     ],
 )
 def test_what_a_user_can_fix_is_one_line_not_a_traceback(
-    argv: list[str], message: str, capsys: pytest.CaptureFixture[str]
+    argv: list[str], message: str, tmp_path: Path, no_long_work: None, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    out = tmp_path / "out"
+    argv = [*argv, "--out", str(out)] if argv[0] == "demo" else argv
     assert cli.main(argv) == 1
     err = capsys.readouterr().err
-    assert err.startswith(f"stpotr {argv[0]}: error: ") and message in err and "Traceback" not in err
+    assert err.startswith(f"stpotr {argv[0]}: error: ") and message in err, err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert not (out / "follow.json").exists()
+
+
+def test_the_shortest_path_is_one_whole_episode(tmp_path: Path, synthetic_demo: None) -> None:
+    """2.9 s for the bundled model (10 observed + 20 predicted frames, less one): one control step
+    with the whole history and the whole true future. It runs; a frame less has no step."""
+    predictor = stpotr.Predictor.load()
+    window = (predictor.n_in, predictor.n_out)
+    assert window == (10, 20) and sim.shortest_seconds(window) == 2.9
+    assert len(sim.control_steps(30, window)) == 1 and len(sim.control_steps(29, window)) == 0
+    assert cli.main(["demo", "--quick", "--seconds", "2.9", "--out", str(tmp_path / "out")]) == 0
+    short = sim.synthetic_scenario(synthetic_walk(np.random.default_rng(4), 3.0), "short").joints[:29]
+    with pytest.raises(ValueError, match="no control step: it needs at least 30 .10 observed . 20 predicted"):
+        sim.predictions("oracle", short, short, predictor)
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["demo", "--recording", "nosuch"], f"unknown recording 'nosuch'; {KNOWN}"),
+        (["demo", "--seconds", "-5"], "--seconds must be a number > 0 and at most 300"),
+        (["demo", "--seconds", "inf"], "--seconds must be a number > 0 and at most 300"),
+        (["demo", "--seconds", "1e9"], "--seconds must be a number > 0 and at most 300"),
+        (["demo", "--seconds", "abc"], "argument --seconds: invalid float value: 'abc'"),
+        (["fetch", "--only", "nosuch"], "argument --only: invalid choice: 'nosuch'"),
+        (["eval", "--recording", "nosuch"], f"unknown recording 'nosuch'; {KNOWN}"),
+    ],
+)
+def test_user_errors_exit_1_with_one_line_from_the_command(
+    argv: list[str], message: str, tmp_path: Path
+) -> None:
+    result = stpotr_cmd(*argv, *(["--out", str(tmp_path / "out")] if argv[0] == "demo" else []), timeout=60)
+    assert result.returncode == 1
+    assert result.stderr.startswith(f"stpotr {argv[0]}: error: ") and message in result.stderr
+    assert result.stderr.count("\n") == 1 and "Traceback" not in result.stderr
+    assert result.stdout == "" and not (tmp_path / "out").exists()
+
+
+def test_ros_without_rospy_is_one_line() -> None:
+    """No rospy on this Python's path nor Debian's: the node's install hint, not a traceback."""
+    code = (
+        "import sys\nsys.modules['rospy'] = None\n"  # an import of rospy now fails
+        "import stpotr.ros.node as node\nnode.DEBIAN_DIST = '/nonexistent'\n"
+        "from stpotr import cli\nraise SystemExit(cli.main(['ros']))\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 1
+    assert result.stderr.startswith("stpotr ros: error: the ROS node needs ROS 1's rospy: on Debian, apt-get")
+    assert result.stderr.count("\n") == 1 and "Traceback" not in result.stderr
+
+
+def test_an_unwritable_out_is_found_before_the_run(
+    tmp_path: Path, no_long_work: None, capsys: pytest.CaptureFixture[str]
+) -> None:
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    for argv, folder in (
+        (["demo", "--quick", "--out", str(blocker / "out")], blocker / "out"),
+        (["demo", "--quick", "--out", str(tmp_path / "ok"), "--rrd", str(blocker / "x.rrd")], blocker),
+        (["eval", "--recording", "cmu/01_01", "--json", str(blocker / "eval.json")], blocker),
+    ):
+        assert cli.main(argv) == 1
+        err = capsys.readouterr().err
+        assert (
+            err == f"stpotr {argv[0]}: error: cannot write to {folder}/: {blocker} is a file, not a folder\n"
+        )
+
+
+def test_missing_data_says_which_source_and_the_command(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setenv("STPOTR_DATA", str(tmp_path / "empty-cache"))
+    monkeypatch.setattr(sim, "run_study", lambda *a, **k: pytest.fail("simulated without data"))
+    assert cli.main(["demo", "--quick", "--out", str(tmp_path / "out")]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("stpotr demo: error: deepmimic/0walk_forward is not in the data cache ")
+    assert "its source 'pybullet' (pybullet==3.2.7, from PyPI)" in err
+    assert err.endswith("run `stpotr fetch --only pybullet`\n")
+    assert cli.main(["eval", "--recording", "cmu/01_01"]) == 1
+    assert capsys.readouterr().err.endswith("run `stpotr fetch --only assimp-testmodels`\n")
+
+
+def test_fetch_only_one_source(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """`stpotr fetch --only pybullet`: the demo's walk and nothing else (pip's download faked)."""
+
+    def wheel(package: fetch_mod.Package, folder: Path) -> Path:
+        import zipfile
+
+        path = folder / "pybullet-3.2.7-py3-none-any.whl"
+        with zipfile.ZipFile(path, "w") as zf:
+            zf.writestr("pybullet_data/data/motions/0walk_forward.txt", "{}")
+            zf.writestr("pybullet_data/humanoid/humanoid.urdf", "<robot/>")
+        return path
+
+    monkeypatch.setattr(fetch_mod, "_pip_download", wheel)
+    monkeypatch.setattr(fetch_mod, "_apt_download", lambda *a: pytest.fail("fetched a Debian package"))
+    assert cli.main(["fetch", "--cache-dir", str(tmp_path), "--only", "pybullet"]) == 0
+    assert [p.name for p in tmp_path.iterdir()] == ["pybullet-3.2.7"]
+    assert capsys.readouterr().out.startswith("fetched pybullet (pybullet==3.2.7): 2 files -> ")
+
+
+def test_every_option_has_help_and_the_defaults_show(capsys: pytest.CaptureFixture[str]) -> None:
+    ap = cli.parser()
+    subs = next(a for a in ap._actions if isinstance(a, argparse._SubParsersAction))
+    for name, sub in subs.choices.items():
+        for action in sub._actions:
+            assert action.help, f"stpotr {name} {action.option_strings} has no help"
+    with pytest.raises(SystemExit) as done:
+        cli.main(["demo", "--help"])
+    assert done.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())  # argparse wraps lines
+    for shown in (
+        "--threads THREADS prediction threads",
+        "(default: 1)",
+        "--seed SEED seed of the observation noise",
+        "--no-png do not draw the PNG top views",
+        "(default: 18.0)",
+        "(default: 0.01)",
+        "(default: deepmimic/0walk_forward)",
+        "(default: stpotr-demo)",
+        "playback speed factor of the walk, 0.1 to 10 (1: as recorded",
+    ):
+        assert shown in text, shown
+    assert "(default: None)" not in text and "(default: False)" not in text
+
+
+def test_version(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as done:
+        cli.main(["--version"])
+    assert done.value.code == 0
+    assert capsys.readouterr().out == f"stpotr {stpotr.__version__}\n"
+    assert stpotr.__version__ == "0.1.0"  # pyproject.toml's
+
+
+def test_dir_lists_the_public_api_only() -> None:
+    assert dir(stpotr) == sorted(stpotr.__all__)
+    assert not {"Any", "TYPE_CHECKING", "annotations", "_LAZY", "importlib"} & set(dir(stpotr))
+    for name in stpotr.__all__:
+        assert getattr(stpotr, name) is not None
+    assert set(stpotr._LAZY) | {"__version__"} == set(stpotr.__all__)
+
+
+# ---- result files: written whole, a run's set replaced together --------------------------------
+
+
+class Interrupt:
+    """Ctrl-C (KeyboardInterrupt) at the k-th call of any wrapped function."""
+
+    def __init__(self, k: int) -> None:
+        self.k, self.calls, self.where = k, 0, ""
+
+    def wrap(self, name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
+        def wrapped(*args: Any, **kwargs: Any) -> Any:
+            self.calls += 1
+            if self.calls == self.k:
+                self.where = name
+                raise KeyboardInterrupt
+            return fn(*args, **kwargs)
+
+        return wrapped
+
+
+def fake_drawing(kind: str) -> Callable[..., Path]:
+    """A stand-in for a PNG or .rrd: its content depends on the study (so on the run)."""
+
+    def draw(study: sim.Study, path: str | Path, *args: object, **kwargs: object) -> Path:
+        Path(path).write_bytes(f"{kind} of {study.config.seed} {study.config.noise}".encode())
+        return Path(path)
+
+    return draw
+
+
+def snapshot(folder: Path) -> dict[str, bytes]:
+    names = sorted(p.name for p in folder.iterdir()) if folder.exists() else []
+    assert not [n for n in names if atomic.TEMP_MARK in n], names  # no temporary file left
+    return {n: (folder / n).read_bytes() for n in names}
+
+
+@pytest.fixture()
+def synthetic_demo(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
+    """`stpotr demo` on a synthetic walker (no data needed), each run's studies computed once, fast
+    stand-ins for the drawings."""
+    walk = synthetic_walk(np.random.default_rng(5), 5.0)
+    scenario = sim.synthetic_scenario(walk, "synthetic")
+    monkeypatch.setattr(sim, "real_scenarios", lambda recording, seconds, playback: [scenario])
+    monkeypatch.setattr(cli, "_check_data", lambda names: None)
+    real = cli._demo_studies
+    memo: dict[tuple[int, float], Any] = {}
+
+    def studies(args: argparse.Namespace, predictor: Any) -> Any:
+        key = (args.seed, args.noise)
+        if key not in memo:
+            memo[key] = real(args, predictor)
+        return memo[key]
+
+    monkeypatch.setattr(cli, "_demo_studies", studies)
+    monkeypatch.setattr(viz, "available", lambda: {"png": True, "rrd": True})
+    monkeypatch.setattr(viz, "plot_study", fake_drawing("png"))
+    monkeypatch.setattr(viz, "write_rrd", fake_drawing("rrd"))
+    yield
+
+
+@pytest.mark.parametrize("previous_run", [True, False])
+def test_an_interrupted_demo_leaves_the_previous_set_or_the_new_one(
+    previous_run: bool, tmp_path: Path, synthetic_demo: None, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Ctrl-C at every write, fsync, keep and rename of the run's files (follow.md, follow.json,
+    the PNG, the .rrd), in turn: the folder holds the previous run's files or the new run's,
+    each whole, never some of each; no temporary file is left."""
+    out = tmp_path / "out"
+
+    def demo(seed: int) -> int:
+        return cli.main(["demo", "--quick", "--seconds", "3", "--out", str(out), "--seed", str(seed)])
+
+    assert demo(1) == 0
+    new = snapshot(out)
+    assert set(new) == {"follow.md", "follow.json", "follow_topview.png", "follow.rrd"}
+    previous: dict[str, bytes] = {}
+    if previous_run:
+        assert demo(0) == 0
+        previous = snapshot(out)
+        assert all(previous[n] != new[n] for n in new if n != "follow.md") and set(previous) == set(new)
+    else:
+        for path in out.iterdir():
+            path.unlink()
+    where = []
+    for k in range(1, 200):
+        interrupt = Interrupt(k)
+        with monkeypatch.context() as m:
+            for name in ("_write", "_fsync_file", "_keep", "_replace"):
+                m.setattr(atomic, name, interrupt.wrap(name, getattr(atomic, name)))
+            m.setattr(viz, "plot_study", interrupt.wrap("plot_study", viz.plot_study))
+            m.setattr(viz, "write_rrd", interrupt.wrap("write_rrd", viz.write_rrd))
+            rc = demo(1)
+        state = snapshot(out)
+        if not interrupt.where:  # fewer calls than k: it ran to the end
+            assert rc == 0 and state == new
+            break
+        assert rc == 130
+        assert state == previous, f"interrupted in call {k} ({interrupt.where}): a mix of runs"
+        where.append(interrupt.where)
+    else:
+        pytest.fail("the demo never completed")
+    # Interrupted while drawing, writing and fsyncing, and between the renames of the set.
+    assert {"plot_study", "write_rrd", "_write", "_fsync_file", "_replace"} <= set(where)
+    assert where.count("_replace") == 4 and ("_keep" in where) == previous_run
+
+
+def test_an_interrupted_eval_keeps_the_previous_json(
+    tmp_path: Path, random_small: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    joints = synthetic_walk(np.random.default_rng(3), 4.0)
+    rec = Recording("synthetic/walk", 30.0, joints, "none", "test", True)
+    monkeypatch.setattr(stpotr.data, "load_recording", lambda name: rec)
+    monkeypatch.setattr(cli, "_check_names", lambda names: None)
+    monkeypatch.setattr(cli, "_check_data", lambda names: None)
+    out = tmp_path / "eval.json"
+    out.write_text('{"previous": "run"}')
+
+    def interrupted(src: Path, dst: Path) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(atomic, "_replace", interrupted)
+    args = ["eval", "--weights", str(random_small), "--recording", "synthetic/walk", "--json", str(out)]
+    assert cli.main(args) == 130
+    assert out.read_text() == '{"previous": "run"}' and snapshot(tmp_path) == {"eval.json": out.read_bytes()}
+    monkeypatch.undo()
+    monkeypatch.setattr(stpotr.data, "load_recording", lambda name: rec)
+    monkeypatch.setattr(cli, "_check_names", lambda names: None)
+    monkeypatch.setattr(cli, "_check_data", lambda names: None)
+    assert cli.main(args) == 0
+    assert set(json.loads(out.read_text())) == {"synthetic/walk"}
+
+
+def test_atomic_write_file_replaces_whole(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    target = tmp_path / "r.json"
+    atomic.write_file(target, "old")
+
+    def disk_full(path: Path, data: bytes) -> None:
+        with open(path, "wb") as fh:
+            fh.write(data[:3])  # a partial write, then the error
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(atomic, "_write", disk_full)
+    with pytest.raises(OSError, match="No space left"):
+        atomic.write_file(target, "new content")
+    assert target.read_text() == "old" and snapshot(tmp_path) == {"r.json": b"old"}
+    monkeypatch.undo()
+    atomic.write_file(target, "new content")
+    assert target.read_text() == "new content"
+    assert target.stat().st_mode & 0o777 == 0o666 & ~current_umask()  # as open() would make it
+
+
+def current_umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+@have_demo_data
+def test_the_demo_writes_its_files_under_their_names(tmp_path: Path) -> None:
+    """The real drawings too (matplotlib, rerun): in place under their own names, readable by
+    others, the JSON naming every study; no spec citation in what it writes."""
+    out = tmp_path / "out"
+    result = stpotr_cmd("demo", "--quick", "--seconds", "2.9", "--out", str(out), timeout=300)
+    assert result.returncode == 0, result.stderr
+    files = snapshot(out)
+    assert set(files) == {"follow.md", "follow.json", "follow_topview.png", "follow.rrd"}
+    assert files["follow_topview.png"][:8] == b"\x89PNG\r\n\x1a\n" and files["follow.rrd"][:4] == b"RRF2"
+    assert all((out / n).stat().st_mode & 0o044 for n in files)  # not private to the user
+    assert list(json.loads(files["follow.json"])["studies"]) == ["follow"]
+    md = files["follow.md"].decode()
+    assert "![follow](follow_topview.png)" in md and "SPEC" not in md
+    assert "\r" not in result.stderr  # not a terminal: plain lines

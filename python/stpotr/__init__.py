@@ -49,5 +49,6 @@ def __getattr__(name: str) -> Any:
 
 
 def __dir__() -> list[str]:
-    # The lazy names are not in globals() until first used; list them for dir() and completion.
-    return sorted(set(globals()) | set(__all__))
+    # The public API only: the lazy names (not in globals() until first used) and none of the
+    # module's helpers (`Any`, `TYPE_CHECKING`, `annotations`, `_LAZY`, ...).
+    return sorted(__all__)

@@ -5,16 +5,47 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import json
+import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, get_args
+from typing import Any, NoReturn, get_args
 
 import numpy as np
 
-from . import metrics
+from . import __version__, atomic, metrics
 from .predictor import Precision, Predictor
+
+
+class UsageError(ValueError):
+    """An option out of range: `main` prints it as one line, before any long work."""
+
+
+def _check_threads(threads: int) -> None:
+    from . import _core
+
+    if not 1 <= threads <= _core.MAX_THREADS:
+        raise UsageError(f"--threads must be an integer from 1 to {_core.MAX_THREADS}, got {threads}")
+
+
+def _check_names(names: Sequence[str]) -> None:
+    """Every name registered: else one line with the known names."""
+    from .data import recordings
+
+    for name in names:
+        recordings.check_name(name)
+
+
+def _check_data(names: Sequence[str]) -> None:
+    """Every recording's data fetched: else the one line that says what to fetch."""
+    from .data import recordings
+
+    for name in names:
+        problem = recordings.missing(name)
+        if problem is not None:
+            raise FileNotFoundError(problem)
 
 
 def evaluate_recording(
@@ -60,6 +91,9 @@ def format_table(name: str, results: dict[str, dict[str, dict[str, float]]]) -> 
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
+    _check_threads(args.threads)
+    if args.json:
+        atomic.check_writable(Path(args.json).parent)
     predictor = Predictor.load(args.weights, threads=args.threads, precision=args.precision)
     names = args.recording
     if not names:
@@ -68,8 +102,9 @@ def cmd_eval(args: argparse.Namespace) -> int:
         if args.lafan:
             names += ["lafan1/test", "lafan1/test2"]
     if not names:
-        print("no recording given and the weights name no test recording: pass --recording", file=sys.stderr)
-        return 2
+        raise UsageError("no --recording given and the weights name no test recording")
+    _check_names(names)
+    _check_data(names)
     out = {}
     for name in names:
         results = evaluate_recording(predictor, name)
@@ -77,16 +112,15 @@ def cmd_eval(args: argparse.Namespace) -> int:
         print(format_table(name, results))
         print()
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump(out, f, indent=2)
+        # Whole or not at all: a reader never sees a half-written file.
+        atomic.write_file(args.json, json.dumps(out, indent=2))
     return 0
 
 
 def cmd_fetch(args: argparse.Namespace) -> int:
     from .data import fetch
 
-    fetch.fetch(args.cache_dir)
-    return 0
+    return fetch.run(args.cache_dir, args.only)
 
 
 def _demo_studies(args: argparse.Namespace, predictor: Predictor) -> list[tuple[str, Any, str]]:
@@ -94,7 +128,7 @@ def _demo_studies(args: argparse.Namespace, predictor: Predictor) -> list[tuple[
     from . import real_paths, sim
 
     if args.lafan:
-        recording, playback = "lafan1/test2", 1.0
+        recording, playback = LAFAN_RECORDING, 1.0
     else:
         recording, playback = args.recording, args.playback
     scenarios = sim.real_scenarios(recording, seconds=args.seconds, playback=playback)
@@ -154,7 +188,6 @@ DEMO_OUT = "stpotr-demo"
 def _demo_header(args: argparse.Namespace, title: str) -> tuple[Path, str, list[str]]:
     """The output folder (made), the model's name and the Markdown title lines of a demo file."""
     out_dir = Path(args.out)
-    out_dir.mkdir(parents=True, exist_ok=True)
     model_name = "the bundled default" if args.weights is None else f"`{args.weights}`"
     line = " ".join(sys.argv[1:]) or "demo"
     return out_dir, model_name, [f"# {title}", "", f"Made by `stpotr demo` (command line: `{line}`).", ""]
@@ -219,32 +252,88 @@ def cmd_demo_real(args: argparse.Namespace, predictor: Predictor) -> int:
     }
     have = viz.available()
     drawn = real_paths.drawable(first)
-    if have["png"] and not args.no_png and drawn.episodes:
-        png = viz.plot_study(drawn, out_dir / "follow_real_topview.png")
-        md += [
-            "Top view of the permissive episodes without noise (LAFAN1's stay undrawn):",
-            "",
-            f"![real]({png.name})",
-            "",
-        ]
-        print(f"wrote {png}")
-    (out_dir / "follow_real.md").write_text("\n".join(md) + "\n")
-    (out_dir / "follow_real.json").write_text(json.dumps(payload, indent=1, default=str) + "\n")
+    rrd_path = _rrd_path(args, out_dir / "follow_real.rrd")
+    with atomic.FileSet() as files:
+        if have["png"] and not args.no_png and drawn.episodes:
+            png = files.add_drawn(out_dir / "follow_real_topview.png", lambda tmp: viz.plot_study(drawn, tmp))
+            md += [
+                "Top view of the permissive episodes without noise (LAFAN1's stay undrawn):",
+                "",
+                f"![real]({png.name})",
+                "",
+            ]
+        if rrd_path and have["rrd"] and drawn.episodes:
+            files.add_drawn(rrd_path, lambda tmp: viz.write_rrd(drawn, tmp))
+        files.add_text(out_dir / "follow_real.md", "\n".join(md) + "\n")
+        files.add_text(out_dir / "follow_real.json", json.dumps(payload, indent=1, default=str) + "\n")
+        written = files.commit()
     print("\n".join(md[md.index("## Totals") : md.index("## Totals") + 3]))
-    print(f"wrote {out_dir / 'follow_real.md'} and {out_dir / 'follow_real.json'}")
-    rrd_path = out_dir / "follow_real.rrd" if args.rrd is None else args.rrd
-    if rrd_path and have["rrd"] and drawn.episodes:
-        print(f"wrote {viz.write_rrd(drawn, rrd_path)} (open with: rerun {rrd_path})")
+    _say_written(written)
     return 0
+
+
+def _rrd_path(args: argparse.Namespace, default: Path) -> Path | None:
+    """Where the rerun recording goes: ``--rrd`` ('' for none), else ``default``."""
+    if args.rrd is None:
+        return default
+    return Path(args.rrd) if args.rrd else None
+
+
+def _say_written(written: Sequence[Path]) -> None:
+    for path in written:
+        hint = f" (open with: rerun {path})" if path.suffix == ".rrd" else ""
+        print(f"wrote {path}{hint}")
+
+
+# The longest human path `stpotr demo` takes (s): the full demo then runs for some minutes.
+MAX_SECONDS = 300.0
+DEMO_RECORDING = "deepmimic/0walk_forward"
+LAFAN_RECORDING = "lafan1/test2"  # `--lafan`: played at 1x
+
+
+def _check_demo(args: argparse.Namespace) -> None:
+    """Everything about the options that can be checked before the model is loaded."""
+    from . import real_paths, sim
+
+    _check_threads(args.threads)
+    if not (math.isfinite(args.noise) and args.noise >= 0):
+        raise UsageError(f"--noise must be a finite number >= 0 (m), got {args.noise}")
+    low, high = sim.PLAYBACK_RANGE
+    if not low <= args.playback <= high:  # NaN fails too
+        raise UsageError(f"--playback must be a speed factor from {low:g} to {high:g}, got {args.playback}")
+    if not (math.isfinite(args.seconds) and 0 < args.seconds <= MAX_SECONDS):
+        raise UsageError(
+            f"--seconds must be a number > 0 and at most {MAX_SECONDS:g} (s), got {args.seconds}"
+        )
+    if args.seed < 0:
+        raise UsageError(f"--seed must be an integer >= 0, got {args.seed}")
+    if args.real:
+        names = list(real_paths.RECORDINGS)
+    else:
+        names = [LAFAN_RECORDING if args.lafan else args.recording]
+    _check_names(names)
+    atomic.check_writable(args.out)
+    if args.rrd:
+        atomic.check_writable(Path(args.rrd).parent)
+    _check_data(names)
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
 
     from . import sim, viz
 
+    _check_demo(args)
     predictor = Predictor.load(args.weights, threads=args.threads, precision=args.precision)
     if args.real:
         return cmd_demo_real(args, predictor)
+    window = sim.window_of(predictor)
+    (n_in, n_out), shortest = window, sim.shortest_seconds(window)
+    if args.seconds < shortest:
+        # No episode without a control step: n_in frames observed and n_out true future frames.
+        raise UsageError(
+            f"--seconds must be at least {shortest:g} for this model (its {n_in} observed and {n_out} "
+            f"predicted frames at 10 Hz) and at most {MAX_SECONDS:g}, got {args.seconds}"
+        )
     studies = _demo_studies(args, predictor)
     out_dir, model_name, md = _demo_header(args, "Follow-ahead in closed loop (`stpotr demo`)")
     have = viz.available()
@@ -278,81 +367,144 @@ def cmd_demo(args: argparse.Namespace) -> int:
     ]
     model = "bundled (small.safetensors)" if args.weights is None else str(args.weights)
     payload: dict[str, Any] = {"model": model, "noise": args.noise, "studies": {}}
-    for stem, study, _ in studies:
-        table = sim.markdown_table(study)
-        print(table)
-        print()
-        md += [
-            table,
-            "",
-            "<details><summary>per episode</summary>",
-            "",
-            sim.episode_details(study),
-            "",
-            "</details>",
-            "",
-        ]
-        payload["studies"][stem] = sim.study_json(study)
-        if have["png"] and not args.no_png:
-            png = viz.plot_study(study, out_dir / f"{stem}_topview.png")
-            md += [f"![{stem}]({png.name})", ""]
-            print(f"wrote {png}")
-    (out_dir / "follow.md").write_text("\n".join(md) + "\n")
-    (out_dir / "follow.json").write_text(json.dumps(payload, indent=1, default=str) + "\n")
-    print(f"wrote {out_dir / 'follow.md'} and {out_dir / 'follow.json'}")
+    rrd_path = _rrd_path(args, out_dir / "follow.rrd")
+    # The run's files land together or not at all (`stpotr.atomic.FileSet`): an interrupted run
+    # leaves the previous run's complete set.
+    with atomic.FileSet() as files:
+        for stem, study, _ in studies:
+            table = sim.markdown_table(study)
+            print(table)
+            print()
+            md += [
+                table,
+                "",
+                "<details><summary>per episode</summary>",
+                "",
+                sim.episode_details(study),
+                "",
+                "</details>",
+                "",
+            ]
+            payload["studies"][stem] = sim.study_json(study)
+            if have["png"] and not args.no_png:
+                png = files.add_drawn(
+                    out_dir / f"{stem}_topview.png", functools.partial(viz.plot_study, study)
+                )
+                md += [f"![{stem}]({png.name})", ""]
+        if rrd_path and have["rrd"]:
+            files.add_drawn(rrd_path, lambda tmp: viz.write_rrd(first, tmp))
+        files.add_text(out_dir / "follow.md", "\n".join(md) + "\n")
+        files.add_text(out_dir / "follow.json", json.dumps(payload, indent=1, default=str) + "\n")
+        written = files.commit()
+    _say_written(written)
     if not have["png"]:
         print(f"no PNGs: matplotlib is not installed ({viz.HINT})")
-    rrd_path = out_dir / "follow.rrd" if args.rrd is None else args.rrd
-    if rrd_path and have["rrd"]:
-        rrd = viz.write_rrd(first, rrd_path)
-        print(f"wrote {rrd} (open with: rerun {rrd})")
-    elif rrd_path:
+    if rrd_path and not have["rrd"]:
         print(f"no .rrd: rerun-sdk is not installed ({viz.HINT})")
     return 0
 
 
 def cmd_ros(args: argparse.Namespace) -> int:
-    from .ros import node
+    try:
+        from .ros import node
 
+        node.import_ros()
+    except ImportError as err:
+        raise UsageError(str(err)) from None
     return node.main(["stpotr", *args.ros_args])
 
 
 PRECISIONS = get_args(Precision)  # the weight precisions `Predictor.load` takes
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="stpotr", description="Human trajectory and pose prediction.")
-    sub = ap.add_subparsers(dest="command", required=True)
-    f = sub.add_parser("fetch", help="download the real motion recordings into the cache folder")
-    f.add_argument("--cache-dir", default=None, help="default: $STPOTR_DATA or ~/.cache/stpotr")
+class _Parser(argparse.ArgumentParser):
+    """A usage error is one line, `stpotr <cmd>: error: ...`, and exit status 1, like the others."""
+
+    def error(self, message: str) -> NoReturn:
+        print(f"{self.prog}: error: {message} (see `{self.prog} --help`)", file=sys.stderr)
+        raise SystemExit(1)
+
+
+class _Help(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows the defaults, except where there is none to show (flags, options that default to None)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        if action.default is None or action.default is False or action.default == []:
+            return action.help or ""
+        return super()._get_help_string(action) or ""
+
+
+def parser() -> argparse.ArgumentParser:
+    from . import sim
+
+    ap = _Parser(prog="stpotr", description="Human trajectory and pose prediction.", formatter_class=_Help)
+    ap.add_argument("--version", action="version", version=f"stpotr {__version__}")
+    sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    f = sub.add_parser(
+        "fetch", help="download the real motion recordings into the cache folder", formatter_class=_Help
+    )
+    f.add_argument(
+        "--cache-dir", default=None, help="the cache folder (default: $STPOTR_DATA or ~/.cache/stpotr)"
+    )
+    f.add_argument(
+        "--only",
+        action="append",
+        choices=_sources(),
+        metavar="NAME",
+        help=f"fetch only this source (repeatable): one of {', '.join(_sources())}; the demo needs pybullet",
+    )
     f.set_defaults(func=cmd_fetch)
-    e = sub.add_parser("eval", help="predict real recordings and print the error against the truth")
+    e = sub.add_parser(
+        "eval", help="predict real recordings and print the error against the truth", formatter_class=_Help
+    )
     e.add_argument("--weights", default=None, help="a .safetensors file (default: the bundled model)")
-    e.add_argument("--recording", action="append", default=[], help="a recording name (repeatable)")
+    e.add_argument(
+        "--recording",
+        action="append",
+        default=[],
+        help="a recording name (repeatable; default: the test recordings the weights name)",
+    )
     e.add_argument("--lafan", action="store_true", help="also evaluate on both LAFAN1 takes")
-    e.add_argument("--threads", type=int, default=1)
+    e.add_argument("--threads", type=int, default=1, help="prediction threads (1 to the core's maximum)")
     e.add_argument("--precision", choices=PRECISIONS, default="f32", help="weight precision (README)")
     e.add_argument("--json", default=None, help="also write the numbers to this JSON file")
     e.set_defaults(func=cmd_eval)
-    d = sub.add_parser("demo", help="closed-loop robot follow-ahead simulation on real motion capture")
-    d.add_argument("--weights", default=None, help="a .safetensors file (default: the bundled model)")
-    d.add_argument("--threads", type=int, default=1)
-    d.add_argument("--precision", choices=PRECISIONS, default="f32", help="weight precision (README)")
-    d.add_argument("--recording", default="deepmimic/0walk_forward", help="the real walk to steer")
-    d.add_argument("--playback", type=float, default=0.6, help="playback speed of the walk (0.6: 0.6 m/s)")
-    d.add_argument("--lafan", action="store_true", help="steer LAFAN1 (test2, 1x) instead (CC BY-NC-ND)")
-    d.add_argument("--seconds", type=float, default=18.0, help="length of each human path")
-    d.add_argument(
-        "--noise", type=float, default=0.01, help="pose-estimator noise, m (Gaussian per coordinate)"
+    d = sub.add_parser(
+        "demo",
+        help="closed-loop robot follow-ahead simulation on real motion capture",
+        formatter_class=_Help,
     )
-    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--weights", default=None, help="a .safetensors file (default: the bundled model)")
+    d.add_argument("--threads", type=int, default=1, help="prediction threads (1 to the core's maximum)")
+    d.add_argument("--precision", choices=PRECISIONS, default="f32", help="weight precision (README)")
+    d.add_argument("--recording", default=DEMO_RECORDING, help="the real walk to steer (a registered name)")
+    low, high = sim.PLAYBACK_RANGE
+    d.add_argument(
+        "--playback",
+        type=float,
+        default=0.6,
+        help=f"playback speed factor of the walk, {low:g} to {high:g} (1: as recorded; the default "
+        "walk then goes about 1 m/s, so 0.6 gives about 0.6 m/s)",
+    )
+    d.add_argument("--lafan", action="store_true", help="steer LAFAN1 (test2, 1x) instead (CC BY-NC-ND)")
+    d.add_argument(
+        "--seconds",
+        type=float,
+        default=18.0,
+        help="length of each human path, s: at least the model's window less one frame (2.9 for the "
+        f"bundled model: 10 observed + 20 predicted frames at 10 Hz), at most {MAX_SECONDS:g}",
+    )
+    d.add_argument(
+        "--noise", type=float, default=0.01, help="pose-estimator noise, m (Gaussian per coordinate), >= 0"
+    )
+    d.add_argument("--seed", type=int, default=0, help="seed of the observation noise (an integer >= 0)")
     d.add_argument(
         "--out",
         default=DEMO_OUT,
-        help=f"folder for follow.md, follow.json, the PNGs and follow.rrd (default: ./{DEMO_OUT}/)",
+        help="folder for follow.md, follow.json, the PNGs and follow.rrd (made if missing)",
     )
     d.add_argument("--rrd", default=None, help="rerun recording path (default: OUT/follow.rrd; '' for none)")
-    d.add_argument("--no-png", action="store_true")
+    d.add_argument("--no-png", action="store_true", help="do not draw the PNG top views")
     d.add_argument("--quick", action="store_true", help="only the main follow-ahead table")
     d.add_argument(
         "--real",
@@ -365,20 +517,36 @@ def main(argv: Sequence[str] | None = None) -> int:
         "ros",
         help="the ROS 1 node: ~skeleton in; ~path, ~skeletons, ~goal out (stpotr.ros.node); "
         "ROS arguments (remaps, _param:=value) pass through",
+        formatter_class=_Help,
     )
     r.set_defaults(func=cmd_ros)
+    return ap
+
+
+def _sources() -> list[str]:
+    from .data.fetch import PACKAGES
+
+    return list(PACKAGES)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = parser()
     args, rest = ap.parse_known_args(argv)
     if args.command == "ros":
         args.ros_args = rest
     elif rest:
-        ap.error(f"unrecognized arguments: {' '.join(rest)}")
+        print(f"stpotr {args.command}: error: unrecognized arguments: {' '.join(rest)}", file=sys.stderr)
+        return 1
     try:
         return int(args.func(args))
     except (OSError, ValueError) as err:
-        # What a user can fix (data not fetched, a bad weights file, an option out of range) gets
-        # its message, not a traceback.
+        # What a user can fix (data not fetched, a bad weights file, an option out of range, a
+        # folder that cannot be written) gets its message, not a traceback.
         print(f"stpotr {args.command}: error: {err}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        print(f"stpotr {args.command}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

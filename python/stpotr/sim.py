@@ -157,6 +157,17 @@ class Scenario:
     others: tuple[Array, ...] = ()
 
 
+# The playback speed factors `walking_base` takes (1: the take's own speed).
+PLAYBACK_RANGE = (0.1, 10.0)
+
+
+def shortest_seconds(window: Window = (N_IN, N_OUT)) -> float:
+    """The shortest human path (s) with a whole episode: one control step, with the model's
+    n_in observed frames and the n_out true future frames it is scored against."""
+    n_in, n_out = window
+    return (n_in + n_out - 1) / RATE
+
+
 def walking_base(
     recording: str = "deepmimic/0walk_forward", seconds: float = 18.0, playback: float = 0.6
 ) -> tuple[Array, float, str]:
@@ -169,8 +180,11 @@ def walking_base(
     """
     from . import data
 
-    if not (0.1 <= playback <= 10.0):
-        raise ValueError(f"playback must be between 0.1 and 10, got {playback}")
+    low, high = PLAYBACK_RANGE
+    if not (low <= playback <= high):
+        raise ValueError(f"playback must be between {low:g} and {high:g}, got {playback}")
+    if not (seconds > 0 and math.isfinite(seconds)):
+        raise ValueError(f"seconds must be a finite number > 0, got {seconds}")
     rec = data.load_recording(recording)
     fps = rec.fps * playback
     need = int(math.ceil(seconds * fps)) + 1
@@ -179,7 +193,8 @@ def walking_base(
         joints = data.tile_loop(joints, need)
     if len(joints) < need:
         raise ValueError(
-            f"{recording} lasts {len(joints) / fps:.1f} s at playback {playback}, need {seconds} s"
+            f"{recording} lasts {len(joints) / fps:.1f} s at playback {playback:g}, shorter than the "
+            f"{seconds:g} s asked for"
         )
     return joints[:need], fps, f"{recording} ({rec.licence}) at {playback:g}x playback"
 
@@ -251,6 +266,11 @@ def predictions(
     method = base_method(method)
     n_in, n_out = window = window_of(predictor)
     steps = control_steps(len(truth), window)
+    if len(steps) == 0:
+        raise ValueError(
+            f"a path of {len(truth)} frames at {RATE:g} Hz has no control step: it needs at least "
+            f"{n_in + n_out} ({n_in} observed + {n_out} predicted), {shortest_seconds(window):g} s"
+        )
     if method == "no-prediction":
         return None
     if method == "oracle":
@@ -716,6 +736,7 @@ __all__ = [
     "DEMO_METHODS",
     "METHODS",
     "PLANNER_SUFFIX",
+    "PLAYBACK_RANGE",
     "SHAPES",
     "STARTS",
     "Episode",
@@ -738,6 +759,7 @@ __all__ = [
     "run_episode",
     "run_study",
     "scenario_from_walk",
+    "shortest_seconds",
     "start_state",
     "steer",
     "study_json",

@@ -192,6 +192,8 @@ def write_rrd(
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     rec.save(str(path))
+    rec.flush()  # the file complete (footer included) before it is moved into place
+    rec.disconnect()
     return path
 
 
