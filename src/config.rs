@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::Error;
 
-/// Where Shared Attention sends information (SPEC section 2, Table-2 ablations).
+/// Where Shared Attention sends information (the paper's Table-2 ablations).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SharedAttention {

@@ -459,3 +459,21 @@ def test_the_demo_writes_its_files_under_their_names(tmp_path: Path) -> None:
     md = files["follow.md"].decode()
     assert "![follow](follow_topview.png)" in md and "SPEC" not in md
     assert "\r" not in result.stderr  # not a terminal: plain lines
+
+
+def test_generated_text_cites_no_spec(tmp_path: Path, synthetic_demo: None) -> None:
+    """What the demo writes, and the code and results it comes from, cite no document a reader
+    of the repository does not have."""
+    out = tmp_path / "out"
+    assert cli.main(["demo", "--quick", "--seconds", "3", "--out", str(out)]) == 0
+    md = (out / "follow.md").read_text()
+    assert "SPEC" not in md and "section 5" not in md
+    cited = [
+        f"{path.relative_to(ROOT)}:{n}"
+        for folder in ("python", "training", "docs/results")
+        for path in sorted((ROOT / folder).rglob("*"))
+        if path.suffix in (".py", ".md", ".json", ".pyi")
+        for n, line in enumerate(path.read_text(errors="replace").splitlines(), 1)
+        if "SPEC section" in line or "SPEC defect" in line or "SPEC is" in line
+    ]
+    assert cited == []

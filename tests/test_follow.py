@@ -21,7 +21,7 @@ def skeleton(x: float, y: float, yaw: float) -> np.ndarray:
 
 
 def ref_step(x: float, y: float, th: float, v: float, w: float, dt: float) -> tuple[float, float, float]:
-    """SPEC section 5's body-frame arc, rotated into the world."""
+    """The unicycle's body-frame arc over one step, rotated into the world."""
     if abs(w) < 1e-12:
         bx, by = v * dt, 0.0
     else:

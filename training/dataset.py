@@ -1,6 +1,6 @@
 """Training data: real recordings split by recording and by time segment, then windowed.
 
-Splits are made on the source frames *before* resampling and windowing (SPEC section 4): the
+Splits are made on the source frames *before* resampling and windowing: the
 phase offsets of one recording and overlapping windows are near-duplicates, so a split by window
 index would leak. Test recordings are held out whole; validation is the last part (in time) of
 each training recording.

@@ -282,8 +282,12 @@ def plot_horizon(results_by_set: dict[str, dict], path: Path, pose_ok: dict[str,
     fig, axes = plt.subplots(len(sets), 3, figsize=(13, 3.4 * len(sets)), squeeze=False)
     t = (np.arange(N_OUT) + 1) / metrics.FRAME_RATE
     for i, set_name in enumerate(sets):
-        for j, (q, label) in enumerate(
-            (("trajectory", "hip trajectory"), ("pose", "pose (48-norm)"), ("pose_mpjpe", "pose (per joint)"))
+        for j, (q, label, error) in enumerate(
+            (
+                ("trajectory", "hip trajectory", "hip position error (m)"),
+                ("pose", "pose (48-norm)", "pose error: norm of the 48 hip-relative values (m)"),
+                ("pose_mpjpe", "pose (per joint)", "mean per-joint position error (m)"),
+            )
         ):
             ax = axes[i, j]
             curves = {
@@ -299,10 +303,11 @@ def plot_horizon(results_by_set: dict[str, dict], path: Path, pose_ok: dict[str,
                 ax.set_ylim(0, top)
                 label += ", constant velocity off the scale"
             ax.set_title(f"{set_name}: {label}", fontsize=9)
-            ax.set_xlabel("horizon, s")
-            ax.set_ylabel("error, m")
+            ax.set_xlabel("prediction horizon (s ahead of the last observed frame)")
+            ax.set_ylabel(error, fontsize=8)
             ax.grid(alpha=0.3)
-    axes[0, 0].legend(fontsize=7)
+    axes[0, 0].legend(fontsize=7, title="method", title_fontsize=7)
+    fig.suptitle("Prediction error against how far ahead (mean over the windows)", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -338,8 +343,8 @@ def plot_skeletons(method: Method, x: np.ndarray, y: np.ndarray, path: Path, cou
         ax.set_title(
             f"window {k}: grey observed, black truth, red {method.name} at 0.5/1/1.5/2 s", fontsize=8
         )
-        ax.set_xlabel("forward, m")
-        ax.set_ylabel("up, m")
+        ax.set_xlabel("forward (m, in the window's own frame)")
+        ax.set_ylabel("up (m)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

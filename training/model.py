@@ -7,11 +7,11 @@ Shapes: B batch, M = n_in observed frames (5), N = 20 predicted frames. The mode
 hip-relative joint coordinates, trajectory the 3 hip coordinates as an offset from the last
 observed hip, both z-scored with training-split statistics.
 
-Where the paper and its released code disagree we follow the paper (SPEC section 2):
-- defect 4: the decoder is fully pre-norm (LayerNorm before self-attention, cross-attention and
+Where the paper and its released code disagree we follow the paper:
+- the decoder is fully pre-norm (LayerNorm before self-attention, cross-attention and
   the FFN, each with its residual), both stacks end in a LayerNorm, and attention is plain
   multi-head attention without an extra Linear in front of its projections;
-- defect 1: queries and the output residual use the last *observed* frame (index M-1), never a
+- queries and the output residual use the last *observed* frame (index M-1), never a
   future one.
 
 The tensor names of `state_dict()` are the names in the exported safetensors file and in
@@ -144,7 +144,7 @@ class Config(FrameConfig, JsonConfig):
         return self.n_joints - 1
 
 
-# The paper's configuration (SPEC section 2) and the shipped default.
+# The paper's configuration and the shipped default.
 PAPER = Config(
     name="paper",
     d_pose=512,
@@ -315,7 +315,7 @@ class Branch(nn.Module):
         self.embed = Embedding(n, hidden, d, cfg)
         self.encoder = nn.ModuleList(EncoderLayer(d, ffn, heads, cfg) for _ in range(cfg.enc_layers))
         self.decoder = nn.ModuleList(DecoderLayer(d, ffn, heads, cfg) for _ in range(cfg.dec_layers))
-        # Pre-norm stacks end in a LayerNorm (the released code has none: defect 4).
+        # Pre-norm stacks end in a LayerNorm (the released code has none).
         self.enc_norm = nn.LayerNorm(d, eps=cfg.ln_eps) if cfg.norm == "pre" else None
         self.dec_norm = nn.LayerNorm(d, eps=cfg.ln_eps) if cfg.norm == "pre" else None
         if cfg.end_attention:
@@ -352,7 +352,7 @@ class Branch(nn.Module):
             y = self.dec_norm(h) if self.dec_norm is not None else h
             if self.cfg.end_attention:
                 # Self-attention over [memory; decoder output] (M + N rows), keep the last N;
-                # the residual keeps the decoder output as the base (our choice, SPEC is silent).
+                # the residual keeps the decoder output as the base (our choice: the paper is silent).
                 z = self.end_norm(torch.cat([memory, y], dim=1))
                 y = y + self.end_attn(z, z)[:, -n_out:]
             outputs.append(self.head(y) + last[:, None, :])

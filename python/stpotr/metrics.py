@@ -2,7 +2,7 @@
 
 All arrays are world-frame joints (..., T, 17, 3) in metres. Pose errors use the hip-relative
 pose: the paper's number is the L2 norm of the whole 48-value error vector (about 4x a per-joint
-mean error, SPEC section 3); `pose_mpjpe` is the per-joint mean.
+mean error); `pose_mpjpe` is the per-joint mean.
 """
 
 from __future__ import annotations

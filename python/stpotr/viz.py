@@ -43,55 +43,108 @@ def available() -> dict[str, bool]:
 
 
 def plot_study(study: Study, path: str | Path, title: str | None = None) -> Path:
-    """One PNG: a top view per (scenario, start) with the human's path and every method's robot path."""
+    """One PNG of ``top_views``."""
+    fig = top_views(study, title)  # first: it selects the backend, or says what to install
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90, format="png")
+    plt.close(fig)
+    return path
+
+
+def top_views(study: Study, title: str | None = None) -> Any:
+    """A matplotlib figure: a top view per (scenario, start) with the person's path and every
+    method's robot path. Rows are the scenarios, columns the robot's starts; the figure's legend
+    explains the marks, each panel's gives each method's total reward in that episode."""
     try:
         import matplotlib
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
+        from matplotlib.collections import LineCollection
+        from matplotlib.lines import Line2D
     except ImportError as err:
         raise ImportError(f"PNG top views need matplotlib: {HINT}") from err
     rows = list(dict.fromkeys(e.scenario for e in study.episodes))
     cols = list(dict.fromkeys(e.start for e in study.episodes))
-    fig, axes = plt.subplots(len(rows), len(cols), figsize=(4.2 * len(cols), 4.0 * len(rows)), squeeze=False)
+    height = 4.0 * len(rows) + 1.2  # + the title and the figure's legend
+    fig, axes = plt.subplots(len(rows), len(cols), figsize=(4.2 * len(cols), height), squeeze=False)
     every = max(1, round(TIME_MARK_S / DT))
+    marks = f"every {TIME_MARK_S:g} s"
+    bystanders = collisions = False
     for e in study.episodes:
-        ax = axes[rows.index(e.scenario)][cols.index(e.start)]
+        row, col = rows.index(e.scenario), cols.index(e.start)
+        ax = axes[row][col]
         human = np.asarray(e.human)
         robot = np.asarray(e.robot)
-        if not ax.lines:  # the human once per panel
+        if not ax.lines:  # the person once per panel
             full = study.scenarios[e.scenario].joints[:, 0] if e.scenario in study.scenarios else human
-            ax.plot(full[:, 0], full[:, 1], color="black", lw=2.5, alpha=0.25, label="human path")
+            ax.plot(full[:, 0], full[:, 1], color="black", lw=2.5, alpha=0.25)
             ax.plot(human[0, 0], human[0, 1], "ko", ms=6)
-            marks = human[::every]
-            ax.plot(marks[:, 0], marks[:, 1], "k.", ms=5)
-            for i, (x, y) in enumerate(marks[:, :2]):
+            seen = human[::every]
+            ax.plot(seen[:, 0], seen[:, 1], "k.", ms=5)
+            for i, (x, y) in enumerate(seen[:, :2]):
                 ax.annotate(f"{i * TIME_MARK_S:g}s", (x, y), fontsize=6, alpha=0.7)
             for o in study.scenarios[e.scenario].others if e.scenario in study.scenarios else ():
-                seen = o[e.first_frame : e.first_frame + len(human), 0]
-                ax.plot(seen[:, 0], seen[:, 1], color="brown", lw=1.5, alpha=0.4, label="bystander")
-                ax.plot(seen[::every, 0], seen[::every, 1], ".", color="brown", ms=4)
-            ax.set_title(f"{e.scenario}, robot starts {e.start}")
+                crossing = o[e.first_frame : e.first_frame + len(human), 0]
+                ax.plot(crossing[:, 0], crossing[:, 1], color="brown", lw=1.5, alpha=0.4)
+                ax.plot(crossing[::every, 0], crossing[::every, 1], ".", color="brown", ms=4)
+                bystanders = True
+            # One title per column and one label per row, not a title on every panel.
+            if row == 0:
+                ax.set_title(f"robot starts {e.start}")
+            ax.set_ylabel(f"{e.scenario}\ny (m)" if col == 0 else "y (m)")
         colour = colour_of(e.method)
         style = "--" if e.method.endswith(PLANNER_SUFFIX) else "-"
-        ax.plot(robot[:, 0], robot[:, 1], style, color=colour, lw=1.3, label=f"{e.method} ({e.total:.0f})")
-        ax.plot(robot[::every, 0], robot[::every, 1], ".", color=colour, ms=4)
+        ax.plot(robot[:, 0], robot[:, 1], style, color=colour, lw=1.3, label=f"{e.method}: {e.total:.0f}")
+        # The robot and the person at the same instants, joined by a thin line.
+        same = np.arange(0, min(len(robot), len(human)), every)
+        ax.plot(robot[same, 0], robot[same, 1], ".", color=colour, ms=4)
+        pairs = np.stack([robot[same, :2], human[same, :2]], axis=1)
+        ax.add_collection(LineCollection(list(pairs), colors=colour or "black", linewidths=0.5, alpha=0.3))
         ax.plot(robot[0, 0], robot[0, 1], "s", color=colour, ms=4)
         if e.collided:
             ax.plot(robot[-1, 0], robot[-1, 1], "x", color=colour, ms=10, mew=2)
+            collisions = True
     for ax in axes.flat:
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="best")
+        ax.legend(fontsize=7, loc="best", title="total reward", title_fontsize=7)
         ax.set_xlabel("x (m)")
-        ax.set_ylabel("y (m)")
-    fig.suptitle(title or study.label)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    key = [
+        Line2D([], [], color="black", lw=2.5, alpha=0.25, label="the person's path"),
+        Line2D(
+            [], [], color="black", marker="o", ls="none", ms=6, label="the person at the first control step"
+        ),
+        Line2D(
+            [], [], color="0.4", marker="s", ls="none", ms=4, label="robot start (in its method's colour)"
+        ),
+        Line2D([], [], color="black", marker=".", ls="none", ms=5, label=f"the person {marks} (0s, 2s, ...)"),
+        Line2D(
+            [],
+            [],
+            color="0.4",
+            marker=".",
+            lw=0.5,
+            alpha=0.6,
+            ms=5,
+            label=f"the robot {marks}, joined to the person",
+        ),
+    ]
+    if collisions:
+        key.append(Line2D([], [], color="0.4", marker="x", ls="none", ms=8, mew=2, label="collision"))
+    if bystanders:
+        key.append(Line2D([], [], color="brown", lw=1.5, alpha=0.4, label=f"bystander (dots {marks})"))
+    fig.legend(handles=key, loc="lower center", ncol=min(len(key), 4), fontsize=8, frameon=False)
+    fig.suptitle(
+        f"{title or study.label}\ntop view; each panel's legend: the total reward of each method "
+        "(LBGP's per-step reward summed over the episode)",
+        fontsize=10,
+    )
+    fig.tight_layout(rect=(0.0, 0.7 / height, 1.0, 1.0))
+    return fig
 
 
 def _bones(joints: np.ndarray) -> list[np.ndarray]:

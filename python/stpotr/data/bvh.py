@@ -226,7 +226,7 @@ def bvh_recording(
     """Map a parsed BVH to the 17 canonical joints, in metres, z-up.
 
     ``shift_floor`` moves z so that the feet's 1st height percentile is 0 (skeleton.shift_to_floor),
-    for takes without a floor. The takes of SPEC section 4 all have one at y = 0 (toes' 1st
+    for takes without a floor. The registered BVH takes all have one at y = 0 (toes' 1st
     percentile within -2..+6 cm of it, ankles 5-10 cm above), so they keep it, like DeepMimic's
     and the climbing takes' floors; shifting would put the ankles, not the soles, on the floor.
     """

@@ -30,7 +30,7 @@ import numpy as np
 from .motion import Recording
 from .skeleton import DEEPMIMIC_MAP, y_up_to_z_up
 
-URDF_SCALE = 0.25  # pybullet loads humanoid.urdf with globalScaling=0.25 (SPEC section 4)
+URDF_SCALE = 0.25  # pybullet loads humanoid.urdf with globalScaling=0.25
 
 # (joint, first column, kind) in row order; "sphere" = 4 quaternion values, "revolute" = 1 angle.
 # Each side's leg and arm take 14 columns: hip, knee, ankle, shoulder, elbow.

@@ -157,7 +157,7 @@ def _limb_names(
     return (hip, *legs, spine, thorax, neck, head, *arms)
 
 
-# LAFAN1 (22 joints): every canonical joint exists by name (SPEC section 4), no stand-ins.
+# LAFAN1 (22 joints): every canonical joint exists by name, no stand-ins.
 LAFAN1_MAP = JointMap(
     "lafan1",
     _limb_names(),
