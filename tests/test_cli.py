@@ -438,6 +438,19 @@ def test_atomic_write_file_replaces_whole(tmp_path: Path, monkeypatch: pytest.Mo
     assert target.stat().st_mode & 0o777 == 0o666 & ~current_umask()  # as open() would make it
 
 
+def test_ctrl_c_waits_for_the_renames() -> None:
+    """A real SIGINT during a commit's renames is held until they are done, then raised."""
+    import signal
+
+    done = []
+    with pytest.raises(KeyboardInterrupt):
+        with atomic._sigint_held():
+            os.kill(os.getpid(), signal.SIGINT)
+            done.append("renamed")  # still running: the signal waited
+    assert done == ["renamed"]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
 def current_umask() -> int:
     mask = os.umask(0o022)
     os.umask(mask)

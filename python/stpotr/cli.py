@@ -285,7 +285,8 @@ def _say_written(written: Sequence[Path]) -> None:
         print(f"wrote {path}{hint}")
 
 
-# The longest human path `stpotr demo` takes (s): the full demo then runs for some minutes.
+# The longest human path `stpotr demo` takes (s): five minutes of walking. `--quick` then takes
+# about 5 minutes of one core and 0.7 GB; the full demo (eight tables) several times as long.
 MAX_SECONDS = 300.0
 DEMO_RECORDING = "deepmimic/0walk_forward"
 LAFAN_RECORDING = "lafan1/test2"  # `--lafan`: played at 1x
