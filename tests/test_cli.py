@@ -441,11 +441,14 @@ def test_atomic_write_file_replaces_whole(tmp_path: Path, monkeypatch: pytest.Mo
 def test_ctrl_c_waits_for_the_renames() -> None:
     """A real SIGINT during a commit's renames is held until they are done, then raised."""
     import signal
+    import threading
 
     done = []
     with pytest.raises(KeyboardInterrupt):
         with atomic._sigint_held():
-            os.kill(os.getpid(), signal.SIGINT)
+            # To this thread: a process-wide signal may be taken by another thread (the worker
+            # pool's), whose handler then runs after the block on a busy machine.
+            signal.pthread_kill(threading.get_ident(), signal.SIGINT)
             done.append("renamed")  # still running: the signal waited
     assert done == ["renamed"]
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler

@@ -298,5 +298,4 @@ def test_stpotr_ros_passes_ros_arguments_through(monkeypatch: pytest.MonkeyPatch
     monkeypatch.setattr(node, "main", lambda argv: seen.append(argv) or 0)
     assert cli.main(["ros", "~skeleton:=/body", "_format:=coco17"]) == 0
     assert seen == [["stpotr", "~skeleton:=/body", "_format:=coco17"]]
-    with pytest.raises(SystemExit):
-        cli.main(["demo", "--no-such-flag"])
+    assert cli.main(["demo", "--no-such-flag"]) == 1  # a wrong option: one line, exit status 1

@@ -94,9 +94,9 @@ class RosNode:
 
     def __init__(self, core: FollowCore, publish_cmd_vel: bool = False, frame_id: str = "") -> None:
         rospy = import_ros()
-        from geometry_msgs.msg import PoseArray, PoseStamped, Twist  # type: ignore[import-not-found]
-        from nav_msgs.msg import Odometry, Path  # type: ignore[import-not-found]
-        from visualization_msgs.msg import MarkerArray  # type: ignore[import-not-found]
+        from geometry_msgs.msg import PoseArray, PoseStamped, Twist  # type: ignore[import-not-found, import-untyped]
+        from nav_msgs.msg import Odometry, Path  # type: ignore[import-not-found, import-untyped]
+        from visualization_msgs.msg import MarkerArray  # type: ignore[import-not-found, import-untyped]
 
         self.rospy, self.core = rospy, core
         publishers = {
