@@ -54,16 +54,37 @@ def test_eval_scores_model_and_baselines(
     assert "synthetic/walk" in printed and "zero velocity" in printed
     results = json.loads(out.read_text())["synthetic/walk"]
     x, y = stpotr.data.make_windows(stpotr.data.resample_phases(joints, 30.0, 10.0), 5, 20, stride=1)
-    walking = metrics.walking(x)
-    assert 0 < walking.sum() < len(x)  # both slices are non-trivial here
-    assert set(results) == {"all", "walking"}
-    for name, keep in (("all", np.ones(len(x), dtype=bool)), ("walking", walking)):
+    walking, turning = metrics.walking(x), metrics.turning(x, y)
+    assert 0 < walking.sum() < len(x) and 0 < turning.sum() < len(x)  # every slice is non-trivial here
+    assert list(results) == ["all", "walking", "turning"]
+    for name, keep in (("all", np.ones(len(x), dtype=bool)), ("walking", walking), ("turning", turning)):
         res = results[name]
-        assert set(res) == {"stpotr", "zero velocity", "constant velocity", "fitted velocity", "_windows"}
+        assert set(res) == {
+            "stpotr",
+            "zero velocity",
+            "constant velocity",
+            "fitted velocity",
+            metrics.HOLD,
+            "_windows",
+        }
         assert res["_windows"]["count"] == keep.sum()
         expected = metrics.summarise(metrics.fitted_velocity(x[keep]), y[keep])
         assert res["fitted velocity"]["trajectory_ade"] == pytest.approx(expected["trajectory_ade"])
+        assert res["fitted velocity"]["facing_at_1s"] == pytest.approx(expected["facing_at_1s"])
         assert all(np.isfinite(v) for v in res["stpotr"].values())
+        # The hold-heading reference: facing numbers only, zero velocity's facing.
+        hold = res[metrics.HOLD]
+        assert set(hold) == {k for k in res["zero velocity"] if k.startswith("facing")}
+        assert hold == {k: pytest.approx(res["zero velocity"][k]) for k in hold}
+    # The printed tables: the facing columns for every method, the reference's only facing.
+    assert "### synthetic/walk, turning windows" in printed
+    header = next(line for line in printed.splitlines() if line.startswith("| method |"))
+    assert header.endswith("| facing_at_0.5s | facing_at_1s | facing_at_2s |")
+    for line in printed.splitlines():
+        if line.startswith(f"| {metrics.HOLD} |"):
+            assert line.count("| - ") == 5 and not line.rstrip(" |").endswith("-")
+        elif line.startswith("| stpotr |"):
+            assert len(line.split("|")) == len(header.split("|")) and "-" not in line.split("|")[-2]
     # 6 s at 30 fps -> 3 phases of 60 frames -> 36 windows each.
     assert results["all"]["_windows"]["count"] == 3 * (60 - 25 + 1)
     # At 16 bits the model's row moves by the weights' rounding, the baselines not at all.

@@ -113,6 +113,14 @@ def test_evaluate_end_to_end_on_synthetic_h36m(h36m_file: Path, tmp_path: Path) 
     assert res["walking"]["zero velocity"]["summary"] == metrics.summarise(
         metrics.zero_velocity(x[walk], 20), y[walk]
     )
+    turn = metrics.turning(x, y)
+    assert res["turning_windows"] == int(turn.sum())
+    assert set(res["hold_heading"]) == {"main", "walking"} | ({"turning"} if turn.any() else set())
+    assert res["hold_heading"]["main"] == metrics.hold_heading(x, y)
+    if turn.any():
+        assert res["turning"]["zero velocity"]["summary"] == metrics.summarise(
+            metrics.zero_velocity(x[turn], 20), y[turn]
+        )
     expected = metrics.summarise(metrics.constant_velocity(x, 20), y)
     for key, value in expected.items():
         assert res["main"]["constant velocity"]["summary"][key] == pytest.approx(value, rel=1e-12)
@@ -126,6 +134,7 @@ def test_evaluate_end_to_end_on_synthetic_h36m(h36m_file: Path, tmp_path: Path) 
         assert np.isfinite(res["main"]["stpotr"]["summary"][key])
     md = (res_dir / "accuracy_h36m.md").read_text()
     assert "| stpotr |" in md and "noise robustness" in md and "body proportions" in md
+    assert "| facing @0.5s | facing @1s | facing @2s |" in md and f"| {metrics.HOLD} | - |" in md
     for png in ("accuracy_h36m_horizon.png", "accuracy_h36m_skeletons.png"):
         assert (res_dir / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # Without the flag no drawing of licence-restricted poses is written.

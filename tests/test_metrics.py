@@ -119,3 +119,109 @@ def test_the_blends_vertical_term_carries_the_hips_last_vertical_velocity() -> N
     np.testing.assert_allclose(ground[:, :, 0, 2], np.broadcast_to(x[:, -1:, 0, 2], (6, n)), atol=1e-12)
     with pytest.raises(ValueError, match="must have 20 values"):
         metrics.velocity_blend(x, n, **cv, hip_vertical=steps[:3])
+
+
+def _turned(joints: np.ndarray, degrees: np.ndarray | float) -> np.ndarray:
+    """`joints` (..., 17, 3) turned about the vertical through each frame's hip by `degrees`."""
+    a = np.radians(np.broadcast_to(degrees, joints.shape[:-2]))[..., None]
+    hip = joints[..., :1, :]
+    d = joints - hip
+    out = joints.copy()
+    out[..., 0] = hip[..., 0] + np.cos(a) * d[..., 0] - np.sin(a) * d[..., 1]
+    out[..., 1] = hip[..., 1] + np.sin(a) * d[..., 0] + np.cos(a) * d[..., 1]
+    return out
+
+
+def _walker(seconds: float = 3.0) -> np.ndarray:
+    from training.dataset import synthetic_walk
+
+    return synthetic_walk(np.random.default_rng(5), seconds, fps=10.0)
+
+
+def test_facing_is_the_goals_hip_line_heading() -> None:
+    from stpotr import follow
+
+    frames = _turned(_walker()[:8], np.array([0.0, 45.0, 90.0, 135.0, 179.0, -179.0, -90.0, 200.0]))
+    h = metrics.facing(frames)
+    assert h.shape == (8,)
+    for i, frame in enumerate(frames):
+        assert metrics.angle_error(h[i], follow.heading(frame)) < 1e-9
+        assert metrics.angle_error(h[i], follow.heading(frames, i)) < 1e-9
+    # a person facing +x has the left hip at +y
+    body = np.zeros((17, 3))
+    body[4, 1], body[1, 1] = 0.1, -0.1
+    assert metrics.facing(body) == 0.0
+
+
+def test_facing_error_of_a_turned_body_is_the_turn() -> None:
+    true = _walker()[None, 10:30]
+    e = metrics.summarise(true, true)
+    assert e["facing_mean"] == 0.0 and e["facing_at_2s"] == 0.0
+    for turn, expected in ((10.0, 10.0), (-30.0, 30.0), (179.0, 179.0), (180.0, 180.0), (190.0, 170.0)):
+        err = metrics.facing_error(_turned(true, turn), true)
+        np.testing.assert_allclose(err, expected, atol=1e-9)
+        assert err.shape == (1, 20)
+    # Across the +-180 seam: a body facing 175 degrees predicted at -175 is 10 degrees off.
+    base = _turned(true, 175.0 - np.degrees(metrics.facing(true)))
+    np.testing.assert_allclose(np.degrees(metrics.facing(base)), 175.0, atol=1e-9)
+    np.testing.assert_allclose(metrics.facing_error(_turned(base, 10.0), base), 10.0, atol=1e-9)
+    np.testing.assert_allclose(metrics.facing_error(base, _turned(base, 10.0)), 10.0, atol=1e-9)
+    # Per frame, as the summary's horizons read it: a turn growing 3 degrees a frame.
+    grow = 3.0 * (np.arange(20) + 1)
+    s = metrics.summarise(_turned(true, grow), true)
+    assert np.isclose(s["facing_at_0.5s"], 15.0) and np.isclose(s["facing_at_1s"], 30.0)
+    assert np.isclose(s["facing_at_2s"], 60.0) and np.isclose(s["facing_mean"], grow.mean())
+    # A turn about the hip moves no hip: the trajectory error stays 0; the existing keys are the same.
+    assert s["trajectory_ade"] < 1e-12
+    assert "facing_fde" not in s and "facing_ade" not in s
+
+
+def test_turning_picks_the_windows_whose_true_facing_leaves_the_last_observed_by_30_degrees() -> None:
+    # A body walking straight at 1 m/s, facing +x; each window turns it about its hip per frame.
+    body = _walker()[0] - _walker()[0, :1] * np.array([1.0, 1.0, 0.0])
+    body = _turned(body, -np.degrees(metrics.facing(body)))
+    walk = body + (np.arange(25) * 0.1)[:, None, None] * np.array([1.0, 0.0, 0.0])
+    k = np.arange(1, 21) / 20  # the future frames' share of the horizon
+    turns = {
+        "straight": 0 * k,
+        "29 to the left": 29 * k,
+        "31 to the left": 31 * k,
+        "40 to the right": -40 * k,
+        "45 and back": 45 * np.sin(np.pi * k),  # the net change is 0, the largest 45
+        "turned 60 before the window": 0 * k,
+    }
+    x = np.repeat(walk[None, :5], len(turns), axis=0)
+    y = np.stack([_turned(walk[5:], t) for t in turns.values()])
+    x[-1] = _turned(x[-1], np.array([60.0, 45.0, 30.0, 15.0, 0.0]))  # a turn in the history only
+    picked = metrics.turning(x, y)
+    chosen = [n for n, p in zip(turns, picked, strict=True) if p]
+    assert chosen == ["31 to the left", "40 to the right", "45 and back"]
+    assert list(metrics.slices(x, y)["turning"]) == list(picked)
+    assert set(metrics.slices(x)) == {"all", "walking"}  # without the future, no turning slice
+
+
+def test_hold_heading_is_zero_velocitys_facing_and_exact_on_a_straight_walk() -> None:
+    rng = np.random.default_rng(6)
+    body = rng.normal(0, 0.2, (17, 3))
+    t = np.arange(25, dtype=np.float64)[:, None, None]
+    straight = (body + t * np.array([0.1, 0.05, 0.0]))[None]  # walking straight, never turning
+    straight[..., 2:4, :] += rng.normal(0, 0.01, (1, 25, 2, 3))  # a knee and foot swing: no matter
+    x, y = straight[:, :5], straight[:, 5:]
+    hold = metrics.hold_heading(x, y)
+    assert hold["summary"]["facing_mean"] < 1e-9 and set(hold["summary"]) == {
+        "facing_mean",
+        *(f"facing_at_{h:g}s" for h in metrics.HORIZONS_S),
+    }
+    # On any motion, holding the facing is what zero velocity does.
+    walk = _walker(6.0)
+    wx = np.stack([walk[i : i + 5] for i in range(0, 30, 3)])
+    wy = np.stack([walk[i + 5 : i + 25] for i in range(0, 30, 3)])
+    zero = metrics.score({"z": metrics.zero_velocity(wx)}, wy)["z"]
+    np.testing.assert_allclose(
+        metrics.hold_heading(wx, wy)["per_frame"]["facing"], zero["per_frame"]["facing"]
+    )
+    keep = metrics.turning(wx, wy)
+    assert 0 < keep.sum() < len(keep)
+    kept = metrics.hold_heading(wx, wy, keep)["summary"]
+    assert kept == metrics.hold_heading(wx[keep], wy[keep])["summary"]
+    assert kept["facing_at_2s"] > metrics.hold_heading(wx, wy)["summary"]["facing_at_2s"]

@@ -8,12 +8,14 @@ Writes `<out>/<name>.md` and `.json`, `<name>_horizon.png` (error against horizo
 `<name>_skeletons.png` (predicted skeletons against the truth, like the paper's Figure 3); `<name>`
 is `accuracy_<protocol>` unless `--name` says otherwise. The baselines of `stpotr.metrics` (zero,
 constant and fitted velocity; the damped velocity, fitted on the training data) are always scored,
-on all windows and on the walking ones. STPOTR weights run through the installed Rust core
-(`stpotr.Predictor`, the product path); the learned baselines through PyTorch.
+on all windows, the walking ones and the turning ones, with the facing-only hold-heading
+reference. STPOTR weights run through the installed Rust core (`stpotr.Predictor`, the product
+path); the learned baselines through PyTorch.
 
 Every window of every 10 Hz phase (stride 1) of each held-out recording is scored. Metrics
 (`stpotr.metrics`), in metres: trajectory = 3D hip position; pose = hip-relative joints, as the
-norm of the 48-value error vector (the paper's number) and as the per-joint mean (MPJPE).
+norm of the 48-value error vector (the paper's number) and as the per-joint mean (MPJPE); in
+degrees: facing = the angle between predicted and true hip-line heading, the goal's heading.
 """
 
 from __future__ import annotations
@@ -188,22 +190,38 @@ def score(
     return metrics.score({m.name: predict_all(m, seen) for m in methods}, y)
 
 
-def targets_table(by_slice: dict[str, dict], pose_ok: dict[str, bool]) -> list[str]:
-    """The issue's numbers per slice: 2 s hip error, pose ADE, and both at 0.1 s and 0.5 s."""
+FACING_AT = ("0.5s", "1s", "2s")
+
+
+def targets_table(
+    by_slice: dict[str, tuple[int, dict]], pose_ok: dict[str, bool], hold: dict[str, dict] | None = None
+) -> list[str]:
+    """The issue's numbers per slice: 2 s hip error, pose ADE, and both at 0.1 s and 0.5 s; the
+    facing error at 0.5, 1 and 2 s, with the hold-heading reference's row (`hold`, per slice)."""
+    facing_head = " | ".join(f"facing @{h}" for h in FACING_AT)
     lines = [
-        "| slice | method | hip FDE 2 s | pose ADE | hip @0.1s | hip @0.5s | pose @0.1s | pose @0.5s |",
-        "|---" * 8 + "|",
+        "| slice | method | hip FDE 2 s | pose ADE | hip @0.1s | hip @0.5s | pose @0.1s | pose @0.5s | "
+        f"{facing_head} |",
+        "|---" * (8 + len(FACING_AT)) + "|",
     ]
     for slice_name, (count, res) in by_slice.items():
         for name, r in res.items():
             s, f = r["summary"], r["per_frame"]
             pose = [f"{s['pose_ade']:.3f}", f"{f['pose'][0]:.3f}", f"{f['pose'][4]:.3f}"]
-            if not pose_ok[name]:
-                pose = ["(held)"] * 3
+            facing = [f"{s[f'facing_at_{h}']:.1f}" for h in FACING_AT]
+            if not pose_ok[name]:  # a held pose holds the facing: the hold-heading row's numbers
+                pose, facing = ["(held)"] * 3, ["(held)"] * len(FACING_AT)
             lines.append(
                 f"| {slice_name} ({count}) | {name} | {s['trajectory_fde']:.3f} | {pose[0]} | "
-                f"{f['trajectory'][0]:.3f} | {f['trajectory'][4]:.3f} | {pose[1]} | {pose[2]} |"
+                f"{f['trajectory'][0]:.3f} | {f['trajectory'][4]:.3f} | {pose[1]} | {pose[2]} | "
+                + " | ".join(facing)
+                + " |"
             )
+        if hold and slice_name in hold:
+            s = hold[slice_name]["summary"]
+            facing = [f"{s[f'facing_at_{h}']:.1f}" for h in FACING_AT]
+            cells = ["-"] * 6 + facing  # a facing-only reference
+            lines.append(f"| {slice_name} ({count}) | {metrics.HOLD} | " + " | ".join(cells) + " |")
     return lines + [""]
 
 
@@ -415,21 +433,33 @@ def main(argv: list[str] | None = None) -> int:
     for set_name, recordings in sets:
         x, y = windows(recordings, history)
         print(f"{set_name}: {len(x)} windows", file=sys.stderr)
-        walk = metrics.walking(x)
+        walk, turn = metrics.walking(x), metrics.turning(x, y)
         res: dict[str, Any] = {"windows": len(x), "main": score(methods, x, y)}
         res["walking_windows"] = int(walk.sum())
         res["walking"] = score(methods, x, y, keep=walk) if walk.any() else {}
+        res["turning_windows"] = int(turn.sum())
+        res["turning"] = score(methods, x, y, keep=turn) if turn.any() else {}
         main_results[set_name] = res["main"]
         slices = {"all": (len(x), res["main"])}
         if walk.any():
             slices["walking"] = (int(walk.sum()), res["walking"])
+        if turn.any():
+            slices["turning"] = (int(turn.sum()), res["turning"])
+        # Keyed like the methods' scores ("main": all windows).
+        keeps = {"main": None, "walking": walk, "turning": turn}
+        hold = {
+            k: metrics.hold_heading(x, y, keep) for k, keep in keeps.items() if keep is None or keep.any()
+        }
+        res["hold_heading"] = hold
         md += [
-            f"## {set_name} ({len(x)} windows, {int(walk.sum())} walking)",
+            f"## {set_name} ({len(x)} windows, {int(walk.sum())} walking, {int(turn.sum())} turning)",
             "",
-            "**the targets**: all windows and the walking ones "
-            f"(observed hip >= {metrics.WALKING_SPEED} m/s), metres",
+            "**the targets**: all windows, the walking ones "
+            f"(observed hip >= {metrics.WALKING_SPEED} m/s) and the turning ones (the true facing "
+            f"leaves the last observed one by more than {metrics.TURNING_DEG:g} degrees within the "
+            f"horizon), metres; facing in degrees ({metrics.HOLD}: {metrics.HOLD_SOURCE})",
             "",
-            *targets_table(slices, pose_ok),
+            *targets_table(slices, pose_ok, {"all" if k == "main" else k: v for k, v in hold.items()}),
             *main_tables(res["main"], pose_ok),
         ]
         if args.noise_study:

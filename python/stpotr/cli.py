@@ -53,7 +53,8 @@ def evaluate_recording(
 ) -> dict[str, dict[str, dict[str, float]]]:
     """Every 10 Hz phase, every window (stride 1): the model against the baselines of
     `stpotr.metrics` (the damped one and the velocity blend with the parameters stored in the
-    weights, fitted on their training / validation data), on all windows and on the walking ones."""
+    weights, fitted on their training / validation data) and the facing-only hold-heading
+    reference (`metrics.HOLD`), on all windows, the walking ones and the turning ones."""
     from . import data
 
     n_in, n_out = predictor.n_in, predictor.n_out
@@ -65,28 +66,52 @@ def evaluate_recording(
     blend = training.get("velocity_blend", {}).get("gains")
     methods = {"stpotr": pred, **metrics.baselines(x, n_out, training.get("damped_baseline"), blend)}
     out: dict[str, dict[str, dict[str, float]]] = {}
-    for slice_name, keep in metrics.slices(x).items():
+    for slice_name, keep in metrics.slices(x, y).items():
         if keep.any():
             scored = metrics.score(methods, y, keep)
             out[slice_name] = {m: r["summary"] for m, r in scored.items()}
+            out[slice_name][metrics.HOLD] = metrics.hold_heading(x, y, keep)["summary"]
             out[slice_name]["_windows"] = {"count": float(keep.sum())}
     return out
 
 
+TABLE_COLUMNS = (
+    "trajectory_ade",
+    "trajectory_fde",
+    "pose_ade",
+    "pose_fde",
+    "pose_mpjpe_ade",
+    "facing_at_0.5s",
+    "facing_at_1s",
+    "facing_at_2s",
+)
+
+
+def _cell(m: dict[str, float], column: str) -> str:
+    if column not in m:  # the hold-heading reference has facing numbers only
+        return "-"
+    return f"{m[column]:.1f}" if column.startswith("facing") else f"{m[column]:.3f}"
+
+
 def format_table(name: str, results: dict[str, dict[str, dict[str, float]]]) -> str:
-    cols = ["trajectory_ade", "trajectory_fde", "pose_ade", "pose_fde", "pose_mpjpe_ade"]
+    cols = TABLE_COLUMNS
     lines = []
     for slice_name, res in results.items():
         lines += [
-            f"### {name}, {slice_name} windows ({int(res['_windows']['count'])}, metres)",
+            f"### {name}, {slice_name} windows ({int(res['_windows']['count'])}, metres; facing: degrees)",
             "",
             "| method | " + " | ".join(cols) + " |",
             "|---" * (len(cols) + 1) + "|",
         ]
         for method, m in res.items():
             if not method.startswith("_"):
-                lines.append(f"| {method} | " + " | ".join(f"{m[c]:.3f}" for c in cols) + " |")
+                lines.append(f"| {method} | " + " | ".join(_cell(m, c) for c in cols) + " |")
         lines.append("")
+    lines.append(
+        "facing: the angle between predicted and true hip-line heading (the goal's heading); "
+        f"{metrics.HOLD}: {metrics.HOLD_SOURCE}; turning windows: the true facing leaves the last "
+        f"observed one by more than {metrics.TURNING_DEG:g} degrees within the horizon."
+    )
     return "\n".join(lines)
 
 

@@ -2,7 +2,9 @@
 
 All arrays are world-frame joints (..., T, 17, 3) in metres. Pose errors use the hip-relative
 pose: the paper's number is the L2 norm of the whole 48-value error vector (about 4x a per-joint
-mean error); `pose_mpjpe` is the per-joint mean.
+mean error); `pose_mpjpe` is the per-joint mean. The facing error (`facing_error`) is in degrees:
+the angle between the predicted and the true hip-line heading (`facing`), the heading the
+follow-ahead goal is placed along.
 """
 
 from __future__ import annotations
@@ -11,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from .skeleton import N_IN, N_OUT, RATE
+from .skeleton import LHIP, N_IN, N_OUT, RATE, RHIP
 
 HORIZONS_S = (0.5, 1.0, 1.5, 2.0)
 FRAME_RATE = RATE  # Hz (stpotr.skeleton)
@@ -19,6 +21,42 @@ FRAME_RATE = RATE  # Hz (stpotr.skeleton)
 # the last WALKING_FRAMES observed frames: one slice whatever history a model sees).
 WALKING_SPEED = 0.5  # m/s
 WALKING_FRAMES = N_IN
+# Turning windows: the true facing leaves the last observed one by more than this at some predicted
+# frame. The maximum over the horizon, not the net change from first to last: a turn and back
+# within 2 s is just as hard to predict, and the goal follows each predicted frame's heading.
+TURNING_DEG = 30.0
+
+
+def facing(joints: np.ndarray) -> np.ndarray:
+    """The hip-line heading (rad, counter-clockwise from +x) of each frame (..., 17, 3): the
+    right-hip -> left-hip line on the ground plane turned -90 degrees (a person facing +x has the
+    left hip at +y). `stpotr.follow.heading`'s first cue; it falls back to the hip's velocity only
+    where the hips are under 5 cm apart on the ground, which a standing or walking body's are not."""
+    across = joints[..., LHIP, :2] - joints[..., RHIP, :2]
+    return np.asarray(np.arctan2(-across[..., 0], across[..., 1]))
+
+
+def angle_error(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """|a - b| in degrees, wrapped to [0, 180], for headings in radians."""
+    d = np.remainder(np.asarray(a) - np.asarray(b) + np.pi, 2 * np.pi) - np.pi
+    return np.asarray(np.degrees(np.abs(d)))
+
+
+def facing_error(pred: np.ndarray, true: np.ndarray) -> np.ndarray:
+    """Per frame (..., T): the angle (degrees, [0, 180]) between predicted and true facing."""
+    return angle_error(facing(pred), facing(true))
+
+
+def hold_facing_error(history: np.ndarray, future: np.ndarray) -> np.ndarray:
+    """Per frame (..., T): the facing error of holding the last observed facing. Zero velocity's
+    facing error exactly (it holds the whole frame); a reference any turn-aware method must beat."""
+    return angle_error(facing(history[..., -1:, :, :]), facing(future))
+
+
+def turning(history: np.ndarray, future: np.ndarray, degrees: float = TURNING_DEG) -> np.ndarray:
+    """(B,) mask of the windows whose true facing leaves the last observed facing by more than
+    `degrees` at some frame of the future (B, T, 17, 3)."""
+    return np.asarray(hold_facing_error(history, future).max(axis=-1) > degrees)
 
 
 def walking(history: np.ndarray, rate: float = FRAME_RATE, speed: float = WALKING_SPEED) -> np.ndarray:
@@ -159,18 +197,23 @@ BASELINE_SOURCES = {
 }
 
 
-def slices(history: np.ndarray) -> dict[str, np.ndarray]:
-    """The window masks every table reports: all windows, and the walking ones (`walking`)."""
-    return {"all": np.ones(len(history), dtype=bool), "walking": walking(history)}
+def slices(history: np.ndarray, future: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """The window masks every table reports: all windows, the walking ones (`walking`) and, given
+    the true future, the turning ones (`turning`)."""
+    out = {"all": np.ones(len(history), dtype=bool), "walking": walking(history)}
+    if future is not None:
+        out["turning"] = turning(history, future)
+    return out
 
 
 def frame_errors(pred: np.ndarray, true: np.ndarray) -> dict[str, np.ndarray]:
-    """Per-frame errors (..., T): trajectory (3D hip), pose (48-norm), pose_mpjpe (per-joint mean)."""
+    """Per-frame errors (..., T): trajectory (3D hip), pose (48-norm), pose_mpjpe (per-joint mean),
+    metres; facing (`facing_error`), degrees."""
     traj = np.linalg.norm(pred[..., 0, :] - true[..., 0, :], axis=-1)
     dp = (pred[..., 1:, :] - pred[..., :1, :]) - (true[..., 1:, :] - true[..., :1, :])
     pose = np.linalg.norm(dp.reshape(*dp.shape[:-2], -1), axis=-1)
     mpjpe = np.linalg.norm(dp, axis=-1).mean(axis=-1)
-    return {"trajectory": traj, "pose": pose, "pose_mpjpe": mpjpe}
+    return {"trajectory": traj, "pose": pose, "pose_mpjpe": mpjpe, "facing": facing_error(pred, true)}
 
 
 def mean_per_frame(pred: np.ndarray, true: np.ndarray) -> dict[str, np.ndarray]:
@@ -181,8 +224,11 @@ def mean_per_frame(pred: np.ndarray, true: np.ndarray) -> dict[str, np.ndarray]:
 def _summary(per_frame: dict[str, np.ndarray]) -> dict[str, float]:
     out: dict[str, float] = {}
     for name, err in per_frame.items():
-        out[f"{name}_ade"] = float(err.mean())
-        out[f"{name}_fde"] = float(err[-1])
+        if name == "facing":  # an angle: no displacement, and the last frame is the 2 s one
+            out["facing_mean"] = float(err.mean())
+        else:
+            out[f"{name}_ade"] = float(err.mean())
+            out[f"{name}_fde"] = float(err[-1])
         for h in HORIZONS_S:
             k = round(h * FRAME_RATE) - 1
             if k < err.shape[0]:
@@ -191,7 +237,8 @@ def _summary(per_frame: dict[str, np.ndarray]) -> dict[str, float]:
 
 
 def summarise(pred: np.ndarray, true: np.ndarray) -> dict[str, float]:
-    """ADE, FDE and the error at each horizon, averaged over windows, for each quantity."""
+    """ADE, FDE and the error at each horizon, averaged over windows, for each quantity (facing:
+    its mean and the error at each horizon)."""
     return _summary(mean_per_frame(pred, true))
 
 
@@ -208,3 +255,20 @@ def score(
         lists = {k: v.tolist() for k, v in per_frame.items()}
         out[name] = {"summary": _summary(per_frame), "per_frame": lists}
     return out
+
+
+HOLD = "hold heading"
+HOLD_SOURCE = (
+    "a facing-only reference: the last observed facing held over the horizon (zero velocity's"
+    " facing, which holds the whole frame; constant velocity turns the hip line as each hip keeps"
+    " its own velocity)"
+)
+
+
+def hold_heading(history: np.ndarray, truth: np.ndarray, keep: np.ndarray | None = None) -> dict[str, Any]:
+    """`score`'s entry for holding the last observed facing (`hold_facing_error`), facing keys only."""
+    if keep is not None:
+        history, truth = history[keep], truth[keep]
+    err = hold_facing_error(history, truth)
+    per_frame = {"facing": err.reshape(-1, err.shape[-1]).mean(axis=0)}
+    return {"summary": _summary(per_frame), "per_frame": {"facing": per_frame["facing"].tolist()}}
