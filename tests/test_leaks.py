@@ -160,26 +160,6 @@ def test_gain_fit_recovers_gains_that_made_the_targets(smooth: float) -> None:
     assert np.abs(calibrate.combine_terms(terms, got) - y).max() < 1e-3
 
 
-def test_norm_gain_fit_is_not_pulled_by_a_few_windows_no_gains_explain() -> None:
-    """A tenth of the windows (a sudden stop, say) far off what the gains make: least squares
-    bends the gains towards them, the norm fit (`--loss norm`) stays near the gains of the rest."""
-    from training import calibrate
-
-    rng = np.random.default_rng(1)
-    n, b = 20, 200
-    terms, truth = _known_gains_problem(rng, b, n)
-    y = calibrate.combine_terms(terms, truth) + rng.normal(0, 0.01, (b, n, 17, 3))
-    far = rng.permutation(b)[: b // 10]
-    y[far] += 3.0 * (terms["hip_last"][far] - terms[None][far]) + 2.0 * terms["pose_residual"][far]
-    groups = {"g": validation.ValGroup(np.zeros((b, 5, 17, 3)), y, 1.0, 1.0)}
-    rows = [("g", np.ones(b, dtype=bool))]
-    err = {}
-    for loss in calibrate.LOSSES:
-        got = calibrate.fit_rows({"g": terms}, groups, rows, 0.0, calibrate.MODEL_PARTS, loss)
-        err[loss] = max(float(np.abs(got[t] - truth[t]).max()) for t in calibrate.TERMS)
-    assert err["norm"] < 0.05 < err["squared"], err
-
-
 @pytest.mark.parametrize("vertical", [False, True])
 def test_the_vertical_gains_row_carries_the_last_intervals_vertical_velocity(vertical: bool) -> None:
     """Gains weighing only the last interval's velocity, (k + 1) at frame k, move the hip as

@@ -105,12 +105,10 @@ def normal_equations(
     y: np.ndarray,
     rows: np.ndarray,
     parts: Parts = MODEL_PARTS,
-    reweigh: dict[str, np.ndarray] | None = None,
 ) -> Equations:
     """Per part (hip, pose) and output frame, the weighted normal equations (A, b) of the gains
     over the windows `rows`; each window weighed by 1 / (its group's windows x the best of zero
-    and constant velocity's mean squared error there), times `reweigh[part]` (rows, frames) if
-    given (`norm_weights`). `terms` holds a "hip_last" term."""
+    and constant velocity's mean squared error there). `terms` holds a "hip_last" term."""
     n = y.shape[1]
     (h0, p0), (hy, py) = split(terms[None][rows]), split(y[rows])
     cv_hip = h0 + (np.arange(n) + 1.0)[None, :, None] * (split(terms["hip_last"][rows])[0] - h0)
@@ -123,7 +121,7 @@ def normal_equations(
         if part == "hip":
             mse = np.minimum(mse, ((hy - cv_hip) ** 2).sum(-1).mean(0))
         w = 1.0 / (len(r) * np.maximum(mse, 1e-12))  # (N,)
-        wb = basis if reweigh is None else basis * reweigh[part][:, :, None, None]
+        wb = basis
         a = np.einsum("bndt,bnds->nts", wb, basis) * w[:, None, None]
         b = np.einsum("bndt,bnd->nt", wb, r) * w[:, None]
         out[part] = (a, b)
@@ -166,48 +164,18 @@ def combine_terms(
     return pred
 
 
-# Reweighted least-squares rounds of the `norm` loss, and the error below which a window's weight
-# stops growing (m): a window the gains already fit exactly must not take all the weight.
-NORM_ROUNDS = 6
-NORM_FLOOR = 1e-3
-LOSSES = ("squared", "norm")
-
-
-def norm_weights(pred: np.ndarray, y: np.ndarray) -> dict[str, np.ndarray]:
-    """Per part, the weights (rows, frames) that turn squared errors into the errors' norms around
-    `pred` (iteratively reweighted least squares): 1 / the window's error there, over the mean of
-    that, so that each frame keeps its weight in the fit."""
-    out = {}
-    for part, p, t in zip(("hip", "pose"), split(pred), split(y), strict=True):
-        inv = 1.0 / np.maximum(np.linalg.norm(p - t, axis=-1), NORM_FLOOR)  # (B, N)
-        out[part] = inv / inv.mean(0, keepdims=True)
-    return out
-
-
 def fit_rows(
     terms: dict[str, Terms],
     groups: dict[str, validation.ValGroup],
     rows: list[tuple[str, np.ndarray]],
     smooth: float,
     parts: Parts,
-    loss: str,
 ) -> dict[str, np.ndarray]:
-    """The gains fitted on the windows of `rows` (group name, row mask; each pair one set of
-    normal equations, weighed on its own): least squares (`squared`), or the
-    sum of the errors' norms (`norm`, the metric the tables report: a few windows that no
-    velocity explains, such as a sudden stop, pull a squared fit away from the many it fits well)."""
+    """The gains fitted by least squares on the windows of `rows` (group name, row mask; each pair
+    one set of normal equations, weighed on its own)."""
     n_out = next(iter(groups.values())).y.shape[1]
-
-    def equations(n: str, r: np.ndarray, last: dict[str, np.ndarray] | None) -> Equations:
-        # `norm`: each round reweighed around the last round's gains.
-        w = None if last is None else norm_weights(combine_terms(terms[n], last, r), groups[n].y[r])
-        return normal_equations(terms[n], groups[n].y, r, parts, w)
-
-    gains = None
-    for _ in range(NORM_ROUNDS if loss == "norm" else 1):
-        gains = solve([equations(n, r, gains) for n, r in rows], n_out, smooth, parts)
-    assert gains is not None
-    return gains
+    eqs = [normal_equations(terms[n], groups[n].y, r, parts) for n, r in rows]
+    return solve(eqs, n_out, smooth, parts)
 
 
 def fit(
@@ -215,7 +183,6 @@ def fit(
     groups: dict[str, validation.ValGroup],
     parts: Parts,
     score: str,
-    loss: str = "squared",
 ) -> tuple[dict[str, np.ndarray], dict]:
     """Gains by `fit_rows` on the validation groups (those the score counts), the smoothness
     chosen on the cross-fitted score: each half of every group predicted with gains fitted on the
@@ -225,7 +192,7 @@ def fit(
     curve = []
     for smooth in SMOOTH_GRID:
         fold = {
-            h: fit_rows(terms, groups, [(n, halves[n] == h) for n in scored], smooth, parts, loss)
+            h: fit_rows(terms, groups, [(n, halves[n] == h) for n in scored], smooth, parts)
             for h in (True, False)
         }
         cross = {}
@@ -240,14 +207,14 @@ def fit(
     best, smooth, cross = min(curve, key=lambda c: c[0])
     # Both halves' equations, each weighed on its own, as the folds were.
     both = [(n, halves[n] == h) for h in (True, False) for n in scored]
-    full = fit_rows(terms, groups, both, smooth, parts, loss)
+    full = fit_rows(terms, groups, both, smooth, parts)
     fitted = {n: validation.group_ratios(combine_terms(terms[n], full), g) for n, g in groups.items()}
     report = {
         "val_score": best,
         "val_parts": cross,
         "smooth": smooth,
         "smooth_scores": {str(c[1]): c[0] for c in curve},
-        "loss": loss,
+        "loss": "squared",  # what the fit minimises (files from when the norm was an option say which)
         "fitted_score": validation.combine(fitted, score),
     }
     return full, report
@@ -264,7 +231,6 @@ def fit_gains(
     path: Path,
     data: str,
     score: str,
-    loss: str = "squared",
     vertical: bool = False,
     history: int | None = None,
     hip_history: int | None = None,
@@ -283,10 +249,10 @@ def fit_gains(
     if hip_history:
         parts = with_history(parts)
     terms = {n: model_terms(model, stats, g.x, names_of(parts)) for n, g in groups.items()}
-    gains, report = fit(terms, groups, parts, score, loss)
+    gains, report = fit(terms, groups, parts, score)
     n_out = model.cfg.n_out
     blend_terms_of = {n: blend_terms(g.x, n_out, names_of(blend_parts)) for n, g in groups.items()}
-    blend, blend_report = fit(blend_terms_of, groups, blend_parts, score, loss)
+    blend, blend_report = fit(blend_terms_of, groups, blend_parts, score)
     baseline = {"gains": {k: [float(v) for v in g] for k, g in blend.items()}, "validation": data}
     baseline.update({k: blend_report[k] for k in ("val_score", "smooth", "fitted_score", "loss")})
     return frame.Gains(**gains), report, baseline
@@ -301,7 +267,6 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--gains", action="store_true", help="fit per-frame gains")
     ap.add_argument("--gains-from", type=Path, default=None, help="copy the gains of this file")
-    ap.add_argument("--loss", choices=LOSSES, default="squared", help="what --gains minimises")
     ap.add_argument(
         "--vertical", action="store_true", help="--gains: also weigh the hip's last vertical velocity"
     )
@@ -340,14 +305,12 @@ def main(argv: list[str] | None = None) -> int:
             args.weights,
             args.data,
             info.get("score", "fde"),
-            args.loss,
             args.vertical,
             args.history,
             args.hip_history,
         )
         frames = args.hip_history
-        how = "least squares" if args.loss == "squared" else "error norms (reweighted least squares)"
-        cal = {"gains": f"{how} per output frame", "validation": args.data}
+        cal = {"gains": "least squares per output frame", "validation": args.data}
         if args.history:
             cal["history"] = args.history
         cal.update({k: report[k] for k in ("fitted_score", "smooth", "smooth_scores", "loss")})
