@@ -465,14 +465,20 @@ def test_ctrl_c_waits_for_the_renames() -> None:
     import threading
 
     done = []
-    with pytest.raises(KeyboardInterrupt):
-        with atomic._sigint_held():
-            # To this thread: a process-wide signal may be taken by another thread (the worker
-            # pool's), whose handler then runs after the block on a busy machine.
-            signal.pthread_kill(threading.get_ident(), signal.SIGINT)
-            done.append("renamed")  # still running: the signal waited
-    assert done == ["renamed"]
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    # Python's own Ctrl-C handler, as in a terminal (a shell starts background jobs with SIGINT
+    # ignored, and the held signal then rightly raises nothing).
+    outer = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            with atomic._sigint_held():
+                # To this thread: a process-wide signal may be taken by another thread (the
+                # worker pool's), whose handler then runs after the block on a busy machine.
+                signal.pthread_kill(threading.get_ident(), signal.SIGINT)
+                done.append("renamed")  # still running: the signal waited
+        assert done == ["renamed"]
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGINT, outer)
 
 
 def current_umask() -> int:
