@@ -30,7 +30,7 @@ What it does, in one run:
    roofline max(FLOPs / SGEMM, weight bytes / bandwidth) per case, FLOPs counted by
    `torch.utils.flop_counter` on the inference path.
 5. The Python-side overhead of `stpotr.predict` (`benches/python_overhead.py`, around a stand-in
-   model), then the table of issue 5's targets, all from this run.
+   model), then the table of the speed targets, all from this run.
 6. Writes `speed.md` and `speed.json` into `--out`.
 """
 
@@ -274,7 +274,7 @@ def interleaved(engines: dict[str, Callable[[], Any]], seconds: float, gap: floa
     still spinning after its call (onnxruntime's and OpenMP's do) do not take the next engine's
     cores. Each round starts one engine later, so every engine follows every other equally often
     (in a fixed order the first engine always ran after onnxruntime, whose threads can outlast the
-    gap: that made `stpotr` at 2 threads look slower than `stpotr._core`, issue 15)."""
+    gap: that made `stpotr` at 2 threads look slower than `stpotr._core`)."""
     for fn in engines.values():  # warm-up
         for _ in range(3):
             fn()
@@ -451,13 +451,13 @@ def case(r: dict[str, Any], model: str, engine: str, batch: int, threads: int) -
 
 
 def targets(r: dict[str, Any]) -> list[str]:
-    """Issue 5's "done when", measured in this run: (target, measured, met) rows."""
+    """The speed targets, measured in this run: (target, measured, met) rows."""
     out = ["## Targets, this run", "", "| target | measured | met |", "|---|---|---|"]
 
     def row(target: str, measured: str, met: bool) -> None:
         out.append(f"| {target} | {measured} | {'yes' if met else 'no'} |")
 
-    # f32, then every reduced precision (issue 15), against the f32 peers.
+    # f32, then every reduced precision, against the f32 peers.
     engines = {c["engine"] for c in r["models"].get("paper", {}).get("cases", [])}
     for engine in ["stpotr", *sorted(e for e in engines if e.startswith("stpotr "))]:
         s, note = case(r, "paper", engine, 1, 1), "" if engine == "stpotr" else " (f32)"

@@ -247,7 +247,7 @@ if [ -n "${STPOTR_H36M:-}" ]; then
   $E --protocol h36m --model stpotr=runs/h36m/small.safetensors --out runs/h36m
 fi
 
-# --- 5. Studies of the paper's components and of input noise (issue 3's recipe, 2000 steps) ------
+# --- 5. Studies of the paper's components and of input noise (the first recipe, 2000 steps) ------
 # Kept as they were measured: the Table-2 ablations and the noise study on the in-domain split.
 IN3="--data lafan1_in_domain --speeds 0.8,1.0,1.25 --bone-scale 0.1 --threads 1"
 for a in full no_shared_attention shared_attention_traj_to_pose no_end_attention post_norm; do
