@@ -19,6 +19,7 @@ pub const PARENTS: [usize; N_JOINTS] = [0, 0, 1, 2, 0, 4, 5, 0, 7, 8, 9, 8, 11, 
 pub const RATE_HZ: f64 = 10.0;
 /// Seconds between frames: the prediction's spacing and the default control period.
 pub const DT: f64 = 1.0 / RATE_HZ;
-/// Observed and predicted frames of the shipped configs.
+/// Frames the network of the shipped configs sees (its config's `n_in`; the bundled model reads
+/// 10, its config's `history`, so [`crate::Model::n_in`] is 10) and predicts.
 pub const N_IN: usize = 5;
 pub const N_OUT: usize = 20;

@@ -29,9 +29,10 @@ PARENTS: tuple[int, ...] = (-1, 0, 1, 2, 0, 4, 5, 0, 7, 8, 9, 8, 11, 12, 8, 14, 
 MIRROR_PAIRS: tuple[tuple[int, int], ...] = ((1, 4), (2, 5), (3, 6), (11, 14), (12, 15), (13, 16))
 FOOT_JOINTS: tuple[int, int] = (3, 6)
 HIP, RHIP, LHIP, HEAD = 0, 1, 4, 10
-# The rate of every model's history and prediction, and the window of the shipped configs
-# (`src/skeleton.rs` says the same for Rust). A loaded model's own `n_in` / `n_out` is what counts
-# where there is one (`Predictor.n_in`); these are the defaults where there is none.
+# The rate of every model's history and prediction, and the frames the shipped configs' network
+# sees and predicts (`src/skeleton.rs` says the same for Rust). A loaded model's own frames are
+# what counts where there is one: `Predictor.n_in` is the frames a prediction reads (the bundled
+# model's 10, its config's `history`), of which the network sees the last `N_IN`.
 RATE = 10.0  # Hz
 DT = 1.0 / RATE  # s
 N_IN, N_OUT = 5, 20
