@@ -17,9 +17,9 @@ from .c3d import PLUG_IN_GAIT, VICON_WAIST, MarkerSet, load_c3d
 from .checks import recording_stats
 from .climbing import load_climbing
 from .deepmimic import load_deepmimic
-from .fetch import PACKAGES, default_cache_dir, fetch_command, origin
 from .motion import Recording
 from .skeleton import BOXING_MAP, CMU_MAP, LAFAN1_MAP, JointMap
+from .sources import PACKAGES, default_cache_dir, fetch_command, origin
 
 CMU_METRES_PER_UNIT = 0.0254 / 0.45  # cgspeed's conversion: 1 unit = 1/0.45 inch
 DEEPMIMIC_URDF = "humanoid/humanoid.urdf"
@@ -30,7 +30,7 @@ DEEPMIMIC_MIN_DURATION = 10.0
 @dataclass(frozen=True)
 class RecordingInfo:
     name: str
-    package: str  # key of fetch.PACKAGES
+    package: str  # key of sources.PACKAGES
     path: str  # file inside that package's cache folder
     licence: str
     source: str  # where it comes from (registry package)
