@@ -360,6 +360,12 @@ def main(argv: list[str] | None = None) -> None:
         dist.barrier()
         dist.destroy_process_group()
     if not lead:
+        if world > 1:
+            # A worker has nothing left to write. Leaving without the interpreter's teardown avoids
+            # a rare abort there ("terminate called without an active exception", once in CI).
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(0)
         return
     if step < args.steps:
         print(f"stopped at step {step}; continue with --resume", file=sys.stderr)
