@@ -112,6 +112,47 @@ def test_bystanders_are_kept_clear_of_and_counted() -> None:
     assert study.totals()["oracle"]["bystander_near_misses"] >= 0.0
 
 
+def test_the_clairvoyant_bound_earns_at_least_what_the_controller_does_with_the_true_future(
+    study: sim.Study,
+) -> None:
+    by = {(e.start, e.method): e for e in study.episodes}
+    for start in ("front", "left"):
+        bound = by[(start, sim.CLAIRVOYANT)]
+        assert bound.total >= by[(start, "oracle")].total and not bound.collided
+        # Its commands are the drive's own: each reachable from the one before.
+        drive = stpotr.follow.DiffDrive(study.config.limits)
+        previous = stpotr.follow.Command()
+        for c in bound.commands:
+            assert drive.limit(previous, c).as_tuple() == c
+            previous = stpotr.follow.Command(*c)
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"hips": np.zeros((9, 2))},
+        {"headings": np.full(10, np.nan)},
+        {"others": [np.zeros((10, 3))]},
+        {"init": np.full((10, 2), np.inf)},
+        {"start": (np.nan, 0.0, 0.0)},
+    ],
+)
+def test_the_clairvoyant_bound_refuses_bad_input(change: dict) -> None:
+    from stpotr._core import clairvoyant_bound
+
+    args = {
+        "drive": stpotr.follow.DiffDrive(),
+        "start": (0.0, 0.0, 0.0),
+        "hips": np.zeros((10, 2)),
+        "headings": np.zeros(10),
+        "others": [],
+        "init": np.zeros((10, 2)),
+        **change,
+    }
+    with pytest.raises(ValueError):
+        clairvoyant_bound(**args, bearing_deg=0.0, collision=0.3, end=5.0, penalty=-0.5)
+
+
 def test_the_clairvoyant_reference_sees_the_true_future_further(study: sim.Study) -> None:
     scenario = next(iter(study.scenarios.values()))
     seen = study.predictions[(scenario.name, sim.CLAIRVOYANT)]

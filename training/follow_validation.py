@@ -122,23 +122,47 @@ CANDIDATES: dict[str, dict[str, Any]] = {
     # Round U: T1 kept clear of over the whole horizon, or with a wider hard clearance.
     "U1": {"now_velocity_frames": 5, "now_steps": 20},
     "U2": {"now_velocity_frames": 5, "min_clearance": 0.8, "safe_clearance": 1.1},
+    # Round V: the default (T1) against fixed escape sequences among the samples, alone, kept
+    # clear of the person observed now over the whole horizon, or with a quicker velocity.
+    "V0": {"now_velocity_frames": 5},
+    "V1": {"now_velocity_frames": 5, "escapes": 8},
+    "V2": {"now_velocity_frames": 5, "escapes": 8, "now_steps": 20},
+    "V3": {"now_velocity_frames": 3, "escapes": 8},
+    # Round W: V1 and V2 with the safest sequence, when none is feasible, the one that keeps
+    # the hard clearance longest over the first second.
+    "W1": {"now_velocity_frames": 5, "escapes": 8, "fallback_steps": 10},
+    "W2": {"now_velocity_frames": 5, "escapes": 8, "now_steps": 20, "fallback_steps": 10},
 }
 SIM_FIELDS = ("now_velocity_frames",)  # candidate fields that are the simulation's, not the core's
 CONTROLLER_METHODS = ("stpotr", "constant-velocity", "oracle")
+# `--safety`: no prediction too; `--crowd`: every predictor of `stpotr demo --real`.
+SAFETY_METHODS = (*CONTROLLER_METHODS, "no-prediction")
+CROWD_METHODS = (*SAFETY_METHODS, "fitted-velocity")
 
 
 Setting = tuple[str, list[sim.Scenario], follow.RobotLimits, float, str]
 
 
-def settings(recordings: list[sd.Recording], beside: bool = False) -> list[Setting]:
+def settings(
+    recordings: list[sd.Recording],
+    beside: bool = False,
+    crowd: bool = False,
+    window: sim.Window = (sim.N_IN, sim.N_OUT),
+) -> list[Setting]:
     """(name, scenarios, robot, noise, mode) of every validation setting; with `beside`, the
-    steered paths followed beside (left) too, as `stpotr demo`'s follow-beside table."""
+    steered paths followed beside (left) too, as `stpotr demo`'s follow-beside table; with
+    `crowd`, the generated walks crossed by one and by two of the other validation walkers, as
+    `stpotr demo --real`'s bystander studies (`real_paths.with_bystanders`)."""
     steered, generated = scenarios(recordings), walk_scenarios(recordings)
     fast, slow = real_paths.FAST_BASE, follow.RobotLimits()
     out: list[Setting] = [(f"steered {n * 100:g} cm", steered, slow, n, "ahead") for n in NOISES]
     out += [(f"walks {n * 100:g} cm", generated, fast, n, "ahead") for n in WALK_NOISES]
     if beside:
         out.append(("steered beside 1 cm", steered, slow, 0.01, "beside-left"))
+    if crowd:
+        for k in (1, 2):
+            crossed = real_paths.with_bystanders(generated, k, window)
+            out += [(f"walks, {k} crossing, {n * 100:g} cm", crossed, fast, n, "ahead") for n in WALK_NOISES]
     return out
 
 
@@ -148,13 +172,14 @@ def score_controller(
     recordings: list[sd.Recording],
     methods: tuple[str, ...] = CONTROLLER_METHODS,
     beside: bool = False,
+    crowd: bool = False,
 ) -> dict[str, dict[str, dict]]:
     """setting -> method -> totals with the default controller changed by `changes`."""
     core = {k: v for k, v in changes.items() if k not in SIM_FIELDS}
     own = {k: v for k, v in changes.items() if k in SIM_FIELDS}
     control = follow.replaced(follow.ControllerConfig(), **core)
     out = {}
-    for name, scenes, limits, noise, mode in settings(recordings, beside):
+    for name, scenes, limits, noise, mode in settings(recordings, beside, crowd, sim.window_of(predictor)):
         # Candidates change round R's baseline, in which the person observed now is held still.
         own = {"now_velocity_frames": 0, **own}
         base = sim.SimConfig(noise=noise, mode=mode, **own)  # type: ignore[arg-type]
@@ -171,8 +196,8 @@ def controller_table(results: dict[str, dict[str, dict[str, dict]]]) -> str:
     lines = [
         "| candidate | score (STPOTR, all) | "
         + " | ".join(f"{n}: STPOTR / CV / oracle" for n in names)
-        + " | STPOTR zone | collisions (any method) |",
-        "|---|---:|" + "---:|" * len(names) + "---:|---:|",
+        + " | STPOTR zone | collisions (any method) | STPOTR near-miss steps |",
+        "|---|---:|" + "---:|" * len(names) + "---:|---:|---:|",
     ]
     for cand, res in results.items():
         score = sum(r["stpotr"]["reward"] for r in res.values())
@@ -182,7 +207,8 @@ def controller_table(results: dict[str, dict[str, dict[str, dict]]]) -> str:
         )
         zone = np.mean([r["stpotr"]["time_in_zone"] for r in res.values()])
         coll = sum(m["collisions"] for r in res.values() for m in r.values())
-        lines.append(f"| {cand} | {score:.1f} | {cells} | {zone:.2f} | {coll:.0f} |")
+        near = sum(r["stpotr"]["near_misses"] + r["stpotr"]["bystander_near_misses"] for r in res.values())
+        lines.append(f"| {cand} | {score:.1f} | {cells} | {zone:.2f} | {coll:.0f} | {near:.0f} |")
     return "\n".join(lines)
 
 
@@ -196,6 +222,11 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="round T's scoring: no prediction among the methods, and the steered paths followed beside too",
     )
+    ap.add_argument(
+        "--crowd",
+        action="store_true",
+        help="round V's scoring: --safety, fitted velocity too, and the walks crossed by other walkers",
+    )
     args = ap.parse_args(argv)
     recordings = [sd.load_recording(n) for n in dataset.NEW_BODIES]
     if args.controllers:
@@ -205,8 +236,10 @@ def main(argv: list[str] | None = None) -> int:
         predictor = stpotr.Predictor.load(args.weights[0] if args.weights else None)
         results = {}
         for c in args.controllers:
-            methods = (*CONTROLLER_METHODS, "no-prediction") if args.safety else CONTROLLER_METHODS
-            results[c] = score_controller(predictor, CANDIDATES[c], recordings, methods, args.safety)
+            methods = CROWD_METHODS if args.crowd else SAFETY_METHODS if args.safety else CONTROLLER_METHODS
+            results[c] = score_controller(
+                predictor, CANDIDATES[c], recordings, methods, args.safety or args.crowd, args.crowd
+            )
             print(f"{c}: {sum(r['stpotr']['reward'] for r in results[c].values()):.1f}", file=sys.stderr)
             if args.json:
                 args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -29,6 +29,7 @@ __all__ = [
     "TrackerConfig",
     "WeightsError",
     "__version__",
+    "clairvoyant_bound",
     "diff_drive_step",
     "goal_pose",
     "heading",
@@ -136,6 +137,22 @@ class DiffDrive:
         previous: Command | tuple[float, float],
         desired: Command | tuple[float, float],
     ) -> tuple[RobotState, Command]: ...
+
+def clairvoyant_bound(
+    drive: DiffDrive,
+    start: RobotState | tuple[float, float, float],
+    hips: npt.ArrayLike,
+    headings: npt.ArrayLike,
+    others: list[npt.ArrayLike],
+    init: npt.ArrayLike,
+    *,
+    bearing_deg: float,
+    collision: float,
+    end: float,
+    penalty: float,
+    seed: int = 0,
+) -> tuple[npt.NDArray[np.float64], float]:
+    """One episode's robot commands optimised offline with everyone's whole future known."""
 
 def diff_drive_step(
     state: RobotState | tuple[float, float, float], command: Command | tuple[float, float], dt: float = ...
@@ -329,6 +346,8 @@ class ControllerConfig:
         safe_clearance: float = ...,
         clearance_growth: float = ...,
         now_steps: int = ...,
+        escapes: int = ...,
+        fallback_steps: int = ...,
         seed: int = ...,
         threads: int = ...,
     ) -> ControllerConfig: ...
@@ -355,6 +374,8 @@ class ControllerConfig:
     safe_clearance: Final[float]
     clearance_growth: Final[float]
     now_steps: Final[int]
+    escapes: Final[int]
+    fallback_steps: Final[int]
     seed: Final[int]
     threads: Final[int]
     def as_dict(self) -> dict[str, float | int | bool]: ...

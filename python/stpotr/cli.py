@@ -197,7 +197,7 @@ def _demo_studies(args: argparse.Namespace, predictor: Predictor) -> list[tuple[
     if args.quick:
         runs = runs[:1]
     out = []
-    reuse: dict[tuple[str, ...], sim.Episode] = {}  # the clairvoyant reference, once per setting
+    reuse: dict[tuple[str, ...], sim.Episode] = {}  # the clairvoyant bound, once per setting
     for stem, cfg, what in runs:
         study = sim.run_study(
             scenarios, sim.DEMO_METHODS, cfg=cfg, predictor=predictor, label=f"{stem}: {what}", reuse=reuse
@@ -238,10 +238,10 @@ def cmd_demo_real(args: argparse.Namespace, predictor: Predictor) -> int:
         "noise: Gaussian per coordinate, one draw per episode shared by every method. Methods: "
         "`stpotr`, `no-prediction` (the person as seen now, standing still: LBGP's naive baseline), "
         "`constant-velocity`, `fitted-velocity` (least squares over every observed frame), `oracle` "
-        "(the true 2 s future), `clairvoyant` (the reference: the true future of the whole episode, "
-        f"re-planned every step over {first.config.clairvoyant.horizon} steps with "
-        f"{first.config.clairvoyant.samples} samples x {first.config.clairvoyant.iterations} "
-        "iterations), and the earlier pipeline as baseline rows, `stpotr:planner` and "
+        "(the true 2 s future), `clairvoyant` (the bound: the robot's whole path optimised offline "
+        "with everyone's whole future known, under the same limits, `sim.clairvoyant_bound`; it "
+        "starts from the controller's paths with the true future, and earns at least what they "
+        "do), and the earlier pipeline as baseline rows, `stpotr:planner` and "
         f"`oracle:planner` (one goal on the last predicted frame, `follow.Planner`: {first.config.planner}). "
         "Bystanders: each episode crossed at right angles by the next episodes' people "
         f"(`real_paths.with_bystanders`), at {' and '.join(f'{t:g} s' for t in real_paths.CROSSINGS_S)} "
@@ -254,7 +254,7 @@ def cmd_demo_real(args: argparse.Namespace, predictor: Predictor) -> int:
         "",
         "## Against the references",
         "",
-        "Each method's total reward as a fraction of the clairvoyant reference's (whole episodes), "
+        "Each method's total reward as a fraction of the clairvoyant bound's (whole episodes), "
         "then of the ideal's (the true future executed perfectly: the robot at every step exactly "
         "where the goal made 1.9 s earlier put it, ignoring the robot's limits; steps from the 20th "
         "of every episode on, the first a perfect robot can reach).",
@@ -379,10 +379,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
         f"{first.window[0]} observed frames (the frames the model reads). Methods: `stpotr` (the "
         "model's 2 s prediction), `no-prediction` (the human as seen now, standing still: LBGP's "
         "naive baseline), `constant-velocity` (every joint keeps its last velocity), `oracle` (the "
-        "true 2 s future), `clairvoyant` (the reference: the true future, re-planned over "
-        f"{first.config.clairvoyant.horizon} steps with more samples). Each drives the receding-horizon "
-        "controller (`stpotr.follow.Controller`): every 0.1 s the robot's commands over the 2 s "
-        "horizon are optimised against the follow pose around the person predicted for each step, "
+        "true 2 s future), `clairvoyant` (the bound: the robot's whole path optimised offline with "
+        "the whole future known, under the same limits, `sim.clairvoyant_bound`). The others "
+        "drive the receding-horizon controller (`stpotr.follow.Controller`): every 0.1 s the "
+        "robot's commands over the 2 s horizon are optimised against the follow pose around the "
+        "person predicted for each step, "
         f"with a hard clearance of {first.config.control.min_clearance} m from the person predicted "
         "for the same step (growing by "
         f"{first.config.control.clearance_growth} m per second of look-ahead) and from the person as "

@@ -251,13 +251,13 @@ def run(
 ) -> list[RealStudy]:
     """Every (robot, bystanders, noise) study. The bystander variants run on the fast base only,
     without the planner rows (the planner keeps clear of the followed person alone) and the
-    clairvoyant reference."""
+    clairvoyant bound."""
     window = sim.window_of(predictor)
     scenarios = [sc for r in recordings for sc in episodes_from(r, seconds, window)]
     if not scenarios:
         raise ValueError(f"no episode of {seconds} s with sustained walking in {list(recordings)}")
     out = []
-    reuse: dict[tuple[str, ...], sim.Episode] = {}  # the clairvoyant reference, once per robot
+    reuse: dict[tuple[str, ...], sim.Episode] = {}  # the clairvoyant bound, once per robot
     for robot in robots:
         for crowd in bystanders:
             if crowd and robot != "fast":
@@ -277,7 +277,7 @@ def run(
 
 
 def reference_table(studies: Sequence[RealStudy]) -> str:
-    """Each method's total reward as a fraction of the clairvoyant reference's (whole episodes),
+    """Each method's total reward as a fraction of the clairvoyant bound's (whole episodes),
     and of the ideal's (the true future executed perfectly, from the step it can be reached)."""
     rows = [rs for rs in studies if sim.CLAIRVOYANT in rs.study.totals()]
     if not rows:

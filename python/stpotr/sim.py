@@ -33,10 +33,10 @@ METHODS = ("stpotr", "no-prediction", "constant-velocity", "oracle")
 # A method name with this suffix runs the earlier goal-and-planner pipeline (one goal 2 s ahead,
 # `follow.Planner`) instead of the receding-horizon controller: the baseline row of each study.
 PLANNER_SUFFIX = ":planner"
-# The clairvoyant reference: the true future of the whole episode, re-planned every step over a
-# longer horizon with more samples (`SimConfig.clairvoyant`).
+# The clairvoyant bound: the robot's whole path optimised offline, everyone's whole future known
+# (`clairvoyant_bound`), from the controller's paths with the true future.
 CLAIRVOYANT = "clairvoyant"
-# `stpotr demo`'s rows: the methods, the clairvoyant reference and the planner baselines.
+# `stpotr demo`'s rows: the methods, the clairvoyant bound and the planner baselines.
 DEMO_METHODS = (*METHODS, CLAIRVOYANT, "stpotr" + PLANNER_SUFFIX, "oracle" + PLANNER_SUFFIX)
 SHAPES = ("straight", "s-shape", "u-shape")
 STARTS = ("left", "right", "front", "behind")
@@ -306,9 +306,10 @@ _GOAL = follow.GoalConfig()  # the goal placement's defaults are the Rust core's
 
 
 def clairvoyant_config() -> follow.ControllerConfig:
-    """The clairvoyant reference's controller: the default's costs and horizon with four times
-    the samples and twice the iterations (it knows the whole episode's future, and sees it as it
-    is: the people's true positions, not their noisy observation)."""
+    """The controller whose path (beside the default's with the true future) the clairvoyant
+    bound starts from: the default's costs and horizon with four times the samples and twice the
+    iterations (it knows the whole episode's future, and sees it as it is: the people's true
+    positions, not their noisy observation)."""
     c = follow.ControllerConfig()
     return follow.replaced(c, samples=4 * c.samples, iterations=2 * c.iterations)
 
@@ -496,29 +497,83 @@ def run_episode(
         prev_heading = goal.theta
         ep.infeasible_steps += not plan.feasible
         state, cmd = planner.drive.step(state, cmd, plan.command)
-        # Score against the truth at t + 1, after the robot has moved.
-        hx, hy, hh = float(truth[t + 1, 0, 0]), float(truth[t + 1, 0, 1]), float(headings[t + 1])
-        dx, dy = state.x - hx, state.y - hy
-        d, bearing = distance_bearing(dx, dy, hh, offset)
-        ep.rewards.append(lbgp_reward(d, bearing))
-        ep.distance.append(d)
-        ep.bearing.append(bearing)
-        ep.behind.append(dx * math.cos(hh) + dy * math.sin(hh) < 0.0)  # behind the shoulders' line
-        ep.robot.append(state.as_tuple())
-        ep.human.append((hx, hy, hh))
         ep.goals.append(goal.as_tuple())
-        ep.commands.append(cmd.as_tuple())
-        nearest = min(
-            (math.hypot(state.x - o[t + 1, 0, 0], state.y - o[t + 1, 0, 1]) for o in scenario.others),
-            default=math.inf,
-        )
-        if scenario.others:
-            ep.bystander.append(nearest)
-        if d < COLLISION_DISTANCE or nearest < COLLISION_DISTANCE:
-            ep.collided, ep.ended = True, "collision"
+        if _scored(ep, scenario, headings, t, state, cmd, offset):
             break
-        if d > END_DISTANCE:
-            ep.ended = "too far"
+    return ep
+
+
+def _scored(
+    ep: Episode, scenario: Scenario, headings: Array, t: int, state: follow.RobotState,
+    cmd: follow.Command, offset: float,
+) -> bool:  # fmt: skip
+    """Scores the robot at ``state`` after the step from frame ``t`` against the truth at t + 1
+    into ``ep``; True when the episode ends there (a collision, or too far)."""
+    truth = scenario.joints
+    hx, hy, hh = float(truth[t + 1, 0, 0]), float(truth[t + 1, 0, 1]), float(headings[t + 1])
+    dx, dy = state.x - hx, state.y - hy
+    d, bearing = distance_bearing(dx, dy, hh, offset)
+    ep.rewards.append(lbgp_reward(d, bearing))
+    ep.distance.append(d)
+    ep.bearing.append(bearing)
+    ep.behind.append(dx * math.cos(hh) + dy * math.sin(hh) < 0.0)  # behind the shoulders' line
+    ep.robot.append(state.as_tuple())
+    ep.human.append((hx, hy, hh))
+    ep.commands.append(cmd.as_tuple())
+    nearest = min(
+        (math.hypot(state.x - o[t + 1, 0, 0], state.y - o[t + 1, 0, 1]) for o in scenario.others),
+        default=math.inf,
+    )
+    if scenario.others:
+        ep.bystander.append(nearest)
+    if d < COLLISION_DISTANCE or nearest < COLLISION_DISTANCE:
+        ep.collided, ep.ended = True, "collision"
+        return True
+    if d > END_DISTANCE:
+        ep.ended = "too far"
+        return True
+    return False
+
+
+def clairvoyant_bound(
+    scenario: Scenario, start: str, cfg: SimConfig, online: Sequence[Episode], headings: Array, window: Window
+) -> Episode:
+    """The clairvoyant bound of one episode: each of the ``online`` episodes' robot paths (the
+    receding-horizon controller's with the true future) optimised offline over the whole
+    episode, everyone's whole future known, under the same drive (the core's
+    ``clairvoyant_bound``); the best of them, driven and scored as every episode is. It earns at
+    least what each of ``online`` earned."""
+    from ._core import clairvoyant_bound as optimise
+
+    truth = scenario.joints
+    steps = control_steps(len(truth), window)
+    after = np.asarray(steps) + 1
+    drive = follow.DiffDrive(cfg.limits, DT)
+    t0 = steps.start
+    state = start_state(truth[t0, 0, :2], float(headings[t0]), start, cfg.start_distance)
+    best: tuple[float, Array] | None = None
+    for ep in online:
+        init = np.zeros((len(after), 2))
+        init[: len(ep.commands)] = np.asarray(ep.commands, dtype=np.float64).reshape(-1, 2)
+        commands, total = optimise(
+            drive, state, truth[after, 0, :2], headings[after], [o[after, 0, :2] for o in scenario.others],
+            init, bearing_deg=cfg.bearing_offset_deg(), collision=COLLISION_DISTANCE, end=END_DISTANCE,
+            penalty=COLLISION_PENALTY,
+        )  # fmt: skip
+        if best is None or total > best[0]:
+            best = (total, commands)
+    if best is None:
+        raise ValueError("clairvoyant_bound needs at least one episode to start from")
+    commands = best[1]
+    ep = Episode(scenario.name, start, CLAIRVOYANT, first_frame=t0)
+    ep.robot.append(state.as_tuple())
+    ep.human.append((float(truth[t0, 0, 0]), float(truth[t0, 0, 1]), float(headings[t0])))
+    cmd = follow.Command()
+    offset = cfg.bearing_offset_deg()
+    for n, t in enumerate(steps):
+        state, cmd = drive.step(state, cmd, (float(commands[n, 0]), float(commands[n, 1])))
+        ep.goals.append(online[0].goals[min(n, len(online[0].goals) - 1)])
+        if _scored(ep, scenario, headings, t, state, cmd, offset):
             break
     return ep
 
@@ -548,7 +603,7 @@ class Study:
 
     def wins(self, method: str = "oracle") -> float:
         """The share of (scenario, start) episodes in which `method` earns more than every
-        predictor (the methods other than it, the clairvoyant reference and the planner rows)."""
+        predictor (the methods other than it, the clairvoyant bound and the planner rows)."""
         rivals = [
             m
             for m in dict.fromkeys(e.method for e in self.episodes)
@@ -597,7 +652,7 @@ def run_study(
     """Every (scenario, start, method) episode. Bystanders (``Scenario.others``) are observed
     with their own noise and predicted by the same method as the person followed.
 
-    The clairvoyant reference does not depend on the observation noise: given ``reuse`` (a dict
+    The clairvoyant bound does not depend on the observation noise: given ``reuse`` (a dict
     shared between studies), its episodes are computed once per scenario, start, robot and
     controller and taken from there after."""
     cfg = cfg or SimConfig()
@@ -634,10 +689,18 @@ def run_study(
                 episodes.append(reuse[sig])
                 continue
             truths = [(p, o) for (p, _), o in zip(others[key], scenario.others, strict=True)]
-            ep = run_episode(
+            online = run_episode(
                 scenario, start, method, cfg, preds[key], scenario.joints, controllers[method], headings,
                 window, truths,
             )  # fmt: skip
+            # The bound starts from it and from the default controller with the true future.
+            oracle = predictions("oracle", scenario.joints, scenario.joints, predictor)
+            told = [(predictions("oracle", o, o, predictor), o) for o in scenario.others]
+            seen = run_episode(
+                scenario, start, "oracle", cfg, oracle, scenario.joints, cfg.controller("oracle"), headings,
+                window, told,
+            )  # fmt: skip
+            ep = clairvoyant_bound(scenario, start, cfg, [online, seen], headings, window)
             if reuse is not None:
                 reuse[sig] = ep
             episodes.append(ep)

@@ -7,12 +7,14 @@
 //! pipeline, kept as a baseline). Ground plane x-y of the z-up world frame, metres, radians,
 //! seconds. Nothing here knows PyO3.
 
+pub mod bound;
 pub mod diff_drive;
 pub mod goal;
 pub mod mppi;
 pub mod planner;
 pub mod reward;
 
+pub use bound::{BoundConfig, Rules, Truth};
 pub use diff_drive::{Command, DiffDrive, Limits, RobotState};
 pub use goal::{heading, hip_line_heading, Goal, GoalConfig, GoalMode, HeadingConfig, Joints};
 pub use mppi::{Controller, ControllerConfig, Person, Solution};

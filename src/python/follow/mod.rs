@@ -187,12 +187,14 @@ macro_rules! drive_getters {
     };
 }
 
+mod bound;
 mod diff_drive;
 mod goal;
 mod mppi;
 mod planner;
 mod reward;
 
+use bound::*;
 use diff_drive::*;
 use goal::*;
 use mppi::*;
@@ -218,5 +220,6 @@ pub fn add(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(heading_with_source, m)?)?;
     m.add_function(wrap_pyfunction!(goal_pose, m)?)?;
     m.add_function(wrap_pyfunction!(diff_drive_step, m)?)?;
+    m.add_function(wrap_pyfunction!(clairvoyant_bound, m)?)?;
     Ok(())
 }
