@@ -301,10 +301,6 @@ def test_controller_is_bitwise_deterministic_across_threads() -> None:
     pred = walker(0.0, speed=0.6)
     args = (follow.RobotState(0.5, 1.0, 0.2), pred, (0.2, 0.1))
     first = ctl.control(*args)
-    # The escape sequences and the near-term fallback draw nothing at random: the same bits too.
-    safe = follow.Controller(config=follow.ControllerConfig(escapes=8, fallback_steps=10))
-    cramped = (follow.RobotState(0.3, 0.0, 0.0), pred, (0.2, 0.1))
-    assert safe.control(*cramped).commands.tobytes() == safe.control(*cramped).commands.tobytes()
     with ThreadPoolExecutor(4) as pool:
         outs = list(pool.map(lambda _: ctl.control(*args), range(8)))
     for o in outs:
@@ -328,8 +324,6 @@ def test_controller_is_bitwise_deterministic_across_threads() -> None:
         lambda: follow.ControllerConfig(discount=1.5),
         lambda: follow.ControllerConfig(min_clearance=2.0, safe_clearance=1.0),
         lambda: follow.ControllerConfig(samples=100_000, horizon=1000),
-        lambda: follow.ControllerConfig(escapes=9),
-        lambda: follow.ControllerConfig(samples=9, escapes=8),
         lambda: follow.Controller(follow.RobotLimits(accel_max=-1.0)),
         lambda: follow.Controller().control((0, 0, 0), np.zeros((0, 17, 3))),
         lambda: follow.Controller().control((0, 0, 0), np.full((20, 17, 3), np.nan)),

@@ -122,16 +122,10 @@ CANDIDATES: dict[str, dict[str, Any]] = {
     # Round U: T1 kept clear of over the whole horizon, or with a wider hard clearance.
     "U1": {"now_velocity_frames": 5, "now_steps": 20},
     "U2": {"now_velocity_frames": 5, "min_clearance": 0.8, "safe_clearance": 1.1},
-    # Round V: the default (T1) against fixed escape sequences among the samples, alone, kept
-    # clear of the person observed now over the whole horizon, or with a quicker velocity.
+    # Round V: the default (T1), scored with bystanders (`--crowd`). Its rivals (fixed escape
+    # sequences among the samples, V1-V3) and round W's (a near-term-first fallback, W1-W2)
+    # lost; their options were deleted (docs/results/selection.md keeps their rows).
     "V0": {"now_velocity_frames": 5},
-    "V1": {"now_velocity_frames": 5, "escapes": 8},
-    "V2": {"now_velocity_frames": 5, "escapes": 8, "now_steps": 20},
-    "V3": {"now_velocity_frames": 3, "escapes": 8},
-    # Round W: V1 and V2 with the safest sequence, when none is feasible, the one that keeps
-    # the hard clearance longest over the first second.
-    "W1": {"now_velocity_frames": 5, "escapes": 8, "fallback_steps": 10},
-    "W2": {"now_velocity_frames": 5, "escapes": 8, "now_steps": 20, "fallback_steps": 10},
 }
 SIM_FIELDS = ("now_velocity_frames",)  # candidate fields that are the simulation's, not the core's
 CONTROLLER_METHODS = ("stpotr", "constant-velocity", "oracle")

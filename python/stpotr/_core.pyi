@@ -346,8 +346,6 @@ class ControllerConfig:
         safe_clearance: float = ...,
         clearance_growth: float = ...,
         now_steps: int = ...,
-        escapes: int = ...,
-        fallback_steps: int = ...,
         seed: int = ...,
         threads: int = ...,
     ) -> ControllerConfig: ...
@@ -374,8 +372,6 @@ class ControllerConfig:
     safe_clearance: Final[float]
     clearance_growth: Final[float]
     now_steps: Final[int]
-    escapes: Final[int]
-    fallback_steps: Final[int]
     seed: Final[int]
     threads: Final[int]
     def as_dict(self) -> dict[str, float | int | bool]: ...

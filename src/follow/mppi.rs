@@ -35,23 +35,6 @@ const LANES: usize = 4;
 /// mean then moves towards the safest samples.
 const INFEASIBLE: f64 = 1e3;
 
-/// How much more a metre short over the first `fallback_steps` weighs than one short later.
-const NEAR_FIRST: f64 = 10.0;
-
-/// The escape sequences, each one desired command held over the horizon, as fractions of the
-/// drive's limits: (forward speed of `v_max`, or of `-v_min` when negative; turn rate of
-/// `omega_max`).
-const ESCAPES: [(f64, f64); 8] = [
-    (1.0, 0.0),
-    (1.0, 1.0),
-    (1.0, -1.0),
-    (0.0, 1.0),
-    (0.0, -1.0),
-    (-1.0, 0.0),
-    (-1.0, 1.0),
-    (-1.0, -1.0),
-];
-
 /// Horizon, sampling and the cost of each step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ControllerConfig {
@@ -103,14 +86,6 @@ pub struct ControllerConfig {
     /// For this many first steps the sequence must also keep `min_clearance` from every person
     /// where they are observed now: a wrong prediction cannot drive the robot into them.
     pub now_steps: usize,
-    /// How many of the fixed escape sequences (`ESCAPES`: full speed ahead or in reverse,
-    /// turning either way or not, or turning on the spot) are among the samples, after the
-    /// nominal and braking ones: a way out the perturbations of a slow nominal may not reach.
-    pub escapes: usize,
-    /// When no sample keeps the hard clearance, the safest is the one that keeps it longest
-    /// over this many first steps (then the one closest to it there), before the whole
-    /// horizon's clearance counts; 0: the whole horizon's clearance alone.
-    pub fallback_steps: usize,
     /// The seed of the perturbations (fixed, so one input gives one output).
     pub seed: usize,
     /// Threads the samples' rollouts are split over (at most the CPUs there are). Each sample
@@ -146,8 +121,6 @@ impl ControllerConfig {
         safe_clearance: 1.0,
         clearance_growth: 0.1,
         now_steps: 10,
-        escapes: 0,
-        fallback_steps: 0,
         seed: 0,
         threads: 1,
     };
@@ -162,15 +135,6 @@ impl ControllerConfig {
         count("iterations", self.iterations, 1, 100)?;
         count("knot_every", self.knot_every, 1, 10_000)?;
         count("now_steps", self.now_steps, 0, 10_000)?;
-        count("escapes", self.escapes, 0, ESCAPES.len())?;
-        count("fallback_steps", self.fallback_steps, 0, 10_000)?;
-        if self.samples < 2 + self.escapes {
-            return Err(FollowError::OutOfRange {
-                what: "samples".into(),
-                rule: format!(">= 2 + escapes ({})", 2 + self.escapes),
-                value: self.samples as f64,
-            });
-        }
         count("threads", self.threads, 1, crate::pool::MAX_THREADS)?;
         let work = self.samples * self.horizon * self.iterations;
         if work > MAX_CONTROL_WORK {
@@ -336,9 +300,6 @@ pub struct Solution {
 struct Score {
     cost: f64,
     clearance: f64,
-    /// The clearance over the first `fallback_steps`, capped at `min_clearance` (infinite
-    /// without them).
-    near: f64,
     feasible: bool,
 }
 
@@ -350,10 +311,8 @@ impl Score {
             (false, true) => false,
             (true, true) => self.cost < other.cost,
             (false, false) => {
-                self.near > other.near
-                    || (self.near == other.near
-                        && (self.clearance > other.clearance
-                            || (self.clearance == other.clearance && self.cost < other.cost)))
+                self.clearance > other.clearance
+                    || (self.clearance == other.clearance && self.cost < other.cost)
             }
         }
     }
@@ -444,7 +403,6 @@ impl Controller {
         let (mut v, mut w) = ([previous.v; L], [previous.omega; L]);
         let mut cost = [0.0; L];
         let mut clearance = [f64::INFINITY; L];
-        let mut near_term = [f64::INFINITY; L];
         let mut weight = 1.0;
         let people = scene.people.len();
         // Each step runs as short loops over the lanes without library calls or data-dependent
@@ -519,16 +477,12 @@ impl Controller {
             }
             for l in 0..L {
                 cost[l] += c[l];
-                if k < cfg.fallback_steps {
-                    near_term[l] = clearance[l].min(cfg.min_clearance);
-                }
             }
             weight *= cfg.discount;
         }
         std::array::from_fn(|l| Score {
             cost: cost[l],
             clearance: clearance[l],
-            near: near_term[l],
             feasible: clearance[l] >= cfg.min_clearance,
         })
     }
@@ -694,23 +648,11 @@ impl Controller {
             }
         };
         for _ in 0..cfg.iterations {
-            // Sample 0 is the nominal sequence itself, sample 1 brakes to a stop, the next
-            // `escapes` hold one escape each, the others perturb the nominal by noise drawn at
-            // the knots and interpolated between them.
+            // Sample 0 is the nominal sequence itself, sample 1 brakes to a stop, the others
+            // perturb the nominal by noise drawn at the knots and interpolated between them.
             for (i, seq) in desired.chunks_exact_mut(h).enumerate() {
                 if i == 1 {
                     seq.fill(Command::default());
-                    continue;
-                }
-                if (2..2 + cfg.escapes).contains(&i) {
-                    let (fv, fw) = ESCAPES[i - 2];
-                    let lim = &self.drive.limits;
-                    let v = if fv < 0.0 {
-                        -fv * lim.v_min
-                    } else {
-                        fv * lim.v_max
-                    };
-                    seq.fill(Command::new(v, fw * lim.omega_max));
                     continue;
                 }
                 for n in noise.iter_mut() {
@@ -755,11 +697,7 @@ impl Controller {
                 if any_feasible {
                     s.feasible.then_some(s.cost)
                 } else {
-                    let short = (cfg.min_clearance - s.near).max(0.0);
-                    Some(
-                        s.cost
-                            + INFEASIBLE * (NEAR_FIRST * short + cfg.min_clearance - s.clearance),
-                    )
+                    Some(s.cost + INFEASIBLE * (cfg.min_clearance - s.clearance))
                 }
             };
             let low = scores

@@ -42,10 +42,6 @@ config_class!(
         clearance_growth: f64,
         /// Steps over which every person as observed now is kept clear of too.
         now_steps: usize,
-        /// Fixed escape sequences among the samples (full speed either way, turning or not).
-        escapes: usize,
-        /// Steps whose clearance decides first which sequence is safest when none keeps it.
-        fallback_steps: usize,
         seed: usize,
         /// Threads the rollouts are split over (the same bits for every count).
         threads: usize,
