@@ -18,7 +18,7 @@ import time
 
 import numpy as np
 
-from stpotr import Predictor, follow, sim
+from stpotr import Predictor, demo, follow
 
 
 def machine() -> str:
@@ -37,12 +37,12 @@ def machine() -> str:
 
 def walk() -> tuple[np.ndarray, str]:
     try:
-        return sim.real_scenarios()[0].joints, "deepmimic/0walk_forward steered straight (0.6x)"
+        return demo.real_scenarios()[0].joints, "deepmimic/0walk_forward steered straight (0.6x)"
     except Exception:  # no fetched data: the synthetic walker
         from training.dataset import synthetic_walk
 
         j = synthetic_walk(np.random.default_rng(0), 30.0)
-        return sim.synthetic_scenario(j).joints, "synthetic walker"
+        return demo.synthetic_scenario(j).joints, "synthetic walker"
 
 
 def main() -> None:
@@ -56,7 +56,7 @@ def main() -> None:
     controller = follow.Controller()
     joints, source = walk()
     n = predictor.n_in
-    windows = [joints[t - n + 1 : t + 1] for t in sim.control_steps(len(joints), sim.window_of(predictor))]
+    windows = [joints[t - n + 1 : t + 1] for t in demo.control_steps(len(joints), demo.window_of(predictor))]
     start = follow.RobotState(float(joints[n - 1, 0, 0]) + 1.5, float(joints[n - 1, 0, 1]), 0.0)
     state, cmd = start, follow.Command()
     parts: dict[str, list[float]] = {"predict": [], "goal": [], "control": [], "total": [], "plan": []}

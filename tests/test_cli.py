@@ -18,9 +18,10 @@ import pytest
 
 import stpotr
 import stpotr.data
-from stpotr import atomic, cli, metrics, sim, viz
+from stpotr import atomic, cli, demo, metrics
 from stpotr.data import Recording
 from stpotr.data import fetch as fetch_mod
+from stpotr.demo import viz
 from training.dataset import synthetic_walk
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -113,8 +114,8 @@ def no_long_work(monkeypatch: pytest.MonkeyPatch) -> None:
         raise AssertionError("the long work started before the options were checked")
 
     monkeypatch.setattr(cli, "_check_data", lambda names: None)
-    monkeypatch.setattr(sim, "real_scenarios", long_work)
-    monkeypatch.setattr(sim, "run_study", long_work)
+    monkeypatch.setattr(demo, "real_scenarios", long_work)
+    monkeypatch.setattr(demo, "run_study", long_work)
     monkeypatch.setattr(stpotr.data, "load_recording", long_work)
 
 
@@ -172,12 +173,12 @@ def test_the_shortest_path_is_one_whole_episode(tmp_path: Path, synthetic_demo: 
     with the whole history and the whole true future. It runs; a frame less has no step."""
     predictor = stpotr.Predictor.load()
     window = (predictor.n_in, predictor.n_out)
-    assert window == (10, 20) and sim.shortest_seconds(window) == 2.9
-    assert len(sim.control_steps(30, window)) == 1 and len(sim.control_steps(29, window)) == 0
+    assert window == (10, 20) and demo.shortest_seconds(window) == 2.9
+    assert len(demo.control_steps(30, window)) == 1 and len(demo.control_steps(29, window)) == 0
     assert cli.main(["demo", "--quick", "--seconds", "2.9", "--out", str(tmp_path / "out")]) == 0
-    short = sim.synthetic_scenario(synthetic_walk(np.random.default_rng(4), 3.0), "short").joints[:29]
+    short = demo.synthetic_scenario(synthetic_walk(np.random.default_rng(4), 3.0), "short").joints[:29]
     with pytest.raises(ValueError, match="no control step: it needs at least 30 .10 observed . 20 predicted"):
-        sim.predictions("oracle", short, short, predictor)
+        demo.predictions("oracle", short, short, predictor)
 
 
 @pytest.mark.parametrize(
@@ -236,7 +237,7 @@ def test_missing_data_says_which_source_and_the_command(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     monkeypatch.setenv("STPOTR_DATA", str(tmp_path / "empty-cache"))
-    monkeypatch.setattr(sim, "run_study", lambda *a, **k: pytest.fail("simulated without data"))
+    monkeypatch.setattr(demo, "run_study", lambda *a, **k: pytest.fail("simulated without data"))
     assert cli.main(["demo", "--quick", "--out", str(tmp_path / "out")]) == 1
     err = capsys.readouterr().err
     assert err.startswith("stpotr demo: error: deepmimic/0walk_forward is not in the data cache ")
@@ -331,7 +332,7 @@ class Interrupt:
 def fake_drawing(kind: str) -> Callable[..., Path]:
     """A stand-in for a PNG or .rrd: its content depends on the study (so on the run)."""
 
-    def draw(study: sim.Study, path: str | Path, *args: object, **kwargs: object) -> Path:
+    def draw(study: demo.Study, path: str | Path, *args: object, **kwargs: object) -> Path:
         Path(path).write_bytes(f"{kind} of {study.config.seed} {study.config.noise}".encode())
         return Path(path)
 
@@ -349,8 +350,8 @@ def synthetic_demo(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
     """`stpotr demo` on a synthetic walker (no data needed), each run's studies computed once, fast
     stand-ins for the drawings."""
     walk = synthetic_walk(np.random.default_rng(5), 5.0)
-    scenario = sim.synthetic_scenario(walk, "synthetic")
-    monkeypatch.setattr(sim, "real_scenarios", lambda recording, seconds, playback: [scenario])
+    scenario = demo.synthetic_scenario(walk, "synthetic")
+    monkeypatch.setattr(demo, "real_scenarios", lambda recording, seconds, playback: [scenario])
     monkeypatch.setattr(cli, "_check_data", lambda names: None)
     real = cli._demo_studies
     memo: dict[tuple[int, float], Any] = {}

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from stpotr import _core, follow, sim
+from stpotr import _core, demo, follow
 
 
 def skeleton(x: float, y: float, yaw: float) -> np.ndarray:
@@ -178,10 +178,10 @@ def test_python_defaults_are_the_rust_defaults() -> None:
     )
     heading_kw = {k: spelled[k] for k in ("min_hip_width", "min_speed", "dt")}
     assert follow.heading_with_source(walk) == follow.heading_with_source(walk, -1, None, **heading_kw)
-    cfg = sim.SimConfig()
+    cfg = demo.SimConfig()
     for name in ("distance", "speed_gain", "min_distance", "max_distance"):
         assert getattr(cfg, name) == getattr(goal, name), name
-    assert cfg.mode == goal.mode and sim.DT == goal.dt == follow.DT
+    assert cfg.mode == goal.mode and goal.dt == follow.DT
     assert cfg.limits == follow.RobotLimits() and cfg.planner == follow.PlannerConfig()
     planner = follow.Planner()
     assert planner.limits == follow.RobotLimits() and planner.config == follow.PlannerConfig()
@@ -286,7 +286,7 @@ def test_controller_holds_the_pose_ahead_and_never_plans_into_a_person(crowd: bo
                 assert (gap >= ctl.config.min_clearance - 1e-9).all()
         s, c = ctl.drive.step(s, c, warm.command)
         now = pred[0]  # where the person is after this step
-        d, bearing = sim.distance_bearing(s.x - now[0, 0], s.y - now[0, 1], follow.heading(now), 0.0)
+        d, bearing = demo.distance_bearing(s.x - now[0, 0], s.y - now[0, 1], follow.heading(now), 0.0)
         assert d > 0.5 and (cross is None or math.hypot(s.x - cross[0, 0], s.y - cross[0, 1]) > 0.5)
         if t >= 6.0:
             zone.append(follow.in_zone(d, bearing))
@@ -381,7 +381,7 @@ def test_now_of_is_the_hip_and_its_velocity_over_the_last_half_second() -> None:
     assert row == pytest.approx([1.08, -0.45, 1.2, -0.5])
     assert follow.now_of(seen[:1]) == pytest.approx([0.0, 0.0, 0.0, 0.0])  # one frame: standing
     assert follow.now_of(seen, 0)[2:] == pytest.approx([0.0, 0.0])
-    assert sim.SimConfig().now_velocity_frames == follow.NOW_VELOCITY_FRAMES == 5
+    assert demo.SimConfig().now_velocity_frames == follow.NOW_VELOCITY_FRAMES == 5
     for bad, frames in [(np.zeros((0, 17, 3)), 5), (np.zeros((4, 3)), 5), (seen, -1), (seen * np.nan, 5)]:
         with pytest.raises(ValueError):
             follow.now_of(bad, frames)

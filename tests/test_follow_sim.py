@@ -7,7 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from stpotr import Predictor, sim, viz
+from stpotr import Predictor, demo
+from stpotr.demo import viz
 from training.dataset import synthetic_walk
 
 
@@ -25,20 +26,20 @@ from training.dataset import synthetic_walk
     ],
 )
 def test_lbgp_reward_by_hand(d: float, theta: float, expected: float) -> None:
-    assert sim.lbgp_reward(d, theta) == pytest.approx(expected)
+    assert demo.lbgp_reward(d, theta) == pytest.approx(expected)
 
 
-def walker_scenario(seed: int = 0) -> sim.Scenario:
-    return sim.synthetic_scenario(synthetic_walk(np.random.default_rng(seed), 8.0), "synthetic")
+def walker_scenario(seed: int = 0) -> demo.Scenario:
+    return demo.synthetic_scenario(synthetic_walk(np.random.default_rng(seed), 8.0), "synthetic")
 
 
 @pytest.mark.parametrize("method", ["no-prediction", "constant-velocity", "oracle"])
 def test_episode_end_to_end(method: str) -> None:
     sc = walker_scenario()
-    cfg = sim.SimConfig()
-    preds = sim.predictions(method, sc.joints, sc.joints, None)
-    ep = sim.run_episode(sc, "front", method, cfg, preds, sc.joints)
-    assert len(ep.rewards) == len(sim.control_steps(len(sc.joints)))
+    cfg = demo.SimConfig()
+    preds = demo.predictions(method, sc.joints, sc.joints, None)
+    ep = demo.run_episode(sc, "front", method, cfg, preds, sc.joints)
+    assert len(ep.rewards) == len(demo.control_steps(len(sc.joints)))
     assert not ep.collided
     s = ep.summary()
     assert np.isfinite(s["reward"]) and s["min_distance"] > 0.3
@@ -49,14 +50,14 @@ def test_study_with_the_rust_model(random_small: Path) -> None:
     """STPOTR (random weights: plumbing only), noise on, every start; the table and JSON build."""
     predictor = Predictor.load(random_small)
     sc = walker_scenario(1)
-    cfg = sim.SimConfig(noise=0.01)
-    st = sim.run_study([sc], cfg=cfg, predictor=predictor, show_progress=False)
-    assert len(st.episodes) == len(sim.STARTS) * len(sim.METHODS)
-    table = sim.markdown_table(st)
+    cfg = demo.SimConfig(noise=0.01)
+    st = demo.run_study([sc], cfg=cfg, predictor=predictor, show_progress=False)
+    assert len(st.episodes) == len(demo.STARTS) * len(demo.METHODS)
+    table = demo.markdown_table(st)
     assert "total reward" in table and "stpotr" in table
-    js = sim.study_json(st)
-    assert set(js["totals"]) == set(sim.METHODS)
-    again = sim.run_study([sc], cfg=cfg, predictor=predictor, show_progress=False)
+    js = demo.study_json(st)
+    assert set(js["totals"]) == set(demo.METHODS)
+    again = demo.run_study([sc], cfg=cfg, predictor=predictor, show_progress=False)
     assert [e.rewards for e in again.episodes] == [e.rewards for e in st.episodes]  # deterministic
 
 
@@ -64,25 +65,28 @@ def test_the_study_is_drawn_as_a_top_view_and_a_rerun_recording(random_small: Pa
     """The demo's drawings (the `viz` extra, which the test extra installs): a PNG and an .rrd that
     grows with what it holds."""
     assert viz.available() == {"png": True, "rrd": True}
-    st = sim.run_study(
-        [walker_scenario(2)], cfg=sim.SimConfig(), predictor=Predictor.load(random_small), show_progress=False
+    st = demo.run_study(
+        [walker_scenario(2)],
+        cfg=demo.SimConfig(),
+        predictor=Predictor.load(random_small),
+        show_progress=False,
     )
     png = viz.plot_study(st, tmp_path / "top.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     one = viz.write_rrd(st, tmp_path / "one.rrd")
-    every = viz.write_rrd(st, tmp_path / "every.rrd", starts=sim.STARTS)
+    every = viz.write_rrd(st, tmp_path / "every.rrd", starts=demo.STARTS)
     assert one.read_bytes()[:4] == b"RRF2" and every.read_bytes()[:4] == b"RRF2"
     assert every.stat().st_size > 2 * one.stat().st_size > 0  # every start's episodes are in it
 
 
 def test_steer_shapes_keep_the_body() -> None:
     walk = synthetic_walk(np.random.default_rng(2), 12.0)
-    for shape in sim.SHAPES:
-        bent = sim.steer(walk, 30.0, shape)
+    for shape in demo.SHAPES:
+        bent = demo.steer(walk, 30.0, shape)
         rel_a = np.linalg.norm(walk - walk[:, :1], axis=-1)
         rel_b = np.linalg.norm(bent - bent[:, :1], axis=-1)
         np.testing.assert_allclose(rel_a, rel_b, atol=1e-9)  # a rigid turn of each frame about its hip
-    u = sim.steer(walk, 30.0, "u-shape")
+    u = demo.steer(walk, 30.0, "u-shape")
     d = u[-1, 0, :2] - u[-30, 0, :2]
     start = u[30, 0, :2] - u[0, 0, :2]
     assert np.dot(d, start) < 0  # walking back the other way
@@ -90,8 +94,8 @@ def test_steer_shapes_keep_the_body() -> None:
 
 def test_bad_sim_input() -> None:
     with pytest.raises(ValueError):
-        sim.observations(np.zeros((10, 17, 3)), -0.1, 0)
+        demo.observations(np.zeros((10, 17, 3)), -0.1, 0)
     with pytest.raises(ValueError):
-        sim.wanted_heading("zigzag", np.zeros(3))
+        demo.wanted_heading("zigzag", np.zeros(3))
     with pytest.raises(ValueError):
-        sim.start_state(np.zeros(2), 0.0, "above", 1.5)
+        demo.start_state(np.zeros(2), 0.0, "above", 1.5)

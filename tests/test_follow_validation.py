@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import stpotr
-from stpotr import sim
+from stpotr import demo
 from training import dataset, export, follow_validation
 from training.make_fixtures import FRAME_GAINS, GAINS
 from training.model import SMALL
@@ -28,7 +28,7 @@ def test_models_of_different_history_are_scored_on_the_same_steps(random_small: 
     with pytest.raises(ValueError, match="fewer"):
         follow_validation.Aligned(stpotr.Predictor.load(ten), 5)
     walk = dataset.synthetic_walk(np.random.default_rng(0), 10.0)
-    scenes = [sim.synthetic_scenario(walk)]
+    scenes = [demo.synthetic_scenario(walk)]
     totals = follow_validation.study({"five": five, "ten": stpotr.Predictor.load(ten)}, scenes)
     assert list(totals) == ["0", "0.01"]
     for by_model in totals.values():

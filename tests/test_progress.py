@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from stpotr import progress, sim
+from stpotr import demo, progress
 
 ANSI = re.compile(r"\x1b\[[0-9;?]*[A-Za-z]")
 # The simulation's own long description (`stpotr demo`'s first study): about 100 characters.
@@ -55,8 +55,8 @@ def test_the_bar_fits_a_100_column_terminal(tqdm_present: bool) -> None:
     """Every redraw fits in 100 columns (a wider one wraps, and each `\\r` then leaves a line)."""
     hide = "" if tqdm_present else "import sys; sys.modules['tqdm'] = None\n"
     code = (
-        f"{hide}import time\nfrom stpotr import sim\n"
-        f"for _ in sim.progress(range(40), {LONG!r}):\n    time.sleep(0.02)\n"
+        f"{hide}import time\nfrom stpotr import demo\n"
+        f"for _ in demo.progress(range(40), {LONG!r}):\n    time.sleep(0.02)\n"
     )
     redraws = segments(run_on_terminal(code, 100))
     assert len(redraws) >= 3, redraws  # it did redraw in place
@@ -69,8 +69,8 @@ def test_the_bar_follows_the_terminal_when_it_narrows() -> None:
     most 100 columns after (a width read once at the start would keep drawing 150)."""
     pytest.importorskip("tqdm")
     code = (
-        "import fcntl, struct, sys, termios, time\nfrom stpotr import sim\n"
-        f"for i, _ in enumerate(sim.progress(range(60), {LONG!r})):\n"
+        "import fcntl, struct, sys, termios, time\nfrom stpotr import demo\n"
+        f"for i, _ in enumerate(demo.progress(range(60), {LONG!r})):\n"
         "    if i == 30:\n"
         "        fcntl.ioctl(2, termios.TIOCSWINSZ, struct.pack('HHHH', 24, 100, 0, 0))\n"
         "        sys.stderr.write('\\nNARROWED\\n')\n"
@@ -99,9 +99,9 @@ def test_training_uses_the_same_bar_with_the_terminals_width() -> None:
 
 def test_without_a_terminal_it_writes_plain_occasional_lines() -> None:
     log = io.StringIO()
-    for _ in sim.progress(list(range(500)), "follow"):
+    for _ in demo.progress(list(range(500)), "follow"):
         pass
-    # sim.progress draws on sys.stderr: call the same code with a log file.
+    # demo.progress draws on sys.stderr: call the same code with a log file.
     for _ in progress.progress(list(range(500)), "follow", file=log):
         pass
     text = log.getvalue()

@@ -1,4 +1,4 @@
-"""Follow-ahead on recorded paths (`stpotr.real_paths`): episodes, metrics and the loss split."""
+"""Follow-ahead on recorded paths (`stpotr.demo.real_paths`): episodes, metrics and the loss split."""
 
 from __future__ import annotations
 
@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 import stpotr
-from stpotr import real_paths, sim
+from stpotr import demo
+from stpotr.demo import real_paths
 from training.dataset import synthetic_walk
 
 
@@ -29,18 +30,18 @@ def test_walking_share_counts_the_frames_that_walk() -> None:
 
 
 @pytest.fixture(scope="module")
-def study() -> sim.Study:
-    walk = sim.synthetic_scenario(synthetic_walk(np.random.default_rng(4), 8.0), "synthetic#0")
-    cfg = replace(sim.SimConfig(), limits=real_paths.FAST_BASE)
-    return sim.run_study(
+def study() -> demo.Study:
+    walk = demo.synthetic_scenario(synthetic_walk(np.random.default_rng(4), 8.0), "synthetic#0")
+    cfg = replace(demo.SimConfig(), limits=real_paths.FAST_BASE)
+    return demo.run_study(
         [walk], real_paths.METHODS, ("front", "left"), cfg, stpotr.Predictor.load(), show_progress=False
     )
 
 
-def test_a_perfect_robot_on_the_true_future_earns_the_most_reward(study: sim.Study) -> None:
+def test_a_perfect_robot_on_the_true_future_earns_the_most_reward(study: demo.Study) -> None:
     scenario = next(iter(study.scenarios.values()))
     ideal, steps = real_paths.perfect_tracking_reward(scenario, "oracle", study, 19)
-    assert steps == len(sim.control_steps(len(scenario.joints), study.window)) - 19
+    assert steps == len(demo.control_steps(len(scenario.joints), study.window)) - 19
     # Always 1.5 m ahead, on the heading: the reward's maximum (1 per step) but where the
     # walker's heading turns between the goal's making and now.
     assert ideal > 0.9 * steps
@@ -48,18 +49,18 @@ def test_a_perfect_robot_on_the_true_future_earns_the_most_reward(study: sim.Stu
     assert literal < ideal
 
 
-def test_the_loss_split_adds_up(study: sim.Study) -> None:
+def test_the_loss_split_adds_up(study: demo.Study) -> None:
     s = real_paths.loss_split(study)
     assert s["planner_loss"] + s["prediction_loss_through_planner"] == pytest.approx(s["ideal"] - s["stpotr"])
     assert s["prediction_loss_literally"] == pytest.approx(s["ideal"] - s["stpotr_executed_literally"])
     # Each planner episode's reward from step 19 on, summed: the split's STPOTR total.
     eps = [e for e in study.episodes if e.method == "stpotr"]
     assert s["stpotr"] == pytest.approx(
-        sum(sum(e.rewards[19:]) + (sim.COLLISION_PENALTY if e.collided else 0.0) for e in eps)
+        sum(sum(e.rewards[19:]) + (demo.COLLISION_PENALTY if e.collided else 0.0) for e in eps)
     )
 
 
-def test_episode_metrics_and_what_may_be_drawn(study: sim.Study) -> None:
+def test_episode_metrics_and_what_may_be_drawn(study: demo.Study) -> None:
     for e in study.episodes:
         s = e.summary()
         assert s["distance_p10"] <= s["distance_p50"] <= s["distance_p90"]
@@ -93,19 +94,19 @@ def test_a_bystander_crosses_where_the_followed_person_will_be() -> None:
         np.linalg.norm(other[0] - other[0, :1], axis=-1),
     )
     with pytest.raises(ValueError, match="count"):
-        real_paths.with_bystanders([sim.Scenario("a", followed, "")], 3, (10, 20))
+        real_paths.with_bystanders([demo.Scenario("a", followed, "")], 3, (10, 20))
 
 
 def test_bystanders_are_kept_clear_of_and_counted() -> None:
     walks = [
-        sim.synthetic_scenario(synthetic_walk(np.random.default_rng(i), 16.0), f"synthetic#{i}")
+        demo.synthetic_scenario(synthetic_walk(np.random.default_rng(i), 16.0), f"synthetic#{i}")
         for i in (4, 5)
     ]
     predictor = stpotr.Predictor.load()
-    crowd = real_paths.with_bystanders(walks, 2, sim.window_of(predictor))
+    crowd = real_paths.with_bystanders(walks, 2, demo.window_of(predictor))
     assert all(len(sc.others) == 2 for sc in crowd)
-    cfg = replace(sim.SimConfig(), limits=real_paths.FAST_BASE)
-    study = sim.run_study(crowd, ("stpotr", "oracle"), ("front",), cfg, predictor, show_progress=False)
+    cfg = replace(demo.SimConfig(), limits=real_paths.FAST_BASE)
+    study = demo.run_study(crowd, ("stpotr", "oracle"), ("front",), cfg, predictor, show_progress=False)
     for e in study.episodes:
         assert len(e.bystander) == len(e.distance) and not e.collided
         assert e.summary()["bystander_near_misses"] == float(np.sum(np.asarray(e.bystander) < 0.5))
@@ -113,11 +114,11 @@ def test_bystanders_are_kept_clear_of_and_counted() -> None:
 
 
 def test_the_clairvoyant_bound_earns_at_least_what_the_controller_does_with_the_true_future(
-    study: sim.Study,
+    study: demo.Study,
 ) -> None:
     by = {(e.start, e.method): e for e in study.episodes}
     for start in ("front", "left"):
-        bound = by[(start, sim.CLAIRVOYANT)]
+        bound = by[(start, demo.CLAIRVOYANT)]
         assert bound.total >= by[(start, "oracle")].total and not bound.collided
         # Its commands are the drive's own: each reachable from the one before.
         drive = stpotr.follow.DiffDrive(study.config.limits)
@@ -153,12 +154,12 @@ def test_the_clairvoyant_bound_refuses_bad_input(change: dict) -> None:
         clairvoyant_bound(**args, bearing_deg=0.0, collision=0.3, end=5.0, penalty=-0.5)
 
 
-def test_the_clairvoyant_reference_sees_the_true_future_further(study: sim.Study) -> None:
+def test_the_clairvoyant_reference_sees_the_true_future_further(study: demo.Study) -> None:
     scenario = next(iter(study.scenarios.values()))
-    seen = study.predictions[(scenario.name, sim.CLAIRVOYANT)]
+    seen = study.predictions[(scenario.name, demo.CLAIRVOYANT)]
     assert seen is not None and seen.shape[1] == study.config.clairvoyant.horizon
-    t = sim.control_steps(len(scenario.joints), study.window).start
-    assert np.array_equal(seen[0], sim.future(scenario.joints, t, study.config.clairvoyant.horizon))
+    t = demo.control_steps(len(scenario.joints), study.window).start
+    assert np.array_equal(seen[0], demo.future(scenario.joints, t, study.config.clairvoyant.horizon))
     totals = study.totals()
     # With the true future, the controller earns more than through the one-goal planner.
     assert totals["oracle"]["reward"] > totals["oracle:planner"]["reward"]

@@ -8,18 +8,23 @@ from typing import Any
 import numpy as np
 import pytest
 
-from stpotr import sim, viz
+from stpotr import demo
+from stpotr.demo import viz
+from stpotr.skeleton import DT
 from training.dataset import synthetic_walk
 
 pytest.importorskip("matplotlib")
 
 
 @pytest.fixture(scope="module")
-def study() -> sim.Study:
+def study() -> demo.Study:
     """Two paths (rows) and two robot starts (columns); no model needed."""
     walk = synthetic_walk(np.random.default_rng(7), 7.0)
-    scenarios = [sim.synthetic_scenario(walk, "walk-a"), sim.synthetic_scenario(walk[::-1].copy(), "walk-b")]
-    return sim.run_study(
+    scenarios = [
+        demo.synthetic_scenario(walk, "walk-a"),
+        demo.synthetic_scenario(walk[::-1].copy(), "walk-b"),
+    ]
+    return demo.run_study(
         scenarios, ("no-prediction", "oracle"), ("left", "front"), label="a study", show_progress=False
     )
 
@@ -28,7 +33,7 @@ def texts(legend: Any) -> list[str]:
     return [t.get_text() for t in legend.get_texts()]
 
 
-def test_the_legends_say_reward_and_explain_the_marks(study: sim.Study) -> None:
+def test_the_legends_say_reward_and_explain_the_marks(study: demo.Study) -> None:
     fig = viz.top_views(study)
     panels = fig.axes
     assert len(panels) == 4
@@ -46,7 +51,7 @@ def test_the_legends_say_reward_and_explain_the_marks(study: sim.Study) -> None:
     assert "reward" in fig._suptitle.get_text() and fig._suptitle.get_text().startswith("a study")
 
 
-def test_one_title_per_column_and_one_label_per_row(study: sim.Study) -> None:
+def test_one_title_per_column_and_one_label_per_row(study: demo.Study) -> None:
     fig = viz.top_views(study)
     top, bottom = fig.axes[:2], fig.axes[2:]
     assert [ax.get_title() for ax in top] == ["robot starts left", "robot starts front"]
@@ -55,11 +60,11 @@ def test_one_title_per_column_and_one_label_per_row(study: sim.Study) -> None:
     assert all(ax.get_xlabel() == "x (m)" for ax in fig.axes)
 
 
-def test_robot_and_person_are_joined_at_the_same_instants_every_2_s(study: sim.Study) -> None:
+def test_robot_and_person_are_joined_at_the_same_instants_every_2_s(study: demo.Study) -> None:
     from matplotlib.collections import LineCollection
 
     fig = viz.top_views(study)
-    every = round(viz.TIME_MARK_S / sim.DT)
+    every = round(viz.TIME_MARK_S / DT)
     assert every == 20
     ax = fig.axes[0]  # walk-a, robot starts left
     joins = [c for c in ax.collections if isinstance(c, LineCollection)]
@@ -74,7 +79,7 @@ def test_robot_and_person_are_joined_at_the_same_instants_every_2_s(study: sim.S
         np.testing.assert_allclose(segments[:, 1], human[same])
 
 
-def test_the_png_is_written(study: sim.Study, tmp_path: Path) -> None:
+def test_the_png_is_written(study: demo.Study, tmp_path: Path) -> None:
     png = viz.plot_study(study, tmp_path / "top.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 

@@ -8,7 +8,7 @@ Two settings, both walked by the selection protocol's held-out people (`dataset.
   at the demo's 0.6x, on the demo's TurtleBot2-class robot;
 - **walks**: 20 s walks generated from the same people's walking (`training/walks.py`: steered
   along random curves, sharp turns and turns on the spot, re-timed to stop, slow and hurry), those
-  that walk at least half the time (`stpotr.real_paths.walking_share`), at 1x on the fast base of
+  that walk at least half the time (`stpotr.demo.real_paths.walking_share`), at 1x on the fast base of
   `stpotr demo --real` (`real_paths.FAST_BASE`).
 
     python -m training.follow_validation runs/sel11/L1_vertical.safetensors \\
@@ -33,7 +33,9 @@ import numpy as np
 
 import stpotr
 from stpotr import data as sd
-from stpotr import follow, real_paths, sim
+from stpotr import demo, follow
+from stpotr.demo import real_paths
+from stpotr.skeleton import N_IN, N_OUT
 from training import dataset, frame, walks
 
 PLAYBACK = 0.6  # the demo's (`stpotr demo`): its walker played at LBGP's human speed
@@ -58,7 +60,7 @@ class Aligned:
         return self.inner.predict(np.ascontiguousarray(frame.observed(history, self.inner.n_in)))
 
 
-def scenarios(recordings: list[sd.Recording]) -> list[sim.Scenario]:
+def scenarios(recordings: list[sd.Recording]) -> list[demo.Scenario]:
     """The demo's paths for every walker of `recordings` with a clean gait cycle."""
     out = []
     for src in walks.sources_of(recordings):
@@ -67,29 +69,29 @@ def scenarios(recordings: list[sd.Recording]) -> list[sim.Scenario]:
         joints = sd.tile_loop(src.joints, need) if src.loop else src.joints
         if len(joints) < need:
             continue
-        for shape in sim.SHAPES:
-            sc = sim.scenario_from_walk(joints[:need], fps, shape, src.name)
-            out.append(sim.Scenario(f"{src.name}:{shape}", sc.joints, sc.source))
+        for shape in demo.SHAPES:
+            sc = demo.scenario_from_walk(joints[:need], fps, shape, src.name)
+            out.append(demo.Scenario(f"{src.name}:{shape}", sc.joints, sc.source))
     return out
 
 
-def walk_scenarios(recordings: list[sd.Recording], minutes: float = WALK_MINUTES) -> list[sim.Scenario]:
+def walk_scenarios(recordings: list[sd.Recording], minutes: float = WALK_MINUTES) -> list[demo.Scenario]:
     """Generated walks of `recordings`' people that walk at least half the time."""
     out = []
     for rec in walks.synthetic_walks(walks.sources_of(recordings), minutes, WALK_SEED):
         if real_paths.walking_share(rec.joints) >= real_paths.MIN_WALKING_SHARE:
-            out.append(sim.Scenario(rec.name, rec.joints, rec.source))
+            out.append(demo.Scenario(rec.name, rec.joints, rec.source))
     return out
 
 
-def study(predictors: dict[str, Any], scenes: list[sim.Scenario]) -> dict[str, dict[str, dict]]:
-    """noise -> model -> method -> totals (`sim.Study.totals`), every model on the same steps."""
+def study(predictors: dict[str, Any], scenes: list[demo.Scenario]) -> dict[str, dict[str, dict]]:
+    """noise -> model -> method -> totals (`demo.Study.totals`), every model on the same steps."""
     frames = max(p.n_in for p in predictors.values())
     out: dict[str, dict[str, dict]] = {}
     for noise in NOISES:
-        cfg = sim.SimConfig(noise=noise)
+        cfg = demo.SimConfig(noise=noise)
         out[f"{noise:g}"] = {
-            name: sim.run_study(
+            name: demo.run_study(
                 scenes, methods=METHODS, cfg=cfg, predictor=Aligned(p, frames), show_progress=False
             ).totals()
             for name, p in predictors.items()
@@ -117,7 +119,7 @@ CANDIDATES: dict[str, dict[str, Any]] = {
     "S1": {"samples": 128},
     "S2": {"samples": 96},
     # Round T: every person as observed now carried on at their velocity over the last 0.5 s
-    # (a `sim.SimConfig` field: what the controller is told), over its first steps.
+    # (a `demo.SimConfig` field: what the controller is told), over its first steps.
     "T1": {"now_velocity_frames": 5},
     # Round U: T1 kept clear of over the whole horizon, or with a wider hard clearance.
     "U1": {"now_velocity_frames": 5, "now_steps": 20},
@@ -134,14 +136,14 @@ SAFETY_METHODS = (*CONTROLLER_METHODS, "no-prediction")
 CROWD_METHODS = (*SAFETY_METHODS, "fitted-velocity")
 
 
-Setting = tuple[str, list[sim.Scenario], follow.RobotLimits, float, str]
+Setting = tuple[str, list[demo.Scenario], follow.RobotLimits, float, str]
 
 
 def settings(
     recordings: list[sd.Recording],
     beside: bool = False,
     crowd: bool = False,
-    window: sim.Window = (sim.N_IN, sim.N_OUT),
+    window: demo.Window = (N_IN, N_OUT),
 ) -> list[Setting]:
     """(name, scenarios, robot, noise, mode) of every validation setting; with `beside`, the
     steered paths followed beside (left) too, as `stpotr demo`'s follow-beside table; with
@@ -173,12 +175,12 @@ def score_controller(
     own = {k: v for k, v in changes.items() if k in SIM_FIELDS}
     control = follow.replaced(follow.ControllerConfig(), **core)
     out = {}
-    for name, scenes, limits, noise, mode in settings(recordings, beside, crowd, sim.window_of(predictor)):
+    for name, scenes, limits, noise, mode in settings(recordings, beside, crowd, demo.window_of(predictor)):
         # Candidates change round R's baseline, in which the person observed now is held still.
         own = {"now_velocity_frames": 0, **own}
-        base = sim.SimConfig(noise=noise, mode=mode, **own)  # type: ignore[arg-type]
+        base = demo.SimConfig(noise=noise, mode=mode, **own)  # type: ignore[arg-type]
         cfg = dataclasses.replace(base, limits=limits, control=control)
-        st = sim.run_study(scenes, methods, cfg=cfg, predictor=predictor, show_progress=False)
+        st = demo.run_study(scenes, methods, cfg=cfg, predictor=predictor, show_progress=False)
         out[name] = st.totals()
     return out
 

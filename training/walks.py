@@ -2,7 +2,7 @@
 
 The permissive recordings hold about a minute of walking, from two bodies, mostly straight and
 at one speed. `synthetic_walks` makes more from every walking body there is, deterministically
-from a seed, by the same rule `stpotr demo` uses to bend its walk (`stpotr.sim.steer_along`):
+from a seed, by the same rule `stpotr demo` uses to bend its walk (`stpotr.demo.steer_along`):
 
 - **re-timed**: the take is played at a rate that changes every 1.5-4 s (`hold`; stops 0, slow 0.5-0.8,
   normal 0.8-1.2, brisk 1.2-1.5x), with 0.4-1 s ramps between; a stop freezes the body and its hip;
@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from stpotr import data as sd
-from stpotr.sim import _body_heading, steer_along
+from stpotr.demo.paths import body_heading, steer_along
 from stpotr.skeleton import RATE
 
 WALK_SECONDS = 20.0
@@ -199,7 +199,7 @@ def synthetic_walk(
             return None
         n, rate, clock = keep, rate[:keep], clock[:keep]
     walk = sd.at_frames(joints, clock * src.fps, snap=0.0)
-    own = _body_heading(walk, RATE)
+    own = body_heading(walk, RATE)
     # Turn rates per stretch (a stop can turn on the spot), integrated into the facing to follow.
     stopped = rate < 0.05
     turn = np.zeros(n)

@@ -150,14 +150,15 @@ def cmd_fetch(args: argparse.Namespace) -> int:
 
 def _demo_studies(args: argparse.Namespace, predictor: Predictor) -> list[tuple[str, Any, str]]:
     """(file stem, study, what it shows) for the main table and the two variants."""
-    from . import real_paths, sim
+    from . import demo
+    from .demo import real_paths
 
     if args.lafan:
         recording, playback = LAFAN_RECORDING, 1.0
     else:
         recording, playback = args.recording, args.playback
-    scenarios = sim.real_scenarios(recording, seconds=args.seconds, playback=playback)
-    base = sim.SimConfig(noise=args.noise, seed=args.seed)
+    scenarios = demo.real_scenarios(recording, seconds=args.seconds, playback=playback)
+    base = demo.SimConfig(noise=args.noise, seed=args.seed)
     fast = dataclasses.replace(base, limits=real_paths.FAST_BASE)
     runs = [
         (
@@ -197,10 +198,10 @@ def _demo_studies(args: argparse.Namespace, predictor: Predictor) -> list[tuple[
     if args.quick:
         runs = runs[:1]
     out = []
-    reuse: dict[tuple[str, ...], sim.Episode] = {}  # the clairvoyant bound, once per setting
+    reuse: dict[tuple[str, ...], demo.Episode] = {}  # the clairvoyant bound, once per setting
     for stem, cfg, what in runs:
-        study = sim.run_study(
-            scenarios, sim.DEMO_METHODS, cfg=cfg, predictor=predictor, label=f"{stem}: {what}", reuse=reuse
+        study = demo.run_study(
+            scenarios, demo.DEMO_METHODS, cfg=cfg, predictor=predictor, label=f"{stem}: {what}", reuse=reuse
         )
         out.append((stem, study, what))
     return out
@@ -219,9 +220,10 @@ def _demo_header(args: argparse.Namespace, title: str) -> tuple[Path, str, list[
 
 
 def cmd_demo_real(args: argparse.Namespace, predictor: Predictor) -> int:
-    """`stpotr demo --real`: follow-ahead on people's own paths (`stpotr.real_paths`)."""
+    """`stpotr demo --real`: follow-ahead on people's own paths (`stpotr.demo.real_paths`)."""
 
-    from . import follow, real_paths, viz
+    from . import follow
+    from .demo import real_paths, viz
 
     studies = real_paths.run(predictor, seed=args.seed)
     out_dir, model_name, md = _demo_header(args, "Follow-ahead on people's own paths (`stpotr demo --real`)")
@@ -230,7 +232,7 @@ def cmd_demo_real(args: argparse.Namespace, predictor: Predictor) -> int:
     md += [
         f"Model: {model_name}. {len(sources)} episodes of {real_paths.EPISODE_S:g} s of control, each "
         "a recording's own path at 1x, unbent, where the hip walks (>= 0.5 m/s over 1 s) at least "
-        f"half the time (`stpotr.real_paths.episodes_from`): {'; '.join(sources)}. Four robot starts "
+        f"half the time (`stpotr.demo.real_paths.episodes_from`): {'; '.join(sources)}. Four robot starts "
         "each. Robots: `fast` (`real_paths.FAST_BASE`, a base that keeps up with a brisk walker: "
         f"{real_paths.FAST_BASE}) and `turtlebot` (`RobotLimits()`: {follow.RobotLimits()}). "
         f"Controller: {first.config.controller_config()} (`stpotr.follow.Controller`, receding "
@@ -239,7 +241,7 @@ def cmd_demo_real(args: argparse.Namespace, predictor: Predictor) -> int:
         "`stpotr`, `no-prediction` (the person as seen now, standing still: LBGP's naive baseline), "
         "`constant-velocity`, `fitted-velocity` (least squares over every observed frame), `oracle` "
         "(the true 2 s future), `clairvoyant` (the bound: the robot's whole path optimised offline "
-        "with everyone's whole future known, under the same limits, `sim.clairvoyant_bound`; it "
+        "with everyone's whole future known, under the same limits, `demo.clairvoyant_bound`; it "
         "starts from the controller's paths with the true future, and earns at least what they "
         "do), and the earlier pipeline as baseline rows, `stpotr:planner` and "
         f"`oracle:planner` (one goal on the last predicted frame, `follow.Planner`: {first.config.planner}). "
@@ -319,12 +321,13 @@ LAFAN_RECORDING = "lafan1/test2"  # `--lafan`: played at 1x
 
 def _check_demo(args: argparse.Namespace) -> None:
     """Everything about the options that can be checked before the model is loaded."""
-    from . import real_paths, sim
+    from . import demo
+    from .demo import real_paths
 
     _check_threads(args.threads)
     if not (math.isfinite(args.noise) and args.noise >= 0):
         raise UsageError(f"--noise must be a finite number >= 0 (m), got {args.noise}")
-    low, high = sim.PLAYBACK_RANGE
+    low, high = demo.PLAYBACK_RANGE
     if not low <= args.playback <= high:  # NaN fails too
         raise UsageError(f"--playback must be a speed factor from {low:g} to {high:g}, got {args.playback}")
     if not (math.isfinite(args.seconds) and 0 < args.seconds <= MAX_SECONDS):
@@ -346,14 +349,15 @@ def _check_demo(args: argparse.Namespace) -> None:
 
 def cmd_demo(args: argparse.Namespace) -> int:
 
-    from . import sim, viz
+    from . import demo
+    from .demo import viz
 
     _check_demo(args)
     predictor = Predictor.load(args.weights, threads=args.threads, precision=args.precision)
     if args.real:
         return cmd_demo_real(args, predictor)
-    window = sim.window_of(predictor)
-    (n_in, n_out), shortest = window, sim.shortest_seconds(window)
+    window = demo.window_of(predictor)
+    (n_in, n_out), shortest = window, demo.shortest_seconds(window)
     if args.seconds < shortest:
         # No episode without a control step: n_in frames observed and n_out true future frames.
         raise UsageError(
@@ -374,13 +378,13 @@ def cmd_demo(args: argparse.Namespace) -> int:
         "episode with a further -0.5. (C) marks a collision.",
         "",
         "How: the human walk is bent along each path shape by re-rotating every frame about its hip "
-        "(the body motion stays real; see `stpotr/sim.py`). The robot starts 1.75 m from the human "
+        "(the body motion stays real; see `stpotr/demo/paths.py`). The robot starts 1.75 m from the human "
         "(left, right, in front, behind), facing the human's way, and acts at 10 Hz on the last "
         f"{first.window[0]} observed frames (the frames the model reads). Methods: `stpotr` (the "
         "model's 2 s prediction), `no-prediction` (the human as seen now, standing still: LBGP's "
         "naive baseline), `constant-velocity` (every joint keeps its last velocity), `oracle` (the "
         "true 2 s future), `clairvoyant` (the bound: the robot's whole path optimised offline with "
-        "the whole future known, under the same limits, `sim.clairvoyant_bound`). The others "
+        "the whole future known, under the same limits, `demo.clairvoyant_bound`). The others "
         "drive the receding-horizon controller (`stpotr.follow.Controller`): every 0.1 s the "
         "robot's commands over the 2 s horizon are optimised against the follow pose around the "
         "person predicted for each step, "
@@ -399,7 +403,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     # leaves the previous run's complete set.
     with atomic.FileSet() as files:
         for stem, study, _ in studies:
-            table = sim.markdown_table(study)
+            table = demo.markdown_table(study)
             print(table)
             print()
             md += [
@@ -407,12 +411,12 @@ def cmd_demo(args: argparse.Namespace) -> int:
                 "",
                 "<details><summary>per episode</summary>",
                 "",
-                sim.episode_details(study),
+                demo.episode_details(study),
                 "",
                 "</details>",
                 "",
             ]
-            payload["studies"][stem] = sim.study_json(study)
+            payload["studies"][stem] = demo.study_json(study)
             if have["png"] and not args.no_png:
                 png = files.add_drawn(
                     out_dir / f"{stem}_topview.png", functools.partial(viz.plot_study, study)
@@ -468,7 +472,7 @@ class _Help(argparse.ArgumentDefaultsHelpFormatter):
 
 
 def parser() -> argparse.ArgumentParser:
-    from . import sim
+    from . import demo
 
     ap = _Parser(prog="stpotr", description="Human trajectory and pose prediction.", formatter_class=_Help)
     ap.add_argument("--version", action="version", version=f"stpotr {__version__}")
@@ -511,7 +515,7 @@ def parser() -> argparse.ArgumentParser:
     d.add_argument("--threads", type=int, default=1, help="prediction threads (1 to the core's maximum)")
     d.add_argument("--precision", choices=PRECISIONS, default="f32", help="weight precision (README)")
     d.add_argument("--recording", default=DEMO_RECORDING, help="the real walk to steer (a registered name)")
-    low, high = sim.PLAYBACK_RANGE
+    low, high = demo.PLAYBACK_RANGE
     d.add_argument(
         "--playback",
         type=float,

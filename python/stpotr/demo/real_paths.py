@@ -1,6 +1,6 @@
 """Follow-ahead on people's own recorded paths (`stpotr demo --real`).
 
-The steered demo (`stpotr.sim.real_scenarios`) bends one gait cycle along hand-made curves. Here
+The steered demo (`stpotr.demo.real_scenarios`) bends one gait cycle along hand-made curves. Here
 every recording with sustained walking is cut into 20 s episodes along its own path, unbent and
 at 1x: people speed up, stop, hesitate and turn as they did. Each episode runs from the four robot
 starts with every method, with and without observation noise, on a robot that can keep up
@@ -18,8 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from . import follow, sim
-from .skeleton import N_IN, N_OUT, RATE
+from .. import demo, follow
+from ..skeleton import N_IN, N_OUT, RATE
 
 Array = np.ndarray
 
@@ -29,10 +29,10 @@ METHODS = (
     "constant-velocity",
     "fitted-velocity",
     "oracle",
-    sim.CLAIRVOYANT,
+    demo.CLAIRVOYANT,
     # The earlier pipeline (one goal 2 s ahead, through `follow.Planner`), kept as a baseline row.
-    "stpotr" + sim.PLANNER_SUFFIX,
-    "oracle" + sim.PLANNER_SUFFIX,
+    "stpotr" + demo.PLANNER_SUFFIX,
+    "oracle" + demo.PLANNER_SUFFIX,
 )
 EPISODE_S = 20.0  # s of control per episode
 # A segment walks "sustainedly" when its hip moves at >= WALKING_SPEED over at least this share
@@ -69,14 +69,14 @@ def walking_share(joints: Array, rate: float = RATE) -> float:
 def episodes_from(
     recording: str,
     seconds: float = EPISODE_S,
-    window: sim.Window = (N_IN, N_OUT),
+    window: demo.Window = (N_IN, N_OUT),
     cache_dir: str | None = None,
-) -> list[sim.Scenario]:
+) -> list[demo.Scenario]:
     """Consecutive episodes of `seconds` of control (plus the model's window) along the
     recording's own path at 10 Hz and 1x, those that walk sustainedly (`walking_share`).
     A looping clip (DeepMimic) is tiled along its own path first."""
-    from . import data
-    from .data import resample_phases
+    from .. import data
+    from ..data import resample_phases
 
     rec = data.load_recording(recording, cache_dir)
     n_in, n_out = window
@@ -90,7 +90,7 @@ def episodes_from(
         seg = np.ascontiguousarray(tenhz[start : start + length], dtype=np.float64)
         if walking_share(seg) >= MIN_WALKING_SHARE:
             source = f"{recording} ({rec.licence}), {start / RATE:.0f}-{(start + length) / RATE:.0f} s"
-            out.append(sim.Scenario(f"{recording}#{i}", seg, source))
+            out.append(demo.Scenario(f"{recording}#{i}", seg, source))
     return out
 
 
@@ -127,13 +127,15 @@ def crossing(followed: Array, other: Array, at: int, side: float, ahead: int) ->
     return np.ascontiguousarray(moved[frames])
 
 
-def with_bystanders(scenarios: Sequence[sim.Scenario], count: int, window: sim.Window) -> list[sim.Scenario]:
+def with_bystanders(
+    scenarios: Sequence[demo.Scenario], count: int, window: demo.Window
+) -> list[demo.Scenario]:
     """Each episode with `count` (1 or 2) bystanders: the next episodes' people (in the list's
     order, wrapping), crossing the followed person's path at `CROSSINGS_S`, the first from their
     right, the second from their left."""
     if not 1 <= count <= len(CROSSINGS_S):
         raise ValueError(f"count must be between 1 and {len(CROSSINGS_S)}, got {count}")
-    t0 = sim.control_steps(len(scenarios[0].joints), window).start
+    t0 = demo.control_steps(len(scenarios[0].joints), window).start
     out = []
     for i, sc in enumerate(scenarios):
         others = tuple(
@@ -157,7 +159,7 @@ class RealStudy:
     and the loss split."""
 
     noise: float
-    study: sim.Study
+    study: demo.Study
     split: dict[str, float]
     robot: str = "fast"
     bystanders: int = 0
@@ -171,7 +173,7 @@ class RealStudy:
 
 
 def perfect_tracking_reward(
-    scenario: sim.Scenario, method: str, study: sim.Study, skip: int
+    scenario: demo.Scenario, method: str, study: demo.Study, skip: int
 ) -> tuple[float, int]:
     """The reward of a robot that is, at every step, exactly where the method's goal of n_out - 1
     steps earlier put it (the goal is placed for the human n_out frames ahead): the method's
@@ -181,26 +183,26 @@ def perfect_tracking_reward(
     n_in, n_out = study.window
     truth, observed = scenario.joints, study.observed[scenario.name]
     predicted = study.predictions[(scenario.name, method)]
-    headings = sim.true_headings(truth)
-    steps = sim.control_steps(len(truth), study.window)
+    headings = demo.true_headings(truth)
+    steps = demo.control_steps(len(truth), study.window)
     goals: list[follow.Goal] = []
     prev: float | None = None
     total, count = 0.0, 0
     offset = cfg.bearing_offset_deg()
     for n, t in enumerate(steps):
-        goal, _ = sim.goal_at(cfg, observed, predicted, n, t, n_in, prev)
+        goal, _ = demo.goal_at(cfg, observed, predicted, n, t, n_in, prev)
         prev = goal.theta
         goals.append(goal)
         if n < skip:
             continue
         g = goals[n - (n_out - 1)]
         hx, hy, hh = float(truth[t + 1, 0, 0]), float(truth[t + 1, 0, 1]), float(headings[t + 1])
-        total += sim.lbgp_reward(*sim.distance_bearing(g.x - hx, g.y - hy, hh, offset))
+        total += demo.lbgp_reward(*demo.distance_bearing(g.x - hx, g.y - hy, hh, offset))
         count += 1
     return total, count
 
 
-def loss_split(study: sim.Study, method: str = "stpotr") -> dict[str, float]:
+def loss_split(study: demo.Study, method: str = "stpotr") -> dict[str, float]:
     """Where `method`'s reward is lost against the ideal (the true future executed perfectly), over
     the steps from n_out - 1 on of every episode (the first goal a perfect robot can reach), two
     ways:
@@ -221,7 +223,7 @@ def loss_split(study: sim.Study, method: str = "stpotr") -> dict[str, float]:
         )
     actual = {
         m: sum(
-            sum(e.rewards[skip:]) + (sim.COLLISION_PENALTY if e.collided else 0.0)
+            sum(e.rewards[skip:]) + (demo.COLLISION_PENALTY if e.collided else 0.0)
             for e in study.episodes
             if e.method == m
         )
@@ -252,12 +254,12 @@ def run(
     """Every (robot, bystanders, noise) study. The bystander variants run on the fast base only,
     without the planner rows (the planner keeps clear of the followed person alone) and the
     clairvoyant bound."""
-    window = sim.window_of(predictor)
+    window = demo.window_of(predictor)
     scenarios = [sc for r in recordings for sc in episodes_from(r, seconds, window)]
     if not scenarios:
         raise ValueError(f"no episode of {seconds} s with sustained walking in {list(recordings)}")
     out = []
-    reuse: dict[tuple[str, ...], sim.Episode] = {}  # the clairvoyant bound, once per robot
+    reuse: dict[tuple[str, ...], demo.Episode] = {}  # the clairvoyant bound, once per robot
     for robot in robots:
         for crowd in bystanders:
             if crowd and robot != "fast":
@@ -265,12 +267,12 @@ def run(
             scenes = with_bystanders(scenarios, crowd, window) if crowd else scenarios
             ms = list(methods)
             if crowd:
-                ms = [m for m in ms if not m.endswith(sim.PLANNER_SUFFIX) and m != sim.CLAIRVOYANT]
+                ms = [m for m in ms if not m.endswith(demo.PLANNER_SUFFIX) and m != demo.CLAIRVOYANT]
             for noise in noises:
-                cfg = replace(sim.SimConfig(noise=noise, seed=seed), limits=ROBOTS[robot])
+                cfg = replace(demo.SimConfig(noise=noise, seed=seed), limits=ROBOTS[robot])
                 rs = RealStudy(noise, None, {}, robot, crowd)  # type: ignore[arg-type]
                 label = f"follow_real: own paths, 1x, {len(scenes)} episodes, {rs.name}"
-                rs.study = sim.run_study(scenes, ms, cfg=cfg, predictor=predictor, label=label, reuse=reuse)
+                rs.study = demo.run_study(scenes, ms, cfg=cfg, predictor=predictor, label=label, reuse=reuse)
                 rs.split = loss_split(rs.study) if "oracle" in ms and "stpotr" in ms else {}
                 out.append(rs)
     return out
@@ -279,17 +281,17 @@ def run(
 def reference_table(studies: Sequence[RealStudy]) -> str:
     """Each method's total reward as a fraction of the clairvoyant bound's (whole episodes),
     and of the ideal's (the true future executed perfectly, from the step it can be reached)."""
-    rows = [rs for rs in studies if sim.CLAIRVOYANT in rs.study.totals()]
+    rows = [rs for rs in studies if demo.CLAIRVOYANT in rs.study.totals()]
     if not rows:
         return ""
-    methods = [m for m in rows[0].study.totals() if m != sim.CLAIRVOYANT]
+    methods = [m for m in rows[0].study.totals() if m != demo.CLAIRVOYANT]
     lines = [
         "| study | clairvoyant | ideal | " + " | ".join(methods) + " |",
         "|---|---:|---:|" + "---:|" * len(methods),
     ]
     for rs in rows:
         tot = rs.study.totals()
-        ref = tot[sim.CLAIRVOYANT]["reward"]
+        ref = tot[demo.CLAIRVOYANT]["reward"]
         skip = rs.study.window[1] - 1
         late = {m: sum(sum(e.rewards[skip:]) for e in rs.study.episodes if e.method == m) for m in methods}
         ideal = rs.split.get("ideal", math.nan)
@@ -298,7 +300,7 @@ def reference_table(studies: Sequence[RealStudy]) -> str:
     return "\n".join(lines)
 
 
-def drawable(study: sim.Study) -> sim.Study:
+def drawable(study: demo.Study) -> demo.Study:
     """The study's episodes of permissive recordings only (what committed pictures may show)."""
     keep = {n for n, sc in study.scenarios.items() if n.startswith(PERMISSIVE)}
     return replace(
@@ -366,7 +368,7 @@ def split_table(studies: Sequence[RealStudy]) -> str:
     return "\n".join(lines)
 
 
-def by_recording(study: sim.Study) -> str:
+def by_recording(study: demo.Study) -> str:
     """Total reward per recording and method."""
     methods = list(dict.fromkeys(e.method for e in study.episodes))
     recs = list(dict.fromkeys(e.scenario.split("#")[0] for e in study.episodes))
@@ -385,7 +387,7 @@ def study_json(rs: RealStudy) -> dict[str, Any]:
         "robot": rs.robot,
         "bystanders": rs.bystanders,
         "loss_split": rs.split,
-        **sim.study_json(rs.study),
+        **demo.study_json(rs.study),
     }
 
 

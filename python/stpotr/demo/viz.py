@@ -14,7 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from .sim import DT, PLANNER_SUFFIX, Study
+from ..skeleton import DT
+from .methods import PLANNER_SUFFIX
+from .study import Study
 
 METHOD_COLOURS = {
     "stpotr": "#d62728",
@@ -148,7 +150,7 @@ def top_views(study: Study, title: str | None = None) -> Any:
 
 
 def _bones(joints: np.ndarray) -> list[np.ndarray]:
-    from .data import PARENTS
+    from ..data import PARENTS
 
     return [np.stack([joints[p], joints[c]]) for c, p in enumerate(PARENTS) if p >= 0]
 
