@@ -7,6 +7,7 @@
 
 use serde::Deserialize;
 
+use crate::config::{Config, Gains, POSE_PRIOR_FRAMES};
 use crate::Error;
 
 pub use crate::skeleton::N_JOINTS;
@@ -233,6 +234,154 @@ pub fn denormalise(values: &mut [f64], mean: &[f64], std: &[f64]) {
     for row in values.chunks_exact_mut(mean.len()) {
         for ((x, m), s) in row.iter_mut().zip(mean).zip(std) {
             *x = *x * s + m;
+        }
+    }
+}
+
+/// The config's calibrated gains, else those its ramp and prior give (`recipe_gains`). An empty row: the residuals at weight 1 everywhere; no prior, no
+/// last-interval velocity.
+pub fn recipe_gains(cfg: &Config) -> Gains {
+    if let Some(g) = &cfg.gains {
+        return g.clone();
+    }
+    let prior = |decay: f64| {
+        if decay > 0.0 {
+            prior_gain(decay, cfg.n_out)
+        } else {
+            Vec::new()
+        }
+    };
+    let ramp: Vec<f64> = if cfg.residual_ramp == 0 {
+        Vec::new()
+    } else {
+        (0..cfg.n_out)
+            .map(|k| ((k + 1) as f64 / cfg.residual_ramp as f64).min(1.0))
+            .collect()
+    };
+    Gains {
+        pose_residual: ramp.clone(),
+        pose_prior: Vec::new(),
+        hip_residual: ramp,
+        hip_prior: prior(cfg.traj_prior_decay),
+        hip_last: Vec::new(),
+        hip_vertical: None,
+        hip_history: None,
+    }
+}
+
+/// What a model's frame steps read (`prepare`, `finish`): its config, gains and statistics, and
+/// the frames a sample of its histories holds (the network sees the last `config.n_in`).
+pub(crate) struct Steps<'a> {
+    pub config: &'a Config,
+    pub gains: &'a Gains,
+    pub stats: &'a Stats,
+    pub read: usize,
+}
+
+impl Steps<'_> {
+    /// `prepare`: one sample's world history (`read` frames) -> its frame, the velocities its
+    /// gains weigh, and the normalised model input (`pose`, `traj`: the last `n_in` frames).
+    /// `hips` is scratch for every frame's hip (`read x 3`).
+    pub(crate) fn prepare(
+        &self,
+        whole: &[f64],
+        pose: &mut [f64],
+        traj: &mut [f64],
+        hips: &mut [f64],
+    ) -> Prepared {
+        let (n_in, s, g) = (self.config.n_in, self.stats, self.gains);
+        let h = &whole[(self.read - n_in) * N_JOINTS * 3..];
+        let frame = Frame::from_history(h, self.config.canonical_frame);
+        frame.to_model(h, pose, traj);
+        let mut prep = Prepared {
+            frame,
+            pose_v: [0.0; N_POSE],
+            traj_v: [0.0; 3],
+            last_v: [0.0; 3],
+            vertical_v: [0.0; 3],
+            history_v: [0.0; 3],
+            last_pose: [0.0; N_POSE],
+        };
+        if g.hip_history.is_some() {
+            frame.hips_to_model(whole, hips);
+            slope(hips, self.read, &mut prep.history_v);
+            prep.history_v[2] = 0.0;
+        }
+        prep.last_pose
+            .copy_from_slice(&pose[(n_in - 1) * N_POSE..n_in * N_POSE]);
+        if !g.pose_prior.is_empty() {
+            slope(pose, POSE_PRIOR_FRAMES, &mut prep.pose_v);
+        }
+        if !g.hip_prior.is_empty() {
+            slope(traj, self.config.prior_frames, &mut prep.traj_v);
+            prep.traj_v[2] = 0.0; // the ground plane only
+        }
+        if !g.hip_last.is_empty() || g.hip_vertical.is_some() {
+            slope(traj, 2, &mut prep.last_v);
+            prep.vertical_v[2] = prep.last_v[2];
+            prep.last_v[2] = 0.0;
+        }
+        normalise(pose, &s.pose_mean, &s.pose_std);
+        normalise(traj, &s.traj_mean, &s.traj_std);
+        prep
+    }
+
+    /// `finish`: the network's normalised output (`pose`, `traj`: `n_out` frames, overwritten)
+    /// -> the world joints `out`, through the gains' terms.
+    pub(crate) fn finish(
+        &self,
+        prep: &Prepared,
+        pose: &mut [f64],
+        traj: &mut [f64],
+        out: &mut [f64],
+    ) {
+        let (s, g) = (self.stats, self.gains);
+        denormalise(pose, &s.pose_mean, &s.pose_std);
+        denormalise(traj, &s.traj_mean, &s.traj_std);
+        for (row, &r) in pose.chunks_exact_mut(N_POSE).zip(&g.pose_residual) {
+            for (x, last) in row.iter_mut().zip(&prep.last_pose) {
+                *x = last + r * (*x - last);
+            }
+        }
+        for (row, &r) in traj.chunks_exact_mut(3).zip(&g.hip_residual) {
+            for x in row {
+                *x *= r;
+            }
+        }
+        add_velocity(pose, &g.pose_prior, &prep.pose_v);
+        add_velocity(traj, &g.hip_prior, &prep.traj_v);
+        add_velocity(traj, &g.hip_last, &prep.last_v);
+        if let Some(v) = &g.hip_vertical {
+            add_velocity(traj, v, &prep.vertical_v);
+        }
+        if let Some(v) = &g.hip_history {
+            add_velocity(traj, v, &prep.history_v);
+        }
+        prep.frame.to_world(pose, traj, out);
+    }
+}
+
+/// One sample's way back from the model frame: its frame and prior velocities.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Prepared {
+    frame: Frame,
+    pose_v: [f64; N_POSE],
+    traj_v: [f64; 3],
+    /// The hip's ground velocity over the last observed interval (calibrated gains only).
+    last_v: [f64; 3],
+    /// That interval's vertical velocity (`[0, 0, v_z]`; gains with a `hip_vertical` row only).
+    vertical_v: [f64; 3],
+    /// The hip's ground velocity over every frame read (gains with a `hip_history` row only).
+    history_v: [f64; 3],
+    /// The last observed pose, model frame: the base of the residual ramp.
+    last_pose: [f64; N_POSE],
+}
+
+/// Row `k` of `rows` (frames of `v.len()` values) += `gains[k] v`, for the frames `gains` has.
+fn add_velocity(rows: &mut [f64], gains: &[f64], v: &[f64]) {
+    for (row, g) in rows.chunks_exact_mut(v.len()).zip(gains) {
+        for (x, v) in row.iter_mut().zip(v) {
+            *x += v * g;
         }
     }
 }

@@ -23,6 +23,7 @@ pub mod error;
 pub mod follow;
 pub mod frame;
 pub mod kernels;
+mod load;
 pub mod model;
 mod pool;
 pub mod skeleton;
@@ -33,17 +34,16 @@ pub mod weights;
 mod python;
 
 use std::collections::BTreeMap;
-use std::path::Path;
 
 pub use config::{Config, Norm, SharedAttention};
 pub use error::{Error, InputError};
 pub use frame::Stats;
 pub use kernels::Precision;
+pub use load::READ_BYTES;
 
 use config::Gains;
-use frame::{Frame, N_JOINTS, N_POSE};
+use frame::{N_JOINTS, N_POSE};
 use model::Network;
-use weights::WeightsFile;
 
 /// A loaded, checked model: `Send + Sync` and immutable, so one instance serves every thread.
 #[derive(Debug, Clone)]
@@ -55,42 +55,10 @@ pub struct Model {
     /// Whether a prediction with fewer samples than threads splits its weight products over the
     /// spare threads: only for models whose weights stream from memory (see [`SPLIT_BYTES`]).
     split_products: bool,
-    /// The weight of each term of the prediction per output frame ([`frame_gains`]).
+    /// The weight of each term of the prediction per output frame ([`frame::recipe_gains`]).
     gains: Gains,
     /// How the weight matrices are stored.
     precision: Precision,
-}
-
-/// The config's calibrated gains, else those its ramp and prior give (`recipe_gains` in
-/// `training/frame.py`). An empty row: the residuals at weight 1 everywhere; no prior, no
-/// last-interval velocity.
-fn frame_gains(cfg: &Config) -> Gains {
-    if let Some(g) = &cfg.gains {
-        return g.clone();
-    }
-    let prior = |decay: f64| {
-        if decay > 0.0 {
-            frame::prior_gain(decay, cfg.n_out)
-        } else {
-            Vec::new()
-        }
-    };
-    let ramp: Vec<f64> = if cfg.residual_ramp == 0 {
-        Vec::new()
-    } else {
-        (0..cfg.n_out)
-            .map(|k| ((k + 1) as f64 / cfg.residual_ramp as f64).min(1.0))
-            .collect()
-    };
-    Gains {
-        pose_residual: ramp.clone(),
-        pose_prior: Vec::new(),
-        hip_residual: ramp,
-        hip_prior: prior(cfg.traj_prior_decay),
-        hip_last: Vec::new(),
-        hip_vertical: None,
-        hip_history: None,
-    }
 }
 
 /// History coordinates beyond this (metres, either sign) are refused: far beyond any world frame
@@ -105,152 +73,12 @@ pub const MAX_COORDINATE: f64 = 1e9;
 /// recordings (climbing, dance, boxing and acrobatics among them).
 pub const MAX_HIP_SPEED: f64 = 15.0;
 
-/// Weights files up to this size are read into memory; larger ones are memory-mapped.
-pub const READ_BYTES: u64 = 64 << 20;
-
-/// Opens `path` for reading if it is a regular file. Without blocking: opening a FIFO for
-/// reading would otherwise wait (uninterruptibly) for a writer.
-fn open_regular(path: &Path) -> Result<std::fs::File, Error> {
-    let io = |source| Error::Io {
-        path: path.to_path_buf(),
-        source,
-    };
-    let mut options = std::fs::OpenOptions::new();
-    options.read(true);
-    #[cfg(unix)]
-    std::os::unix::fs::OpenOptionsExt::custom_flags(&mut options, libc::O_NONBLOCK);
-    let file = options.open(path).map_err(io)?;
-    let kind = file.metadata().map_err(io)?.file_type();
-    if kind.is_file() {
-        return Ok(file);
-    }
-    let what = if kind.is_dir() {
-        "a directory"
-    } else {
-        #[cfg(unix)]
-        {
-            use std::os::unix::fs::FileTypeExt;
-            if kind.is_fifo() {
-                "a FIFO"
-            } else if kind.is_socket() {
-                "a socket"
-            } else if kind.is_block_device() || kind.is_char_device() {
-                "a device"
-            } else {
-                "something else"
-            }
-        }
-        #[cfg(not(unix))]
-        "something else"
-    };
-    Err(Error::NotAFile {
-        path: path.to_path_buf(),
-        what,
-    })
-}
-
-/// Weights-file size from which batch-1 predictions split their products over `threads`.
-/// Measured (`cargo bench --bench latency`, 2-core Xeon): `paper` (152 MB) 13.4 -> 7.4 ms with
-/// 2 threads; `small` (4.4 MB), split even down to products of 2^16 multiply-adds, 0.39 -> 0.42
-/// ms: its products are too short to pay for moving their inputs to the other core.
-const SPLIT_BYTES: usize = 32 << 20;
-
 impl Model {
     /// Observed frames of the shipped configs (the loaded config's `n_in` is what counts).
     pub const N_IN: usize = skeleton::N_IN;
     /// Predicted frames of the shipped configs (the loaded config's `n_out` is what counts).
     pub const N_OUT: usize = skeleton::N_OUT;
     pub const N_JOINTS: usize = N_JOINTS;
-
-    /// Reads and checks a weights file (a regular file: anything else is an
-    /// [`Error::NotAFile`]). Files up to [`READ_BYTES`] are read into memory whole, so another
-    /// process rewriting the file cannot disturb the load. Larger ones are memory-mapped and each
-    /// tensor's pages are dropped once it is repacked, so the peak memory of loading stays near
-    /// the model's size; such a file must not be truncated by another process while it loads (the
-    /// read would fault). Once loaded, the model holds no reference to the file.
-    pub fn load(path: impl AsRef<Path>) -> Result<Model, Error> {
-        Model::load_with(path, Precision::F32)
-    }
-
-    /// [`Model::load`] with the weight matrices stored at `precision` (16 bits: half the bytes
-    /// each prediction reads, int8 a quarter; the products still accumulate in f32).
-    pub fn load_with(path: impl AsRef<Path>, precision: Precision) -> Result<Model, Error> {
-        let path = path.as_ref();
-        let io = |source| Error::Io {
-            path: path.to_path_buf(),
-            source,
-        };
-        let file = open_regular(path)?;
-        let len = file.metadata().map_err(io)?.len();
-        if len <= READ_BYTES {
-            let mut bytes = Vec::with_capacity(len as usize);
-            // One more byte than allowed: a file that grew since the check is mapped instead.
-            std::io::Read::read_to_end(&mut std::io::Read::take(&file, READ_BYTES + 1), &mut bytes)
-                .map_err(io)?;
-            if bytes.len() as u64 <= READ_BYTES {
-                return Model::from_parsed(&bytes, None, precision);
-            }
-        }
-        // SAFETY: the map is read-only and private to this call; the bytes are only read, and
-        // copied out before the map is dropped. (Another process truncating the file during the
-        // load would fault, as documented.)
-        let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
-        let base = map.as_ptr() as usize;
-        let release = |data: &[u8]| {
-            #[cfg(unix)]
-            {
-                const PAGE: usize = 4096;
-                let start = (data.as_ptr() as usize - base) & !(PAGE - 1);
-                let end = data.as_ptr() as usize - base + data.len();
-                // SAFETY: MADV_DONTNEED on a read-only shared file mapping only drops pages: a
-                // later read faults them back in from the file, unchanged. A failure (e.g. a
-                // larger page size) only leaves the pages resident.
-                let _ = unsafe {
-                    map.unchecked_advise_range(
-                        memmap2::UncheckedAdvice::DontNeed,
-                        start,
-                        end - start,
-                    )
-                };
-            }
-            #[cfg(not(unix))]
-            let _ = (data, base);
-        };
-        Model::from_parsed(&map, Some(&release), precision)
-    }
-
-    /// Parses and checks the bytes of a weights file: any malformed input is an `Err`.
-    pub fn from_bytes(bytes: &[u8]) -> Result<Model, Error> {
-        Model::from_bytes_with(bytes, Precision::F32)
-    }
-
-    /// [`Model::from_bytes`] at a weight precision (see [`Model::load_with`]).
-    pub fn from_bytes_with(bytes: &[u8], precision: Precision) -> Result<Model, Error> {
-        Model::from_parsed(bytes, None, precision)
-    }
-
-    fn from_parsed(
-        bytes: &[u8],
-        release: Option<weights::Release<'_>>,
-        precision: Precision,
-    ) -> Result<Model, Error> {
-        kernels::requested().map_err(Error::Kernels)?;
-        let file = WeightsFile::parse_with(bytes, release)?;
-        let net = arena::with_arena(precision, || Network::load(file.tensors, &file.config))
-            .map_err(|x| Error::Precision {
-                precision: precision.name(),
-                value: x,
-            })??;
-        Ok(Model {
-            precision,
-            gains: frame_gains(&file.config),
-            config: file.config,
-            metadata: file.metadata,
-            stats: file.stats,
-            net,
-            split_products: bytes.len() >= SPLIT_BYTES,
-        })
-    }
 
     pub fn config(&self) -> &Config {
         &self.config
@@ -471,9 +299,13 @@ impl Model {
     }
 
     fn predict_group(&self, history: &[f64], out: &mut [f64], ws: &mut Workspace) {
-        let (n_in, n_out, s) = (self.config.n_in, self.config.n_out, &self.stats);
-        // The network's frames are the last n_in of the `read` a sample holds.
-        let (read, skip) = (self.n_in(), (self.n_in() - n_in) * N_JOINTS * 3);
+        let (n_in, n_out) = (self.config.n_in, self.config.n_out);
+        let steps = frame::Steps {
+            config: &self.config,
+            gains: &self.gains,
+            stats: &self.stats,
+            read: self.n_in(),
+        };
         let (sample_in, sample_out) = (self.sample_in(), self.sample_out());
         let b = history.len() / sample_in;
         let Workspace {
@@ -492,57 +324,20 @@ impl Model {
         traj.resize(n_in.max(n_out) * 3, 0.0);
         pose32.resize(b * n_in * N_POSE, 0.0);
         traj32.resize(b * n_in * 3, 0.0);
-        hips.resize(read * 3, 0.0);
-        // The hip of every frame read: for the `hip_history` row.
-        let need_hips = self.gains.hip_history.is_some();
+        hips.resize(steps.read * 3, 0.0);
         for ((h, p32), t32) in history
             .chunks_exact(sample_in)
             .zip(pose32.chunks_exact_mut(n_in * N_POSE))
             .zip(traj32.chunks_exact_mut(n_in * 3))
         {
-            let (whole, h) = (h, &h[skip..]);
-            let frame = Frame::from_history(h, self.config.canonical_frame);
             let (pose, traj) = (&mut pose[..n_in * N_POSE], &mut traj[..n_in * 3]);
-            frame.to_model(h, pose, traj);
-            let mut prep = Prepared {
-                frame,
-                pose_v: [0.0; N_POSE],
-                traj_v: [0.0; 3],
-                last_v: [0.0; 3],
-                vertical_v: [0.0; 3],
-                history_v: [0.0; 3],
-                last_pose: [0.0; N_POSE],
-            };
-            if need_hips {
-                frame.hips_to_model(whole, hips);
-            }
-            if self.gains.hip_history.is_some() {
-                frame::slope(hips, read, &mut prep.history_v);
-                prep.history_v[2] = 0.0;
-            }
-            prep.last_pose
-                .copy_from_slice(&pose[(n_in - 1) * N_POSE..n_in * N_POSE]);
-            if !self.gains.pose_prior.is_empty() {
-                frame::slope(pose, config::POSE_PRIOR_FRAMES, &mut prep.pose_v);
-            }
-            if !self.gains.hip_prior.is_empty() {
-                frame::slope(traj, self.config.prior_frames, &mut prep.traj_v);
-                prep.traj_v[2] = 0.0; // the ground plane only (training/frame.py)
-            }
-            if !self.gains.hip_last.is_empty() || self.gains.hip_vertical.is_some() {
-                frame::slope(traj, 2, &mut prep.last_v);
-                prep.vertical_v[2] = prep.last_v[2];
-                prep.last_v[2] = 0.0;
-            }
-            frame::normalise(pose, &s.pose_mean, &s.pose_std);
-            frame::normalise(traj, &s.traj_mean, &s.traj_std);
+            frames.push(steps.prepare(h, pose, traj, hips));
             for (d, &v) in p32.iter_mut().zip(pose.iter()) {
                 *d = v as f32;
             }
             for (d, &v) in t32.iter_mut().zip(traj.iter()) {
                 *d = v as f32;
             }
-            frames.push(prep);
         }
         pose_out32.resize(b * n_out * N_POSE, 0.0);
         traj_out32.resize(b * n_out * 3, 0.0);
@@ -561,28 +356,7 @@ impl Model {
             for (d, &v) in traj.iter_mut().zip(t32) {
                 *d = v as f64;
             }
-            frame::denormalise(pose, &s.pose_mean, &s.pose_std);
-            frame::denormalise(traj, &s.traj_mean, &s.traj_std);
-            for (row, &r) in pose.chunks_exact_mut(N_POSE).zip(&self.gains.pose_residual) {
-                for (x, last) in row.iter_mut().zip(&prep.last_pose) {
-                    *x = last + r * (*x - last);
-                }
-            }
-            for (row, &r) in traj.chunks_exact_mut(3).zip(&self.gains.hip_residual) {
-                for x in row {
-                    *x *= r;
-                }
-            }
-            add_velocity(pose, &self.gains.pose_prior, &prep.pose_v);
-            add_velocity(traj, &self.gains.hip_prior, &prep.traj_v);
-            add_velocity(traj, &self.gains.hip_last, &prep.last_v);
-            if let Some(g) = &self.gains.hip_vertical {
-                add_velocity(traj, g, &prep.vertical_v);
-            }
-            if let Some(g) = &self.gains.hip_history {
-                add_velocity(traj, g, &prep.history_v);
-            }
-            prep.frame.to_world(pose, traj, o);
+            steps.finish(prep, pose, traj, o);
         }
     }
 }
@@ -591,28 +365,12 @@ impl Model {
 /// enough that the activations stay in cache.
 const CHUNK: usize = 16;
 
-/// One sample's way back from the model frame: its frame and prior velocities.
-#[derive(Debug, Clone, Copy)]
-struct Prepared {
-    frame: Frame,
-    pose_v: [f64; N_POSE],
-    traj_v: [f64; 3],
-    /// The hip's ground velocity over the last observed interval (calibrated gains only).
-    last_v: [f64; 3],
-    /// That interval's vertical velocity (`[0, 0, v_z]`; gains with a `hip_vertical` row only).
-    vertical_v: [f64; 3],
-    /// The hip's ground velocity over every frame read (gains with a `hip_history` row only).
-    history_v: [f64; 3],
-    /// The last observed pose, model frame: the base of the residual ramp.
-    last_pose: [f64; N_POSE],
-}
-
 /// Per-thread buffers of [`Model::predict_into`], reused from call to call (no allocation once
 /// warm).
 #[derive(Debug, Default)]
 struct Workspace {
     scratch: model::Scratch,
-    frames: Vec<Prepared>,
+    frames: Vec<frame::Prepared>,
     pose: Vec<f64>,
     traj: Vec<f64>,
     pose32: Vec<f32>,
@@ -626,15 +384,6 @@ struct Workspace {
 
 thread_local! {
     static WORKSPACE: std::cell::RefCell<Workspace> = std::cell::RefCell::default();
-}
-
-/// Row `k` of `rows` (frames of `v.len()` values) += `gains[k] v`, for the frames `gains` has.
-fn add_velocity(rows: &mut [f64], gains: &[f64], v: &[f64]) {
-    for (row, g) in rows.chunks_exact_mut(v.len()).zip(gains) {
-        for (x, v) in row.iter_mut().zip(v) {
-            *x += v * g;
-        }
-    }
 }
 
 /// `Ok` when `found` is `batch` samples of `frames` frames of every joint's `(x, y, z)`, else
@@ -662,6 +411,7 @@ fn check_length(
 mod tests {
     use super::*;
     use safetensors::SafeTensors;
+    use std::path::Path;
 
     const SAMPLE: usize = 5 * N_JOINTS * 3;
 

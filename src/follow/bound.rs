@@ -6,8 +6,13 @@
 //! models with rare events", EJOR 1997) over sliding windows of the episode's commands, each
 //! window's samples scored by the rest of the episode's reward rolled out exactly. It starts
 //! from a given trajectory (the studies give the receding-horizon controller's with the true
-//! future) and keeps a window's change only when the whole episode earns more, so it never
+//! future) and keeps a window's change only when the whole episode scores more, so it never
 //! ends below where it started. It is a reachable trajectory, not a proof of optimality.
+//!
+//! What it maximises is the studies' total with two changes, so that it cannot gain by ending
+//! an episode: a collision is forbidden (it costs [`FORBIDDEN`] beside the studies' penalty),
+//! and an episode that ends with the robot too far away scores the reward's floor (-1) for
+//! every step it did not run.
 //!
 //! Deterministic: a fixed seed (ChaCha8), sums in step order, strict comparisons.
 
@@ -19,6 +24,10 @@ use rand_distr::{Distribution, StandardNormal};
 use super::diff_drive::{Command, DiffDrive, RobotState};
 use super::reward::lbgp_reward;
 use super::{count, within, FollowError};
+
+/// What a collision costs the bound's objective, beside the studies' penalty: more than any
+/// episode's reward, so no trajectory with a collision beats one without.
+pub const FORBIDDEN: f64 = 1e6;
 
 /// The most rollout steps one optimisation may take.
 pub const MAX_BOUND_WORK: usize = 2_000_000_000;
@@ -154,9 +163,10 @@ fn roll(
             .map(|o| (s.position - o[n]).norm())
             .fold(f64::INFINITY, f64::min);
         if d < rules.collision || nearest < rules.collision {
-            at.earned += rules.penalty;
+            at.earned += rules.penalty - FORBIDDEN;
             at.over = true;
         } else if d > rules.end {
+            at.earned -= (truth.hips.len() - n - 1) as f64;
             at.over = true;
         }
         (at.state, at.previous) = (s, c);
@@ -169,9 +179,9 @@ fn wrap_deg(a: f64) -> f64 {
     (a + 180.0).rem_euclid(360.0) - 180.0
 }
 
-/// The total reward of `commands` from `start` (the robot at rest before), as the studies score
-/// an episode.
-pub fn episode_reward(
+/// The bound's objective (see the module's comment) for `commands` from `start` (the robot at
+/// rest before): the studies' total reward when the episode runs to its end without a collision.
+pub fn objective(
     drive: &DiffDrive,
     rules: &Rules,
     start: RobotState,
@@ -207,7 +217,7 @@ fn check_truth(truth: &Truth, steps: usize) -> Result<(), FollowError> {
 }
 
 /// `init`'s commands improved window by window (see the module's comment); the executed
-/// commands and their total reward, never below `init`'s.
+/// commands and their objective, never below `init`'s.
 pub fn optimise(
     drive: &DiffDrive,
     config: &BoundConfig,
@@ -377,7 +387,7 @@ mod tests {
         // they turn into the robot at 10 s).
         let start = RobotState::new(0.0, 1.5, 0.0);
         let beside = vec![Command::new(0.6, 0.0); n];
-        let before = episode_reward(&drive(), &RULES, start, &truth, &beside).unwrap();
+        let before = objective(&drive(), &RULES, start, &truth, &beside).unwrap();
         let (commands, after) = optimise(
             &drive(),
             &BoundConfig::DEFAULT,
@@ -389,7 +399,7 @@ mod tests {
         .unwrap();
         assert!(after > before + 40.0, "{before} -> {after}");
         // The total it reports is what its commands earn, and they are the drive's own.
-        let again = episode_reward(&drive(), &RULES, start, &truth, &commands).unwrap();
+        let again = objective(&drive(), &RULES, start, &truth, &commands).unwrap();
         assert_eq!(again, after);
         let mut previous = Command::default();
         for &c in &commands {
@@ -430,7 +440,7 @@ mod tests {
         let a = optimise(&drive(), &cfg, &RULES, start, &truth, &init).unwrap();
         let b = optimise(&drive(), &cfg, &RULES, start, &truth, &init).unwrap();
         assert_eq!(a, b);
-        let ahead = episode_reward(&drive(), &RULES, start, &truth, &init).unwrap();
+        let ahead = objective(&drive(), &RULES, start, &truth, &init).unwrap();
         assert!(a.1 > ahead, "{ahead} -> {}", a.1);
         let mut s = start;
         let mut previous = Command::default();

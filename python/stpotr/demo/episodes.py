@@ -273,8 +273,8 @@ def clairvoyant_bound(
     """The clairvoyant bound of one episode: each of the ``online`` episodes' robot paths (the
     receding-horizon controller's with the true future) optimised offline over the whole
     episode, everyone's whole future known, under the same drive (the core's
-    ``clairvoyant_bound``); the best of them, driven and scored as every episode is. It earns at
-    least what each of ``online`` earned."""
+    ``clairvoyant_bound``: collisions forbidden, and no gain from ending an episode early); the
+    best of them, driven and scored as every episode is."""
     from .._core import clairvoyant_bound as optimise
 
     truth = scenario.joints

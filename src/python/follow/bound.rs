@@ -32,8 +32,9 @@ fn points(
 /// by window, with everyone's whole future known (`hips` `(N, 2)` and `headings` `(N,)` of the
 /// person followed after each step, each of `others` `(N, 2)`), scored as the studies score an
 /// episode (LBGP's reward against `bearing_deg`, a collision closer than `collision` m ending
-/// it with `penalty`, farther than `end` m ending it). Returns the executed commands `(N, 2)`
-/// and their total reward, never below `init`'s. Deterministic; releases the GIL.
+/// it with `penalty`, farther than `end` m ending it), except that a collision is forbidden and
+/// ending too far away scores -1 for each step left. Returns the executed commands `(N, 2)` and
+/// that objective, never below `init`'s. Deterministic; releases the GIL.
 #[pyfunction]
 #[pyo3(signature = (drive, start, hips, headings, others, init, *, bearing_deg, collision, end, penalty, seed = 0))]
 #[allow(clippy::too_many_arguments)]
