@@ -185,7 +185,7 @@ pub struct Tensors<'a> {
     pub release: Option<Release<'a>>,
 }
 
-impl Tensors<'_> {
+impl<'a> Tensors<'a> {
     /// The f32 values of tensor `name`, which must have exactly `shape` and be finite.
     pub fn take(&mut self, name: &str, shape: &[usize]) -> Result<Vec<f32>, Error> {
         let view = self
@@ -234,6 +234,15 @@ impl Tensors<'_> {
         Ok(values)
     }
 
+    /// The tensors under no prefix: where the network's modules are built from
+    /// ([`Scope::pp`]).
+    pub fn root(&mut self) -> Scope<'_, 'a> {
+        Scope {
+            tensors: self,
+            prefix: String::new(),
+        }
+    }
+
     /// Errors if any tensor was never asked for (reported in name order, for stable messages).
     pub fn finish(self) -> Result<(), Error> {
         let mut left: Vec<_> = self.views.into_iter().collect();
@@ -244,6 +253,37 @@ impl Tensors<'_> {
                 shape: view.shape().to_vec(),
             }),
             None => Ok(()),
+        }
+    }
+}
+
+/// The file's tensors under a name prefix, as candle's `VarBuilder::pp`: a module is built from
+/// `scope.pp("q")` and takes its `"weight"`, so each name is written once, where its module is.
+pub struct Scope<'t, 'a> {
+    tensors: &'t mut Tensors<'a>,
+    prefix: String,
+}
+
+impl<'a> Scope<'_, 'a> {
+    /// The tensors under `{prefix}.{name}`.
+    pub fn pp(&mut self, name: impl std::fmt::Display) -> Scope<'_, 'a> {
+        Scope {
+            prefix: self.name(name),
+            tensors: self.tensors,
+        }
+    }
+
+    /// [`Tensors::take`] of `{prefix}.{name}`.
+    pub fn take(&mut self, name: &str, shape: &[usize]) -> Result<Vec<f32>, Error> {
+        self.tensors.take(&self.name(name), shape)
+    }
+
+    /// The full name of `name` under this prefix.
+    pub fn name(&self, name: impl std::fmt::Display) -> String {
+        if self.prefix.is_empty() {
+            name.to_string()
+        } else {
+            format!("{}.{name}", self.prefix)
         }
     }
 }

@@ -5,7 +5,7 @@
 use crate::kernels::{gemm_packed, pack_strided_into, softmax, with_avx2, PackedRef};
 use crate::model::dense::Linear;
 use crate::model::Scratch;
-use crate::weights::Tensors;
+use crate::weights::Scope;
 use crate::Error;
 
 #[derive(Debug, Clone)]
@@ -19,19 +19,13 @@ pub struct Attention {
 
 impl Attention {
     /// Width `d` split over `heads`; keys and values come from rows of width `d_kv`.
-    pub fn load(
-        t: &mut Tensors,
-        prefix: &str,
-        d: usize,
-        d_kv: usize,
-        heads: usize,
-    ) -> Result<Self, Error> {
+    pub fn load(vs: &mut Scope, d: usize, d_kv: usize, heads: usize) -> Result<Self, Error> {
         Ok(Attention {
             heads,
-            q: Linear::load(t, &format!("{prefix}.q"), d, d)?,
-            k: Linear::load(t, &format!("{prefix}.k"), d_kv, d)?,
-            v: Linear::load(t, &format!("{prefix}.v"), d_kv, d)?,
-            o: Linear::load(t, &format!("{prefix}.o"), d, d)?,
+            q: Linear::load(&mut vs.pp("q"), d, d)?,
+            k: Linear::load(&mut vs.pp("k"), d_kv, d)?,
+            v: Linear::load(&mut vs.pp("v"), d_kv, d)?,
+            o: Linear::load(&mut vs.pp("o"), d, d)?,
         })
     }
 

@@ -2,7 +2,7 @@
 //! encoder and decoder layers are made of.
 
 use crate::kernels::{layer_norm, Act, Matrix};
-use crate::weights::Tensors;
+use crate::weights::Scope;
 use crate::Error;
 
 /// A dense layer `y = x W^T + b` (PyTorch's nn.Linear), W repacked from `(out, in)`.
@@ -79,20 +79,20 @@ impl LayerNorm {
 }
 
 impl Linear {
-    /// PyTorch's `{prefix}.weight (d_out, d_in)` and `{prefix}.bias (d_out,)`.
-    pub fn load(t: &mut Tensors, prefix: &str, d_in: usize, d_out: usize) -> Result<Linear, Error> {
-        let weight = t.take(&format!("{prefix}.weight"), &[d_out, d_in])?;
-        let bias = t.take(&format!("{prefix}.bias"), &[d_out])?;
+    /// PyTorch's `weight (d_out, d_in)` and `bias (d_out,)` under the scope.
+    pub fn load(vs: &mut Scope, d_in: usize, d_out: usize) -> Result<Linear, Error> {
+        let weight = vs.take("weight", &[d_out, d_in])?;
+        let bias = vs.take("bias", &[d_out])?;
         Ok(Linear::from_torch(&weight, bias, d_in, d_out))
     }
 }
 
 impl LayerNorm {
-    /// PyTorch's `{prefix}.weight (d,)` and `{prefix}.bias (d,)`.
-    pub fn load(t: &mut Tensors, prefix: &str, d: usize, eps: f64) -> Result<LayerNorm, Error> {
+    /// PyTorch's `weight (d,)` and `bias (d,)` under the scope.
+    pub fn load(vs: &mut Scope, d: usize, eps: f64) -> Result<LayerNorm, Error> {
         Ok(LayerNorm {
-            weight: t.take(&format!("{prefix}.weight"), &[d])?,
-            bias: t.take(&format!("{prefix}.bias"), &[d])?,
+            weight: vs.take("weight", &[d])?,
+            bias: vs.take("bias", &[d])?,
             eps,
         })
     }

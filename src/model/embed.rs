@@ -5,7 +5,7 @@
 use crate::kernels::{add_assign, axpy, matmul, scale_shift_tanh, Act, Matrix};
 use crate::model::dense::Linear;
 use crate::model::Scratch;
-use crate::weights::Tensors;
+use crate::weights::Scope;
 use crate::Error;
 
 /// `n` nodes, `d_in` features in and `d_out` out of a graph convolution.
@@ -26,10 +26,10 @@ pub struct GraphConv {
 }
 
 impl GraphConv {
-    pub fn load(t: &mut Tensors, prefix: &str, s: GraphShape) -> Result<Self, Error> {
+    pub fn load(vs: &mut Scope, s: GraphShape) -> Result<Self, Error> {
         let GraphShape { n, d_in, d_out } = s;
-        let adjacency = t.take(&format!("{prefix}.adjacency"), &[n, n])?;
-        let weight = t.take(&format!("{prefix}.weight"), &[d_in, d_out])?;
+        let adjacency = vs.take("adjacency", &[n, n])?;
+        let weight = vs.take("weight", &[d_in, d_out])?;
         Ok(GraphConv {
             n,
             d_out,
@@ -61,15 +61,15 @@ pub struct GraphBlock {
 }
 
 impl GraphBlock {
-    pub fn load(t: &mut Tensors, prefix: &str, s: GraphShape, bn_eps: f64) -> Result<Self, Error> {
-        let gc = GraphConv::load(t, &format!("{prefix}.gc"), s)?;
+    pub fn load(vs: &mut Scope, s: GraphShape, bn_eps: f64) -> Result<Self, Error> {
+        let gc = GraphConv::load(&mut vs.pp("gc"), s)?;
         let (n, d_out) = (s.n, s.d_out);
         let shape = [n * d_out];
-        let weight = t.take(&format!("{prefix}.bn.weight"), &shape)?;
-        let bias = t.take(&format!("{prefix}.bn.bias"), &shape)?;
-        let mean = t.take(&format!("{prefix}.bn.running_mean"), &shape)?;
-        let var_name = format!("{prefix}.bn.running_var");
-        let var = t.take(&var_name, &shape)?;
+        let weight = vs.take("bn.weight", &shape)?;
+        let bias = vs.take("bn.bias", &shape)?;
+        let mean = vs.take("bn.running_mean", &shape)?;
+        let var_name = vs.name("bn.running_var");
+        let var = vs.take("bn.running_var", &shape)?;
         if let Some(index) = var.iter().position(|&v| v < 0.0) {
             return Err(Error::TensorValue {
                 name: var_name,
@@ -118,28 +118,27 @@ pub struct Embedding {
 
 impl Embedding {
     pub fn load(
-        t: &mut Tensors,
-        prefix: &str,
+        vs: &mut Scope,
         n: usize,
         hidden: usize,
         d: usize,
         bn_eps: f64,
     ) -> Result<Self, Error> {
-        let block = |t: &mut Tensors, name: &str, d_in: usize| {
+        let block = |vs: &mut Scope, name: &str, d_in: usize| {
             let s = GraphShape {
                 n,
                 d_in,
                 d_out: hidden,
             };
-            GraphBlock::load(t, &format!("{prefix}.{name}"), s, bn_eps)
+            GraphBlock::load(&mut vs.pp(name), s, bn_eps)
         };
-        let inp = block(t, "inp", 3)?;
-        let res1 = block(t, "res1", hidden)?;
-        let res2 = block(t, "res2", hidden)?;
-        let adjacency = t.take(&format!("{prefix}.out.adjacency"), &[n, n])?;
-        let w = t.take(&format!("{prefix}.out.weight"), &[hidden, d])?;
-        let p = t.take(&format!("{prefix}.proj.weight"), &[d, n * d])?;
-        let bias = t.take(&format!("{prefix}.proj.bias"), &[d])?;
+        let inp = block(vs, "inp", 3)?;
+        let res1 = block(vs, "res1", hidden)?;
+        let res2 = block(vs, "res2", hidden)?;
+        let adjacency = vs.take("out.adjacency", &[n, n])?;
+        let w = vs.take("out.weight", &[hidden, d])?;
+        let p = vs.take("proj.weight", &[d, n * d])?;
+        let bias = vs.take("proj.bias", &[d])?;
         let mut fused = vec![0.0f32; n * hidden * d];
         let mut q = vec![0.0f32; hidden * d];
         for i in 0..n {

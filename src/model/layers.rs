@@ -4,7 +4,7 @@ use crate::kernels::{add_assign, Act};
 use crate::model::attention::Attention;
 use crate::model::dense::{LayerNorm, Linear};
 use crate::model::Scratch;
-use crate::weights::Tensors;
+use crate::weights::Scope;
 use crate::Error;
 
 /// `down(relu(up(x)))` (dropout: identity).
@@ -15,10 +15,10 @@ pub struct FeedForward {
 }
 
 impl FeedForward {
-    pub fn load(t: &mut Tensors, prefix: &str, d: usize, ffn: usize) -> Result<Self, Error> {
+    pub fn load(vs: &mut Scope, d: usize, ffn: usize) -> Result<Self, Error> {
         Ok(FeedForward {
-            up: Linear::load(t, &format!("{prefix}.up"), d, ffn)?,
-            down: Linear::load(t, &format!("{prefix}.down"), ffn, d)?,
+            up: Linear::load(&mut vs.pp("up"), d, ffn)?,
+            down: Linear::load(&mut vs.pp("down"), ffn, d)?,
         })
     }
 
@@ -52,13 +52,13 @@ pub struct EncoderLayer {
 }
 
 impl EncoderLayer {
-    pub fn load(t: &mut Tensors, prefix: &str, s: LayerShape) -> Result<Self, Error> {
+    pub fn load(vs: &mut Scope, s: LayerShape) -> Result<Self, Error> {
         Ok(EncoderLayer {
             pre_norm: s.pre_norm,
-            self_attn: Attention::load(t, &format!("{prefix}.self_attn"), s.d, s.d, s.heads)?,
-            ffn: FeedForward::load(t, &format!("{prefix}.ffn"), s.d, s.ffn)?,
-            norm1: LayerNorm::load(t, &format!("{prefix}.norm1"), s.d, s.eps)?,
-            norm2: LayerNorm::load(t, &format!("{prefix}.norm2"), s.d, s.eps)?,
+            self_attn: Attention::load(&mut vs.pp("self_attn"), s.d, s.d, s.heads)?,
+            ffn: FeedForward::load(&mut vs.pp("ffn"), s.d, s.ffn)?,
+            norm1: LayerNorm::load(&mut vs.pp("norm1"), s.d, s.eps)?,
+            norm2: LayerNorm::load(&mut vs.pp("norm2"), s.d, s.eps)?,
         })
     }
 
@@ -85,15 +85,15 @@ pub struct DecoderLayer {
 }
 
 impl DecoderLayer {
-    pub fn load(t: &mut Tensors, prefix: &str, s: LayerShape) -> Result<Self, Error> {
+    pub fn load(vs: &mut Scope, s: LayerShape) -> Result<Self, Error> {
         Ok(DecoderLayer {
             pre_norm: s.pre_norm,
-            self_attn: Attention::load(t, &format!("{prefix}.self_attn"), s.d, s.d, s.heads)?,
-            cross_attn: Attention::load(t, &format!("{prefix}.cross_attn"), s.d, s.d, s.heads)?,
-            ffn: FeedForward::load(t, &format!("{prefix}.ffn"), s.d, s.ffn)?,
-            norm1: LayerNorm::load(t, &format!("{prefix}.norm1"), s.d, s.eps)?,
-            norm2: LayerNorm::load(t, &format!("{prefix}.norm2"), s.d, s.eps)?,
-            norm3: LayerNorm::load(t, &format!("{prefix}.norm3"), s.d, s.eps)?,
+            self_attn: Attention::load(&mut vs.pp("self_attn"), s.d, s.d, s.heads)?,
+            cross_attn: Attention::load(&mut vs.pp("cross_attn"), s.d, s.d, s.heads)?,
+            ffn: FeedForward::load(&mut vs.pp("ffn"), s.d, s.ffn)?,
+            norm1: LayerNorm::load(&mut vs.pp("norm1"), s.d, s.eps)?,
+            norm2: LayerNorm::load(&mut vs.pp("norm2"), s.d, s.eps)?,
+            norm3: LayerNorm::load(&mut vs.pp("norm3"), s.d, s.eps)?,
         })
     }
 

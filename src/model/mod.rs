@@ -10,7 +10,7 @@ use crate::config::{Norm, SharedAttention};
 use crate::frame::N_POSE;
 use crate::kernels::add_assign;
 use crate::model::dense::{LayerNorm, Linear};
-use crate::weights::Tensors;
+use crate::weights::{Scope, Tensors};
 use crate::{Config, Error};
 use attention::Attention;
 use embed::Embedding;
@@ -101,43 +101,35 @@ struct BranchShape {
 }
 
 impl Branch {
-    fn load(t: &mut Tensors, prefix: &str, s: BranchShape, cfg: &Config) -> Result<Branch, Error> {
+    fn load(vs: &mut Scope, s: BranchShape, cfg: &Config) -> Result<Branch, Error> {
         let d = s.layer.d;
         let (pre, eps) = (cfg.norm == Norm::Pre, cfg.ln_eps);
-        let embed = Embedding::load(
-            t,
-            &format!("{prefix}.embed"),
-            s.nodes,
-            s.hidden,
-            d,
-            cfg.bn_eps,
-        )?;
+        let embed = Embedding::load(&mut vs.pp("embed"), s.nodes, s.hidden, d, cfg.bn_eps)?;
         let encoder = (0..cfg.enc_layers)
-            .map(|i| EncoderLayer::load(t, &format!("{prefix}.encoder.{i}"), s.layer))
+            .map(|i| EncoderLayer::load(&mut vs.pp(format!("encoder.{i}")), s.layer))
             .collect::<Result<_, _>>()?;
         let decoder = (0..cfg.dec_layers)
-            .map(|i| DecoderLayer::load(t, &format!("{prefix}.decoder.{i}"), s.layer))
+            .map(|i| DecoderLayer::load(&mut vs.pp(format!("decoder.{i}")), s.layer))
             .collect::<Result<_, _>>()?;
-        let norm =
-            |t: &mut Tensors, name: &str| LayerNorm::load(t, &format!("{prefix}.{name}"), d, eps);
+        let norm = |vs: &mut Scope, name: &str| LayerNorm::load(&mut vs.pp(name), d, eps);
         let enc_norm = if pre {
-            Some(norm(t, "enc_norm")?)
+            Some(norm(vs, "enc_norm")?)
         } else {
             None
         };
         let dec_norm = if pre {
-            Some(norm(t, "dec_norm")?)
+            Some(norm(vs, "dec_norm")?)
         } else {
             None
         };
         let end = if cfg.end_attention {
-            let end_norm = norm(t, "end_norm")?;
-            let end_attn = Attention::load(t, &format!("{prefix}.end_attn"), d, d, s.layer.heads)?;
+            let end_norm = norm(vs, "end_norm")?;
+            let end_attn = Attention::load(&mut vs.pp("end_attn"), d, d, s.layer.heads)?;
             Some((end_norm, end_attn))
         } else {
             None
         };
-        let head = Linear::load(t, &format!("{prefix}.head"), d, s.out)?;
+        let head = Linear::load(&mut vs.pp("head"), d, s.out)?;
         Ok(Branch {
             d,
             n_in: cfg.n_in,
@@ -284,8 +276,7 @@ impl Network {
             eps,
         };
         let pose = Branch::load(
-            &mut t,
-            "pose",
+            &mut t.root().pp("pose"),
             BranchShape {
                 nodes: cfg.n_pose(),
                 hidden: cfg.gcn_pose,
@@ -295,8 +286,7 @@ impl Network {
             cfg,
         )?;
         let traj = Branch::load(
-            &mut t,
-            "traj",
+            &mut t.root().pp("traj"),
             BranchShape {
                 nodes: 1,
                 hidden: cfg.gcn_traj,
@@ -315,8 +305,8 @@ impl Network {
                 };
                 Some(Shared {
                     mode,
-                    proj: Linear::load(&mut t, "shared_proj", from, to)?,
-                    attn: Attention::load(&mut t, "shared_attn", to, to, heads)?,
+                    proj: Linear::load(&mut t.root().pp("shared_proj"), from, to)?,
+                    attn: Attention::load(&mut t.root().pp("shared_attn"), to, to, heads)?,
                 })
             }
         };
