@@ -8,6 +8,8 @@
 use std::cell::RefCell;
 use std::sync::Arc;
 
+// The one import in the core that runs up the layers: the precision is the kernels' (what they
+// pack), and the arena only stores what they packed at it.
 use crate::kernels::Precision;
 
 /// Floats per chunk (64 MB), unless one matrix needs more. Untouched pages of a chunk are never

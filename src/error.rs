@@ -136,13 +136,13 @@ pub enum InputError {
     )]
     NonFinitePrediction { batch: usize },
 
-    /// The hip moves farther than [`crate::MAX_HIP_SPEED`] allows in the time predicted.
+    /// The hip moves farther than [`crate::skeleton::MAX_HIP_SPEED`] allows in the time predicted.
     #[error(
         "the prediction for batch {batch} puts the hip {} m from its last observed position at \
          output frame {frame}, farther than a person can move in that time ({limit:.2} m at {} \
          m/s): its history is far outside any motion the model knows, or the weights are corrupt",
         metres(*distance),
-        crate::MAX_HIP_SPEED
+        crate::skeleton::MAX_HIP_SPEED
     )]
     ImplausiblePrediction {
         batch: usize,

@@ -8,7 +8,7 @@
 use serde::Deserialize;
 
 use crate::config::{Config, Gains, POSE_PRIOR_FRAMES};
-use crate::Error;
+use crate::error::Error;
 
 pub use crate::skeleton::N_JOINTS;
 use crate::skeleton::{LEFT_HIP as LHIP, RIGHT_HIP as RHIP};

@@ -23,7 +23,7 @@ pub mod error;
 pub mod follow;
 pub mod frame;
 pub mod kernels;
-mod load;
+pub mod load;
 pub mod model;
 mod pool;
 pub mod skeleton;
@@ -39,7 +39,7 @@ pub use config::{Config, Norm, SharedAttention};
 pub use error::{Error, InputError};
 pub use frame::Stats;
 pub use kernels::Precision;
-pub use load::READ_BYTES;
+pub use skeleton::{MAX_COORDINATE, MAX_HIP_SPEED};
 
 use config::Gains;
 use frame::{N_JOINTS, N_POSE};
@@ -60,18 +60,6 @@ pub struct Model {
     /// How the weight matrices are stored.
     precision: Precision,
 }
-
-/// History coordinates beyond this (metres, either sign) are refused: far beyond any world frame
-/// a robot uses (UTM northings are ~1e7 m), and within f64's sub-millimetre precision.
-pub const MAX_COORDINATE: f64 = 1e9;
-
-/// A predicted hip farther from the last observed one than this speed (m/s) times the time of its
-/// frame ((k + 1) x [`skeleton::DT`] for output frame k) is refused
-/// ([`InputError::ImplausiblePrediction`]): no person moves so fast (sprinters peak near 12.4
-/// m/s), so such a prediction comes from a history no person made or from corrupt weights. The
-/// bundled model's predictions stay below 4.1 m/s by this measure on 40,146 windows of real
-/// recordings (climbing, dance, boxing and acrobatics among them).
-pub const MAX_HIP_SPEED: f64 = 15.0;
 
 impl Model {
     /// Observed frames of the shipped configs (the loaded config's `n_in` is what counts).

@@ -1,6 +1,7 @@
 //! The skeleton and the rate, named once for Rust (`python/stpotr/skeleton.py` for Python): 17
 //! joints in Human3.6M order, their parents and hips; the 10 Hz rate; the window of the shipped
-//! configs (a loaded model's own `n_in` / `n_out` is what counts where there is one).
+//! configs (a loaded model's own `n_in` / `n_out` is what counts where there is one); and how
+//! far and how fast a person's joints can be.
 
 /// Joints of one frame.
 pub const N_JOINTS: usize = 17;
@@ -23,3 +24,15 @@ pub const DT: f64 = 1.0 / RATE_HZ;
 /// 10, its config's `history`, so [`crate::Model::n_in`] is 10) and predicts.
 pub const N_IN: usize = 5;
 pub const N_OUT: usize = 20;
+
+/// History coordinates beyond this (metres, either sign) are refused: far beyond any world frame
+/// a robot uses (UTM northings are ~1e7 m), and within f64's sub-millimetre precision.
+pub const MAX_COORDINATE: f64 = 1e9;
+
+/// A predicted hip farther from the last observed one than this speed (m/s) times the time of its
+/// frame ((k + 1) x [`DT`] for output frame k) is refused
+/// ([`crate::InputError::ImplausiblePrediction`]): no person moves so fast (sprinters peak near 12.4
+/// m/s), so such a prediction comes from a history no person made or from corrupt weights. The
+/// bundled model's predictions stay below 4.1 m/s by this measure on 40,146 windows of real
+/// recordings (climbing, dance, boxing and acrobatics among them).
+pub const MAX_HIP_SPEED: f64 = 15.0;

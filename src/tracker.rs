@@ -296,11 +296,11 @@ impl Tracker {
             *ok = confident && p.iter().all(|v| v.is_finite());
         }
         for (j, v) in frame.iter().enumerate() {
-            if present[j / 3] && v.abs() > crate::MAX_COORDINATE {
+            if present[j / 3] && v.abs() > crate::skeleton::MAX_COORDINATE {
                 return Err(TrackError::OutOfRange {
                     t,
                     value: *v,
-                    limit: crate::MAX_COORDINATE,
+                    limit: crate::skeleton::MAX_COORDINATE,
                 });
             }
         }

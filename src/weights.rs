@@ -28,7 +28,7 @@ use safetensors::{Dtype, SafeTensors};
 use sha2::{Digest as _, Sha256};
 
 use crate::frame::Stats;
-use crate::{Config, Error};
+use crate::{config::Config, error::Error};
 
 pub const FORMAT: &str = "stpotr";
 pub const FORMAT_VERSION: &str = "1";

@@ -2,11 +2,11 @@
 //! projections with bias, softmax over the keys, no mask. Batched: the projections run over the
 //! rows of every sample at once, the attention itself sample by sample.
 
+use crate::error::Error;
 use crate::kernels::{gemm_packed, pack_strided_into, softmax, with_avx2, PackedRef};
 use crate::model::dense::Linear;
 use crate::model::Scratch;
 use crate::weights::Scope;
-use crate::Error;
 
 #[derive(Debug, Clone)]
 pub struct Attention {

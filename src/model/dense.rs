@@ -1,9 +1,9 @@
 //! The dense layer and LayerNorm beside their loaders: what the embedding, the attention and the
 //! encoder and decoder layers are made of.
 
+use crate::error::Error;
 use crate::kernels::{layer_norm, Act, Matrix};
 use crate::weights::Scope;
-use crate::Error;
 
 /// A dense layer `y = x W^T + b` (PyTorch's nn.Linear), W repacked from `(out, in)`.
 #[derive(Debug, Clone)]

@@ -2,11 +2,11 @@
 //! convolutions with a learned dense adjacency, BatchNorm (eval: running statistics) and tanh,
 //! then the nodes flattened and projected to the model width.
 
+use crate::error::Error;
 use crate::kernels::{add_assign, axpy, matmul, scale_shift_tanh, Act, Matrix};
 use crate::model::dense::Linear;
 use crate::model::Scratch;
 use crate::weights::Scope;
-use crate::Error;
 
 /// `n` nodes, `d_in` features in and `d_out` out of a graph convolution.
 #[derive(Debug, Clone, Copy)]

@@ -1,11 +1,11 @@
 //! The encoder and decoder layers (pre- or post-norm) and their feed-forward block.
 
+use crate::error::Error;
 use crate::kernels::{add_assign, Act};
 use crate::model::attention::Attention;
 use crate::model::dense::{LayerNorm, Linear};
 use crate::model::Scratch;
 use crate::weights::Scope;
-use crate::Error;
 
 /// `down(relu(up(x)))` (dropout: identity).
 #[derive(Debug, Clone)]

@@ -11,7 +11,7 @@ use crate::frame::N_POSE;
 use crate::kernels::add_assign;
 use crate::model::dense::{LayerNorm, Linear};
 use crate::weights::{Scope, Tensors};
-use crate::{Config, Error};
+use crate::{config::Config, error::Error};
 use attention::Attention;
 use embed::Embedding;
 use layers::{DecoderLayer, EncoderLayer, LayerShape};
