@@ -55,7 +55,7 @@ def main() -> None:
     planner = follow.Planner()
     controller = follow.Controller()
     joints, source = walk()
-    n = predictor.n_in
+    n = predictor.history_frames
     windows = [joints[t - n + 1 : t + 1] for t in demo.control_steps(len(joints), demo.window_of(predictor))]
     start = follow.RobotState(float(joints[n - 1, 0, 0]) + 1.5, float(joints[n - 1, 0, 1]), 0.0)
     state, cmd = start, follow.Command()

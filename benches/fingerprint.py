@@ -69,8 +69,8 @@ def main(paths: list[str]) -> None:
         ]
     for p in paths:
         model = stpotr.Predictor.load() if p == "bundled" else stpotr.Predictor.load(p)
-        x = cut.setdefault(model.n_in, windows(model.n_in))
-        print(f"{Path(p).name:32s} {digest(model, x)} ({len(x)} windows of {model.n_in} frames)")
+        x = cut.setdefault(model.history_frames, windows(model.history_frames))
+        print(f"{Path(p).name:32s} {digest(model, x)} ({len(x)} windows of {model.history_frames} frames)")
     for name in RESULTS:
         f = ROOT / "docs/results" / name
         if f.exists():

@@ -22,7 +22,7 @@ fn forward(c: &mut Criterion) {
                 .measurement_time(Duration::from_secs(8));
         }
         for batch in [1usize, 8, 64] {
-            let h = &pool[..batch * model.n_in() * 17 * 3];
+            let h = &pool[..batch * model.history_frames() * 17 * 3];
             let mut out = vec![0.0; batch * model.n_out() * 17 * 3];
             group.throughput(Throughput::Elements(batch as u64));
             group.bench_with_input(BenchmarkId::new("batch", batch), &batch, |b, &batch| {

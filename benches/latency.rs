@@ -67,7 +67,7 @@ fn main() {
     {
         let prec = precision.name();
         let (model, pool) = common::model_at(name, 64, precision);
-        let sample = model.n_in() * 17 * 3;
+        let sample = model.history_frames() * 17 * 3;
         let all: &[(usize, usize)] = &[(1, 1), (1, 2), (8, 1), (32, 1), (32, 2)];
         let cases = if batch1 { &all[..1] } else { all };
         for &(batch, threads) in cases {

@@ -34,8 +34,8 @@ peak = status("VmHWM:")
 after = status("VmRSS:")
 rng = np.random.default_rng(0)
 # Centimetres of jitter (metres would be refused: a hip faster than any person).
-h1 = rng.normal(scale=0.01, size=(1, model.n_in, 17, 3))
-h8 = rng.normal(scale=0.01, size=(8, model.n_in, 17, 3))
+h1 = rng.normal(scale=0.01, size=(1, model.history_frames, 17, 3))
+h8 = rng.normal(scale=0.01, size=(8, model.history_frames, 17, 3))
 samples = []
 for i in range(calls):
     model.predict(h1 if i % 2 == 0 else h8)

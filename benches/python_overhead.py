@@ -33,11 +33,11 @@ PREDICTOR_F64 = "Predictor.predict overhead, float64"
 def overheads() -> dict[str, float]:
     """Microseconds per call: the Python-side work around a stand-in model, then the real calls."""
     real = stpotr.Predictor.load()
-    frame = (real.n_in, 17, 3)
+    frame = (real.history_frames, 17, 3)
     fixed = real._model.predict(np.zeros((1, *frame)))
 
     class StandIn:
-        n_in, n_out, threads = real.n_in, real.n_out, 1
+        n_in, n_out, threads = real.history_frames, real.n_out, 1
 
         def predict(self, x: np.ndarray) -> np.ndarray:
             return fixed
@@ -45,7 +45,7 @@ def overheads() -> dict[str, float]:
     fake = sp.Predictor(StandIn(), None)  # type: ignore[arg-type]
     h64 = np.zeros(frame)
     h32 = h64.astype(np.float32)
-    shape = f"({real.n_in},17,3)"  # the frames the bundled default reads
+    shape = f"({real.history_frames},17,3)"  # the frames the bundled default reads
     r = {
         f"{PREDICTOR_F64} {shape}": per_call_us(lambda: fake.predict(h64)),
         f"Predictor.predict overhead, float32 {shape}": per_call_us(lambda: fake.predict(h32)),

@@ -143,7 +143,7 @@ def run_case(
         except subprocess.TimeoutExpired:
             proc.kill()
     # From a second after the model's history is full.
-    first = t0 + round(((stpotr.Predictor.load().n_in - 1) / 10 + WARM_S) * NS)
+    first = t0 + round(((stpotr.Predictor.load().history_frames - 1) / 10 + WARM_S) * NS)
     counted = [s for s in sent if s >= first]
     latency = [(arrived[s] - sent[s]) * 1e3 for s in counted if s in arrived]
     lost = len(counted) - len(latency)

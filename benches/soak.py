@@ -49,7 +49,7 @@ def main() -> None:
     single = Predictor.load()
     pair = Predictor.load(threads=2)
     planner = follow.Planner()
-    n = single.n_in
+    n = single.history_frames
     state, cmd = (
         follow.RobotState(float(walk[n - 1, 0, 0]) + 1.5, float(walk[n - 1, 0, 1]), 0.0),
         follow.Command(),

@@ -95,7 +95,7 @@ impl Model {
 
     /// Observed frames per sample: the frames a prediction reads ([`Config::history`]; the
     /// network sees the last `config().n_in` of them).
-    pub fn n_in(&self) -> usize {
+    pub fn history_frames(&self) -> usize {
         self.config.history()
     }
 
@@ -185,7 +185,7 @@ impl Model {
     }
 
     fn sample_in(&self) -> usize {
-        self.n_in() * N_JOINTS * 3
+        self.history_frames() * N_JOINTS * 3
     }
 
     fn sample_out(&self) -> usize {
@@ -210,14 +210,14 @@ impl Model {
         if threads == 0 {
             return Err(InputError::ZeroThreads.into());
         }
-        check_length("history", history.len(), batch, self.n_in())?;
+        check_length("history", history.len(), batch, self.history_frames())?;
         // One pass for both checks (a NaN fails the range test too).
         let in_range = |v: &f64| v.abs() <= MAX_COORDINATE; // false for NaN too
         if let Some(i) = history.iter().position(|v| !in_range(v)) {
             let joint = i / 3;
             let (batch, frame, joint) = (
-                joint / (self.n_in() * N_JOINTS),
-                joint / N_JOINTS % self.n_in(),
+                joint / (self.history_frames() * N_JOINTS),
+                joint / N_JOINTS % self.history_frames(),
                 joint % N_JOINTS,
             );
             return Err(if history[i].is_finite() {
@@ -292,7 +292,7 @@ impl Model {
             config: &self.config,
             gains: &self.gains,
             stats: &self.stats,
-            read: self.n_in(),
+            read: self.history_frames(),
         };
         let (sample_in, sample_out) = (self.sample_in(), self.sample_out());
         let b = history.len() / sample_in;
@@ -506,7 +506,7 @@ mod tests {
             .flatten()
             .copied()
             .collect();
-        assert_eq!(model.n_in(), 10);
+        assert_eq!(model.history_frames(), 10);
         let err = model.predict(&history, 3, 1).unwrap_err();
         match err {
             Error::Input(InputError::ImplausiblePrediction {

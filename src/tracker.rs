@@ -1,5 +1,5 @@
 //! A body tracker's stream -> the model's history. Frames arrive at any rate, with jitter, drops
-//! and missing joints; [`Tracker::history_into`] gives the last `n_in` frames on the model's grid
+//! and missing joints; [`Tracker::history_into`] gives the last `history_frames` frames on the model's grid
 //! (`dt` apart, the newest frame's time last), interpolated between the frames around each grid
 //! time, never extrapolated.
 //!
@@ -32,10 +32,10 @@ pub const CAPACITY: usize = 1 << 16;
 /// and rounding.
 const SLACK: usize = 4;
 
-/// Frames the buffer of a model reading `n_in` frames `dt` apart holds: its history at
+/// Frames the buffer of a model reading `history_frames` frames `dt` apart holds: its history at
 /// [`KEEP_RATE_HZ`] and [`SLACK`] more, at least 512 and at most [`CAPACITY`].
-pub fn capacity(n_in: usize, dt: f64) -> usize {
-    let span = (n_in.saturating_sub(1)) as f64 * dt * KEEP_RATE_HZ;
+pub fn capacity(history_frames: usize, dt: f64) -> usize {
+    let span = (history_frames.saturating_sub(1)) as f64 * dt * KEEP_RATE_HZ;
     (span.ceil() as usize + SLACK).clamp(512, CAPACITY)
 }
 
@@ -158,7 +158,7 @@ pub struct Pushed {
 #[derive(Debug, Clone)]
 pub struct Tracker {
     config: TrackerConfig,
-    n_in: usize,
+    history_frames: usize,
     dt: f64,
     times: Vec<f64>,
     frames: Vec<f64>,
@@ -176,17 +176,21 @@ pub struct Tracker {
 }
 
 impl Tracker {
-    /// A tracker for a model that reads `n_in` frames `dt` seconds apart.
-    pub fn new(n_in: usize, dt: f64, config: TrackerConfig) -> Result<Tracker, TrackError> {
+    /// A tracker for a model that reads `history_frames` frames `dt` seconds apart.
+    pub fn new(
+        history_frames: usize,
+        dt: f64,
+        config: TrackerConfig,
+    ) -> Result<Tracker, TrackError> {
         config.check()?;
         if !(dt.is_finite() && dt > 0.0 && dt <= 10.0) {
             return Err(TrackError::Window(format!(
                 "dt must be in (0, 10] s, got {dt}"
             )));
         }
-        if !(2..=1000).contains(&n_in) {
+        if !(2..=1000).contains(&history_frames) {
             return Err(TrackError::Window(format!(
-                "n_in must be in [2, 1000], got {n_in}"
+                "history_frames must be in [2, 1000], got {history_frames}"
             )));
         }
         if config.max_gap < dt {
@@ -195,15 +199,15 @@ impl Tracker {
                 config.max_gap
             )));
         }
-        let ring = capacity(n_in, dt);
+        let ring = capacity(history_frames, dt);
         Ok(Tracker {
             config,
-            n_in,
+            history_frames,
             dt,
             times: vec![0.0; ring],
             frames: vec![0.0; ring * FRAME],
             capacity: ring,
-            keep: keep_period((n_in - 1) as f64 * dt, ring),
+            keep: keep_period((history_frames - 1) as f64 * dt, ring),
             start: 0,
             len: 0,
             seen_at: [f64::NEG_INFINITY; N_JOINTS],
@@ -215,8 +219,8 @@ impl Tracker {
     pub fn config(&self) -> &TrackerConfig {
         &self.config
     }
-    pub fn n_in(&self) -> usize {
-        self.n_in
+    pub fn history_frames(&self) -> usize {
+        self.history_frames
     }
     pub fn dt(&self) -> f64 {
         self.dt
@@ -232,9 +236,9 @@ impl Tracker {
     pub fn restarts(&self) -> u64 {
         self.restarts
     }
-    /// Seconds of history the model reads: `(n_in - 1) * dt`.
+    /// Seconds of history the model reads: `(history_frames - 1) * dt`.
     pub fn span(&self) -> f64 {
-        (self.n_in - 1) as f64 * self.dt
+        (self.history_frames - 1) as f64 * self.dt
     }
     /// Seconds between the oldest and the newest buffered frame.
     pub fn buffered(&self) -> f64 {
@@ -420,8 +424,8 @@ impl Tracker {
         }
     }
 
-    /// The last `n_in` frames on the model's grid, the newest frame last, into `out`
-    /// (`n_in * 17 * 3` values, the layout of [`crate::Model::predict`]'s history).
+    /// The last `history_frames` frames on the model's grid, the newest frame last, into `out`
+    /// (`history_frames * 17 * 3` values, the layout of [`crate::Model::predict`]'s history).
     pub fn history_into(&self, out: &mut [f64]) -> Result<(), TrackError> {
         if !self.ready() {
             return Err(TrackError::NotReady {
@@ -429,18 +433,18 @@ impl Tracker {
                 need: self.span(),
             });
         }
-        if out.len() != self.n_in * FRAME {
+        if out.len() != self.history_frames * FRAME {
             return Err(TrackError::Window(format!(
                 "the history buffer has {} values, expected {}",
                 out.len(),
-                self.n_in * FRAME
+                self.history_frames * FRAME
             )));
         }
         let newest = self.time(self.len - 1);
         // Walk the grid from the oldest time, the buffer with it (both increase).
         let mut i = 0;
         for (g, dst) in out.chunks_exact_mut(FRAME).enumerate() {
-            let tg = newest - (self.n_in - 1 - g) as f64 * self.dt;
+            let tg = newest - (self.history_frames - 1 - g) as f64 * self.dt;
             while i + 1 < self.len && self.time(i + 1) <= tg + SNAP_S {
                 i += 1;
             }
@@ -642,17 +646,23 @@ mod tests {
     #[test]
     fn a_full_buffer_at_a_high_rate_still_covers_the_history() {
         // 5 frames (0.4 s), and a second of history (the bundled model's 10 frames, 0.9 s).
-        for n_in in [5, 10] {
-            let mut tr = Tracker::new(n_in, 0.1, TrackerConfig::DEFAULT).unwrap();
+        for history_frames in [5, 10] {
+            let mut tr = Tracker::new(history_frames, 0.1, TrackerConfig::DEFAULT).unwrap();
             for k in 0..3000 {
                 let t = k as f64 / 1000.0;
                 tr.push(t, &walker(t), None).unwrap();
             }
-            assert!(tr.ready() && tr.len() <= capacity(n_in, 0.1), "n_in {n_in}");
-            let mut out = vec![0.0; n_in * FRAME];
+            assert!(
+                tr.ready() && tr.len() <= capacity(history_frames, 0.1),
+                "history_frames {history_frames}"
+            );
+            let mut out = vec![0.0; history_frames * FRAME];
             tr.history_into(&mut out).unwrap();
-            let oldest = 2.999 - (n_in - 1) as f64 * 0.1;
-            assert!((out[0] - walker(oldest)[0]).abs() < 1e-9, "n_in {n_in}");
+            let oldest = 2.999 - (history_frames - 1) as f64 * 0.1;
+            assert!(
+                (out[0] - walker(oldest)[0]).abs() < 1e-9,
+                "history_frames {history_frames}"
+            );
         }
     }
 

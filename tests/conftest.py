@@ -22,4 +22,4 @@ def random_small(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture()
 def history() -> np.ndarray:
     """Histories for the bundled default: as many frames as it reads."""
-    return random_history(6, 123, stpotr.Predictor.load().n_in)
+    return random_history(6, 123, stpotr.Predictor.load().history_frames)

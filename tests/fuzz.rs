@@ -62,7 +62,7 @@ proptest! {
         for bytes in std::iter::once(bytes).chain(resealed) {
             if let Ok(m) = Model::from_bytes(&bytes) {
                 // A file that still parses must predict finite numbers or refuse.
-                let h = vec![0.1; m.n_in() * 17 * 3];
+                let h = vec![0.1; m.history_frames() * 17 * 3];
                 if let Ok(out) = m.predict(&h, 1, 1) {
                     prop_assert!(out.iter().all(|v| v.is_finite()));
                 }

@@ -63,7 +63,7 @@ fn matches_pytorch_reference() {
         let model = Model::load(fixture(&format!("{name}.safetensors"))).unwrap();
         let (history, expected) = io(&fixture(&format!("{name}.io.safetensors")));
         // The frames each model reads: 5, or 10 for the shipped combination.
-        let batch = history.len() / (model.n_in() * 17 * 3);
+        let batch = history.len() / (model.history_frames() * 17 * 3);
         assert_eq!(batch, 3);
         let out = model.predict(&history, batch, 1).unwrap();
         let err = max_error(&out, &expected);
@@ -133,9 +133,11 @@ fn deterministic_across_calls_threads_and_batch_position() {
     let (frame, held) = (17 * 3, history.len() / 3 / (17 * 3));
     let long: Vec<f64> = history
         .chunks(held * frame)
-        .flat_map(|s| (0..split.n_in()).flat_map(move |k| s[k % held * frame..][..frame].to_vec()))
+        .flat_map(|s| {
+            (0..split.history_frames()).flat_map(move |k| s[k % held * frame..][..frame].to_vec())
+        })
         .collect();
-    let sample_in = split.n_in() * frame;
+    let sample_in = split.history_frames() * frame;
     let one = bits(&split.predict(&long, 3, 1).unwrap());
     split.set_split_products(true);
     for threads in [2, 3, 8, 64] {

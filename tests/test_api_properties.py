@@ -21,7 +21,7 @@ DTYPES = ["<f8", ">f8", "<f4", ">f4", "<f2", "<i8", "<c16", "?", "O"]
 @st.composite
 def histories(draw: st.DrawFn) -> np.ndarray:
     batch = draw(st.sampled_from([None, 1, 3]))
-    n = PREDICTOR.n_in
+    n = PREDICTOR.history_frames
     frames = draw(st.sampled_from([n, n, n, n - 1, n + 1]))
     joints = draw(st.sampled_from([17, 17, 17, 16]))
     shape = (frames, joints, 3) if batch is None else (batch, frames, joints, 3)
@@ -48,7 +48,7 @@ def histories(draw: st.DrawFn) -> np.ndarray:
 def valid(x: np.ndarray) -> bool:
     if x.dtype.kind != "f" or x.dtype.itemsize not in (4, 8):
         return False
-    if x.shape[-3:] != (PREDICTOR.n_in, 17, 3) or x.ndim not in (3, 4):
+    if x.shape[-3:] != (PREDICTOR.history_frames, 17, 3) or x.ndim not in (3, 4):
         return False
     with np.errstate(all="ignore"):
         v = x.astype(np.float64)

@@ -172,7 +172,7 @@ def test_the_shortest_path_is_one_whole_episode(tmp_path: Path, synthetic_demo: 
     """2.9 s for the bundled model (10 observed + 20 predicted frames, less one): one control step
     with the whole history and the whole true future. It runs; a frame less has no step."""
     predictor = stpotr.Predictor.load()
-    window = (predictor.n_in, predictor.n_out)
+    window = (predictor.history_frames, predictor.n_out)
     assert window == (10, 20) and demo.shortest_seconds(window) == 2.9
     assert len(demo.control_steps(30, window)) == 1 and len(demo.control_steps(29, window)) == 0
     assert cli.main(["demo", "--quick", "--seconds", "2.9", "--out", str(tmp_path / "out")]) == 0

@@ -20,7 +20,7 @@ from training import export
 from training.reference import random_history
 
 BUNDLED = stpotr.Predictor.load().path
-N = stpotr.Predictor.load().n_in
+N = stpotr.Predictor.load().history_frames
 REPO = Path(__file__).resolve().parent.parent
 
 Tensors = dict[str, np.ndarray]

@@ -198,7 +198,7 @@ def test_methods_of_different_history_share_the_longest_windows() -> None:
             seen[name] = x.shape[1]
             return metrics.zero_velocity(x)
 
-        return evaluate.Method(name, predict, "test", n_in=n_in)
+        return evaluate.Method(name, predict, "test", history_frames=n_in)
 
     methods = [method("five", 5), method("ten", 10), method("baseline", None)]
     assert evaluate.history_of(methods) == 10 and evaluate.history_of(methods[2:]) == 5

@@ -23,7 +23,7 @@ def test_models_of_different_history_are_scored_on_the_same_steps(random_small: 
     five = stpotr.Predictor.load(random_small)
     aligned = follow_validation.Aligned(five, 10)
     x = random_history(2, 9, 10)
-    assert aligned.n_in == 10
+    assert aligned.history_frames == 10
     assert np.array_equal(aligned.predict(x).joints, five.predict(x[:, 5:]).joints)
     with pytest.raises(ValueError, match="fewer"):
         follow_validation.Aligned(stpotr.Predictor.load(ten), 5)

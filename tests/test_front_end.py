@@ -21,7 +21,7 @@ import stpotr
 from stpotr import follow, skeletons
 from stpotr.ros import FollowCore
 
-N = stpotr.Predictor.load().n_in
+N = stpotr.Predictor.load().history_frames
 
 
 def run_python(
@@ -55,13 +55,14 @@ def test_memory_the_system_refuses_is_a_memory_error_not_an_abort() -> None:
         import stpotr
         from stpotr import follow
         p = stpotr.Predictor.load()
-        p.predict(np.zeros((p.n_in, 17, 3)))  # the worker pool and its memory exist
+        p.predict(np.zeros((p.history_frames, 17, 3)))  # the worker pool and its memory exist
         with open("/proc/self/status") as f:
             vm = next(int(l.split()[1]) * 1024 for l in f if l.startswith("VmSize"))
         resource.setrlimit(resource.RLIMIT_AS, (vm + (1 << 30), vm + (1 << 30)))
         frames = np.broadcast_to(np.zeros((17, 3)), (3_000_000, 17, 3))  # no memory of its own
         def batch(dtype):
-            return np.broadcast_to(np.zeros((p.n_in, 17, 3), dtype), (300_000, p.n_in, 17, 3))
+            n = p.history_frames
+            return np.broadcast_to(np.zeros((n, 17, 3), dtype), (300_000, n, 17, 3))
         cases = {
             "predict": lambda: p.predict(batch(np.float64)),
             "predict float32": lambda: p.predict(batch(np.float32)),
@@ -76,7 +77,7 @@ def test_memory_the_system_refuses_is_a_memory_error_not_an_abort() -> None:
                 print(name, "returned")
             except MemoryError:
                 print(name, "MemoryError")
-        assert np.isfinite(p.predict(np.zeros((p.n_in, 17, 3))).joints).all()
+        assert np.isfinite(p.predict(np.zeros((p.history_frames, 17, 3))).joints).all()
         print("alive")
         """,
         timeout=300,
@@ -218,8 +219,8 @@ def test_adapters_compare_and_hash_by_value() -> None:
 
 def test_a_tracker_takes_a_path_or_a_predictor_and_nothing_else(tmp_path: Path) -> None:
     path = stpotr.Predictor.load().path
-    assert stpotr.Tracker(path).predictor.n_in == N
-    assert stpotr.Tracker(Path(path)).predictor.n_in == N
+    assert stpotr.Tracker(path).predictor.history_frames == N
+    assert stpotr.Tracker(Path(path)).predictor.history_frames == N
     with pytest.raises(FileNotFoundError):
         stpotr.Tracker(tmp_path / "missing.safetensors")
     with pytest.raises(TypeError, match="Predictor, a weights file's path or None"):

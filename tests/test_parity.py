@@ -86,7 +86,7 @@ def test_frames_before_the_networks_reach_only_the_history_term(tmp_path: Path) 
     model, stats = random_model(cfg, 11), random_stats(11)
     path = export.save(model, stats, tmp_path / "m.safetensors")
     predictor = stpotr.Predictor.load(path)
-    assert predictor.n_in == 10
+    assert predictor.history_frames == 10
     history = random_history(3, 11, 10)
     earlier = history.copy()
     earlier[:, :5, :, :2] -= 0.2  # the same last 5 frames, a faster walk before them

@@ -17,7 +17,7 @@ from stpotr.ros.core import bodies_from_markers
 from stpotr.skeletons import Adapter
 from tests.walkers import kinect, walker
 
-N = stpotr.Predictor.load().n_in
+N = stpotr.Predictor.load().history_frames
 LANES = {1: -1.5, 2: 0.0, 3: 1.5}
 
 

@@ -18,7 +18,7 @@ from training.reference import random_history
 PRECISIONS = get_args(Precision)
 
 
-N = stpotr.Predictor.load().n_in  # the frames the bundled default reads
+N = stpotr.Predictor.load().history_frames  # the frames the bundled default reads
 
 
 @pytest.fixture(scope="module")

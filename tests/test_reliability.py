@@ -23,7 +23,7 @@ from training import export
 from training.reference import random_history
 
 BUNDLED = stpotr.Predictor.load().path
-N = stpotr.Predictor.load().n_in  # the frames the bundled default reads
+N = stpotr.Predictor.load().history_frames  # the frames the bundled default reads
 
 
 def run_python(code: str, timeout: float = 120.0, **kwargs: object) -> subprocess.CompletedProcess[str]:
@@ -44,7 +44,7 @@ def test_a_forked_child_predicts_with_threads() -> None:
         import numpy as np
         import stpotr
         p = stpotr.Predictor.load(threads=2)
-        x = np.zeros((8, p.n_in, 17, 3))
+        x = np.zeros((8, p.history_frames, 17, 3))
         parent = p.predict(x).joints
         def child(q):
             q.put(p.predict(x).joints.tobytes())
@@ -111,9 +111,9 @@ def test_threads_do_not_pile_up() -> None:
         p = stpotr.Predictor.load(threads=64)
         before = len(os.listdir("/proc/self/task"))
         for b in range(1, 65):
-            p.predict(np.zeros((b, p.n_in, 17, 3)))
+            p.predict(np.zeros((b, p.history_frames, 17, 3)))
         for t in (2, 3, 5, 8, 13):
-            stpotr.Predictor.load(threads=t).predict(np.zeros((16, p.n_in, 17, 3)))
+            stpotr.Predictor.load(threads=t).predict(np.zeros((16, p.history_frames, 17, 3)))
         print(len(os.listdir("/proc/self/task")) - before)
         """
     )

@@ -23,7 +23,7 @@ from stpotr import follow
 from stpotr.ros import FollowCore
 from stpotr.skeletons import FORMATS, Adapter
 
-N = stpotr.Predictor.load().n_in  # the frames the bundled default reads: ready after N
+N = stpotr.Predictor.load().history_frames  # the frames the bundled default reads: ready after N
 
 
 def walker(t: float) -> np.ndarray:

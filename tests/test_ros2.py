@@ -23,7 +23,7 @@ from stpotr.skeletons import Adapter
 from tests.ros2_loopback import loopback_env, loopback_problems
 from tests.walkers import kinect, walker
 
-N = stpotr.Predictor.load().n_in
+N = stpotr.Predictor.load().history_frames
 PEER = Path(__file__).with_name("ros2_peer.py")
 NS = 10**9
 FRAME_NS = NS // 10

@@ -102,7 +102,7 @@ def test_missing_sources_make_missing_joints_that_the_tracker_fills() -> None:
     assert np.isnan(joints[gone]).all() and (jc[gone] == 0).all()
     assert np.isfinite(np.delete(joints, gone, 0)).all()
     tracker = stpotr.Tracker()
-    for k in range(tracker.predictor.n_in):
+    for k in range(tracker.predictor.history_frames):
         assert tracker.push(k * 0.1, joints + [0.1 * k, 0, 0], jc).filled == 2
     assert np.isfinite(tracker.predict().joints).all()
     # Batches of frames convert at once.

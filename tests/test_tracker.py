@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 import stpotr
 from stpotr.skeleton import DT
 
-N = stpotr.Predictor.load().n_in  # the frames the bundled default reads
+N = stpotr.Predictor.load().history_frames  # the frames the bundled default reads
 
 
 def walker(t: np.ndarray, seed: int = 0) -> np.ndarray:

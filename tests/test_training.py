@@ -305,7 +305,7 @@ def test_a_longer_history_trains_on_its_own_windows_and_runs_in_the_rust_core(tm
     assert dataset.synthetic(0, 10).train_x.shape[1:] == (10, 17, 3)
     out = run(tmp_path, "history10", fields=("n_in=10",))
     predictor = stpotr.Predictor.load(out)
-    assert predictor.n_in == 10
+    assert predictor.history_frames == 10
     x = dataset.synthetic(1, 10).val_x[:4]
     model, stats, _ = export.load(out)
     ref = reference.predict_world(model, stats, x)

@@ -54,15 +54,15 @@ Predict = Callable[[np.ndarray], np.ndarray]
 @dataclass
 class Method:
     name: str
-    predict: Predict  # world history (B, n_in, 17, 3) -> world future (B, 20, 17, 3)
+    predict: Predict  # world history (B, frames, 17, 3) -> world future (B, 20, 17, 3)
     source: str
     pose: bool = True  # False: the method predicts no pose (its pose is the held last frame)
     # The observed frames it reads, the last of each window's (None: the simple baselines, which
-    # read every frame the windows hold; the windows are as long as the longest n_in).
-    n_in: int | None = None
+    # read every frame the windows hold; the windows are as long as the longest of these).
+    history_frames: int | None = None
 
     def seen(self, x: np.ndarray) -> np.ndarray:
-        return x if self.n_in is None else frame.observed(x, self.n_in)
+        return x if self.history_frames is None else frame.observed(x, self.history_frames)
 
 
 def calibrated(training: dict, config: dict) -> str:
@@ -89,7 +89,7 @@ def load_method(name: str, spec: str) -> Method:
             name,
             lambda x: predictor.predict(x).joints,
             f"bundled `{predictor.path.name}`",
-            n_in=predictor.n_in,
+            history_frames=predictor.history_frames,
         )
     with safe_open(spec, framework="np") as f:
         meta = f.metadata() or {}
@@ -104,10 +104,12 @@ def load_method(name: str, spec: str) -> Method:
             lambda x: reference.predict_world(model, stats, x),  # type: ignore[arg-type]
             source,
             pose=config.get("kind") != "hip_gru",
-            n_in=frame.frames_read(model.cfg),
+            history_frames=frame.frames_read(model.cfg),
         )
     predictor = stpotr.Predictor.load(spec)
-    return Method(name, lambda x: predictor.predict(x).joints, source, n_in=predictor.n_in)
+    return Method(
+        name, lambda x: predictor.predict(x).joints, source, history_frames=predictor.history_frames
+    )
 
 
 def builtin_methods(
@@ -162,8 +164,8 @@ def blend_params(methods_specs: list[str]) -> tuple[dict[str, Any] | None, str]:
 
 
 def history_of(methods: list[Method]) -> int:
-    """Observed frames per window: the longest n_in of the methods (N_IN if none has one)."""
-    return max([m.n_in for m in methods if m.n_in is not None], default=N_IN)
+    """Observed frames per window: the most any method reads (N_IN if none says)."""
+    return max([m.history_frames for m in methods if m.history_frames is not None], default=N_IN)
 
 
 def windows(recordings: list[sd.Recording], history: int = N_IN) -> tuple[np.ndarray, np.ndarray]:

@@ -48,16 +48,16 @@ WALK_NOISES = real_paths.NOISES
 
 
 class Aligned:
-    """A predictor shown `frames` observed frames that reads its own last `n_in` of them."""
+    """A predictor shown `frames` observed frames that reads its own last `history_frames` of them."""
 
     def __init__(self, predictor: stpotr.Predictor, frames: int) -> None:
-        if frames < predictor.n_in:
-            raise ValueError(f"{frames} frames is fewer than the model's {predictor.n_in}")
-        self.inner, self.n_in, self.n_out = predictor, frames, predictor.n_out
+        if frames < predictor.history_frames:
+            raise ValueError(f"{frames} frames is fewer than the model's {predictor.history_frames}")
+        self.inner, self.history_frames, self.n_out = predictor, frames, predictor.n_out
 
     def predict(self, history: np.ndarray) -> stpotr.Prediction:
         """Histories (B, frames, 17, 3), as `stpotr.sim` batches them."""
-        return self.inner.predict(np.ascontiguousarray(frame.observed(history, self.inner.n_in)))
+        return self.inner.predict(np.ascontiguousarray(frame.observed(history, self.inner.history_frames)))
 
 
 def scenarios(recordings: list[sd.Recording]) -> list[demo.Scenario]:
@@ -86,7 +86,7 @@ def walk_scenarios(recordings: list[sd.Recording], minutes: float = WALK_MINUTES
 
 def study(predictors: dict[str, Any], scenes: list[demo.Scenario]) -> dict[str, dict[str, dict]]:
     """noise -> model -> method -> totals (`demo.Study.totals`), every model on the same steps."""
-    frames = max(p.n_in for p in predictors.values())
+    frames = max(p.history_frames for p in predictors.values())
     out: dict[str, dict[str, dict]] = {}
     for noise in NOISES:
         cfg = demo.SimConfig(noise=noise)

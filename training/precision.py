@@ -59,7 +59,7 @@ def numbers(pred: np.ndarray, x: np.ndarray, y: np.ndarray) -> dict[str, float]:
 def study(weights: str | None = None) -> dict[str, Any]:
     models = {p: stpotr.Predictor.load(weights, precision=p) for p in PRECISIONS}  # type: ignore[arg-type]
     result: dict[str, Any] = {}
-    for name, x, y in held_out(models["f32"].n_in):
+    for name, x, y in held_out(models["f32"].history_frames):
         preds = {
             p: evaluate.predict_all(evaluate.Method(p, lambda h, m=m: m.predict(h).joints, ""), x)
             for p, m in models.items()

@@ -85,7 +85,7 @@ def run(name: str, rng: np.random.Generator) -> dict[str, dict[str, float]]:
     rec = load_recording(name)
     at = sampler(rec.joints, rec.fps)
     model = default_predictor()  # the one `stpotr.predict` and `stpotr.Tracker` use
-    n_in, n_out = model.n_in, model.n_out
+    n_in, n_out = model.history_frames, model.n_out
     horizon = n_out * DT
     grid = at(np.arange(0.0, rec.duration, DT))
     idx = np.arange(n_in - 1, len(grid) - n_out)

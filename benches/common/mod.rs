@@ -45,7 +45,7 @@ pub fn model_at(name: &str, count: usize, precision: Precision) -> (Model, Vec<f
         .map(|b| f64::from_le_bytes(b.try_into().unwrap()))
         .collect();
     // Distinct samples: the io samples, shifted a little each time round.
-    let sample = model.n_in() * 17 * 3;
+    let sample = model.history_frames() * 17 * 3;
     let n_base = base.len() / sample;
     let mut pool = Vec::with_capacity(count * sample);
     for i in 0..count {

@@ -67,7 +67,7 @@ class Model:
     def from_bytes(data: bytes, threads: int = ..., precision: _Precision = "f32") -> Model: ...
     threads: Final[int]
     precision: Final[_Precision]
-    n_in: Final[int]
+    history_frames: Final[int]
     n_out: Final[int]
     config_json: Final[str]
     metadata: Final[dict[str, str]]
@@ -446,7 +446,9 @@ class Pushed:
 class Tracker:
     """Frames at any rate in, the model's history out (src/tracker.rs)."""
 
-    def __new__(cls, n_in: int = ..., dt: float = ..., config: TrackerConfig | None = None) -> Tracker: ...
+    def __new__(
+        cls, history_frames: int, dt: float = ..., config: TrackerConfig | None = None
+    ) -> Tracker: ...
     def push(self, t: float, joints: npt.ArrayLike, confidence: npt.ArrayLike | None = None) -> Pushed: ...
     def history(self) -> npt.NDArray[np.float64]: ...
     def reset(self) -> None: ...
@@ -457,7 +459,7 @@ class Tracker:
     span: Final[float]
     last_time: Final[float | None]
     restarts: Final[int]
-    n_in: Final[int]
+    history_frames: Final[int]
     dt: Final[float]
     config: Final[TrackerConfig]
     def __len__(self) -> int: ...

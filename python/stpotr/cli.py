@@ -57,7 +57,7 @@ def evaluate_recording(
     reference (`metrics.HOLD`), on all windows, the walking ones and the turning ones."""
     from . import data
 
-    n_in, n_out = predictor.n_in, predictor.n_out
+    n_in, n_out = predictor.history_frames, predictor.n_out
     x, y = data.recording_windows([data.load_recording(name)], n_in, n_out)
     if len(x) == 0:
         raise ValueError(f"{name} is shorter than one {n_in + n_out}-frame window at 10 Hz")

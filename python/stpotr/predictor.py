@@ -60,7 +60,7 @@ class Predictor:
             )
         self._model = model
         self.path = path
-        self.n_in: int = model.n_in
+        self.history_frames: int = model.history_frames
         self.n_out: int = model.n_out
         self._times = np.arange(1, self.n_out + 1, dtype=np.float64) / FRAME_RATE
         self._times.setflags(write=False)
@@ -113,8 +113,9 @@ class Predictor:
     def predict(self, history: npt.ArrayLike) -> Prediction:
         """Predict the next 2 s from a world-frame history.
 
-        history: (n_in, 17, 3) or (B, n_in, 17, 3) joints in metres, z up, 10 Hz, float32 or float64
-            (`n_in`: the frames the model reads, 10 for the bundled default).
+        history: (history_frames, 17, 3) or (B, history_frames, 17, 3) joints in metres, z up,
+            10 Hz, float32 or float64 (`history_frames`: the frames the model reads, 10 for the
+            bundled default).
 
         ValueError for a bad history, and for a prediction no person could follow: a non-finite
         one, or a hip farther from the last observed one than `_core.MAX_HIP_SPEED` times the

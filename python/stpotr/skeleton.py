@@ -1,6 +1,6 @@
 """The skeleton and the rate, named once for Python (`src/skeleton.rs` for Rust): 17 joints in
 Human3.6M order, their parents, hips and mirror pairs; the 10 Hz rate; the window of the shipped
-configs (a loaded model's own `n_in` / `n_out`, `Predictor.n_in`, is what counts where there is
+configs (a loaded model's own `n_in` / `n_out`, `Predictor.history_frames`, is what counts where there is
 one)."""
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ FOOT_JOINTS: tuple[int, int] = (3, 6)
 HIP, RHIP, LHIP, HEAD = 0, 1, 4, 10
 # The rate of every model's history and prediction, and the frames the shipped configs' network
 # sees and predicts (`src/skeleton.rs` says the same for Rust). A loaded model's own frames are
-# what counts where there is one: `Predictor.n_in` is the frames a prediction reads (the bundled
+# what counts where there is one: `Predictor.history_frames` is the frames a prediction reads (the bundled
 # model's 10, its config's `history`), of which the network sees the last `N_IN`.
 RATE = 10.0  # Hz
 DT = 1.0 / RATE  # s

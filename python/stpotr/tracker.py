@@ -4,7 +4,7 @@ missing joints, resampled to the model's grid.
     tracker = stpotr.Tracker()                    # the bundled model, default TrackerConfig
     for t, joints, confidence in camera:          # e.g. 30 Hz, (17, 3) metres, z up
         tracker.push(t, joints, confidence)       # NaN or low confidence: a missing joint
-        if tracker.ready:                         # (n_in - 1) x 0.1 s buffered (the bundled model: 0.9 s)
+        if tracker.ready:                         # 0.9 s buffered for the bundled model
             p = tracker.predict()                 # stpotr.Prediction, 0.1 ... 2.0 s after t
 
 The buffering, resampling and filling are the Rust core's (``src/tracker.rs``, which documents
@@ -48,7 +48,7 @@ class Tracker:
                 f"got {type(predictor).__name__}"
             )
         self.predictor = predictor or default_predictor()
-        self._core = _CoreTracker(self.predictor.n_in, DT, config)
+        self._core = _CoreTracker(self.predictor.history_frames, DT, config)
 
     def __copy__(self) -> Tracker:
         """A tracker with this one's frames that goes on alone (the model, immutable, is shared)."""
@@ -70,7 +70,8 @@ class Tracker:
         return self._core.ready
 
     def history(self) -> npt.NDArray:
-        """(n_in, 17, 3): the model's history ending at the newest frame (ValueError if not ready)."""
+        """(history_frames, 17, 3): the model's history ending at the newest frame (ValueError
+        if not ready)."""
         return self._core.history()
 
     def predict(self) -> Prediction:

@@ -193,8 +193,8 @@ impl PyModel {
 
     /// Observed frames a prediction reads (the config's `history`, else its `n_in`).
     #[getter]
-    fn n_in(&self) -> usize {
-        self.inner.n_in()
+    fn history_frames(&self) -> usize {
+        self.inner.history_frames()
     }
 
     #[getter]
@@ -223,7 +223,7 @@ impl PyModel {
         py: Python<'py>,
         history: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
-        let (n_in, n_out) = (self.inner.n_in(), self.inner.n_out());
+        let (n_in, n_out) = (self.inner.history_frames(), self.inner.n_out());
         let history = args::f64_array(history, "history", args::Dtypes::Float)?;
         let shape = history.shape();
         let single = shape.len() == 3;

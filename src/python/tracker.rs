@@ -94,10 +94,11 @@ fn fixed<const N: usize>(
 #[pymethods]
 impl PyTracker {
     #[new]
-    #[pyo3(signature = (n_in = Int(crate::skeleton::N_IN as i64), dt = crate::skeleton::DT, config = None))]
-    fn new(n_in: Int, dt: f64, config: Option<PyTrackerConfig>) -> PyResult<Self> {
+    #[pyo3(signature = (history_frames, dt = crate::skeleton::DT, config = None))]
+    fn new(history_frames: Int, dt: f64, config: Option<PyTrackerConfig>) -> PyResult<Self> {
         let config = config.map_or(DEFAULT, |c| c.inner);
-        let inner = tracker::Tracker::new(count("n_in", n_in.0)?, dt, config).map_err(track_err)?;
+        let inner = tracker::Tracker::new(count("history_frames", history_frames.0)?, dt, config)
+            .map_err(track_err)?;
         Ok(Self {
             inner: Mutex::new(inner),
         })
@@ -126,13 +127,13 @@ impl PyTracker {
         })
     }
 
-    /// `(n_in, 17, 3)`: the last `n_in` frames on the model's grid, the newest frame last.
+    /// `(history_frames, 17, 3)`: the last `history_frames` frames on the model's grid, the newest frame last.
     fn history<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
         // Nothing that may call into Python (or release the GIL) runs under the lock.
-        let n_in = self.lock().n_in();
-        let mut out = vec![0.0; n_in * FRAME];
+        let history_frames = self.lock().history_frames();
+        let mut out = vec![0.0; history_frames * FRAME];
         self.lock().history_into(&mut out).map_err(track_err)?;
-        PyArray1::from_vec(py, out).reshape([n_in, N_JOINTS, 3])
+        PyArray1::from_vec(py, out).reshape([history_frames, N_JOINTS, 3])
     }
 
     /// Forget every frame.
@@ -160,12 +161,12 @@ impl PyTracker {
     }
 
     fn __repr__(&self, py: Python<'_>) -> String {
-        let (n_in, dt, len, ready) = {
+        let (history_frames, dt, len, ready) = {
             let tr = self.lock();
-            (tr.n_in(), tr.dt(), tr.len(), tr.ready())
+            (tr.history_frames(), tr.dt(), tr.len(), tr.ready())
         };
         format!(
-            "Tracker(n_in={n_in}, dt={}, frames={len}, ready={})",
+            "Tracker(history_frames={history_frames}, dt={}, frames={len}, ready={})",
             fmt(py, dt),
             if ready { "True" } else { "False" }
         )
@@ -192,11 +193,11 @@ locked_getters!(
     ready: bool,
     /// s between the oldest and the newest buffered frame.
     buffered: f64,
-    /// s of history the model reads: (n_in - 1) * dt.
+    /// s of history the model reads: (history_frames - 1) * dt.
     span: f64,
     last_time: Option<f64>,
     restarts: u64,
-    n_in: usize,
+    history_frames: usize,
     dt: f64,
 );
 

@@ -20,7 +20,7 @@ its hip by the difference between the wanted heading and the take's own (smoothe
 and the hip path is rebuilt from the take's own per-frame steps turned by that angle. The body
 motion stays real; only the global path is bent. Then everything is resampled to 10 Hz.
 
-Each control step: observe the model's last n_in frames (optionally with Gaussian pose-estimator
+Each control step: observe the model's last `history_frames` frames (optionally with Gaussian pose-estimator
 noise), predict 20 frames (by the method), control, move the robot. The human does
 not react to the robot (as in LBGP), so the predictions of an episode are computed in one batch
 up front: the same numbers as calling the predictor every step (the Rust core is

@@ -49,7 +49,7 @@ def shortest_seconds(window: Window = (N_IN, N_OUT)) -> float:
 
 def window_of(predictor: Any | None) -> Window:
     """The predictor's window, or the shipped configs' without one."""
-    return (predictor.n_in, predictor.n_out) if predictor is not None else (N_IN, N_OUT)
+    return (predictor.history_frames, predictor.n_out) if predictor is not None else (N_IN, N_OUT)
 
 
 def control_steps(n_frames: int, window: Window = (N_IN, N_OUT)) -> range:
