@@ -521,3 +521,72 @@ def test_generated_text_cites_no_spec(tmp_path: Path, synthetic_demo: None) -> N
         if "SPEC section" in line or "SPEC defect" in line or "SPEC is" in line
     ]
     assert cited == []
+
+
+def _bvh_of_another_skeleton(path: Path) -> None:
+    """A BVH whose only joint is named `Pelvis`: no known joint map."""
+    path.write_text(
+        "HIERARCHY\nROOT Pelvis\n{\n OFFSET 0 0 0\n CHANNELS 6 Xposition Yposition Zposition "
+        "Zrotation Xrotation Yrotation\n End Site\n {\n  OFFSET 0 1 0\n }\n}\nMOTION\nFrames: 2\n"
+        "Frame Time: 0.033333\n0 0 0 0 0 0\n0 0 0 0 0 0\n"
+    )
+
+
+def _junk(folder: Path) -> None:
+    """One file of each kind a folder of recordings must refuse by name."""
+    rng = np.random.default_rng(3)
+    np.savez(folder / "half_second.npz", joints=synthetic_walk(rng, 0.5), fps=30.0)
+    broken = synthetic_walk(rng, 5.0)
+    broken[3:, 5] = np.nan
+    np.savez(folder / "nan_markers.npz", joints=broken, fps=30.0)
+    _bvh_of_another_skeleton(folder / "other_skeleton.bvh")
+
+
+def test_eval_on_a_folder_compares_with_the_bundled_default_and_names_what_it_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rng = np.random.default_rng(0)
+    for i in range(2):
+        np.savez(tmp_path / f"walk{i}.npz", joints=synthetic_walk(rng, 8.0), fps=30.0)
+    _junk(tmp_path)
+    out = tmp_path / "eval.json"
+    # The bundled default against itself: no second row, no verdict.
+    assert cli.main(["eval", "--data", str(tmp_path), "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    result = json.loads(out.read_text())
+    assert result["used"] == ["walk0.npz", "walk1.npz"] and len(result["refused"]) == 3
+    assert list(result["methods"]) == ["this model", "constant velocity", metrics.BLEND]
+    for why in (
+        "half_second.npz: too short",
+        "nan_markers.npz: joints must be finite",
+        "other_skeleton.bvh: ",
+    ):
+        assert why in text
+    # Another file: the bundled default beside it, and whether it did better.
+    other = ROOT / "tests" / "fixtures" / "shipped.safetensors"
+    assert cli.main(["eval", "--data", str(tmp_path), "--weights", str(other)]) == 0
+    text = capsys.readouterr().out
+    assert "| bundled default |" in text and "This model is" in text and "than the bundled default" in text
+    mine = stpotr.Predictor.load(other)
+    x, y, _, _ = cli.folder_windows(str(tmp_path), 10, 20)
+    hip = np.linalg.norm(mine.predict(x).joints[:, -1, 0] - y[:, -1, 0], axis=-1).mean()
+    row = next(line for line in text.splitlines() if line.startswith("| this model |"))
+    assert row.split("|")[2].strip() == f"{hip:.3f}"
+
+
+@pytest.mark.parametrize("what", ["junk", "empty", "missing"])
+def test_eval_on_a_folder_with_nothing_usable_is_one_line(tmp_path: Path, what: str) -> None:
+    folder = tmp_path / "recordings"
+    if what != "missing":
+        folder.mkdir()
+    if what == "junk":
+        _junk(folder)
+    result = stpotr_cmd("eval", "--data", str(folder), timeout=60)
+    assert result.returncode == 1 and result.stdout == ""
+    assert result.stderr.startswith("stpotr eval: error: ") and result.stderr.count("\n") == 1
+    expected = {
+        "junk": "nothing usable in 3 file(s): half_second.npz: too short",
+        "empty": "holds no .bvh, .c3d, .npz file",
+        "missing": "does not exist",
+    }[what]
+    assert expected in result.stderr and "Traceback" not in result.stderr

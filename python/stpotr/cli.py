@@ -75,6 +75,123 @@ def evaluate_recording(
     return out
 
 
+# `stpotr eval --data`: what the table compares, and the start of the prediction it shows.
+ANCHOR_S = (0.1, 0.5)
+BUNDLED = "bundled default"
+
+
+def folder_windows(folder: str, n_in: int, n_out: int) -> tuple[np.ndarray, np.ndarray, list[str], list[str]]:
+    """Every whole window without a missing joint of the recordings in `folder`
+    (`stpotr.data.read_folder`'s files), the files used, and for each file refused one line why.
+    A folder with nothing usable is a ValueError saying what was found and why it was refused."""
+    from .data import folder as user
+    from .data import recording_windows
+
+    files = user.files_of(folder)
+    xs, ys, used, refused = [], [], [], []
+    span = (n_in + n_out - 1) / 10.0
+    for f in files:
+        try:
+            rec = user.read_file(f)
+        except (OSError, ValueError) as err:
+            why = str(err).removeprefix(f"{f}: ").splitlines()[0]
+            refused.append(f"{f.name}: {why}")
+            continue
+        x, y = recording_windows([rec], n_in, n_out)
+        finite = np.isfinite(x).all(axis=(1, 2, 3)) & np.isfinite(y).all(axis=(1, 2, 3))
+        if len(x) == 0:
+            refused.append(f"{f.name}: too short ({rec.duration:.1f} s; a window is {span:g} s)")
+        elif not finite.any():
+            refused.append(f"{f.name}: no window without a missing joint")
+        else:
+            xs.append(x[finite])
+            ys.append(y[finite])
+            used.append(f.name)
+    if not xs:
+        raise ValueError(f"{folder}: nothing usable in {len(files)} file(s): {'; '.join(refused)}")
+    return np.concatenate(xs), np.concatenate(ys), used, refused
+
+
+def evaluate_folder(predictor: Predictor, folder: str, batch: int = 256) -> dict[str, Any]:
+    """`stpotr eval --data`: the model on a folder of recordings beside the bundled default (when
+    it is another file), constant velocity and the velocity blend the weights carry, over every
+    window of every usable recording."""
+    from .predictor import default_predictor, default_weights_path
+
+    n_in, n_out = predictor.history_frames, predictor.n_out
+    bundled = default_predictor()
+    frames = max(n_in, bundled.history_frames)
+    x, y, used, refused = folder_windows(folder, frames, n_out)
+
+    def run(p: Predictor) -> np.ndarray:
+        seen = np.ascontiguousarray(x[:, frames - p.history_frames :])
+        return np.concatenate([p.predict(seen[i : i + batch]).joints for i in range(0, len(x), batch)])
+
+    methods = {"this model": run(predictor)}
+    same = predictor.path is not None and Path(predictor.path).resolve() == default_weights_path().resolve()
+    if not same:
+        methods[BUNDLED] = run(bundled)
+    training = json.loads(predictor.metadata.get("training", "{}"))
+    blend = training.get("velocity_blend", {}).get("gains")
+    simple = metrics.baselines(x[:, frames - n_in :], n_out, None, blend)
+    methods["constant velocity"] = simple["constant velocity"]
+    if metrics.BLEND in simple:
+        methods[metrics.BLEND] = simple[metrics.BLEND]
+    scored = metrics.score(methods, y)
+    rows = {}
+    for name, r in scored.items():
+        hip, pose = r["per_frame"]["trajectory"], r["per_frame"]["pose"]
+        rows[name] = {
+            "hip_at_2s": r["summary"]["trajectory_fde"],
+            "pose": r["summary"]["pose_ade"],
+            **{f"hip_at_{t:g}s": hip[round(t * 10) - 1] for t in ANCHOR_S},
+            **{f"pose_at_{t:g}s": pose[round(t * 10) - 1] for t in ANCHOR_S},
+        }
+    return {"folder": str(folder), "windows": len(x), "used": used, "refused": refused, "methods": rows}
+
+
+def format_folder(result: dict[str, Any]) -> str:
+    """`evaluate_folder`'s table, and whether the model beats the bundled default."""
+    cols = [
+        "hip_at_2s",
+        "pose",
+        *(f"hip_at_{t:g}s" for t in ANCHOR_S),
+        *(f"pose_at_{t:g}s" for t in ANCHOR_S),
+    ]
+    heads = [
+        "hip at 2 s",
+        "pose (mean)",
+        *(f"hip at {t:g} s" for t in ANCHOR_S),
+        *(f"pose at {t:g} s" for t in ANCHOR_S),
+    ]
+    lines = [
+        f"### {result['folder']}: {result['windows']} windows of {len(result['used'])} recording(s), metres",
+        "",
+        "| method | " + " | ".join(heads) + " |",
+        "|---" * (len(cols) + 1) + "|",
+    ]
+    for name, m in result["methods"].items():
+        lines.append(f"| {name} | " + " | ".join(f"{m[c]:.3f}" for c in cols) + " |")
+    lines.append("")
+    if result["refused"]:
+        lines += ["Refused: " + "; ".join(result["refused"]), ""]
+    mine, base = result["methods"]["this model"], result["methods"].get(BUNDLED)
+    if base is not None:
+        better = [k for k in ("hip_at_2s", "pose") if mine[k] < base[k]]
+        if len(better) == 2:
+            verdict = "better than the bundled default on both the 2 s hip error and the pose error"
+        elif better:
+            which = "the 2 s hip error" if better == ["hip_at_2s"] else "the pose error"
+            verdict = f"better than the bundled default only on {which}"
+        else:
+            verdict = "not better than the bundled default"
+        lines.append(
+            f"This model is {verdict} (hip {mine['hip_at_2s']:.3f} against {base['hip_at_2s']:.3f} m, "
+            f"pose {mine['pose']:.3f} against {base['pose']:.3f} m)."
+        )
+    return "\n".join(lines)
+
+
 TABLE_COLUMNS = (
     "trajectory_ade",
     "trajectory_fde",
@@ -120,6 +237,14 @@ def cmd_eval(args: argparse.Namespace) -> int:
     if args.json:
         atomic.check_writable(Path(args.json).parent)
     predictor = Predictor.load(args.weights, threads=args.threads, precision=args.precision)
+    if args.data is not None:
+        if args.recording or args.lafan:
+            raise UsageError("--data evaluates a folder of your own: give it without --recording or --lafan")
+        result = evaluate_folder(predictor, args.data)
+        print(format_folder(result))
+        if args.json:
+            atomic.write_file(args.json, json.dumps(result, indent=2))
+        return 0
     names = args.recording
     if not names:
         training = json.loads(predictor.metadata.get("training", "{}"))
@@ -502,6 +627,13 @@ def parser() -> argparse.ArgumentParser:
         help="a recording name (repeatable; default: the test recordings the weights name)",
     )
     e.add_argument("--lafan", action="store_true", help="also evaluate on both LAFAN1 takes")
+    e.add_argument(
+        "--data",
+        default=None,
+        metavar="DIR",
+        help="a folder of your own BVH, C3D or npz recordings: the model beside the bundled default, "
+        "constant velocity and the velocity blend",
+    )
     e.add_argument("--threads", type=int, default=1, help="prediction threads (1 to the core's maximum)")
     e.add_argument("--precision", choices=PRECISIONS, default="f32", help="weight precision (README)")
     e.add_argument("--json", default=None, help="also write the numbers to this JSON file")

@@ -33,16 +33,21 @@ THIGH_M = (0.30, 0.60)
 
 def read_folder(path: str | Path, licence: str = "the user's own") -> list[Recording]:
     """Every recording in a folder (non-recursive), or the one file `path` names."""
+    return [read_file(f, licence) for f in files_of(path)]
+
+
+def files_of(path: str | Path) -> list[Path]:
+    """The recording files of a folder (non-recursive, sorted by name), or the one file `path`
+    names; FileNotFoundError when there is none."""
     path = Path(path)
     if path.is_dir():
         files = sorted(p for p in path.iterdir() if p.suffix.lower() in SUFFIXES)
         if not files:
             raise FileNotFoundError(f"{path} holds no {', '.join(SUFFIXES)} file")
-    elif path.is_file():
-        files = [path]
-    else:
-        raise FileNotFoundError(f"{path} does not exist")
-    return [read_file(f, licence) for f in files]
+        return files
+    if path.is_file():
+        return [path]
+    raise FileNotFoundError(f"{path} does not exist")
 
 
 def read_file(path: Path, licence: str = "the user's own") -> Recording:
