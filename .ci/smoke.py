@@ -13,7 +13,7 @@ from stpotr import follow
 assert shutil.which("cargo") is None and shutil.which("rustc") is None, "a Rust toolchain is on PATH"
 assert "site-packages" in stpotr.__file__, stpotr.__file__  # the wheel, not a checkout
 
-n = stpotr.Predictor.load().n_in
+n = stpotr.Predictor.load().history_frames
 walk = np.zeros((n, 17, 3)) + [0.0, 0.0, 1.0]
 walk[:, :, 0] += 0.12 * np.arange(n)[:, None]  # 1.2 m/s along x
 walk[:, [1, 4], 1] += [[-0.1, 0.1]]  # the hip joints either side
