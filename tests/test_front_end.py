@@ -232,8 +232,11 @@ def test_a_copied_tracker_goes_on_alone() -> None:
     for k in range(N):
         tr.push(0.1 * k, body(0.1 * k))
     for other in (copy.copy(tr), copy.deepcopy(tr)):
+        # A tracker still, with its model: it predicts as the original does.
+        assert type(other) is stpotr.Tracker and other.predictor is tr.predictor
         assert len(other) == len(tr) and other.ready
         np.testing.assert_array_equal(other.history(), tr.history())
+        np.testing.assert_array_equal(other.predict().joints, tr.predict().joints)
         other.push(5.0, body(5.0))  # a gap: the copy restarts, the original does not notice
         assert len(other) == 1 and other.restarts == 1
         assert len(tr) == N and tr.restarts == 0 and tr.ready

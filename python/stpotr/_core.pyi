@@ -1,10 +1,11 @@
 """Type stubs for the Rust extension `stpotr._core` (checked with mypy.stubtest)."""
 
 from collections.abc import Iterator
-from typing import Final, Literal, TypeAlias, final
+from typing import Final, Literal, Self, TypeAlias, final
 
 import numpy as np
 import numpy.typing as npt
+from typing_extensions import disjoint_base
 
 __all__ = [
     "MAX_COORDINATE",
@@ -442,18 +443,17 @@ class Pushed:
     restarted: Final[bool]
     filled: Final[int]
 
-@final
+@disjoint_base
 class Tracker:
-    """Frames at any rate in, the model's history out (src/tracker.rs)."""
+    """Frames at any rate in, the model's history out (src/tracker.rs); `stpotr.Tracker` adds a
+    model to it."""
 
-    def __new__(
-        cls, history_frames: int, dt: float = ..., config: TrackerConfig | None = None
-    ) -> Tracker: ...
+    def __new__(cls, history_frames: int, dt: float = ..., config: TrackerConfig | None = None) -> Self: ...
     def push(self, t: float, joints: npt.ArrayLike, confidence: npt.ArrayLike | None = None) -> Pushed: ...
     def history(self) -> npt.NDArray[np.float64]: ...
     def reset(self) -> None: ...
-    def __copy__(self) -> Tracker: ...
-    def __deepcopy__(self, memo: object, /) -> Tracker: ...
+    def __copy__(self) -> Self: ...
+    def __deepcopy__(self, memo: object, /) -> Self: ...
     ready: Final[bool]
     buffered: Final[float]
     span: Final[float]

@@ -19,10 +19,7 @@ was; input of the wrong shape or type raises a plain ``ValueError``.
 
 from __future__ import annotations
 
-import copy
 import os
-
-import numpy.typing as npt
 
 from ._core import FrameRefused, Pushed, TrackerConfig
 from ._core import Tracker as _CoreTracker
@@ -32,14 +29,18 @@ from .skeleton import DT
 __all__ = ["FrameRefused", "Pushed", "Tracker", "TrackerConfig"]
 
 
-class Tracker:
+class Tracker(_CoreTracker):
     """A streaming front end for one person and one model (``predictor``: a ``Predictor``, a
-    weights file's path, or None for the bundled default). Shareable between threads: calls take
-    turns; ``copy.copy`` gives an independent tracker with the same frames."""
+    weights file's path, or None for the bundled default): the core's tracker (``push``,
+    ``ready``, ``history``, ``reset``, ``span``, ``restarts`` ...), told the frames the model
+    reads, with the model beside it. Shareable between threads: calls take turns; ``copy.copy``
+    gives an independent tracker with the same frames and model."""
 
-    def __init__(
-        self, predictor: Predictor | str | os.PathLike[str] | None = None, config: TrackerConfig | None = None
-    ) -> None:
+    predictor: Predictor
+
+    def __new__(
+        cls, predictor: Predictor | str | os.PathLike[str] | None = None, config: TrackerConfig | None = None
+    ) -> Tracker:
         if isinstance(predictor, str | os.PathLike):
             predictor = Predictor.load(predictor)
         elif predictor is not None and not isinstance(predictor, Predictor):
@@ -47,64 +48,14 @@ class Tracker:
                 "predictor must be a stpotr.Predictor, a weights file's path or None, "
                 f"got {type(predictor).__name__}"
             )
-        self.predictor = predictor or default_predictor()
-        self._core = _CoreTracker(self.predictor.history_frames, DT, config)
-
-    def __copy__(self) -> Tracker:
-        """A tracker with this one's frames that goes on alone (the model, immutable, is shared)."""
-        other = Tracker.__new__(Tracker)
-        other.predictor, other._core = self.predictor, copy.copy(self._core)
-        return other
-
-    def __deepcopy__(self, memo: dict[int, object]) -> Tracker:
-        return self.__copy__()
-
-    def push(self, t: float, joints: npt.ArrayLike, confidence: npt.ArrayLike | None = None) -> Pushed:
-        """Add the frame seen at ``t`` seconds: ``joints`` (17, 3), NaN where missing;
-        ``confidence`` (17,) optional (below ``config.min_confidence``: missing)."""
-        return self._core.push(t, joints, confidence)
-
-    @property
-    def ready(self) -> bool:
-        """Whether the buffer spans the model's history (``span`` seconds)."""
-        return self._core.ready
-
-    def history(self) -> npt.NDArray:
-        """(history_frames, 17, 3): the model's history ending at the newest frame (ValueError
-        if not ready)."""
-        return self._core.history()
+        model = predictor or default_predictor()
+        self = super().__new__(cls, model.history_frames, DT, config)
+        self.predictor = model
+        return self
 
     def predict(self) -> Prediction:
         """The prediction from ``history()``: 0.1 ... 2.0 s after the newest frame."""
-        return self.predictor.predict(self._core.history())
-
-    def reset(self) -> None:
-        """Forget every frame (a new person, a new session)."""
-        self._core.reset()
-
-    @property
-    def config(self) -> TrackerConfig:
-        return self._core.config
-
-    @property
-    def span(self) -> float:
-        return self._core.span
-
-    @property
-    def buffered(self) -> float:
-        return self._core.buffered
-
-    @property
-    def restarts(self) -> int:
-        """How often a gap restarted the buffer."""
-        return self._core.restarts
-
-    @property
-    def last_time(self) -> float | None:
-        return self._core.last_time
-
-    def __len__(self) -> int:
-        return len(self._core)
+        return self.predictor.predict(self.history())
 
     def __repr__(self) -> str:
         return f"Tracker(predictor={self.predictor!r}, config={self.config!r}, frames={len(self)})"

@@ -56,7 +56,7 @@ impl PyPushed {
 
 /// Frames at any rate in, the model's history out (see `src/tracker.rs`). Shareable between
 /// threads (calls take turns).
-#[pyclass(module = "stpotr._core", name = "Tracker", frozen)]
+#[pyclass(module = "stpotr._core", name = "Tracker", frozen, subclass)]
 pub struct PyTracker {
     inner: Mutex<tracker::Tracker>,
 }
@@ -127,7 +127,8 @@ impl PyTracker {
         })
     }
 
-    /// `(history_frames, 17, 3)`: the last `history_frames` frames on the model's grid, the newest frame last.
+    /// `(history_frames, 17, 3)`: the last `history_frames` frames on the model's grid, the
+    /// newest frame last.
     fn history<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
         // Nothing that may call into Python (or release the GIL) runs under the lock.
         let history_frames = self.lock().history_frames();
@@ -141,15 +142,29 @@ impl PyTracker {
         self.lock().reset();
     }
 
-    /// An independent tracker with this one's frames and state (a copy shares nothing).
-    fn __copy__(&self) -> Self {
-        Self {
-            inner: Mutex::new(self.lock().clone()),
+    /// An independent tracker with this one's frames and state (a copy shares nothing), of the
+    /// same class: a Python subclass's attributes are copied too (shallowly).
+    fn __copy__<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyAny>> {
+        let state = slf.get().lock().clone();
+        let config = PyTrackerConfig::from(*state.config());
+        let args = (slf.get_type(), state.history_frames(), state.dt(), config);
+        let copy = slf
+            .py()
+            .get_type::<PyTracker>()
+            .call_method1("__new__", args)?;
+        *copy.cast::<PyTracker>()?.get().lock() = state;
+        if let Ok(attributes) = slf.getattr("__dict__") {
+            copy.getattr("__dict__")?
+                .call_method1("update", (attributes,))?;
         }
+        Ok(copy)
     }
 
-    fn __deepcopy__(&self, _memo: &Bound<'_, PyAny>) -> Self {
-        self.__copy__()
+    fn __deepcopy__<'py>(
+        slf: &Bound<'py, Self>,
+        _memo: &Bound<'_, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        Self::__copy__(slf)
     }
 
     #[getter]

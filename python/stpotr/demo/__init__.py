@@ -10,7 +10,6 @@
 - `real_paths`: the studies on people's own recorded paths (`stpotr demo --real`);
 - `viz`: top views and rerun recordings.
 
-
 The human is real 17-joint motion capture. ``walking_base`` takes a real walk: by default DeepMimic's
 ``walker/0walk_forward`` clip (zlib; the only continuous walking among the permissive recordings:
 CMU 01_01/01_03 are jumps and climbing, the climbing takes crawl over boxes), tiled with its own
@@ -20,8 +19,8 @@ its hip by the difference between the wanted heading and the take's own (smoothe
 and the hip path is rebuilt from the take's own per-frame steps turned by that angle. The body
 motion stays real; only the global path is bent. Then everything is resampled to 10 Hz.
 
-Each control step: observe the model's last `history_frames` frames (optionally with Gaussian pose-estimator
-noise), predict 20 frames (by the method), control, move the robot. The human does
+Each control step: observe the model's last `history_frames` frames (optionally with Gaussian
+pose-estimator noise), predict 20 frames (by the method), control, move the robot. The human does
 not react to the robot (as in LBGP), so the predictions of an episode are computed in one batch
 up front: the same numbers as calling the predictor every step (the Rust core is
 bit-deterministic in a batch).
