@@ -56,7 +56,7 @@ class Aligned:
         self.inner, self.history_frames, self.n_out = predictor, frames, predictor.n_out
 
     def predict(self, history: np.ndarray) -> stpotr.Prediction:
-        """Histories (B, frames, 17, 3), as `stpotr.sim` batches them."""
+        """Histories (B, frames, 17, 3), as `stpotr.demo` batches them."""
         return self.inner.predict(np.ascontiguousarray(frame.observed(history, self.inner.history_frames)))
 
 
