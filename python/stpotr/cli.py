@@ -48,6 +48,16 @@ def _check_data(names: Sequence[str]) -> None:
             raise FileNotFoundError(problem)
 
 
+def _predict_all(predictor: Predictor, x: np.ndarray, batch: int) -> np.ndarray:
+    """Every window of `x` predicted, `batch` at a time."""
+    return np.concatenate([predictor.predict(x[i : i + batch]).joints for i in range(0, len(x), batch)])
+
+
+def _training(predictor: Predictor) -> dict[str, Any]:
+    """What the weights say of their training: the baselines' fitted parameters among it."""
+    return dict(json.loads(predictor.metadata.get("training", "{}")))
+
+
 def evaluate_recording(
     predictor: Predictor, name: str, batch: int = 256
 ) -> dict[str, dict[str, dict[str, float]]]:
@@ -61,10 +71,12 @@ def evaluate_recording(
     x, y = data.recording_windows([data.load_recording(name)], n_in, n_out)
     if len(x) == 0:
         raise ValueError(f"{name} is shorter than one {n_in + n_out}-frame window at 10 Hz")
-    pred = np.concatenate([predictor.predict(x[i : i + batch]).joints for i in range(0, len(x), batch)])
-    training = json.loads(predictor.metadata.get("training", "{}"))
+    training = _training(predictor)
     blend = training.get("velocity_blend", {}).get("gains")
-    methods = {"stpotr": pred, **metrics.baselines(x, n_out, training.get("damped_baseline"), blend)}
+    methods = {
+        "stpotr": _predict_all(predictor, x, batch),
+        **metrics.baselines(x, n_out, training.get("damped_baseline"), blend),
+    }
     out: dict[str, dict[str, dict[str, float]]] = {}
     for slice_name, keep in metrics.slices(x, y).items():
         if keep.any():
@@ -123,20 +135,17 @@ def evaluate_folder(predictor: Predictor, folder: str, batch: int = 256) -> dict
     frames = max(n_in, bundled.history_frames)
     x, y, used, refused = folder_windows(folder, frames, n_out)
 
-    def run(p: Predictor) -> np.ndarray:
-        seen = np.ascontiguousarray(x[:, frames - p.history_frames :])
-        return np.concatenate([p.predict(seen[i : i + batch]).joints for i in range(0, len(x), batch)])
+    def seen(frames_read: int) -> np.ndarray:
+        return np.ascontiguousarray(x[:, frames - frames_read :])
 
-    methods = {"this model": run(predictor)}
+    methods = {"this model": _predict_all(predictor, seen(n_in), batch)}
     same = predictor.path is not None and Path(predictor.path).resolve() == default_weights_path().resolve()
     if not same:
-        methods[BUNDLED] = run(bundled)
-    training = json.loads(predictor.metadata.get("training", "{}"))
-    blend = training.get("velocity_blend", {}).get("gains")
-    simple = metrics.baselines(x[:, frames - n_in :], n_out, None, blend)
-    methods["constant velocity"] = simple["constant velocity"]
-    if metrics.BLEND in simple:
-        methods[metrics.BLEND] = simple[metrics.BLEND]
+        methods[BUNDLED] = _predict_all(bundled, seen(bundled.history_frames), batch)
+    methods["constant velocity"] = metrics.constant_velocity(seen(n_in), n_out)
+    blend = _training(predictor).get("velocity_blend", {}).get("gains")
+    if blend:
+        methods[metrics.BLEND] = metrics.velocity_blend(seen(n_in), n_out, **blend)
     scored = metrics.score(methods, y)
     rows = {}
     for name, r in scored.items():

@@ -118,6 +118,18 @@ struct Before {
     over: bool,
 }
 
+impl Before {
+    /// Before the first step: at `start`, at rest, nothing earned.
+    fn at_rest(start: RobotState) -> Self {
+        Self {
+            state: start,
+            previous: Command::default(),
+            earned: 0.0,
+            over: false,
+        }
+    }
+}
+
 /// What an episode is driven and scored on.
 struct Course<'a> {
     drive: &'a DiffDrive,
@@ -195,13 +207,14 @@ pub fn objective(
         rules,
     };
     let mut out = vec![Command::default(); commands.len()];
-    let at = Before {
-        state: start,
-        previous: Command::default(),
-        earned: 0.0,
-        over: false,
-    };
-    Ok(roll(&course, 0, at, commands, &mut out, None))
+    Ok(roll(
+        &course,
+        0,
+        Before::at_rest(start),
+        commands,
+        &mut out,
+        None,
+    ))
 }
 
 fn check_truth(truth: &Truth, steps: usize) -> Result<(), FollowError> {
@@ -248,15 +261,10 @@ pub fn optimise(
             value: work as f64,
         });
     }
-    let rest = Before {
-        state: start,
-        previous: Command::default(),
-        earned: 0.0,
-        over: false,
-    };
     let mut current = init.to_vec();
     let mut executed = vec![Command::default(); n];
     let mut trace = Vec::with_capacity(n);
+    let rest = Before::at_rest(start);
     let mut total = roll(&course, 0, rest, &current, &mut executed, Some(&mut trace));
     // The executed commands are what the drive does with the desired ones: start from them.
     current.copy_from_slice(&executed);

@@ -202,15 +202,11 @@ def run_episode(
     headings = true_headings(truth) if headings is None else headings
     steps = control_steps(len(truth), window)
     n_in = window[0]
-    ep = Episode(scenario.name, start, method, first_frame=steps.start)
-    t0 = steps.start
-    state = start_state(truth[t0, 0, :2], float(headings[t0]), start, cfg.start_distance)
+    ep, state = _begin(scenario, start, method, cfg, headings, steps)
     cmd = follow.Command()
     prev_heading: float | None = None
     offset = cfg.bearing_offset_deg()
     warm: follow.Solution | None = None
-    ep.robot.append(state.as_tuple())
-    ep.human.append((float(truth[t0, 0, 0]), float(truth[t0, 0, 1]), float(headings[t0])))
     for n, t in enumerate(steps):
         goal, humans = goal_at(cfg, observed, predicted, n, t, n_in, prev_heading)
         if isinstance(planner, follow.Planner):
@@ -233,6 +229,18 @@ def run_episode(
         if _scored(ep, scenario, headings, t, state, cmd, offset):
             break
     return ep
+
+
+def _begin(
+    scenario: Scenario, start: str, method: str, cfg: SimConfig, headings: Array, steps: range
+) -> tuple[Episode, follow.RobotState]:
+    """An episode's record at its first control step, and the robot's state there."""
+    truth, t0 = scenario.joints, steps.start
+    ep = Episode(scenario.name, start, method, first_frame=t0)
+    state = start_state(truth[t0, 0, :2], float(headings[t0]), start, cfg.start_distance)
+    ep.robot.append(state.as_tuple())
+    ep.human.append((float(truth[t0, 0, 0]), float(truth[t0, 0, 1]), float(headings[t0])))
+    return ep, state
 
 
 def _scored(
@@ -281,12 +289,11 @@ def clairvoyant_bound(
     steps = control_steps(len(truth), window)
     after = np.asarray(steps) + 1
     drive = follow.DiffDrive(cfg.limits, DT)
-    t0 = steps.start
-    state = start_state(truth[t0, 0, :2], float(headings[t0]), start, cfg.start_distance)
+    ep, state = _begin(scenario, start, CLAIRVOYANT, cfg, headings, steps)
     best: tuple[float, Array] | None = None
-    for ep in online:
+    for run in online:
         init = np.zeros((len(after), 2))
-        init[: len(ep.commands)] = np.asarray(ep.commands, dtype=np.float64).reshape(-1, 2)
+        init[: len(run.commands)] = np.asarray(run.commands, dtype=np.float64).reshape(-1, 2)
         commands, total = optimise(
             drive, state, truth[after, 0, :2], headings[after], [o[after, 0, :2] for o in scenario.others],
             init, bearing_deg=cfg.bearing_offset_deg(), collision=COLLISION_DISTANCE, end=END_DISTANCE,
@@ -297,9 +304,6 @@ def clairvoyant_bound(
     if best is None:
         raise ValueError("clairvoyant_bound needs at least one episode to start from")
     commands = best[1]
-    ep = Episode(scenario.name, start, CLAIRVOYANT, first_frame=t0)
-    ep.robot.append(state.as_tuple())
-    ep.human.append((float(truth[t0, 0, 0]), float(truth[t0, 0, 1]), float(headings[t0])))
     cmd = follow.Command()
     offset = cfg.bearing_offset_deg()
     for n, t in enumerate(steps):

@@ -114,6 +114,8 @@ def run_study(
     jobs = [(s, st, m) for s in scenarios for st in starts for m in methods]
     cache: dict[str, tuple[Array, Array, list[Array]]] = {}
     others: dict[tuple[str, str], list[tuple[Array | None, Array]]] = {}
+    # scenario -> the oracle's predictions of everyone (the clairvoyant bound's second start)
+    true_futures: dict[str, tuple[Array | None, list[tuple[Array | None, Array]]]] = {}
     it: Iterable[tuple[Scenario, str, str]] = progress(jobs, label) if show_progress else jobs
     for scenario, start, method in it:
         if scenario.name not in cache:
@@ -133,8 +135,12 @@ def run_study(
                 for o, oo in zip(scenario.others, observed_others, strict=True)
             ]
         if method == CLAIRVOYANT:
-            # It sees the people as they are (no observation noise), so one run serves every noise.
-            sig = (scenario.name, start, repr(cfg.limits), repr(cfg.controller_config(cfg.clairvoyant)))
+            # It sees the people as they are (no observation noise), so one run serves every noise;
+            # it depends on both controllers it starts from and what they are told of the people.
+            sig = (
+                scenario.name, start, repr(cfg.limits), repr(cfg.controller_config(cfg.clairvoyant)),
+                repr(cfg.controller_config()), str(cfg.now_velocity_frames),
+            )  # fmt: skip
             if reuse is not None and sig in reuse:
                 episodes.append(reuse[sig])
                 continue
@@ -144,8 +150,12 @@ def run_study(
                 window, truths,
             )  # fmt: skip
             # The bound starts from it and from the default controller with the true future.
-            oracle = predictions("oracle", scenario.joints, scenario.joints, predictor)
-            told = [(predictions("oracle", o, o, predictor), o) for o in scenario.others]
+            if scenario.name not in true_futures:
+                true_futures[scenario.name] = (
+                    predictions("oracle", scenario.joints, scenario.joints, predictor),
+                    [(predictions("oracle", o, o, predictor), o) for o in scenario.others],
+                )
+            oracle, told = true_futures[scenario.name]
             seen = run_episode(
                 scenario, start, "oracle", cfg, oracle, scenario.joints, cfg.controller("oracle"), headings,
                 window, told,

@@ -2,18 +2,27 @@
 
 use super::*;
 
-/// A `(rows, width)` float array as `rows` points of its first two columns, every value finite.
-fn points(
+/// The finite values of an array of the shape `dims` (`None`: any length there), and that shape.
+fn finite_values(
     obj: &Bound<'_, PyAny>,
     what: &str,
-    rows: usize,
-    width: usize,
-) -> PyResult<Vec<Point2<f64>>> {
+    dims: &[Option<usize>],
+) -> PyResult<(Vec<f64>, Vec<usize>)> {
     let array = real_array(obj, what)?;
     let shape = array.shape().to_vec();
-    if shape != [rows, width] {
+    let fits = shape.len() == dims.len()
+        && shape
+            .iter()
+            .zip(dims)
+            .all(|(s, d)| d.is_none_or(|d| d == *s));
+    if !fits {
+        let want: Vec<String> = dims
+            .iter()
+            .map(|d| d.map_or("N".into(), |d| d.to_string()))
+            .collect();
         return Err(PyValueError::new_err(format!(
-            "{what} must have shape ({rows}, {width}), got {shape:?}"
+            "{what} must have shape ({}), got {shape:?}",
+            want.join(", ")
         )));
     }
     let data = owned(&array)?;
@@ -22,8 +31,14 @@ fn points(
             "{what} contains NaN or infinite values"
         )));
     }
+    Ok((data, shape))
+}
+
+/// The ground positions of an `(n, 2)` array.
+fn points(obj: &Bound<'_, PyAny>, what: &str, n: usize) -> PyResult<Vec<Point2<f64>>> {
+    let (data, _) = finite_values(obj, what, &[Some(n), Some(2)])?;
     Ok(data
-        .chunks_exact(width)
+        .chunks_exact(2)
         .map(|p| Point2::new(p[0], p[1]))
         .collect())
 }
@@ -53,34 +68,13 @@ pub(super) fn clairvoyant_bound<'py>(
     seed: u64,
 ) -> PyResult<(Bound<'py, PyArray2<f64>>, f64)> {
     let start = state_arg(start)?;
-    let commands = points(
-        init,
-        "init",
-        real_array(init, "init")?
-            .shape()
-            .first()
-            .copied()
-            .unwrap_or(0),
-        2,
-    )?;
-    let n = commands.len();
-    let hips = points(hips, "hips", n, 2)?;
-    let heads = real_array(headings, "headings")?;
-    if heads.shape() != [n] {
-        return Err(PyValueError::new_err(format!(
-            "headings must have shape ({n},), got {:?}",
-            heads.shape()
-        )));
-    }
-    let heads = owned(&heads)?;
-    if heads.iter().any(|v| !v.is_finite()) {
-        return Err(PyValueError::new_err(
-            "headings contains NaN or infinite values",
-        ));
-    }
+    let (commands, shape) = finite_values(init, "init", &[None, Some(2)])?;
+    let n = shape[0];
+    let hips = points(hips, "hips", n)?;
+    let (heads, _) = finite_values(headings, "headings", &[Some(n)])?;
     let mut tracks = Vec::with_capacity(others.len());
     for (i, o) in others.iter().enumerate() {
-        tracks.push(points(o, &format!("others[{i}]"), n, 2)?);
+        tracks.push(points(o, &format!("others[{i}]"), n)?);
     }
     for (what, v) in [
         ("bearing_deg", bearing_deg),
@@ -92,8 +86,8 @@ pub(super) fn clairvoyant_bound<'py>(
             .map_err(follow_err)?;
     }
     let init: Vec<follow::Command> = commands
-        .iter()
-        .map(|p| follow::Command::new(p.x, p.y))
+        .chunks_exact(2)
+        .map(|c| follow::Command::new(c[0], c[1]))
         .collect();
     let rules = follow::Rules {
         bearing_deg,
