@@ -4,9 +4,11 @@
 
 Feeds a real walk (the demo's straight scenario when the recordings are fetched, else the synthetic
 walker of training/dataset.py) one window of the model's frames at a time, as the robot would at
-10 Hz, and prints p50 / p99 / max of the whole step (predict + goal + the receding-horizon
-controller, warm-started) and of each part, with the machine it ran on. The earlier planner is
-timed on the same steps, in the same run, beside it (`plan`; not part of the total).
+10 Hz, through a `stpotr.Tracker`, and prints p50 / p99 / max of the whole step (the history,
+predict + goal + the receding-horizon controller, warm-started; `total`) and of each part, with
+the machine it ran on. On the same steps, in the same run: the same step in one call into the
+core (`follow.step`, `one call`: the same bits) and the earlier planner (`plan`); neither is part
+of the total.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import time
 
 import numpy as np
 
-from stpotr import Predictor, demo, follow
+from stpotr import Predictor, Tracker, demo, follow
 
 
 def machine() -> str:
@@ -53,32 +55,40 @@ def main() -> None:
     args = ap.parse_args()
     predictor = Predictor.load(args.weights)
     planner = follow.Planner()
-    controller = follow.Controller()
+    goal_config, controller = follow.GoalConfig(), follow.Controller()
     joints, source = walk()
     n = predictor.history_frames
-    windows = [joints[t - n + 1 : t + 1] for t in demo.control_steps(len(joints), demo.window_of(predictor))]
+    steps = demo.control_steps(len(joints), demo.window_of(predictor))
+    tracker = Tracker(predictor)
     start = follow.RobotState(float(joints[n - 1, 0, 0]) + 1.5, float(joints[n - 1, 0, 1]), 0.0)
     state, cmd = start, follow.Command()
-    parts: dict[str, list[float]] = {"predict": [], "goal": [], "control": [], "total": [], "plan": []}
-    prev_heading: float | None = None
+    names = ("predict", "goal", "control", "total", "plan", "one call")
+    parts: dict[str, list[float]] = {k: [] for k in names}
     warm: follow.Solution | None = None
     for i in range(args.warmup + args.steps):
-        hist = windows[i % len(windows)]
-        t0 = time.perf_counter_ns()
-        pred = predictor.predict(hist).joints
-        t1 = time.perf_counter_ns()
-        goal = follow.goal_pose(pred, previous_heading=prev_heading)
-        t2 = time.perf_counter_ns()
-        warm = controller.control(state, pred, cmd, previous_heading=prev_heading, warm=warm)
-        t3 = time.perf_counter_ns()
-        planner.plan(state, pred, goal, previous=cmd)
-        t4 = time.perf_counter_ns()
-        prev_heading = goal.theta
-        state, cmd = controller.drive.step(state, cmd, warm.command)
-        if i % len(windows) == len(windows) - 1:  # the walk restarts: put the robot back
+        t = steps[i % len(steps)]
+        if t == steps[0]:  # the walk (re)starts: its first frames, the robot put back
+            tracker.reset()
+            for f in range(t):
+                tracker.push(f * follow.DT, joints[f])
             state, cmd, warm = start, follow.Command(), None
+        tracker.push(t * follow.DT, joints[t])
+        t0 = time.perf_counter_ns()
+        history = tracker.history()
+        pred = predictor.predict(history).joints
+        t1 = time.perf_counter_ns()
+        goal_config.goal(pred)
+        t2 = time.perf_counter_ns()
+        solution = controller.control(state, pred, cmd, now=follow.now_of(history)[None], warm=warm)
+        t3 = time.perf_counter_ns()
+        planner.plan(state, pred, goal_config.goal(pred), previous=cmd)
+        t4 = time.perf_counter_ns()
+        follow.step(tracker, goal_config, controller, state, cmd, warm=warm)  # the same, one call
+        t5 = time.perf_counter_ns()
+        warm = solution
+        state, cmd = controller.drive.step(state, cmd, solution.command)
         if i >= args.warmup:
-            for k, v in zip(parts, (t1 - t0, t2 - t1, t3 - t2, t3 - t0, t4 - t3), strict=True):
+            for k, v in zip(names, (t1 - t0, t2 - t1, t3 - t2, t3 - t0, t4 - t3, t5 - t4), strict=True):
                 parts[k].append(v / 1e6)
     cfg = predictor.config
     print(f"machine: {machine()}")

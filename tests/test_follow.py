@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from stpotr import _core, demo, follow
+from stpotr import Tracker, _core, demo, follow
 
 
 def skeleton(x: float, y: float, yaw: float) -> np.ndarray:
@@ -385,3 +385,78 @@ def test_now_of_is_the_hip_and_its_velocity_over_the_last_half_second() -> None:
     for bad, frames in [(np.zeros((0, 17, 3)), 5), (np.zeros((4, 3)), 5), (seen, -1), (seen * np.nan, 5)]:
         with pytest.raises(ValueError):
             follow.now_of(bad, frames)
+
+
+def test_now_of_gives_the_bits_of_the_formula_it_states() -> None:
+    rng = np.random.default_rng(3)
+    seen = rng.normal(size=(10, 17, 3)) + [0.0, 0.0, 1.0]
+    f = follow.NOW_VELOCITY_FRAMES
+    hip = seen[-1, 0, :2]
+    expected = np.concatenate([hip, (hip - seen[-1 - f, 0, :2]) / (f * follow.DT)])
+    assert follow.now_of(seen).tobytes() == expected.tobytes()
+    for bad_dt in [0.0, math.nan, -0.1]:
+        with pytest.raises(ValueError, match="dt"):
+            follow.now_of(seen, dt=bad_dt)
+
+
+def _fed_tracker(frames: int = 12, seed: int = 0) -> Tracker:
+    from walkers import walker
+
+    tracker = Tracker()
+    for i in range(frames):
+        tracker.push(0.1 * i, walker(0.1 * i, seed=seed))
+    return tracker
+
+
+def test_one_call_step_gives_the_bits_of_predict_goal_and_control() -> None:
+    """`follow.step` is `tracker.predict`, `goal.goal` and `controller.control` chained in the core."""
+    tracker = _fed_tracker()
+    goal, controller = follow.GoalConfig(), follow.Controller()
+    state, previous = follow.RobotState(2.5, 0.3, 0.1), follow.Command(0.4, 0.05)
+    history = tracker.history()
+    joints = tracker.predict().joints
+    bystander = joints + [1.0, 2.0, 0.0]
+    me = follow.now_of(history)
+    cases = [  # others, others_now, the `now` control is told
+        ([], None, [me]),
+        ([bystander], [[2.2, 2.0, 1.2, 0.0]], [me, [2.2, 2.0, 1.2, 0.0]]),
+        (
+            [bystander[:, 0, :2]],
+            None,
+            [me, [*bystander[0, 0, :2], 0.0, 0.0]],
+        ),  # standing where first predicted
+    ]
+    for others, others_now, now in cases:
+        warm = None
+        for _ in range(2):  # cold, then warm-started from the last answer
+            step = follow.step(
+                tracker, goal, controller, state, previous, others=others, others_now=others_now, warm=warm
+            )
+            want = controller.control(state, joints, previous, others=others, now=np.array(now), warm=warm)
+            assert step.joints.tobytes() == joints.tobytes()
+            assert step.goal == goal.goal(joints)
+            assert step.solution.commands.tobytes() == want.commands.tobytes()
+            assert step.solution.path.tobytes() == want.path.tobytes()
+            assert step.solution.cost == want.cost
+            warm = step.solution
+
+
+def test_one_call_step_refuses_what_the_calls_refuse() -> None:
+    tracker = _fed_tracker()
+    goal, controller = follow.GoalConfig(), follow.Controller()
+    ok = follow.RobotState(2.5, 0.3, 0.1)
+    with pytest.raises(ValueError, match="not ready|need"):
+        follow.step(_fed_tracker(frames=3), goal, controller, ok)
+    with pytest.raises(ValueError, match="finite"):
+        follow.step(tracker, goal, controller, (math.nan, 0.0, 0.0))
+    with pytest.raises(ValueError, match="others_now"):
+        follow.step(tracker, goal, controller, ok, others=[np.zeros((20, 2))], others_now=np.zeros((3, 4)))
+    with pytest.raises(ValueError, match="others\\[0\\]"):
+        follow.step(tracker, goal, controller, ok, others=[np.full((20, 2), math.nan)])
+    with pytest.raises(TypeError, match="stpotr.Tracker"):
+        follow.step(object(), goal, controller, ok)  # type: ignore[arg-type]
+    short = _core.Tracker(3)
+    for i in range(5):
+        short.push(0.1 * i, skeleton(0.1 * i, 0.0, 0.0))
+    with pytest.raises(ValueError, match="keeps 3 frames, the model reads 10"):
+        _core.follow_step(short, tracker.predictor._model, goal, controller, ok)

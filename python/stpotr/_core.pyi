@@ -11,11 +11,13 @@ __all__ = [
     "MAX_COORDINATE",
     "MAX_HIP_SPEED",
     "MAX_THREADS",
+    "NOW_VELOCITY_FRAMES",
     "Model",
     "Command",
     "Controller",
     "ControllerConfig",
     "DiffDrive",
+    "FollowStep",
     "FrameRefused",
     "Goal",
     "GoalConfig",
@@ -32,18 +34,22 @@ __all__ = [
     "__version__",
     "clairvoyant_bound",
     "diff_drive_step",
+    "follow_step",
     "goal_pose",
     "heading",
     "heading_with_source",
     "in_zone",
     "kernels",
     "lbgp_reward",
+    "now_of",
 ]
 __version__: str
 MAX_THREADS: int
 MAX_COORDINATE: float
 # m/s: a hip predicted farther from the last observed one than this x its frame's time: ValueError.
 MAX_HIP_SPEED: float
+# Frames of observed history a person's velocity now is measured over (0.5 s at 10 Hz).
+NOW_VELOCITY_FRAMES: int
 
 def kernels() -> str:
     """The instruction set the weight products run on: `avx512f`, `avx2+fma` or `portable`."""
@@ -415,6 +421,31 @@ class Controller:
         previous_heading: float | None = None,
         warm: Solution | None = None,
     ) -> Solution: ...
+
+def now_of(observed: npt.ArrayLike, frames: int = ..., dt: float = ...) -> npt.NDArray[np.float64]:
+    """`(4,)`: the newest observed hip on the ground and its velocity over the last `frames` frames."""
+
+@final
+class FollowStep:
+    """One control step's prediction, goal and controller answer (`follow_step`)."""
+
+    joints: Final[npt.NDArray[np.float64]]
+    goal: Final[Goal]
+    solution: Final[Solution]
+
+def follow_step(
+    tracker: Tracker,
+    model: Model,
+    goal: GoalConfig,
+    controller: Controller,
+    state: RobotState | tuple[float, float, float],
+    previous: Command | tuple[float, float] | None = None,
+    *,
+    others: list[npt.ArrayLike] = ...,
+    others_now: npt.ArrayLike | None = None,
+    warm: Solution | None = None,
+) -> FollowStep:
+    """The tracker's history, the model's prediction, the goal and the controller's answer."""
 
 def lbgp_reward(distance: float, bearing_deg: float) -> float:
     """LBGP's per-step follow-ahead reward; in [-1, 1]."""

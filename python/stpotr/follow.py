@@ -17,18 +17,20 @@ shapes, NaN, negative limits, unknown modes) raises ``ValueError`` naming the pr
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any, Literal
 
-import numpy as np
 import numpy.typing as npt
 
 # Every function and class is the core's: its signature, defaults and checks live in Rust
 # (`src/python/follow/`) and `_core.pyi`, once. Array arguments take any real array-like.
 from ._core import (
+    NOW_VELOCITY_FRAMES,
     Command,
     Controller,
     ControllerConfig,
     DiffDrive,
+    FollowStep,
     Goal,
     GoalConfig,
     Plan,
@@ -38,39 +40,48 @@ from ._core import (
     RobotState,
     Solution,
     diff_drive_step,
+    follow_step,
     goal_pose,
     heading,
     heading_with_source,
     in_zone,
     lbgp_reward,
+    now_of,
 )
+from .tracker import Tracker
 
 Mode = Literal["ahead", "beside-left", "beside-right"]
 MODES: tuple[Mode, ...] = ("ahead", "beside-left", "beside-right")
 BEARINGS: dict[str, float] = {"ahead": 0.0, "beside-left": math.pi / 2, "beside-right": -math.pi / 2}
 
 
-# The controller keeps clear of each person as observed now, carried on at their velocity over
-# this many observed frames (0.5 s at 10 Hz), over its first steps (`ControllerConfig.now_steps`).
-NOW_VELOCITY_FRAMES = 5
+# The controller keeps clear of each person as observed now (`now_of`: the hip and its velocity
+# over the last NOW_VELOCITY_FRAMES frames), carried on at that velocity over its first steps
+# (`ControllerConfig.now_steps`).
 
 
-def now_of(observed: npt.ArrayLike, frames: int = NOW_VELOCITY_FRAMES) -> npt.NDArray[np.float64]:
-    """A person's row of `Controller.control`'s `now` from their observed frames (T, 17, 3), the
-    last one now: the hip on the ground and its velocity over the last `frames` frames (m/s; zero
-    with fewer frames or `frames` 0)."""
-    seen = np.asarray(observed, dtype=np.float64)
-    if seen.ndim != 3 or len(seen) < 1 or seen.shape[1:] != (17, 3):
-        raise ValueError(f"observed must have shape (T, 17, 3) with T >= 1, got {seen.shape}")
-    if isinstance(frames, bool) or not isinstance(frames, int) or frames < 0:
-        raise ValueError(f"frames must be an int >= 0, got {frames!r}")
-    hip = seen[-1, 0, :2]
-    f = min(frames, len(seen) - 1)
-    velocity = (hip - seen[-1 - f, 0, :2]) / (f * DT) if f > 0 else np.zeros(2)
-    row = np.concatenate([hip, velocity])
-    if not np.isfinite(row).all():
-        raise ValueError("observed hips of the last frames must be finite")
-    return row
+def step(
+    tracker: Tracker,
+    goal: GoalConfig,
+    controller: Controller,
+    state: RobotState | tuple[float, float, float],
+    previous: Command | tuple[float, float] | None = None,
+    *,
+    others: Sequence[npt.ArrayLike] = (),
+    others_now: npt.ArrayLike | None = None,
+    warm: Solution | None = None,
+) -> FollowStep:
+    """One control step in one call into the core: `tracker`'s history, its model's prediction,
+    `goal`'s pose and `controller`'s answer, the followed person observed now from the history
+    (`now_of`). The same bits as `tracker.predict()`, `goal.goal(joints)` and
+    `controller.control(state, joints, previous, others=..., now=...)` one by one; `others_now`:
+    a row per other person, as in `control`'s `now`."""
+    if not isinstance(tracker, Tracker):
+        raise TypeError(f"tracker must be a stpotr.Tracker, got {type(tracker).__name__}")
+    model, listed = tracker.predictor._model, list(others)
+    return follow_step(
+        tracker, model, goal, controller, state, previous, others=listed, others_now=others_now, warm=warm
+    )
 
 
 def replaced(config: Any, **changes: Any) -> Any:
@@ -112,6 +123,7 @@ __all__ = [
     "Controller",
     "ControllerConfig",
     "DiffDrive",
+    "FollowStep",
     "Goal",
     "GoalConfig",
     "Mode",
@@ -131,4 +143,5 @@ __all__ = [
     "lbgp_reward",
     "now_of",
     "replaced",
+    "step",
 ]

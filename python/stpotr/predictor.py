@@ -93,6 +93,11 @@ class Predictor:
         return cls(_core.Model.load(str(resolved), threads=threads, precision=precision), resolved)
 
     @property
+    def times(self) -> npt.NDArray[np.float64]:
+        """(n_out,): the predicted frames' times, s after the last observed frame (read-only)."""
+        return self._times
+
+    @property
     def threads(self) -> int:
         return self._model.threads
 

@@ -17,7 +17,7 @@ pub mod reward;
 pub use bound::{BoundConfig, Rules, Truth};
 pub use diff_drive::{Command, DiffDrive, Limits, RobotState};
 pub use goal::{heading, hip_line_heading, Goal, GoalConfig, GoalMode, HeadingConfig, Joints};
-pub use mppi::{Controller, ControllerConfig, Person, Solution};
+pub use mppi::{observed_now, Controller, ControllerConfig, Person, Solution, NOW_VELOCITY_FRAMES};
 pub use planner::{Plan, Planner, PlannerConfig};
 pub use reward::{in_zone, lbgp_reward};
 

@@ -185,6 +185,37 @@ impl ControllerConfig {
     }
 }
 
+/// Frames of observed history a person's velocity now is measured over (0.5 s at 10 Hz).
+pub const NOW_VELOCITY_FRAMES: usize = 5;
+
+/// Where a person is observed now and how fast they move, from their hips on the ground (oldest
+/// first, `dt` apart): the newest hip and its velocity over the last `frames` frames (m/s; zero
+/// with one hip or `frames` 0). `Person::now` and `Person::velocity`.
+pub fn observed_now(
+    hips: &[Point2<f64>],
+    frames: usize,
+    dt: f64,
+) -> Result<(Point2<f64>, Vector2<f64>), FollowError> {
+    let Some(&hip) = hips.last() else {
+        return Err(FollowError::Shape(
+            "an observed person needs at least one frame".into(),
+        ));
+    };
+    let f = frames.min(hips.len() - 1);
+    let velocity = if f > 0 {
+        let (old, span) = (hips[hips.len() - 1 - f], f as f64 * dt);
+        Vector2::new((hip.x - old.x) / span, (hip.y - old.y) / span)
+    } else {
+        Vector2::zeros()
+    };
+    if !(hip.coords.iter().chain(velocity.iter())).all(|v| v.is_finite()) {
+        return Err(FollowError::Shape(
+            "observed hips of the last frames must be finite".into(),
+        ));
+    }
+    Ok((hip, velocity))
+}
+
 /// A person as the controller sees them: where they are predicted for steps 1, 2, ... (a
 /// shorter list holds its last entry), which way they face then (only the followed person's
 /// headings are used), where they are observed now and how fast they are observed to move
@@ -867,6 +898,24 @@ mod tests {
     use super::*;
     use crate::follow::reward::{in_zone, lbgp_reward};
     use crate::follow::{wrap_angle, Limits};
+
+    #[test]
+    fn observed_now_is_the_newest_hip_and_its_velocity_over_the_last_frames() {
+        let hips: Vec<Point2<f64>> = (0..10)
+            .map(|i| Point2::new(0.12 * i as f64, -0.05 * i as f64))
+            .collect();
+        let (now, v) = observed_now(&hips, NOW_VELOCITY_FRAMES, 0.1).unwrap();
+        assert_eq!(now, hips[9]);
+        assert!((v - Vector2::new(1.2, -0.5)).norm() < 1e-12);
+        assert_eq!(
+            observed_now(&hips[..1], 5, 0.1).unwrap().1,
+            Vector2::zeros()
+        );
+        assert_eq!(observed_now(&hips, 0, 0.1).unwrap().1, Vector2::zeros());
+        assert!(observed_now(&[], 5, 0.1).is_err());
+        let lost = [Point2::new(f64::NAN, 0.0), Point2::new(0.0, 0.0)];
+        assert!(observed_now(&lost, 5, 0.1).is_err());
+    }
 
     fn fast() -> DiffDrive {
         DiffDrive::new(

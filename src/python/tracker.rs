@@ -11,7 +11,7 @@ use super::args::{count, fmt, real_array, Int, Seconds};
 use crate::skeleton::N_JOINTS;
 use crate::tracker::{self, TrackError, FRAME};
 
-fn track_err(err: TrackError) -> PyErr {
+pub(super) fn track_err(err: TrackError) -> PyErr {
     match err {
         TrackError::HipMissing { .. }
         | TrackError::TooManyMissing { .. }
@@ -64,7 +64,7 @@ pub struct PyTracker {
 impl PyTracker {
     /// Held only around pure-Rust work: a thread waiting here holds the GIL, so the holder must
     /// not need it.
-    fn lock(&self) -> std::sync::MutexGuard<'_, tracker::Tracker> {
+    pub(super) fn lock(&self) -> std::sync::MutexGuard<'_, tracker::Tracker> {
         // No code path panics while holding the lock; a poisoned one still holds a valid state.
         self.inner.lock().unwrap_or_else(|e| e.into_inner())
     }

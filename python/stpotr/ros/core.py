@@ -258,11 +258,17 @@ class FollowCore:
             self.gaps += 1
         if not self.tracker.ready:
             return None
-        history = self.tracker.history()
-        p = self.tracker.predictor.predict(history)
-        out, solution = self._answer(stamp, stamp + p.times, p.joints, history, self.solution)
-        self.solution = solution if solution is not None else self.solution
-        return out
+        times = stamp + self.tracker.predictor.times
+        odometry = self.odometry
+        if odometry is None:
+            joints = self.tracker.predict().joints
+            return Outputs(stamp, times, joints, self.goal.goal(joints))
+        # History, prediction, goal and command in one call into the core.
+        step = follow.step(
+            self.tracker, self.goal, self.controller, odometry.state, odometry.executed, warm=self.solution
+        )
+        self.solution = step.solution
+        return Outputs(stamp, times, step.joints, step.goal, step.solution.command, step.solution.path)
 
     def _answer(
         self,

@@ -324,9 +324,21 @@ impl PyGoalConfig {
         step_offset: Int,
     ) -> PyResult<PyGoal> {
         let frames = frames_from(&real_array(joints, "joints")?, "joints")?;
+        self.goal_of(&frames, previous_heading, step_offset.0)
+    }
+}
+
+impl PyGoalConfig {
+    /// `goal` on checked frames.
+    pub(super) fn goal_of(
+        &self,
+        frames: &[Joints],
+        previous_heading: Option<f64>,
+        step_offset: i64,
+    ) -> PyResult<PyGoal> {
         let mut cfg = self.inner;
         cfg.frame = Some(py_index(self.frame, frames.len(), "frame")?);
-        let g = follow::goal::goal_pose(&frames, &cfg, previous_heading).map_err(follow_err)?;
+        let g = follow::goal::goal_pose(frames, &cfg, previous_heading).map_err(follow_err)?;
         Ok(PyGoal {
             x: g.position.x,
             y: g.position.y,
@@ -337,7 +349,7 @@ impl PyGoalConfig {
             distance: g.distance,
             frame: g.frame,
             step: (g.frame as i64)
-                .checked_add(step_offset.0)
+                .checked_add(step_offset)
                 .ok_or_else(|| PyValueError::new_err("step_offset is out of range"))?,
             heading_source: source_name(g.heading_source),
         })

@@ -193,6 +193,7 @@ mod goal;
 mod mppi;
 mod planner;
 mod reward;
+mod step;
 
 use bound::*;
 use diff_drive::*;
@@ -200,6 +201,7 @@ use goal::*;
 use mppi::*;
 use planner::*;
 use reward::*;
+use step::*;
 
 pub fn add(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyControllerConfig>()?;
@@ -221,5 +223,9 @@ pub fn add(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(goal_pose, m)?)?;
     m.add_function(wrap_pyfunction!(diff_drive_step, m)?)?;
     m.add_function(wrap_pyfunction!(clairvoyant_bound, m)?)?;
+    m.add_function(wrap_pyfunction!(now_of, m)?)?;
+    m.add_function(wrap_pyfunction!(follow_step, m)?)?;
+    m.add_class::<PyFollowStep>()?;
+    m.add("NOW_VELOCITY_FRAMES", follow::NOW_VELOCITY_FRAMES)?;
     Ok(())
 }

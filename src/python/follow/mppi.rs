@@ -56,7 +56,7 @@ pub(super) const CONTROLLER: follow::ControllerConfig = follow::ControllerConfig
 /// `v, omega = solution`; pass it back as `warm` in the next period.
 #[pyclass(module = "stpotr._core", name = "Solution", frozen)]
 pub(super) struct PySolution {
-    inner: follow::Solution,
+    pub(super) inner: follow::Solution,
 }
 
 #[pymethods]
@@ -134,6 +134,8 @@ impl PySolution {
 pub(super) fn now_from(
     array: &PyReadonlyArrayDyn<'_, f64>,
     people: usize,
+    what: &str,
+    rows: &str,
 ) -> PyResult<Vec<(Point2<f64>, Vector2<f64>)>> {
     let shape = array.shape().to_vec();
     let width_ok = |w: usize| w == 2 || w == 4;
@@ -141,15 +143,15 @@ pub(super) fn now_from(
         || (people == 1 && shape.len() == 1 && width_ok(shape[0]));
     if !ok {
         return Err(PyValueError::new_err(format!(
-            "now must have shape ({people}, 2) or ({people}, 4): one row per person, the followed \
-             one first, x, y and optionally vx, vy; got {shape:?}"
+            "{what} must have shape ({people}, 2) or ({people}, 4): one row per {rows}, x, y and \
+             optionally vx, vy; got {shape:?}"
         )));
     }
     let width = *shape.last().unwrap_or(&2);
     let data = owned(array)?;
     if let Some(i) = data.iter().position(|v| !v.is_finite()) {
         return Err(PyValueError::new_err(format!(
-            "now contains NaN or infinite values at row {}",
+            "{what} contains NaN or infinite values at row {}",
             i / width
         )));
     }
@@ -228,7 +230,12 @@ impl PyController {
             );
         }
         let nows = match now {
-            Some(n) => now_from(&real_array(n, "now")?, 1 + others.len())?,
+            Some(n) => now_from(
+                &real_array(n, "now")?,
+                1 + others.len(),
+                "now",
+                "person, the followed one first",
+            )?,
             None => std::iter::once(Point2::new(
                 frames[0][follow::HIP].x,
                 frames[0][follow::HIP].y,
@@ -237,8 +244,50 @@ impl PyController {
             .map(|p| (p, Vector2::zeros()))
             .collect(),
         };
+        let state = state_arg(state)?;
+        let previous = match previous {
+            Some(p) => command_arg(p, "previous")?,
+            None => follow::Command::new(0.0, 0.0),
+        };
+        let warm = warm.map(|w| w.inner.commands.clone());
+        self.solve(
+            py,
+            state,
+            previous,
+            &frames,
+            tracks,
+            &nows,
+            previous_heading,
+            warm,
+        )
+    }
+
+    fn __repr__(&self, py: Python<'_>) -> String {
+        format!(
+            "Controller(limits={}, config={}, dt={})",
+            self.limits().__repr__(py),
+            self.config().__repr__(py),
+            fmt(py, self.inner.drive.dt)
+        )
+    }
+}
+
+impl PyController {
+    /// `control` on checked arguments: `nows` has a row per person, the followed one first.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn solve(
+        &self,
+        py: Python<'_>,
+        state: follow::RobotState,
+        previous: follow::Command,
+        frames: &[Joints],
+        tracks: Vec<Vec<Point2<f64>>>,
+        nows: &[(Point2<f64>, Vector2<f64>)],
+        previous_heading: Option<f64>,
+        warm: Option<Vec<follow::Command>>,
+    ) -> PyResult<PySolution> {
         let mut people = Vec::with_capacity(1 + tracks.len());
-        let mut followed = follow::Person::followed(&frames, nows[0].0, previous_heading, &HEADING);
+        let mut followed = follow::Person::followed(frames, nows[0].0, previous_heading, &HEADING);
         followed.velocity = nows[0].1;
         people.push(followed);
         for (t, (now, velocity)) in tracks.into_iter().zip(&nows[1..]) {
@@ -249,26 +298,11 @@ impl PyController {
                 velocity: *velocity,
             });
         }
-        let state = state_arg(state)?;
-        let previous = match previous {
-            Some(p) => command_arg(p, "previous")?,
-            None => follow::Command::new(0.0, 0.0),
-        };
-        let warm: Option<Vec<follow::Command>> = warm.map(|w| w.inner.commands.clone());
         let controller = self.inner;
         let inner = py
             .detach(|| controller.control(state, previous, &people, warm.as_deref()))
             .map_err(follow_err)?;
         Ok(PySolution { inner })
-    }
-
-    fn __repr__(&self, py: Python<'_>) -> String {
-        format!(
-            "Controller(limits={}, config={}, dt={})",
-            self.limits().__repr__(py),
-            self.config().__repr__(py),
-            fmt(py, self.inner.drive.dt)
-        )
     }
 }
 
