@@ -3,7 +3,7 @@
     python benches/control_step.py [--weights PATH] [--steps 2000]
 
 Feeds a real walk (the demo's straight scenario when the recordings are fetched, else the synthetic
-walker of training/dataset.py) one window of the model's frames at a time, as the robot would at
+walker of python/stpotr/train/dataset.py) one window of the model's frames at a time, as the robot would at
 10 Hz, through a `stpotr.Tracker`, and prints p50 / p99 / max of the whole step (the history,
 predict + goal + the receding-horizon controller, warm-started; `total`) and of each part, with
 the machine it ran on. On the same steps, in the same run: the same step in one call into the
@@ -41,7 +41,7 @@ def walk() -> tuple[np.ndarray, str]:
     try:
         return demo.real_scenarios()[0].joints, "deepmimic/0walk_forward steered straight (0.6x)"
     except Exception:  # no fetched data: the synthetic walker
-        from training.dataset import synthetic_walk
+        from stpotr.train.dataset import synthetic_walk
 
         j = synthetic_walk(np.random.default_rng(0), 30.0)
         return demo.synthetic_scenario(j).joints, "synthetic walker"

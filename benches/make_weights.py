@@ -15,9 +15,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from training.export import check_digest  # noqa: E402
+from stpotr.train.export import check_digest  # noqa: E402
+from stpotr.train.model import PAPER, SMALL  # noqa: E402
 from training.make_fixtures import write  # noqa: E402
-from training.model import PAPER, SMALL  # noqa: E402
 
 
 def bench_dir() -> Path:

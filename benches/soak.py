@@ -42,7 +42,7 @@ def main() -> None:
     ap.add_argument("--every", type=int, default=50_000)
     ap.add_argument("--out", type=Path, default=Path("docs/results/soak.json"))
     args = ap.parse_args()
-    from training.dataset import synthetic_walk
+    from stpotr.train.dataset import synthetic_walk
 
     walk = synthetic_walk(np.random.default_rng(0), 60.0, 10.0)
     rng = np.random.default_rng(1)

@@ -2,7 +2,7 @@
 
     python benches/tracker.py [--frames 1500] [--rate 30] [--out docs/results/tracker_latency.json]
 
-A 30 Hz stream (the synthetic walker of training/dataset.py, with +-5 ms jitter) is pushed into
+A 30 Hz stream (the synthetic walker of python/stpotr/train/dataset.py, with +-5 ms jitter) is pushed into
 `stpotr.Tracker` at its own pace (the loop sleeps until each frame's time, so caches cool as they
 would on a robot), and every frame once the tracker is ready asks for a prediction. Prints and
 writes p50 / p99 / max of `push`, of `predict` and of both, with the machine it ran on.
@@ -23,7 +23,7 @@ sys.path.insert(1, str(Path(__file__).resolve().parent.parent))  # training/ (th
 from control_step import machine  # noqa: E402
 
 import stpotr  # noqa: E402
-from training.dataset import synthetic_walk  # noqa: E402
+from stpotr.train.dataset import synthetic_walk  # noqa: E402
 
 
 def stats(us: list[float]) -> dict[str, float]:

@@ -1,4 +1,4 @@
-//! The model config: the same schema as `training/model.py::Config`, parsed from the weights
+//! The model config: the same schema as `python/stpotr/train/model.py::Config`, parsed from the weights
 //! file's `config` metadata. Every field is required and unknown fields are rejected, so a file
 //! written by a different model version fails loudly instead of loading with wrong defaults.
 
@@ -60,7 +60,7 @@ pub struct Config {
     #[serde(default)]
     pub residual_ramp: usize,
     /// Per-output-frame weights of the prediction's terms, fitted on validation data after
-    /// training (`training/calibrate.py`); they replace the ramp and the prior's gains. Absent
+    /// training (`python/stpotr/train/calibrate.py`); they replace the ramp and the prior's gains. Absent
     /// in uncalibrated files.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub gains: Option<Gains>,
@@ -74,7 +74,7 @@ pub struct Config {
     pub bn_eps: f64,
 }
 
-/// One weight per output frame for each term of the prediction (`training/frame.py`):
+/// One weight per output frame for each term of the prediction (`python/stpotr/train/frame.py`):
 ///
 /// ```text
 /// pose_k = last + pose_residual_k (output_k - last) + pose_prior_k v_pose

@@ -31,8 +31,8 @@ pub enum Error {
     },
 
     #[error(
-        "weights metadata has no `digest` entry: the file was not written by training/export.py \
-         (if its content is trusted, seal it: `python -m training.export seal FILE`)"
+        "weights metadata has no `digest` entry: the file was not written by python/stpotr/train/export.py \
+         (if its content is trusted, seal it: `python -m stpotr.train.export seal FILE`)"
     )]
     MissingDigest,
 
@@ -47,6 +47,9 @@ pub enum Error {
 
     #[error("invalid normalisation stats: {0}")]
     Stats(String),
+
+    #[error("invalid spread: {0}")]
+    Spread(String),
 
     #[error("tensor `{name}` is missing from the weights file (expected shape {expected:?})")]
     MissingTensor { name: String, expected: Vec<usize> },

@@ -1,4 +1,4 @@
-//! World frame <-> normalised model frame, in f64, step for step as `training/frame.py` (the
+//! World frame <-> normalised model frame, in f64, step for step as `python/stpotr/train/frame.py` (the
 //! specification): the same operations in the same order, so results agree to the last bit or
 //! nearly so. That file says what each step is for: the canonical frame and the velocity prior the
 //! network's output is a residual over (`slope`, `prior_gain`).

@@ -1,9 +1,9 @@
 //! stpotr: human trajectory and pose prediction (STPOTR) for robots that walk ahead of people.
 //!
-//! The pure-Rust inference core: load a weights file exported by `training/export.py`, then
+//! The pure-Rust inference core: load a weights file exported by `python/stpotr/train/export.py`, then
 //! predict 20 future frames of a 17-joint skeleton from the last observed ones (10 for the
 //! bundled model), in the world frame.
-//! `training/model.py`, `training/frame.py` and `training/reference.py` are the specification.
+//! `python/stpotr/train/model.py`, `python/stpotr/train/frame.py` and `training/reference.py` are the specification.
 
 /// `impl Default` for types whose default is their `const DEFAULT` (a `const`, so the Python
 /// bindings name the same values in their signatures).
@@ -27,6 +27,7 @@ pub mod load;
 pub mod model;
 mod pool;
 pub mod skeleton;
+pub mod spread;
 pub mod tracker;
 pub mod weights;
 
@@ -59,6 +60,8 @@ pub struct Model {
     gains: Gains,
     /// How the weight matrices are stored.
     precision: Precision,
+    /// How sure each prediction is, where the file carries a `spread` entry.
+    spread: Option<spread::Spread>,
 }
 
 impl Model {
@@ -97,6 +100,40 @@ impl Model {
     /// network sees the last `config().n_in` of them).
     pub fn history_frames(&self) -> usize {
         self.config.history()
+    }
+
+    /// How sure the predictions are, where the file carries a spread model.
+    pub fn spread(&self) -> Option<&spread::Spread> {
+        self.spread.as_ref()
+    }
+
+    /// The spread of each predicted frame of `batch` histories (as [`Model::predict`] takes
+    /// them), `batch * n_out` frames; an error where the file carries no spread.
+    pub fn predict_spread_into(
+        &self,
+        history: &[f64],
+        batch: usize,
+        out: &mut [spread::FrameSpread],
+    ) -> Result<(), Error> {
+        let Some(spread) = &self.spread else {
+            return Err(Error::Spread("this weights file carries no spread".into()));
+        };
+        self.check_history(history, batch, 1)?;
+        let (frames, n_out) = (self.history_frames(), self.n_out());
+        if out.len() != batch * n_out {
+            return Err(Error::Spread(format!(
+                "the output holds {} frames, expected {}",
+                out.len(),
+                batch * n_out
+            )));
+        }
+        for (h, o) in history
+            .chunks_exact(frames * N_JOINTS * 3)
+            .zip(out.chunks_exact_mut(n_out))
+        {
+            spread.predict_into(h, frames, o);
+        }
+        Ok(())
     }
 
     /// Predicted frames per sample.

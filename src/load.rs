@@ -3,6 +3,7 @@
 
 use std::path::Path;
 
+use crate::spread::{self, Spread};
 use crate::weights::{self, WeightsFile};
 use crate::{arena, frame, kernels, model::Network, Error, Model, Precision};
 
@@ -136,7 +137,20 @@ impl Model {
                 precision: precision.name(),
                 value: x,
             })??;
+        let n_out = file.config.n_out;
+        let spread = match file.metadata.get("spread") {
+            Some(text) => Some(Spread::from_json(text, n_out)?),
+            None => None,
+        };
+        let frames = file.config.history();
+        if spread.is_some() && frames < spread::MIN_FRAMES {
+            return Err(Error::Spread(format!(
+                "it reads {} observed frames, the model {frames}",
+                spread::MIN_FRAMES
+            )));
+        }
         Ok(Model {
+            spread,
             precision,
             gains: frame::recipe_gains(&file.config),
             config: file.config,

@@ -1,4 +1,4 @@
-//! Reading and checking a weights file (`training/export.py`): safetensors with string metadata
+//! Reading and checking a weights file (`python/stpotr/train/export.py`): safetensors with string metadata
 //! `format`, `format_version`, `config`, `stats`, `training` and `digest`. The model builder asks
 //! the [`Tensors`] store for each tensor it needs by name and shape (so the expected list follows
 //! from the config, ablations included); whatever is left unasked at the end is an unexpected
@@ -19,7 +19,7 @@
 //!
 //! Keys and names are ordered by their UTF-8 bytes. Every metadata entry is covered, `training`
 //! too (`stpotr eval` reads its test recordings and baseline parameters from it).
-//! `training/export.py` computes the same bytes with `hashlib`; [`seal`] adds the digest to a file.
+//! `python/stpotr/train/export.py` computes the same bytes with `hashlib`; [`seal`] adds the digest to a file.
 
 use std::collections::{BTreeMap, HashMap};
 
@@ -296,7 +296,7 @@ mod tests {
     const FIXTURE: &[u8] = include_bytes!("../tests/fixtures/full.safetensors");
 
     /// Two tensors and two metadata entries, one of them not ASCII: the digest both
-    /// `training/export.py` and this module compute (`tests/test_digest.py` pins the same value).
+    /// `python/stpotr/train/export.py` and this module compute (`tests/test_digest.py` pins the same value).
     #[test]
     fn the_digest_follows_the_documented_layout() {
         let (a, b) = ([0u8; 8], [1.0f32, -2.0].map(f32::to_le_bytes).concat());
@@ -424,7 +424,7 @@ mod tests {
             m.remove(DIGEST);
         }));
         assert!(
-            missing.contains("no `digest` entry") && missing.contains("training.export seal"),
+            missing.contains("no `digest` entry") && missing.contains("stpotr.train.export seal"),
             "{missing}"
         );
         assert!(matches!(

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import stpotr
-from training import export
-from training.model import SMALL
+from stpotr.train import export
+from stpotr.train.model import SMALL
 from training.reference import random_history, random_model, random_stats
 
 

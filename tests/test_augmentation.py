@@ -1,10 +1,10 @@
-"""The training recipe's per-batch augmentation (training/augmentation.py)."""
+"""The training recipe's per-batch augmentation (python/stpotr/train/augmentation.py)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from training import augmentation, frame
+from stpotr.train import augmentation, frame
 from training.reference import random_history
 
 

@@ -22,7 +22,7 @@ from stpotr import atomic, cli, demo, metrics
 from stpotr.data import Recording
 from stpotr.data import fetch as fetch_mod
 from stpotr.demo import viz
-from training.dataset import synthetic_walk
+from stpotr.train.dataset import synthetic_walk
 
 ROOT = Path(__file__).resolve().parents[1]
 DEMO_DATA = fetch_mod.PACKAGES["pybullet"]
@@ -590,3 +590,61 @@ def test_eval_on_a_folder_with_nothing_usable_is_one_line(tmp_path: Path, what: 
         "missing": "does not exist",
     }[what]
     assert expected in result.stderr and "Traceback" not in result.stderr
+
+
+def test_finetune_on_a_folder_of_bvh_c3d_and_npz_writes_a_model_and_says_whether_it_paid(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """End to end, as a user runs it: four walks in three formats (and junk), a few steps."""
+    from test_data_bvh import lafan_like_bvh
+    from test_data_c3d_walks import PIG, write_c3d
+
+    data = tmp_path / "recordings"
+    data.mkdir()
+    rng = np.random.default_rng(1)
+    for i in range(2):
+        np.savez(data / f"a_walk{i}.npz", joints=synthetic_walk(rng, 25.0), fps=30.0)
+    (data / "b_walk.bvh").write_text(lafan_like_bvh(750, 3.0))  # 25 s at 0.9 m/s
+    write_c3d(data / "c_walk.c3d", PIG, frames=2500)  # 25 s at 1 m/s
+    _junk(data)
+    out, table = tmp_path / "mine.safetensors", tmp_path / "table.json"
+    argv = ["finetune", str(data), "--out", str(out), "--steps", "4", "--json", str(table)]
+    assert cli.main([*argv, "--run-dir", str(tmp_path / "run")]) == 0
+    text = capsys.readouterr().out
+    result = json.loads(table.read_text())
+    assert result["used"] == ["c_walk.c3d"]  # the last by name, held out whole
+    assert "held out whole: c_walk (1 of 4 recordings)" in text
+    assert list(result["methods"]) == ["this model", "bundled default", "constant velocity", metrics.BLEND]
+    assert "This model is" in text and "than the bundled default" in text
+    for why in ("half_second.npz: too short", "nan_markers.npz: joints must be finite", "other_skeleton.bvh"):
+        assert why in text
+    mine = stpotr.Predictor.load(out)  # a file like any other: the core's checks passed
+    info = json.loads(mine.metadata["training"])
+    done = info["finetune"]
+    assert done["recipe"]["steps"] == 4 and done["scores"] == result["methods"]
+    assert [f["file"] for f in done["data"]["files"]] == [
+        "a_walk0.npz",
+        "a_walk1.npz",
+        "b_walk.bvh",
+        "c_walk.c3d",
+    ]
+    assert all(f["bytes"] == (data / f["file"]).stat().st_size for f in done["data"]["files"])
+    assert info["command"].startswith("stpotr finetune") and "stpotr-finetune-" not in json.dumps(info)
+    assert mine.config.get("gains") is not None  # refit, not the bundled default's
+    hist = np.stack([synthetic_walk(rng, 1.0)[::3][:10]])
+    assert np.isfinite(mine.predict(hist).joints).all()
+
+
+@pytest.mark.parametrize("what", ["junk", "one_short"])
+def test_finetune_with_nothing_usable_is_one_line(tmp_path: Path, what: str) -> None:
+    folder = tmp_path / "recordings"
+    folder.mkdir()
+    _junk(folder)
+    if what == "one_short":  # usable, but its last 15 % holds no window
+        np.savez(folder / "walk.npz", joints=synthetic_walk(np.random.default_rng(0), 8.0), fps=30.0)
+    result = stpotr_cmd("finetune", str(folder), "--out", str(tmp_path / "m.safetensors"), timeout=120)
+    assert result.returncode == 1 and result.stdout == ""
+    assert result.stderr.startswith("stpotr finetune: error: ") and result.stderr.count("\n") == 1
+    expected = {"junk": "nothing usable in 3 file(s)", "one_short": "held-out part is shorter than one"}[what]
+    assert expected in result.stderr and "Traceback" not in result.stderr
+    assert not (tmp_path / "m.safetensors").exists()

@@ -9,7 +9,7 @@ import pytest
 
 from stpotr import data as sd
 from stpotr.data import c3d
-from training import dataset, walks
+from stpotr.train import dataset, walks
 
 # A Plug-in Gait subject facing +y (its left towards -x), z up, millimetres (lab frame), as
 # written below with x negated.

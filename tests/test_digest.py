@@ -1,5 +1,5 @@
 """A weights file cannot lie about itself: its digest binds every tensor and metadata entry
-(`training/export.py` writes it, the Rust core checks it), the config's floats are bounded, and a
+(`python/stpotr/train/export.py` writes it, the Rust core checks it), the config's floats are bounded, and a
 prediction that moves the hip faster than any person is refused."""
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from safetensors.numpy import load_file, save, save_file
 
 import stpotr
 from stpotr import _core
-from training import export
+from stpotr.train import export
 from training.reference import random_history
 
 BUNDLED = stpotr.Predictor.load().path
@@ -147,7 +147,7 @@ def test_a_file_changed_after_export_is_refused(tmp_path: Path, history: np.ndar
 
 def test_a_file_without_digest_is_refused(tmp_path: Path) -> None:
     path = rewritten(tmp_path, lambda t, m: m.pop("digest"))
-    with pytest.raises(stpotr.WeightsError, match=r"no `digest` entry.*training\.export seal"):
+    with pytest.raises(stpotr.WeightsError, match=r"no `digest` entry.*stpotr\.train\.export seal"):
         stpotr.Predictor.load(path)
     with pytest.raises(ValueError, match="no `digest`"):
         export.load(path)

@@ -13,7 +13,8 @@ import pytest
 from stpotr import data as sd
 from stpotr import metrics
 from stpotr.data import h36m
-from training import dataset, evaluate, train
+from stpotr.train import dataset, train
+from training import evaluate
 
 SUBJECTS = ("S1", "S5", "S6", "S7", "S8", "S9", "S11", "S2")  # S2: in neither split, must be ignored
 
@@ -174,7 +175,7 @@ def test_scale_bones_changes_lengths_not_directions() -> None:
 
 
 def test_a_calibrated_model_says_how_in_its_source() -> None:
-    """The tables name what `training/calibrate.py` did to a network, not only its training."""
+    """The tables name what `python/stpotr/train/calibrate.py` did to a network, not only its training."""
     from training.evaluate import calibrated
 
     gains = {"gains": {"hip_last": [1.0]}}

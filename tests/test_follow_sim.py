@@ -9,7 +9,7 @@ import pytest
 
 from stpotr import Predictor, demo
 from stpotr.demo import viz
-from training.dataset import synthetic_walk
+from stpotr.train.dataset import synthetic_walk
 
 
 @pytest.mark.parametrize(

@@ -10,9 +10,10 @@ import pytest
 
 import stpotr
 from stpotr import demo
-from training import dataset, export, follow_validation
+from stpotr.train import dataset, export
+from stpotr.train.model import SMALL
+from training import follow_validation
 from training.make_fixtures import FRAME_GAINS, GAINS
-from training.model import SMALL
 from training.reference import random_history, random_model, random_stats
 
 

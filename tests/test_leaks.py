@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from stpotr import data as sd
-from training import dataset, frame, validation
-from training.frame import FrameConfig, compute_stats
+from stpotr.train import dataset, frame, validation
+from stpotr.train.frame import FrameConfig, compute_stats
 
 NAMES = list(sd.REGISTRY)
 TAG = 100.0  # metres of height per recording index: far apart, never confused
@@ -94,8 +94,9 @@ def test_gain_calibration_scores_cross_fitted_and_the_core_predicts_the_same(
     from safetensors import safe_open
 
     import stpotr
+    from stpotr.train import calibrate, export
     from tests.test_training import run
-    from training import calibrate, export, reference
+    from training import reference
 
     raw = run(tmp_path, "raw", "--score", "anchored")
     out, copy = tmp_path / "gains.safetensors", tmp_path / "copy.safetensors"
@@ -123,7 +124,7 @@ def test_gain_calibration_scores_cross_fitted_and_the_core_predicts_the_same(
 def _known_gains_problem(rng: np.random.Generator, b: int, n: int = 20) -> tuple[dict, dict]:
     """Random terms (a hip term moving every joint with the hip, a pose term only the joints) and
     gains linear in the frame (so smoothing costs nothing)."""
-    from training import calibrate
+    from stpotr.train import calibrate
 
     k = np.arange(n, dtype=np.float64)
     truth = {
@@ -147,7 +148,7 @@ def _known_gains_problem(rng: np.random.Generator, b: int, n: int = 20) -> tuple
 @pytest.mark.parametrize("smooth", [0.0, 10.0])
 def test_gain_fit_recovers_gains_that_made_the_targets(smooth: float) -> None:
     """Targets built from known gains and random terms: the least squares fit finds them again."""
-    from training import calibrate
+    from stpotr.train import calibrate
 
     n, b = 20, 64
     terms, truth = _known_gains_problem(np.random.default_rng(0), b, n)
@@ -166,7 +167,7 @@ def test_the_vertical_gains_row_carries_the_last_intervals_vertical_velocity(ver
     constant velocity does on the ground plane; its vertical motion only with the `hip_vertical`
     row (the other hip terms leave it out)."""
     from stpotr import metrics
-    from training.model import SMALL
+    from stpotr.train.model import SMALL
     from training.reference import random_history, random_stats
 
     n = 20
@@ -196,7 +197,7 @@ def test_gains_are_checked() -> None:
         frame.Gains((np.nan,) * 2, (1.0,) * 2, (1.0,) * 2, (1.0,) * 2, (1.0,) * 2)
     with pytest.raises(ValueError, match="one value per output frame"):
         frame.Gains(*([(1.0,) * 20] * 5), hip_vertical=(1.0,) * 19)
-    from training.model import SMALL
+    from stpotr.train.model import SMALL
 
     with pytest.raises(ValueError, match="gains need 20 frames"):
         SMALL.replace(gains=frame.Gains(*([(1.0,) * 3] * 5)))

@@ -133,7 +133,7 @@ def _turned(joints: np.ndarray, degrees: np.ndarray | float) -> np.ndarray:
 
 
 def _walker(seconds: float = 3.0) -> np.ndarray:
-    from training.dataset import synthetic_walk
+    from stpotr.train.dataset import synthetic_walk
 
     return synthetic_walk(np.random.default_rng(5), seconds, fps=10.0)
 

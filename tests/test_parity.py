@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 import stpotr
-from training import export, frame
+from stpotr.train import export, frame
+from stpotr.train.model import ABLATIONS, CONFIGS
 from training.make_fixtures import FRAME_GAINS, FRAME_PRIORS, GAINS, SHIPPED
-from training.model import ABLATIONS, CONFIGS
 from training.reference import predict_world, random_history, random_model, random_stats
 
 # The model frame's options: the canonical frame off; the hip's prior and the residual ramp; the

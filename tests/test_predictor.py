@@ -195,8 +195,8 @@ def test_mismatched_tensor_is_named(tmp_path: Path) -> None:
     from safetensors import safe_open
     from safetensors.torch import load_file, save_file
 
-    from training import export
-    from training.model import SMALL
+    from stpotr.train import export
+    from stpotr.train.model import SMALL
     from training.reference import random_model, random_stats
 
     path = export.save(random_model(SMALL, 1), random_stats(1), tmp_path / "ok.safetensors")
@@ -267,7 +267,7 @@ def test_float16_refuses_weights_beyond_its_range(tmp_path: Path, random_small: 
     from safetensors import safe_open
     from safetensors.numpy import load_file, save_file
 
-    from training import export
+    from stpotr.train import export
 
     tensors = load_file(str(random_small))
     with safe_open(str(random_small), "np") as f:

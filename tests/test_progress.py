@@ -93,7 +93,7 @@ def test_training_uses_the_same_bar_with_the_terminals_width() -> None:
     bar = progress.bar(total=5, desc="train small", unit="step", file=Terminal())
     assert type(bar).__name__ == "tqdm" and bar.dynamic_ncols
     bar.close()
-    source = (Path(__file__).parents[1] / "training" / "train.py").read_text()
+    source = (Path(__file__).parents[1] / "python" / "stpotr" / "train" / "train.py").read_text()
     assert "from tqdm import" not in source and "progress_bar(" in source
 
 

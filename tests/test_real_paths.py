@@ -10,7 +10,7 @@ import pytest
 import stpotr
 from stpotr import demo
 from stpotr.demo import real_paths
-from training.dataset import synthetic_walk
+from stpotr.train.dataset import synthetic_walk
 
 
 def straight_walk(speed: float, seconds: float = 6.0) -> np.ndarray:

@@ -19,7 +19,7 @@ from safetensors.numpy import load_file, save_file
 
 import stpotr
 from stpotr import _core, follow
-from training import export
+from stpotr.train import export
 from training.reference import random_history
 
 BUNDLED = stpotr.Predictor.load().path

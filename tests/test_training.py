@@ -11,9 +11,10 @@ import pytest
 from safetensors.numpy import load_file
 
 import stpotr
-from training import augmentation, dataset, export, frame, reference, train, validation
-from training.model import ABLATIONS, CONFIGS
-from training.train import lr_at
+from stpotr.train import augmentation, dataset, export, frame, train, validation
+from stpotr.train.model import ABLATIONS, CONFIGS
+from stpotr.train.train import lr_at
+from training import reference
 
 TINY = [
     "d_pose=32",
@@ -110,8 +111,8 @@ def test_warmup_really_warms_up() -> None:
 def test_saving_a_model_twice_writes_the_same_bytes(tmp_path: Path) -> None:
     """The safetensors writer orders the metadata as a hash map iterates (from run to run
     differently); `export.save` sorts the header, so a rerun of a command writes the same file."""
-    from training import export
-    from training.model import SMALL
+    from stpotr.train import export
+    from stpotr.train.model import SMALL
     from training.reference import random_model, random_stats
 
     model, stats = random_model(SMALL, 0), random_stats(0)
@@ -126,10 +127,10 @@ def test_saving_a_model_twice_writes_the_same_bytes(tmp_path: Path) -> None:
 
 
 def test_config_round_trips_through_rust(random_small: Path) -> None:
-    from training.model import SMALL
+    from stpotr.train.model import SMALL
 
     predictor = stpotr.Predictor.load(random_small)
-    from training.model import OPTIONAL_FIELDS
+    from stpotr.train.model import OPTIONAL_FIELDS
 
     # Uncalibrated: every field but `gains` and an unset `history`, which such files leave out.
     fields = {k: v for k, v in dataclasses.asdict(SMALL).items() if k not in OPTIONAL_FIELDS}
@@ -150,7 +151,8 @@ def test_config_round_trips_through_rust(random_small: Path) -> None:
 
 
 def test_baselines_train_export_and_stay_out_of_the_rust_core(tmp_path: Path) -> None:
-    from training import export, reference
+    from stpotr.train import export
+    from training import reference
 
     history = reference.random_history(4, 1)
     for kind in ("mlp", "hip_gru"):
@@ -216,7 +218,7 @@ def test_ddp_with_two_processes_matches_one(tmp_path: Path) -> None:
     cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2"]
     cmd += [
         "-m",
-        "training.train",
+        "stpotr.train.train",
         *args[:-4],
         "--out",
         str(two),
@@ -239,7 +241,7 @@ def test_ddp_with_two_processes_matches_one(tmp_path: Path) -> None:
 
 def test_fine_tuning_on_the_users_folder_keeps_the_units_and_learns(tmp_path: Path) -> None:
     """`--data user:PATH --init WEIGHTS`: the user's recordings, the weights' config and stats."""
-    from training.dataset import synthetic_walk
+    from stpotr.train.dataset import synthetic_walk
 
     base = run(tmp_path, "base")
     folder = tmp_path / "mine"

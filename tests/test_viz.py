@@ -11,7 +11,7 @@ import pytest
 from stpotr import demo
 from stpotr.demo import viz
 from stpotr.skeleton import DT
-from training.dataset import synthetic_walk
+from stpotr.train.dataset import synthetic_walk
 
 pytest.importorskip("matplotlib")
 

@@ -14,7 +14,8 @@ import numpy as np
 import torch
 
 from stpotr import metrics
-from training import export, frame, reference, validation
+from stpotr.train import export, frame, validation
+from training import reference
 
 
 def main(argv: list[str] | None = None) -> int:

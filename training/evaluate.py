@@ -36,7 +36,8 @@ import stpotr
 from stpotr import data as sd
 from stpotr import metrics
 from stpotr.skeleton import N_IN, N_OUT
-from training import baselines, dataset, export, frame, reference
+from stpotr.train import baselines, dataset, export, frame
+from training import reference
 
 NOISE_LEVELS_M = (0.0, 0.01, 0.02, 0.05)
 BONE_VARIANTS: tuple[tuple[str, str, float], ...] = (
@@ -66,7 +67,7 @@ class Method:
 
 
 def calibrated(training: dict, config: dict) -> str:
-    """How `training/calibrate.py` changed the trained network, as a clause of its source."""
+    """How `python/stpotr/train/calibrate.py` changed the trained network, as a clause of its source."""
     cal = training.get("calibration") or {}
     if not cal and training.get("init") and config.get("gains"):
         return f"; the per-frame gains of its `--init {training['init']}` kept"
@@ -342,7 +343,7 @@ def plot_skeletons(method: Method, x: np.ndarray, y: np.ndarray, path: Path, cou
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from training import frame
+    from stpotr.train import frame
 
     travel = np.linalg.norm(y[:, -1, 0, :2] - x[:, -1, 0, :2], axis=-1)
     picks = np.argsort(travel)[::-1][: count * 40 : 40]  # far-travelling but not all one stretch

@@ -6,7 +6,7 @@ Two settings, both walked by the selection protocol's held-out people (`dataset.
 
 - **steered**: `stpotr demo`'s straight, S and U paths walked by their clean gait cycles, looped,
   at the demo's 0.6x, on the demo's TurtleBot2-class robot;
-- **walks**: 20 s walks generated from the same people's walking (`training/walks.py`: steered
+- **walks**: 20 s walks generated from the same people's walking (`python/stpotr/train/walks.py`: steered
   along random curves, sharp turns and turns on the spot, re-timed to stop, slow and hurry), those
   that walk at least half the time (`stpotr.demo.real_paths.walking_share`), at 1x on the fast base of
   `stpotr demo --real` (`real_paths.FAST_BASE`).
@@ -36,7 +36,7 @@ from stpotr import data as sd
 from stpotr import demo, follow
 from stpotr.demo import real_paths
 from stpotr.skeleton import N_IN, N_OUT
-from training import dataset, frame, walks
+from stpotr.train import dataset, frame, walks
 
 PLAYBACK = 0.6  # the demo's (`stpotr demo`): its walker played at LBGP's human speed
 SECONDS = 18.0

@@ -1,6 +1,6 @@
 """Write the Rust parity fixtures to tests/fixtures/: tiny random-weight models, one per ablation.
 
-For each variant NAME: `NAME.safetensors` (the weights file, via `training.export.save`) and
+For each variant NAME: `NAME.safetensors` (the weights file, via `stpotr.train.export.save`) and
 `NAME.io.safetensors` (float64 `history` (3, frames read, 17, 3) and the PyTorch reference `output`
 (3, 20, 17, 3) of `training.reference.predict_world`). Deterministic: rerunning rewrites the same
 files (the weights files' header may list the metadata in another order). `--paper DIR` also
@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 from safetensors.numpy import save_file
 
-from training.export import save
-from training.frame import Gains, frames_read
-from training.model import PAPER, SMALL, Config
+from stpotr.train.export import save
+from stpotr.train.frame import Gains, frames_read
+from stpotr.train.model import PAPER, SMALL, Config
 from training.reference import predict_world, random_history, random_model, random_stats
 
 FIXTURES = Path(__file__).resolve().parent.parent / "tests" / "fixtures"
@@ -47,7 +47,7 @@ ONE_LAYER = {"enc_layers": 1, "dec_layers": 1}
 # residual ramp (the fixture here, the live parity test in tests/test_parity.py).
 FRAME_PRIORS: dict[str, object] = {"traj_prior_decay": 1.0, "prior_frames": 5, "residual_ramp": 4}
 
-# Calibrated per-frame gains (training/calibrate.py) over the priors: smooth, in the fitted gains'
+# Calibrated per-frame gains (python/stpotr/train/calibrate.py) over the priors: smooth, in the fitted gains'
 # ranges, none of them trivial.
 _K = np.arange(1.0, 21.0)
 GAINS = Gains(

@@ -26,7 +26,8 @@ import numpy as np
 import stpotr
 from stpotr import metrics
 from stpotr.predictor import Precision
-from training import dataset, evaluate
+from stpotr.train import dataset
+from training import evaluate
 
 PRECISIONS = get_args(Precision)  # f32 first: the reference
 SETS = ("cross_dataset", "permissive")

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from training import frame
-from training.model import STPOTR, Config
+from stpotr.train import frame
+from stpotr.train.model import STPOTR, Config
 
 
 @torch.no_grad()

@@ -2,14 +2,14 @@
 
     python -m training.selection runs/sel/*.safetensors [--out docs/results/selection.md]
 
-Each weights file written by `training/train.py` carries its command, the validation score it was
+Each weights file written by `python/stpotr/train/train.py` carries its command, the validation score it was
 chosen by (`val_score`: the mean over the validation groups of the 2 s hip error over the best of
 zero, constant and fitted velocity and the pose ADE over zero velocity's; with `--score anchored`
 also the "start" ratio, the 0.1 s and 0.5 s errors over the best baseline's) and that score's parts.
 No test recording enters these numbers: the candidates are trained on the `selection` protocol,
 whose validation is the last part of each training recording and people held out whole
-(`training/dataset.py::NEW_BODIES`). A file calibrated with per-frame gains carries their
-cross-fitted score (`training/calibrate.py`).
+(`python/stpotr/train/dataset.py::NEW_BODIES`). A file calibrated with per-frame gains carries their
+cross-fitted score (`python/stpotr/train/calibrate.py`).
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ GROUPS = ["in-body", "in-body, walking", "new bodies", "new bodies, walking", "n
 
 
 def parts_of(info: dict, rescored: dict | None) -> tuple[float, dict]:
-    """A candidate's score and parts: as trained (or calibrated: `training/calibrate.py` stores
+    """A candidate's score and parts: as trained (or calibrated: `python/stpotr/train/calibrate.py` stores
     the calibrated model's), or as rescored on today's validation."""
     if rescored:
         return rescored["val_score"], rescored["val_parts"]
@@ -62,11 +62,11 @@ def rows(paths: list[Path], rescored: dict[str, dict] | None = None) -> list[str
         cal = info.get("calibration")
         if cal and "gains" in cal:
             command = (
-                f"{command}; then per-frame gains (training/calibrate.py --gains, smooth {cal['smooth']})"
+                f"{command}; then per-frame gains (stpotr.train.calibrate --gains, smooth {cal['smooth']})"
             )
         elif cal:
             command = (
-                f"{command}; then pose_residual_scale {cal['pose_residual_scale']} (training/calibrate.py)"
+                f"{command}; then pose_residual_scale {cal['pose_residual_scale']} (stpotr.train.calibrate)"
             )
         lines.append(
             f"| `{p.stem}` | {score:.4f} ({info.get('score', 'fde')}) | {info.get('best_step')} | "
@@ -80,7 +80,7 @@ def rescore(paths: list[Path]) -> dict[str, dict]:
     """Each file's exported model scored on today's `selection` validation (PyTorch reference)."""
     import torch
 
-    from training import export, frame, validation
+    from stpotr.train import export, frame, validation
 
     torch.set_num_threads(1)
     models = {p: export.load(p)[:2] for p in paths}

@@ -27,7 +27,7 @@ from stpotr import metrics
 from stpotr.data import at_frames, load_recording
 from stpotr.predictor import default_predictor
 from stpotr.skeleton import DT
-from training.dataset import PERMISSIVE_TEST
+from stpotr.train.dataset import PERMISSIVE_TEST
 
 LIMBS = {"left arm": [11, 12, 13], "right arm": [14, 15, 16], "left leg": [4, 5, 6], "right leg": [1, 2, 3]}
 CONDITIONS = (

@@ -78,7 +78,13 @@ class Model:
     n_out: Final[int]
     config_json: Final[str]
     metadata: Final[dict[str, str]]
+    has_spread: Final[bool]
     def predict(self, history: npt.ArrayLike) -> npt.NDArray[np.float64]: ...
+    def predict_spread(
+        self, history: npt.ArrayLike
+    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+        """(hip_cov (..., N, 2, 2), joint_spread (..., N, 17), facing_spread (..., N))."""
+    def spread_radius(self, what: str, level: float) -> npt.NDArray[np.float64]: ...
 
 # Follow-ahead (src/follow, bound in src/python/follow/), re-exported by stpotr.follow. Every
 # default is the Rust `Default` (written `...` here; `RobotLimits()` etc. show the values).

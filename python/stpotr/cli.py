@@ -1,5 +1,6 @@
 """The `stpotr` command: `stpotr fetch` downloads the real recordings, `stpotr eval` scores a model,
-`stpotr demo` runs the closed-loop robot follow-ahead simulation, `stpotr ros` the ROS 1 node."""
+`stpotr finetune` fine-tunes one on your recordings, `stpotr demo` runs the closed-loop robot
+follow-ahead simulation, `stpotr ros` / `stpotr ros2` the nodes."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import dataclasses
 import functools
 import json
 import math
+import shlex
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -16,6 +18,7 @@ from typing import Any, NoReturn, get_args
 import numpy as np
 
 from . import __version__, atomic, metrics
+from .data.folder import Units, Up
 from .predictor import Precision, Predictor
 
 
@@ -94,34 +97,14 @@ BUNDLED = "bundled default"
 
 def folder_windows(folder: str, n_in: int, n_out: int) -> tuple[np.ndarray, np.ndarray, list[str], list[str]]:
     """Every whole window without a missing joint of the recordings in `folder`
-    (`stpotr.data.read_folder`'s files), the files used, and for each file refused one line why.
-    A folder with nothing usable is a ValueError saying what was found and why it was refused."""
+    (`stpotr.data.folder.usable`), the files used, and for each file refused one line why."""
     from .data import folder as user
     from .data import recording_windows
 
-    files = user.files_of(folder)
-    xs, ys, used, refused = [], [], [], []
-    span = (n_in + n_out - 1) / 10.0
-    for f in files:
-        try:
-            rec = user.read_file(f)
-        except (OSError, ValueError) as err:
-            why = str(err).removeprefix(f"{f}: ").splitlines()[0]
-            refused.append(f"{f.name}: {why}")
-            continue
-        x, y = recording_windows([rec], n_in, n_out)
-        finite = np.isfinite(x).all(axis=(1, 2, 3)) & np.isfinite(y).all(axis=(1, 2, 3))
-        if len(x) == 0:
-            refused.append(f"{f.name}: too short ({rec.duration:.1f} s; a window is {span:g} s)")
-        elif not finite.any():
-            refused.append(f"{f.name}: no window without a missing joint")
-        else:
-            xs.append(x[finite])
-            ys.append(y[finite])
-            used.append(f.name)
-    if not xs:
-        raise ValueError(f"{folder}: nothing usable in {len(files)} file(s): {'; '.join(refused)}")
-    return np.concatenate(xs), np.concatenate(ys), used, refused
+    recs, used, refused = user.usable(folder, n_in, n_out)
+    x, y = recording_windows(recs, n_in, n_out)
+    whole = np.isfinite(x).all(axis=(1, 2, 3)) & np.isfinite(y).all(axis=(1, 2, 3))
+    return x[whole], y[whole], [f.name for f in used], refused
 
 
 def evaluate_folder(predictor: Predictor, folder: str, batch: int = 256) -> dict[str, Any]:
@@ -273,6 +256,47 @@ def cmd_eval(args: argparse.Namespace) -> int:
     if args.json:
         # Whole or not at all: a reader never sees a half-written file.
         atomic.write_file(args.json, json.dumps(out, indent=2))
+    return 0
+
+
+def cmd_finetune(args: argparse.Namespace) -> int:
+    try:
+        from .train import finetune
+    except ImportError as err:  # torch is the train extra's
+        raise ValueError(f'it needs the train extra: pip install "stpotr[train]" ({err})') from None
+    _check_threads(args.threads)
+    if args.steps is not None and args.steps < 1:
+        raise ValueError(f"--steps must be >= 1, got {args.steps}")
+    out = Path(args.out)
+    atomic.check_writable(out.parent)
+    recipe = finetune.RECIPE if args.steps is None else dataclasses.replace(finetune.RECIPE, steps=args.steps)
+    argv = sys.argv[1:] if sys.argv[1:2] == ["finetune"] else None
+    try:
+        result = finetune.finetune(
+            args.data,
+            out,
+            recipe=recipe,
+            threads=args.threads,
+            seed=args.seed,
+            run_dir=args.run_dir,
+            resume=args.resume,
+            units=args.units,
+            up=args.up,
+            command=None if argv is None else "stpotr " + " ".join(shlex.quote(a) for a in argv),
+        )
+    except SystemExit as stop:  # the training loop's own refusals are one line too
+        raise ValueError(str(stop.code)) from None
+    except KeyboardInterrupt:
+        print(
+            f"stpotr finetune: interrupted; {out} is as it was; --resume continues from the last checkpoint",
+            file=sys.stderr,
+        )
+        return 130
+    print(format_folder(result))
+    print(f"\nHeld out: {result['held_out']}.")
+    print(f"wrote {out}")
+    if args.json:
+        atomic.write_file(args.json, json.dumps(result, indent=2) + "\n")
     return 0
 
 
@@ -647,6 +671,25 @@ def parser() -> argparse.ArgumentParser:
     e.add_argument("--precision", choices=PRECISIONS, default="f32", help="weight precision (README)")
     e.add_argument("--json", default=None, help="also write the numbers to this JSON file")
     e.set_defaults(func=cmd_eval)
+    f = sub.add_parser(
+        "finetune",
+        help="fine-tune the bundled model on a folder of your recordings and say whether it paid "
+        '(needs pip install "stpotr[train]")',
+        formatter_class=_Help,
+    )
+    f.add_argument("data", metavar="DIR", help="a folder of BVH, C3D or npz recordings (or one file)")
+    f.add_argument("--out", required=True, help="the .safetensors file to write")
+    f.add_argument("--steps", type=int, default=None, help="optimisation steps (default: the recipe's 1500)")
+    f.add_argument("--threads", type=int, default=1, help="PyTorch threads for training")
+    f.add_argument("--seed", type=int, default=0, help="the training seed")
+    f.add_argument(
+        "--units", choices=get_args(Units), default="auto", help="BVH units (auto: from the thighs)"
+    )
+    f.add_argument("--up", choices=get_args(Up), default="auto", help="C3D up axis (auto: from the head)")
+    f.add_argument("--run-dir", default=None, help="checkpoints (default: runs/finetune-<out stem>)")
+    f.add_argument("--resume", action="store_true", help="continue an interrupted run from its checkpoints")
+    f.add_argument("--json", default=None, help="also write the held-out table to this JSON file")
+    f.set_defaults(func=cmd_finetune)
     d = sub.add_parser(
         "demo",
         help="closed-loop robot follow-ahead simulation on real motion capture",

@@ -109,7 +109,7 @@ def damped_velocity(
     """The hip moves on at its ground-plane velocity and the hip-relative pose at its own, each a
     least-squares slope over the last `frames` (hip: `traj_frames`, default the same) frames,
     damped per frame: output frame k travels sum of decay^i, i = 1..k, frames of velocity. The
-    model frame's prior (`training/frame.py`), and a baseline whose decays are fitted on training
+    model frame's prior (`python/stpotr/train/frame.py`), and a baseline whose decays are fitted on training
     data (`training/baselines.fit_damped`)."""
 
     def gain(decay: float) -> np.ndarray:
@@ -139,7 +139,7 @@ def velocity_blend(history: np.ndarray, n_out: int, **gains: Any) -> np.ndarray:
     over the last observed interval (`*_last`, constant velocity's) and by least squares over all
     observed frames (`*_fit`), and optionally (`hip_vertical`) the hip's vertical velocity over the
     last interval. Zero, constant and fitted velocity are special cases; the weights, fitted on
-    validation data like the model's own gains (`training/calibrate.py`), make it the strongest
+    validation data like the model's own gains (`python/stpotr/train/calibrate.py`), make it the strongest
     linear extrapolation of the history."""
     names = tuple(BLEND_TERMS) + ((BLEND_VERTICAL,) if BLEND_VERTICAL in gains else ())
     if set(gains) != set(names):

@@ -32,10 +32,19 @@ class Prediction:
 
     joints: (..., N, 17, 3) every joint; times: (N,) seconds after the last observed frame
     (0.1 ... 2.0). `trajectory` and `pose` are derived from `joints` when asked for.
+
+    How sure it is, where the weights carry a spread model (else None), per predicted frame and
+    calibrated on people the model never saw: `hip_cov` (..., N, 2, 2) the hip's ground-plane
+    covariance (m^2), `joint_spread` (..., N, 17) each joint's spread (m, per axis) and
+    `facing_spread` (..., N) the facing's (rad). Their Gaussian 90 % regions hold 90 % of the
+    calibration windows; `Predictor.spread_radius` gives the region of other levels.
     """
 
     joints: npt.NDArray[np.float64]
     times: npt.NDArray[np.float64]
+    hip_cov: npt.NDArray[np.float64] | None = None
+    joint_spread: npt.NDArray[np.float64] | None = None
+    facing_spread: npt.NDArray[np.float64] | None = None
 
     @property
     def trajectory(self) -> npt.NDArray[np.float64]:
@@ -126,8 +135,24 @@ class Predictor:
         one, or a hip farther from the last observed one than `_core.MAX_HIP_SPEED` times the
         time ahead (a history no person made, or corrupt weights).
         """
-        # The core checks the shape and dtype (and every value), once.
-        return Prediction(self._model.predict(history), self._times)
+        # The core checks the shape and dtype (and every value).
+        joints = self._model.predict(history)
+        if not self.has_spread:
+            return Prediction(joints, self._times)
+        return Prediction(joints, self._times, *self._model.predict_spread(history))
+
+    @property
+    def has_spread(self) -> bool:
+        """Whether predictions carry their spread (`Prediction.hip_cov` ...)."""
+        return self._model.has_spread
+
+    def spread_radius(
+        self, what: Literal["hip", "joints", "facing"], level: float
+    ) -> npt.NDArray[np.float64]:
+        """(n_out,): per predicted frame, the radius in units of the spread (the hip's Mahalanobis
+        distance under `hip_cov`; a joint's or the facing's error over its spread) inside which
+        `level` of the calibration windows fell (levels: 0.5, 0.8, 0.9, 0.95, 0.99)."""
+        return self._model.spread_radius(what, level)
 
     def __repr__(self) -> str:
         return f"Predictor(path={str(self.path)!r}, threads={self.threads}, precision={self.precision!r})"

@@ -1,4 +1,4 @@
-//! Plain multi-head attention (`Attention` in `training/model.py`): q, k, v and output
+//! Plain multi-head attention (`Attention` in `python/stpotr/train/model.py`): q, k, v and output
 //! projections with bias, softmax over the keys, no mask. Batched: the projections run over the
 //! rows of every sample at once, the attention itself sample by sample.
 

@@ -1,4 +1,4 @@
-//! phi, the input embedding of each branch (`Embedding` in `training/model.py`): graph
+//! phi, the input embedding of each branch (`Embedding` in `python/stpotr/train/model.py`): graph
 //! convolutions with a learned dense adjacency, BatchNorm (eval: running statistics) and tanh,
 //! then the nodes flattened and projected to the model width.
 

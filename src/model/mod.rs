@@ -1,5 +1,5 @@
 //! The STPOTR forward pass for a batch of samples in the normalised model frame (`STPOTR.forward` in
-//! `training/model.py`, eval mode, last decoder layer only).
+//! `python/stpotr/train/model.py`, eval mode, last decoder layer only).
 
 pub mod attention;
 pub mod dense;

@@ -6,7 +6,7 @@
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
-use numpy::{PyArray, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
+use numpy::{PyArray, PyArray1, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::create_exception;
 use pyo3::exceptions::{PyFileNotFoundError, PyIsADirectoryError, PyOSError, PyValueError};
 use pyo3::prelude::*;
@@ -259,6 +259,102 @@ impl PyModel {
         PyArray::from_vec(py, result)
             .reshape(out_shape)
             .map_err(|e| PyValueError::new_err(format!("internal: {e}")))
+    }
+
+    /// Whether the file carries a spread model (`predict_spread`).
+    #[getter]
+    fn has_spread(&self) -> bool {
+        self.inner.spread().is_some()
+    }
+
+    /// The spread of each predicted frame of `history` (as `predict` takes it): the hip's
+    /// ground covariance `(..., n_out, 2, 2)` m^2, each joint's spread `(..., n_out, 17)` m and the
+    /// facing's `(..., n_out)` rad. ValueError where the file carries none.
+    #[allow(clippy::type_complexity)]
+    fn predict_spread<'py>(
+        &self,
+        py: Python<'py>,
+        history: &Bound<'py, PyAny>,
+    ) -> PyResult<(
+        Bound<'py, PyArrayDyn<f64>>,
+        Bound<'py, PyArrayDyn<f64>>,
+        Bound<'py, PyArrayDyn<f64>>,
+    )> {
+        let (n_in, n_out) = (self.inner.history_frames(), self.inner.n_out());
+        let history = args::f64_array(history, "history", args::Dtypes::Float)?;
+        let shape = history.shape().to_vec();
+        let single = shape.len() == 3;
+        if shape.len() < 3 || shape.len() > 4 || shape[shape.len() - 3..] != [n_in, N_JOINTS, 3] {
+            return Err(PyValueError::new_err(format!(
+                "history must have shape ({n_in}, 17, 3) or (B, {n_in}, 17, 3), got {}",
+                py_shape(&shape)
+            )));
+        }
+        let batch = if single { 1 } else { shape[0] };
+        let input = args::owned(&history)?;
+        let blank = crate::spread::FrameSpread {
+            hip_cov: [[0.0; 2]; 2],
+            joints: [0.0; N_JOINTS],
+            facing: 0.0,
+        };
+        let mut out = args::try_vec(batch.saturating_mul(n_out), "the spreads")?;
+        out.resize(batch * n_out, blank);
+        py.detach(|| self.inner.predict_spread_into(&input, batch, &mut out))
+            .map_err(to_py)?;
+        let lead: Vec<usize> = if single {
+            vec![n_out]
+        } else {
+            vec![batch, n_out]
+        };
+        let shaped = |values: Vec<f64>, tail: &[usize]| {
+            let dims: Vec<usize> = lead.iter().chain(tail).copied().collect();
+            PyArray::from_vec(py, values)
+                .reshape(dims)
+                .map_err(|e| PyValueError::new_err(format!("internal: {e}")))
+        };
+        let cov = out
+            .iter()
+            .flat_map(|s| s.hip_cov.into_iter().flatten())
+            .collect();
+        let joints = out.iter().flat_map(|s| s.joints).collect();
+        let facing = out.iter().map(|s| s.facing).collect();
+        Ok((
+            shaped(cov, &[2, 2])?,
+            shaped(joints, &[N_JOINTS])?,
+            shaped(facing, &[])?,
+        ))
+    }
+
+    /// Per predicted frame, the radius (in units of the reported spread) of the calibrated
+    /// region holding `level` of the calibration windows: `what` is `"hip"` (the Mahalanobis
+    /// distance under `hip_cov`), `"joints"` or `"facing"` (the error over its spread).
+    fn spread_radius<'py>(
+        &self,
+        py: Python<'py>,
+        what: &str,
+        level: f64,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        use crate::spread::Region;
+        let Some(spread) = self.inner.spread() else {
+            return Err(PyValueError::new_err("this weights file carries no spread"));
+        };
+        let region = match what {
+            "hip" => Region::Hip,
+            "joints" => Region::Joints,
+            "facing" => Region::Facing,
+            _ => {
+                return Err(PyValueError::new_err(format!(
+                    "what must be 'hip', 'joints' or 'facing', got {what:?}"
+                )))
+            }
+        };
+        let radius = spread.radius(region, level).ok_or_else(|| {
+            PyValueError::new_err(format!(
+                "level must be one of the calibrated levels {:?}, got {level}",
+                spread.levels()
+            ))
+        })?;
+        Ok(PyArray1::from_vec(py, radius))
     }
 
     fn __repr__(&self) -> String {

@@ -18,6 +18,7 @@ know), so nothing trained on them is mistaken for a shippable model.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
@@ -31,9 +32,46 @@ UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "inch": 0.0254, "cmu": 0.0254 / 0.45
 THIGH_M = (0.30, 0.60)
 
 
-def read_folder(path: str | Path, licence: str = "the user's own") -> list[Recording]:
+Units = Literal["auto", "m", "cm", "mm", "inch", "cmu"]
+Up = Literal["auto", "z", "y"]
+
+
+def read_folder(
+    path: str | Path, licence: str = "the user's own", units: Units = "auto", up: Up = "auto"
+) -> list[Recording]:
     """Every recording in a folder (non-recursive), or the one file `path` names."""
-    return [read_file(f, licence) for f in files_of(path)]
+    return [read_file(f, licence, units, up) for f in files_of(path)]
+
+
+def usable(
+    path: str | Path, n_in: int, n_out: int, units: Units = "auto", up: Up = "auto"
+) -> tuple[list[Recording], list[Path], list[str]]:
+    """The recordings of `path` (`files_of`) holding at least one whole `n_in` + `n_out` window
+    without a missing joint, their files, and for each file refused one line why. A folder with
+    nothing usable is a ValueError saying what was found and why it was refused."""
+    from .windows import recording_windows
+
+    files = files_of(path)
+    recs, used, refused = [], [], []
+    span = (n_in + n_out - 1) / 10.0
+    for f in files:
+        try:
+            rec = read_file(f, units=units, up=up)
+        except (OSError, ValueError) as err:
+            why = str(err).removeprefix(f"{f}: ").splitlines()[0]
+            refused.append(f"{f.name}: {why}")
+            continue
+        x, y = recording_windows([rec], n_in, n_out)
+        if len(x) == 0:
+            refused.append(f"{f.name}: too short ({rec.duration:.1f} s; a window is {span:g} s)")
+        elif not (np.isfinite(x).all(axis=(1, 2, 3)) & np.isfinite(y).all(axis=(1, 2, 3))).any():
+            refused.append(f"{f.name}: no window without a missing joint")
+        else:
+            recs.append(rec)
+            used.append(f)
+    if not recs:
+        raise ValueError(f"{path}: nothing usable in {len(files)} file(s): {'; '.join(refused)}")
+    return recs, used, refused
 
 
 def files_of(path: str | Path) -> list[Path]:
@@ -50,7 +88,10 @@ def files_of(path: str | Path) -> list[Path]:
     raise FileNotFoundError(f"{path} does not exist")
 
 
-def read_file(path: Path, licence: str = "the user's own") -> Recording:
+def read_file(
+    path: Path, licence: str = "the user's own", units: Units = "auto", up: Up = "auto"
+) -> Recording:
+    """One recording; `units` (BVH) and `up` (C3D) override what is detected."""
     suffix = path.suffix.lower()
     name, source = f"user/{path.stem}", str(path)
     if suffix == ".bvh":
@@ -59,7 +100,7 @@ def read_file(path: Path, licence: str = "the user's own") -> Recording:
         rec = bvh_recording(
             bvh, name=name, joint_map=joint_map, metres_per_unit=1.0, licence=licence, source=source
         )
-        scale = _bvh_scale(rec.joints, path)
+        scale = _bvh_scale(rec.joints, path) if units == "auto" else UNITS[units]
         return Recording(name, rec.fps, rec.joints * scale, licence, source, False)
     if suffix == ".c3d":
         from .c3d import PLUG_IN_GAIT, VICON_WAIST, load_c3d, read_markers
@@ -69,8 +110,10 @@ def read_file(path: Path, licence: str = "the user's own") -> Recording:
         if ms is None:
             raise ValueError(f"{path}: neither Plug-in Gait (LASI) nor Vicon waist (LFWT) markers")
         head = np.nanmean(markers.get("LFHD", np.full((1, 3), np.nan)), axis=0)
-        up = "y" if np.isfinite(head).all() and head[1] > head[2] else "z"
-        rec = load_c3d(path, ms, name=name, licence=licence, source=source, up=up)
+        seen_up = "y" if np.isfinite(head).all() and head[1] > head[2] else "z"
+        rec = load_c3d(
+            path, ms, name=name, licence=licence, source=source, up=seen_up if up == "auto" else up
+        )
         return Recording(name, rec.fps, rec.joints, licence, source, False)
     if suffix == ".npz":
         with np.load(path, allow_pickle=False) as z:

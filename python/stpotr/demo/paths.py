@@ -149,7 +149,7 @@ def real_scenarios(
 
 
 def synthetic_scenario(joints: Array, name: str = "synthetic", fps: float = 30.0) -> Scenario:
-    """A scenario from any (T, 17, 3) walk (e.g. ``training.dataset.synthetic_walk``), for tests."""
+    """A scenario from any (T, 17, 3) walk (e.g. ``stpotr.train.dataset.synthetic_walk``), for tests."""
     from ..data import resample_phases
 
     j = resample_phases(np.asarray(joints, dtype=np.float64), fps, RATE)[0] if fps != RATE else joints

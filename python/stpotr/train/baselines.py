@@ -1,4 +1,4 @@
-"""The learned baselines STPOTR must beat, trained by the same `training/train.py` on the same data.
+"""The learned baselines STPOTR must beat, trained by the same `stpotr.train.train` on the same data.
 
 Both take and return what `STPOTR` does (normalised model-frame pose (B, M, 48) and trajectory
 (B, M, 3) in, one-element lists of (B, N, 48) and (B, N, 3) out), so the loss, validation, export
@@ -21,8 +21,8 @@ import torch
 from torch import Tensor, nn
 
 from stpotr import metrics
-from training.frame import FrameConfig
-from training.model import JsonConfig, check_frame_fields, positional_encoding
+from stpotr.train.frame import FrameConfig
+from stpotr.train.model import JsonConfig, check_frame_fields, positional_encoding
 
 Kind = Literal["mlp", "hip_gru"]
 
@@ -52,6 +52,8 @@ BASELINES = {"mlp": BaselineConfig(), "hip_gru": BaselineConfig(kind="hip_gru", 
 
 
 class MLP(nn.Module):
+    cfg: BaselineConfig
+
     def __init__(self, cfg: BaselineConfig) -> None:
         super().__init__()
         self.cfg = cfg
@@ -72,6 +74,8 @@ class MLP(nn.Module):
 
 
 class HipGRU(nn.Module):
+    cfg: BaselineConfig
+
     def __init__(self, cfg: BaselineConfig) -> None:
         super().__init__()
         self.cfg = cfg
@@ -99,8 +103,11 @@ class HipGRU(nn.Module):
         return [held], [torch.stack(out, dim=1)]
 
 
-def build(cfg: BaselineConfig) -> nn.Module:
-    return {"mlp": MLP, "hip_gru": HipGRU}[cfg.kind](cfg)
+Baseline = MLP | HipGRU
+
+
+def build(cfg: BaselineConfig) -> Baseline:
+    return MLP(cfg) if cfg.kind == "mlp" else HipGRU(cfg)
 
 
 DECAYS = tuple(i / 20 for i in range(21))  # the grid the damped baseline's decays are fitted on

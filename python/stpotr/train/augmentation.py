@@ -1,4 +1,4 @@
-"""The training windows' augmentation (`training/train.py` applies it to every batch): another
+"""The training windows' augmentation (`python/stpotr/train/train.py` applies it to every batch): another
 window's body carried along this one's hip path, random body proportions, the body turned away from
 its path, and pose-estimator noise on the observed frames. Pure numpy, drawn from the caller's
 generator, so a seeded run draws the same windows.
@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from stpotr.data import BONE_GROUPS, scale_bones
-from training import frame
+from stpotr.train import frame
 
 
 def yawed(rel: np.ndarray, c: np.ndarray, s: np.ndarray) -> np.ndarray:

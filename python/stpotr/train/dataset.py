@@ -17,7 +17,7 @@ import numpy as np
 from stpotr import data as sd
 from stpotr.metrics import walking
 from stpotr.skeleton import N_IN, N_OUT, RATE
-from training import walks
+from stpotr.train import walks
 
 VAL_FRACTION = 0.15
 
@@ -55,7 +55,7 @@ class Data:
     new_body_x: np.ndarray | None = None
     new_body_y: np.ndarray | None = None
     new_body_names: list[str] = field(default_factory=list)
-    steady_x: np.ndarray | None = None  # the new bodies' steady walks (training/walks.py)
+    steady_x: np.ndarray | None = None  # the new bodies' steady walks (python/stpotr/train/walks.py)
     steady_y: np.ndarray | None = None
     walk_names: list[str] = field(default_factory=list)  # the sources of the synthetic walks
 
@@ -117,7 +117,7 @@ class Options:
     """How a protocol's training data is made (train.py's flags)."""
 
     speeds: tuple[float, ...] = (1.0,)
-    walk_minutes: float = 0.0  # synthetic steered walks (training/walks.py) added to training
+    walk_minutes: float = 0.0  # synthetic steered walks (python/stpotr/train/walks.py) added to training
     walk_hold: tuple[float, float] = walks.HOLD  # how long each of their speeds is held, s
     seed: int = 0
     mirror: bool = True

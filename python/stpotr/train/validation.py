@@ -1,7 +1,7 @@
 """The validation the checkpoints and recipes are chosen on: each group's windows beside the simple
 baselines' errors there, the ratios to them (`group_ratios`) and the selection score (`combine`).
 
-`training/train.py` scores its checkpoints with `validate`; `training/calibrate.py`,
+`python/stpotr/train/train.py` scores its checkpoints with `validate`; `python/stpotr/train/calibrate.py`,
 `training/anchoring.py` and `training/selection.py` read the same groups and ratios.
 """
 
@@ -15,7 +15,7 @@ from torch import nn
 
 from stpotr import metrics
 from stpotr.skeleton import RATE
-from training import dataset, frame
+from stpotr.train import dataset, frame
 
 # A validation group with fewer windows is reported but not scored (too noisy to choose by).
 MIN_SCORED_WINDOWS = 200
@@ -69,7 +69,7 @@ def val_groups(data: dataset.Data) -> dict[str, ValGroup]:
 
 
 def group_ratios(pred: np.ndarray, g: ValGroup) -> dict[str, float]:
-    """One group's errors and ratios to the baselines (`validate`, `training/calibrate.py`)."""
+    """One group's errors and ratios to the baselines (`validate`, `python/stpotr/train/calibrate.py`)."""
     pf = metrics.mean_per_frame(pred, g.y)
     traj, pose = pf["trajectory"], pf["pose"]
     ks = anchor_frames(g.y.shape[1])

@@ -247,7 +247,7 @@ def synthetic_walks(
                 fps=RATE,
                 joints=np.ascontiguousarray(walk),
                 licence="as its source",
-                source=f"training/walks.py from {src.name}",
+                source=f"python/stpotr/train/walks.py from {src.name}",
                 permissive=True,
             )
         )

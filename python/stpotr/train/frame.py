@@ -24,7 +24,7 @@ its last position 0):
 
 That is what training learns against. At inference every model's output is one formula, the
 gains': one weight per output frame and term (`Gains`, fitted after training by
-training/calibrate.py; without fitted gains, `recipe_gains`, the ramp and the prior's as gains),
+python/stpotr/train/calibrate.py; without fitted gains, `recipe_gains`, the ramp and the prior's as gains),
 with the hip's velocity over the last observed interval (constant velocity's) as a third term:
 
     pose_k = last + pose_residual_k (denormalise(output_k) - last) + pose_prior_k v_pose
@@ -41,6 +41,7 @@ or two of walking the fit averages the gait's sway away.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -111,21 +112,25 @@ def to_world(pose: np.ndarray, traj: np.ndarray, origin: np.ndarray, cs: np.ndar
     return w + origin[:, None, None, :]
 
 
+# One value per output frame: any sequence of floats in, a tuple of floats once made.
+Row = tuple[float, ...] | Sequence[float] | np.ndarray
+
+
 @dataclass(frozen=True)
 class Gains:
     """Per output frame, the weight of each term of the prediction (the module's docstring),
-    fitted on validation data after training (training/calibrate.py); inference only."""
+    fitted on validation data after training (python/stpotr/train/calibrate.py); inference only."""
 
-    pose_residual: tuple[float, ...]
-    pose_prior: tuple[float, ...]
-    hip_residual: tuple[float, ...]
-    hip_prior: tuple[float, ...]
-    hip_last: tuple[float, ...]
+    pose_residual: Row
+    pose_prior: Row
+    hip_residual: Row
+    hip_prior: Row
+    hip_last: Row
     # Optional (None: not weighed, and left out of files): the hip's vertical velocity over the
     # last observed interval, which the other hip terms leave out.
-    hip_vertical: tuple[float, ...] | None = None
+    hip_vertical: Row | None = None
     # Optional: the hip's ground velocity fitted over every frame the prediction reads (`history`).
-    hip_history: tuple[float, ...] | None = None
+    hip_history: Row | None = None
 
     def __post_init__(self) -> None:
         for name in self.rows():

@@ -3,7 +3,7 @@
 One file, read top to bottom: config, building blocks, the two branches, the model.
 
 Shapes: B batch, M = n_in observed frames (5), N = 20 predicted frames. The model works in the
-*normalised model frame* (see `stpotr/frame` in Rust and `training/frame.py`): pose is the 48
+*normalised model frame* (see `stpotr/frame` in Rust and `python/stpotr/train/frame.py`): pose is the 48
 hip-relative joint coordinates, trajectory the 3 hip coordinates as an offset from the last
 observed hip, both z-scored with training-split statistics.
 
@@ -29,7 +29,7 @@ from typing import Literal, Self
 import torch
 from torch import Tensor, nn
 
-from training.frame import FrameConfig, Gains
+from stpotr.train.frame import FrameConfig, Gains
 
 SharedAttention = Literal["pose_to_traj", "traj_to_pose", "none"]
 Norm = Literal["pre", "post"]
@@ -89,7 +89,7 @@ def check_frame_fields(cfg: object) -> None:
 @dataclass(frozen=True)
 class Config(FrameConfig, JsonConfig):
     """Everything that fixes the weights' shapes and the forward pass (serialised into the weights
-    file); the model-frame fields and their defaults are `FrameConfig`'s (training/frame.py)."""
+    file); the model-frame fields and their defaults are `FrameConfig`'s (python/stpotr/train/frame.py)."""
 
     name: str = "small"
     n_in: int = 5  # observed frames (M)
@@ -293,6 +293,9 @@ class DecoderLayer(nn.Module):
 class Branch(nn.Module):
     """One transformer (pose or trajectory): embedding, encoder, decoder, End Attention, psi head."""
 
+    pe_enc: Tensor
+    pe_dec: Tensor
+
     def __init__(self, n: int, hidden: int, d: int, ffn: int, heads: int, out: int, cfg: Config) -> None:
         super().__init__()
         self.cfg = cfg
@@ -344,6 +347,8 @@ class Branch(nn.Module):
 
 
 class STPOTR(nn.Module):
+    cfg: Config
+
     def __init__(self, cfg: Config) -> None:
         super().__init__()
         self.cfg = cfg

@@ -1,0 +1,189 @@
+"""How well the prediction's spread is calibrated on the held-out recordings (computed once, after
+the choice on validation; a benchmark of honesty, not a selection).
+
+    python -m training.spread_accuracy [--weights FILE] --out docs/results
+
+For each test set (LAFAN1 `test` and `test2`, the held-out permissive takes): the coverage of the
+hip's 50 / 90 / 95 % ellipses, the joints' spheres and the facing's intervals, overall, at 0.5 / 1
+/ 2 s and per tercile of the observed speed and turn rate; the hip's negative log-likelihood and
+the mean area of its 90 % ellipse. The spread is the Rust core's (`Predictor.predict`); beside it,
+constant velocity with the per-frame Gaussian `stpotr.train.spread` fits for it on the same
+validation people (the new bodies of the selection protocol). Writes `spread.md`, `spread.json`
+and `spread_reliability.png` (nominal against observed coverage) into `--out`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from stpotr import Predictor, metrics
+from stpotr.atomic import FileSet
+from stpotr.train import dataset
+from stpotr.train import spread as sp
+
+LEVELS = (0.5, 0.9, 0.95)
+AT = {"0.5 s": 4, "1 s": 9, "2 s": 19}
+
+
+def distances(
+    out: dict[str, np.ndarray], history: np.ndarray, pred: np.ndarray, true: np.ndarray
+) -> dict[str, np.ndarray]:
+    """Each region's error in units of the spread: hip (B, N), joints (B, N, 17), facing (B, N)."""
+    r = (true - pred)[:, :, 0, :2]
+    inv = np.linalg.inv(out["hip_cov"])
+    hip = np.sqrt(np.einsum("bni,bnij,bnj->bn", r, inv, r))
+    joints = np.linalg.norm(true - pred, axis=-1) / out["joint_spread"]
+    facing = np.radians(metrics.facing_error(pred, true)) / out["facing_spread"]
+    return {"hip": hip, "joints": joints, "facing": facing}
+
+
+def scores(
+    out: dict[str, np.ndarray], radius: dict[str, np.ndarray], x: np.ndarray, pred: np.ndarray, y: np.ndarray
+) -> dict[str, Any]:
+    """Coverage per region, level and frame; the hip's NLL and 90 % area per frame; coverage per
+    tercile of the observed speed and turn rate (all frames)."""
+    d = distances(out, x, pred, y)
+    res: dict[str, Any] = {"coverage": {}, "terciles": {}}
+    for region, e in d.items():
+        e3 = e.reshape(len(x), pred.shape[1], -1)
+        lim = np.stack([radius[region][:, sp.LEVELS.index(lv)] for lv in LEVELS])  # (L, N)
+        inside = e3[None] <= lim[:, None, :, None]  # (L, B, N, J)
+        res["coverage"][region] = {"per_frame": inside.mean(axis=(1, 3)), "all": inside.mean(axis=(1, 2, 3))}
+        f = sp.features(x)
+        for name, col in (("speed", 1), ("turn", 2)):
+            edges = np.quantile(f[:, col], [1 / 3, 2 / 3])
+            tercile = np.digitize(f[:, col], edges)
+            res["terciles"].setdefault(region, {})[name] = [
+                inside[:, tercile == t].mean(axis=(1, 2, 3)) for t in range(3)
+            ]
+    cov = out["hip_cov"]
+    det = np.linalg.det(cov)
+    nll = math.log(2 * math.pi) + 0.5 * np.log(det) + 0.5 * d["hip"] ** 2
+    r90 = radius["hip"][:, sp.LEVELS.index(0.9)]
+    res["nll"] = nll.mean(axis=0)
+    res["area_90"] = (math.pi * r90**2 * np.sqrt(det)).mean(axis=0)
+    return res
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--weights", default=None, help="default: the bundled model")
+    ap.add_argument("--out", type=Path, required=True)
+    args = ap.parse_args(argv)
+    model = Predictor.load(args.weights)
+    if not model.has_spread:
+        raise SystemExit(f"{model.path} carries no spread (python -m stpotr.train.spread)")
+    n_in, n_out = model.history_frames, model.n_out
+    regions: tuple[Literal["hip", "joints", "facing"], ...] = ("hip", "joints", "facing")
+    radius = {w: np.stack([model.spread_radius(w, lv) for lv in sp.LEVELS], axis=1) for w in regions}
+    # Constant velocity's spread: the same fit on the same validation people.
+    halves = sp._halves(max(n_in, sp.MIN_FRAMES))
+    vx = np.concatenate([h[0] for h in halves])
+    vy = np.concatenate([h[1] for h in halves])
+    cv_pred = metrics.constant_velocity(vx[:, -n_in:], n_out)
+    cv = sp.calibrate(sp.fit(vx, cv_pred, vy, conditional=False), vx, cv_pred, vy)
+    cv_radius = cv.radius
+    sets = dataset.test_sets("cross_dataset") + dataset.test_sets("permissive")
+    results: dict[str, Any] = {}
+    for name, recs in sets:
+        x, y = dataset.windows_of_recordings(recs, n_in)
+        mine = model.predict(x)
+        out = {
+            "hip_cov": mine.hip_cov,
+            "joint_spread": mine.joint_spread,
+            "facing_spread": mine.facing_spread,
+        }
+        cvp = metrics.constant_velocity(x, n_out)
+        results[name] = {
+            "windows": len(x),
+            "stpotr": scores(out, radius, x, mine.joints, y),  # type: ignore[arg-type]
+            "constant velocity": scores(cv.predict(x), cv_radius, x, cvp, y),
+        }
+    args.out.mkdir(parents=True, exist_ok=True)
+    with FileSet() as files:
+        files.add_text(args.out / "spread.md", report(results, model))
+        files.add_text(args.out / "spread.json", json.dumps(results, indent=1, default=_plain) + "\n")
+        files.add_drawn(args.out / "spread_reliability.png", lambda p: reliability(results, p))
+    print(report(results, model))
+    return 0
+
+
+def _plain(v: Any) -> Any:
+    return v.tolist() if isinstance(v, np.ndarray) else float(v)
+
+
+def report(results: dict[str, Any], model: Predictor) -> str:
+    lines = [
+        "# How sure the prediction is: the spread's calibration on the held-out recordings",
+        "",
+        "Made by `python -m training.spread_accuracy --out docs/results` (once, after the spread's",
+        f"design was chosen on validation people). Model: `{Path(str(model.path)).name}`. Coverage:",
+        "the fraction of windows (joints: of windows x joints) inside the 50 / 90 / 95 % region;",
+        "NLL: the hip's mean Gaussian negative log-likelihood (nats, lower is better); area: the",
+        "mean area of the hip's 90 % ellipse (m^2). Constant velocity carries the per-frame",
+        "Gaussian fitted for it on the same validation people.",
+        "",
+    ]
+    for name, r in results.items():
+        lines += [f"## {name} ({r['windows']} windows)", ""]
+        lines += ["| method | region | all: 50 / 90 / 95 % | " + " | ".join(f"90 % @{t}" for t in AT) + " |"]
+        lines += ["|---" * (3 + len(AT)) + "|"]
+        for method in ("stpotr", "constant velocity"):
+            for region in ("hip", "joints", "facing"):
+                c = r[method]["coverage"][region]
+                overall = " / ".join(f"{v:.2f}" for v in c["all"])
+                at = " | ".join(f"{c['per_frame'][1][k]:.2f}" for k in AT.values())
+                lines.append(f"| {method} | {region} | {overall} | {at} |")
+        lines += ["", "| method | " + " | ".join(f"hip NLL / 90 % area @{t}" for t in AT) + " |"]
+        lines += ["|---" * (1 + len(AT)) + "|"]
+        for method in ("stpotr", "constant velocity"):
+            m = r[method]
+            cells = " | ".join(f"{m['nll'][k]:.2f} / {m['area_90'][k]:.3f}" for k in AT.values())
+            lines.append(f"| {method} | {cells} |")
+        lines += [
+            "",
+            "Hip coverage of the 90 % ellipse by tercile (slow, middle, fast; turning least ... most):",
+            "",
+        ]
+        lines += ["| method | speed terciles | turn-rate terciles |", "|---|---|---|"]
+        for method in ("stpotr", "constant velocity"):
+            t = r[method]["terciles"]["hip"]
+            sp_ = " / ".join(f"{v[1]:.2f}" for v in t["speed"])
+            tr = " / ".join(f"{v[1]:.2f}" for v in t["turn"])
+            lines.append(f"| {method} | {sp_} | {tr} |")
+        lines.append("")
+    lines += ["![reliability](spread_reliability.png)", ""]
+    return "\n".join(lines)
+
+
+def reliability(results: dict[str, Any], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 5))
+    ax.plot([0, 1], [0, 1], color="grey", lw=1, label="calibrated")
+    for name, r in results.items():
+        c = r["stpotr"]["coverage"]["hip"]["all"]
+        ax.plot(LEVELS, c, marker="o", label=f"stpotr, {name}")
+        c = r["constant velocity"]["coverage"]["hip"]["all"]
+        ax.plot(LEVELS, c, marker="x", ls="--", label=f"constant velocity, {name}")
+    ax.set_xlabel("nominal coverage of the hip's ellipse")
+    ax.set_ylabel("observed coverage")
+    ax.set_xlim(0.4, 1.0)
+    ax.set_ylim(0.4, 1.0)
+    ax.legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
