@@ -555,7 +555,7 @@ def test_eval_on_a_folder_compares_with_the_bundled_default_and_names_what_it_re
     text = capsys.readouterr().out
     result = json.loads(out.read_text())
     assert result["used"] == ["walk0.npz", "walk1.npz"] and len(result["refused"]) == 3
-    assert list(result["methods"]) == ["this model", "constant velocity", metrics.BLEND]
+    assert list(result["methods"]) == ["this model", "constant velocity", metrics.BLEND, metrics.HOLD]
     for why in (
         "half_second.npz: too short",
         "nan_markers.npz: joints must be finite",
@@ -614,7 +614,13 @@ def test_finetune_on_a_folder_of_bvh_c3d_and_npz_writes_a_model_and_says_whether
     result = json.loads(table.read_text())
     assert result["used"] == ["c_walk.c3d"]  # the last by name, held out whole
     assert "held out whole: c_walk (1 of 4 recordings)" in text
-    assert list(result["methods"]) == ["this model", "bundled default", "constant velocity", metrics.BLEND]
+    assert list(result["methods"]) == [
+        "this model",
+        "bundled default",
+        "constant velocity",
+        metrics.BLEND,
+        metrics.HOLD,
+    ]
     assert "This model is" in text and "than the bundled default" in text
     for why in ("half_second.npz: too short", "nan_markers.npz: joints must be finite", "other_skeleton.bvh"):
         assert why in text

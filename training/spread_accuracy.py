@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
 from typing import Any, Literal
 
@@ -31,43 +30,30 @@ LEVELS = (0.5, 0.9, 0.95)
 AT = {"0.5 s": 4, "1 s": 9, "2 s": 19}
 
 
-def distances(
-    out: dict[str, np.ndarray], history: np.ndarray, pred: np.ndarray, true: np.ndarray
-) -> dict[str, np.ndarray]:
-    """Each region's error in units of the spread: hip (B, N), joints (B, N, 17), facing (B, N)."""
-    r = (true - pred)[:, :, 0, :2]
-    inv = np.linalg.inv(out["hip_cov"])
-    hip = np.sqrt(np.einsum("bni,bnij,bnj->bn", r, inv, r))
-    joints = np.linalg.norm(true - pred, axis=-1) / out["joint_spread"]
-    facing = np.radians(metrics.facing_error(pred, true)) / out["facing_spread"]
-    return {"hip": hip, "joints": joints, "facing": facing}
-
-
 def scores(
-    out: dict[str, np.ndarray], radius: dict[str, np.ndarray], x: np.ndarray, pred: np.ndarray, y: np.ndarray
+    spread: dict[str, np.ndarray],
+    radius: dict[str, np.ndarray],
+    x: np.ndarray,
+    pred: np.ndarray,
+    y: np.ndarray,
 ) -> dict[str, Any]:
-    """Coverage per region, level and frame; the hip's NLL and 90 % area per frame; coverage per
-    tercile of the observed speed and turn rate (all frames)."""
-    d = distances(out, x, pred, y)
-    res: dict[str, Any] = {"coverage": {}, "terciles": {}}
-    for region, e in d.items():
-        e3 = e.reshape(len(x), pred.shape[1], -1)
-        lim = np.stack([radius[region][:, sp.LEVELS.index(lv)] for lv in LEVELS])  # (L, N)
-        inside = e3[None] <= lim[:, None, :, None]  # (L, B, N, J)
-        res["coverage"][region] = {"per_frame": inside.mean(axis=(1, 3)), "all": inside.mean(axis=(1, 2, 3))}
-        f = sp.features(x)
-        for name, col in (("speed", 1), ("turn", 2)):
-            edges = np.quantile(f[:, col], [1 / 3, 2 / 3])
-            tercile = np.digitize(f[:, col], edges)
-            res["terciles"].setdefault(region, {})[name] = [
-                inside[:, tercile == t].mean(axis=(1, 2, 3)) for t in range(3)
-            ]
-    cov = out["hip_cov"]
-    det = np.linalg.det(cov)
-    nll = math.log(2 * math.pi) + 0.5 * np.log(det) + 0.5 * d["hip"] ** 2
-    r90 = radius["hip"][:, sp.LEVELS.index(0.9)]
-    res["nll"] = nll.mean(axis=0)
-    res["area_90"] = (math.pi * r90**2 * np.sqrt(det)).mean(axis=0)
+    """`metrics.spread_scores`, and the coverage per tercile of the observed speed and turn rate."""
+    res = metrics.spread_scores(pred, y, spread, radius, LEVELS)
+    f = sp.features(x)
+    res["terciles"] = {}
+    for name, col in (("speed", 1), ("turn", 2)):
+        tercile = np.digitize(f[:, col], np.quantile(f[:, col], [1 / 3, 2 / 3]))
+        parts = [
+            metrics.spread_scores(
+                pred[tercile == t],
+                y[tercile == t],
+                {k: v[tercile == t] for k, v in spread.items()},
+                radius,
+                LEVELS,
+            )
+            for t in range(3)
+        ]
+        res["terciles"][name] = {region: [p[region]["all"] for p in parts] for region in sp.REGION}
     return res
 
 
@@ -81,14 +67,14 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(f"{model.path} carries no spread (python -m stpotr.train.spread)")
     n_in, n_out = model.history_frames, model.n_out
     regions: tuple[Literal["hip", "joints", "facing"], ...] = ("hip", "joints", "facing")
-    radius = {w: np.stack([model.spread_radius(w, lv) for lv in sp.LEVELS], axis=1) for w in regions}
+    radius = {w: np.stack([model.spread_radius(w, lv) for lv in LEVELS], axis=1) for w in regions}
     # Constant velocity's spread: the same fit on the same validation people.
     halves = sp._halves(max(n_in, sp.MIN_FRAMES))
     vx = np.concatenate([h[0] for h in halves])
     vy = np.concatenate([h[1] for h in halves])
     cv_pred = metrics.constant_velocity(vx[:, -n_in:], n_out)
     cv = sp.calibrate(sp.fit(vx, cv_pred, vy, conditional=False), vx, cv_pred, vy)
-    cv_radius = cv.radius
+    cv_radius = {w: cv.radius[w][:, [sp.LEVELS.index(lv) for lv in LEVELS]] for w in sp.REGION}
     sets = dataset.test_sets("cross_dataset") + dataset.test_sets("permissive")
     results: dict[str, Any] = {}
     for name, recs in sets:
@@ -144,7 +130,7 @@ def report(results: dict[str, Any], model: Predictor) -> str:
         lines += ["|---" * (1 + len(AT)) + "|"]
         for method in ("stpotr", "constant velocity"):
             m = r[method]
-            cells = " | ".join(f"{m['nll'][k]:.2f} / {m['area_90'][k]:.3f}" for k in AT.values())
+            cells = " | ".join(f"{m['nll'][k]:.2f} / {m['area'][k]:.3f}" for k in AT.values())
             lines.append(f"| {method} | {cells} |")
         lines += [
             "",
@@ -153,9 +139,9 @@ def report(results: dict[str, Any], model: Predictor) -> str:
         ]
         lines += ["| method | speed terciles | turn-rate terciles |", "|---|---|---|"]
         for method in ("stpotr", "constant velocity"):
-            t = r[method]["terciles"]["hip"]
-            sp_ = " / ".join(f"{v[1]:.2f}" for v in t["speed"])
-            tr = " / ".join(f"{v[1]:.2f}" for v in t["turn"])
+            t = r[method]["terciles"]
+            sp_ = " / ".join(f"{v[1]:.2f}" for v in t["speed"]["hip"])
+            tr = " / ".join(f"{v[1]:.2f}" for v in t["turn"]["hip"])
             lines.append(f"| {method} | {sp_} | {tr} |")
         lines.append("")
     lines += ["![reliability](spread_reliability.png)", ""]

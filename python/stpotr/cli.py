@@ -56,6 +56,25 @@ def _predict_all(predictor: Predictor, x: np.ndarray, batch: int) -> np.ndarray:
     return np.concatenate([predictor.predict(x[i : i + batch]).joints for i in range(0, len(x), batch)])
 
 
+def _spread_of(predictor: Predictor, x: np.ndarray, batch: int) -> dict[str, np.ndarray]:
+    """The spread of every window of `x` (the weights must carry one)."""
+    parts = [predictor.predict(x[i : i + batch]) for i in range(0, len(x), batch)]
+    names = ("hip_cov", "joint_spread", "facing_spread")
+    return {n: np.concatenate([getattr(p, n) for p in parts]) for n in names}
+
+
+FACING_S = (0.5, 1, 2)  # s: `stpotr eval --data`'s facing columns (degrees)
+# `stpotr eval --data`'s spread columns: the coverage of this level's region, and the hip's NLL.
+SPREAD_LEVEL = 0.9
+
+
+def _spread_cells(
+    spread: dict[str, np.ndarray], radius: dict[str, np.ndarray], p: np.ndarray, y: np.ndarray
+) -> dict[str, float]:
+    s = metrics.spread_scores(p, y, spread, radius, (0.5, SPREAD_LEVEL, 0.95))
+    return {"hip_in_90": float(s["hip"]["all"][1]), "hip_nll": float(s["nll"].mean())}
+
+
 def _training(predictor: Predictor) -> dict[str, Any]:
     """What the weights say of their training: the baselines' fitted parameters among it."""
     return dict(json.loads(predictor.metadata.get("training", "{}")))
@@ -130,6 +149,24 @@ def evaluate_folder(predictor: Predictor, folder: str, batch: int = 256) -> dict
     if blend:
         methods[metrics.BLEND] = metrics.velocity_blend(seen(n_in), n_out, **blend)
     scored = metrics.score(methods, y)
+    # How sure: the model's own spread, and constant velocity's as fitted beside it.
+    cells: dict[str, dict[str, float]] = {}
+    if predictor.has_spread:
+        radius = {
+            w: np.stack([predictor.spread_radius(w, lv) for lv in (0.5, SPREAD_LEVEL, 0.95)], 1)
+            for w in ("hip", "joints", "facing")
+        }  # type: ignore[arg-type]
+        cells["this model"] = _spread_cells(
+            _spread_of(predictor, seen(n_in), batch), radius, methods["this model"], y
+        )
+    baseline = _training(predictor).get("spread", {}).get("constant_velocity")
+    if baseline:
+        from .train.spread import LEVELS, Spread
+
+        cv = Spread.from_dict(baseline)
+        cols = [LEVELS.index(lv) for lv in (0.5, SPREAD_LEVEL, 0.95)]
+        cv_radius = {w: r[:, cols] for w, r in cv.radius.items()}
+        cells["constant velocity"] = _spread_cells(cv.predict(x), cv_radius, methods["constant velocity"], y)
     rows = {}
     for name, r in scored.items():
         hip, pose = r["per_frame"]["trajectory"], r["per_frame"]["pose"]
@@ -138,7 +175,12 @@ def evaluate_folder(predictor: Predictor, folder: str, batch: int = 256) -> dict
             "pose": r["summary"]["pose_ade"],
             **{f"hip_at_{t:g}s": hip[round(t * 10) - 1] for t in ANCHOR_S},
             **{f"pose_at_{t:g}s": pose[round(t * 10) - 1] for t in ANCHOR_S},
+            **{f"facing_at_{t:g}s": r["summary"][f"facing_at_{t:g}s"] for t in FACING_S},
+            **cells.get(name, {}),
         }
+    # Where the person will face: beside the models, holding the last observed facing.
+    hold = metrics.hold_heading(seen(n_in), y)["summary"]
+    rows[metrics.HOLD] = {f"facing_at_{t:g}s": hold[f"facing_at_{t:g}s"] for t in FACING_S}
     return {"folder": str(folder), "windows": len(x), "used": used, "refused": refused, "methods": rows}
 
 
@@ -156,6 +198,11 @@ def format_folder(result: dict[str, Any]) -> str:
         *(f"hip at {t:g} s" for t in ANCHOR_S),
         *(f"pose at {t:g} s" for t in ANCHOR_S),
     ]
+    cols += [f"facing_at_{t:g}s" for t in FACING_S]
+    heads += [f"facing at {t:g} s (deg)" for t in FACING_S]
+    if any("hip_nll" in m for m in result["methods"].values()):
+        cols += ["hip_in_90", "hip_nll"]
+        heads += [f"hip in its {SPREAD_LEVEL:.0%} ellipse", "hip NLL"]
     lines = [
         f"### {result['folder']}: {result['windows']} windows of {len(result['used'])} recording(s), metres",
         "",
@@ -163,7 +210,10 @@ def format_folder(result: dict[str, Any]) -> str:
         "|---" * (len(cols) + 1) + "|",
     ]
     for name, m in result["methods"].items():
-        lines.append(f"| {name} | " + " | ".join(f"{m[c]:.3f}" for c in cols) + " |")
+        shown = [
+            ("-" if c not in m else f"{m[c]:.1f}" if c.startswith("facing") else f"{m[c]:.3f}") for c in cols
+        ]
+        lines.append(f"| {name} | " + " | ".join(shown) + " |")
     lines.append("")
     if result["refused"]:
         lines += ["Refused: " + "; ".join(result["refused"]), ""]

@@ -9,6 +9,7 @@ follow-ahead goal is placed along.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -272,3 +273,34 @@ def hold_heading(history: np.ndarray, truth: np.ndarray, keep: np.ndarray | None
     err = hold_facing_error(history, truth)
     per_frame = {"facing": err.reshape(-1, err.shape[-1]).mean(axis=0)}
     return {"summary": _summary(per_frame), "per_frame": {"facing": per_frame["facing"].tolist()}}
+
+
+def spread_scores(
+    pred: np.ndarray,
+    true: np.ndarray,
+    spread: dict[str, np.ndarray],
+    radius: dict[str, np.ndarray],
+    levels: Sequence[float] = (0.5, 0.9, 0.95),
+) -> dict[str, Any]:
+    """How well a predicted spread (`Prediction.hip_cov`, `joint_spread`, `facing_spread`)
+    covers the truth. `radius[region]` (N, L): the radius of each calibrated level of `levels`
+    (`Predictor.spread_radius`), in units of the spread. Returns per region (`hip`, `joints`,
+    `facing`) the fraction inside each level's region, overall (L,) and per frame (L, N), and for
+    the hip the mean Gaussian negative log-likelihood (nats) and the mean area of the region of
+    `levels[1]` (m^2), per frame (N,)."""
+    r = (true - pred)[..., 0, :2]
+    cov = spread["hip_cov"]
+    det = np.linalg.det(cov)
+    hip = np.sqrt(np.einsum("...i,...ij,...j->...", r, np.linalg.inv(cov), r))
+    units = {
+        "hip": hip[..., None],
+        "joints": np.linalg.norm(true - pred, axis=-1) / spread["joint_spread"],
+        "facing": (np.radians(facing_error(pred, true)) / spread["facing_spread"])[..., None],
+    }
+    out: dict[str, Any] = {}
+    for region, e in units.items():
+        inside = e[None] <= radius[region].T[:, None, :, None]  # (L, B, N, J)
+        out[region] = {"all": inside.mean(axis=(1, 2, 3)), "per_frame": inside.mean(axis=(1, 3))}
+    out["nll"] = (np.log(2 * np.pi) + 0.5 * np.log(det) + 0.5 * hip**2).mean(axis=0)
+    out["area"] = (np.pi * radius["hip"][:, 1] ** 2 * np.sqrt(det)).mean(axis=0)
+    return out

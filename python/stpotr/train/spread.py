@@ -324,7 +324,15 @@ def main(argv: list[str] | None = None) -> int:
         write_file(args.report, table + f"\n\nChosen: {best}\n")
     net, stats, meta = export.load(args.into or args.source)
     info = json.loads(meta.get("training", "{}"))
-    info["spread"] = {"design": best, "fitted_on": args.source, "people": list(dataset.NEW_BODIES)}
+    cv = min((d for d in rows if d not in ours), key=lambda d: float(rows[d]["nll"].mean()))
+    info["spread"] = {
+        "design": best,
+        "fitted_on": args.source,
+        "people": list(dataset.NEW_BODIES),
+        "validation": {d: {"hip_nll": float(r["nll"].mean())} for d, r in rows.items()},
+        # The strongest simple baseline's spread, fitted the same way: `stpotr eval` shows it.
+        "constant_velocity": chosen[cv].to_dict() | {"design": cv},
+    }
     export.save(net, stats, args.out, info, spread=json.dumps(chosen[best].to_dict()))
     print(f"wrote {args.out}", file=sys.stderr)
     return 0
