@@ -125,3 +125,74 @@ def test_extreme_histories_give_a_finite_spread(tmp_path: Path) -> None:
     hist[::2, :, 0] = 1e8  # jumping 1e8 m each frame: accepted input, no person
     cov, joints, facing = model._model.predict_spread(hist)
     assert np.isfinite(cov).all() and np.isfinite(joints).all() and np.isfinite(facing).all()
+
+
+def test_the_follow_core_carries_the_spread_and_the_goals_covariance(tmp_path: Path) -> None:
+    from walkers import walker
+
+    from stpotr.ros import FollowCore
+
+    model = stpotr.Predictor.load(with_spread(tmp_path, fitted()))
+    outs = []
+    for odometry in (False, True):  # the prediction alone, then through the one-call step
+        core = FollowCore(model)
+        if odometry:
+            core.on_odometry(0.0, 2.0, 0.5, 0.0)
+        for i in range(12):
+            out = core.on_skeleton(0.1 * i, walker(0.1 * i))
+        assert out is not None and out.hip_cov is not None and out.facing_spread is not None
+        outs.append(out)
+    want = model.predict(core.tracker.history())
+    for out in outs:
+        assert out.hip_cov.tobytes() == want.hip_cov.tobytes()  # type: ignore[union-attr]
+        cov = out.goal_covariance
+        assert cov is not None and np.all(np.linalg.eigvalsh(cov) >= -1e-12)
+        k = out.goal.frame
+        # The goal is at least as uncertain as the person, more across the facing's swing.
+        assert np.all(np.diag(cov)[:2] >= np.diag(out.hip_cov[k]) - 1e-15)  # type: ignore[index]
+        assert cov[2, 2] == pytest.approx(float(out.facing_spread[k]) ** 2)  # type: ignore[index]
+    assert FollowCore(stpotr.Predictor.load(FIXTURE)).on_skeleton(0.0, walker(0.0)) is None
+
+
+def test_the_nodes_publish_the_goal_with_its_covariance_and_the_hips_ellipses(tmp_path: Path) -> None:
+    pytest.importorskip("geometry_msgs.msg")
+    pytest.importorskip("builtin_interfaces.msg")
+    from builtin_interfaces.msg import Duration, Time
+    from walkers import walker
+
+    from stpotr.ros import FollowCore
+    from stpotr.ros.bridge import MARKED_FRAMES, Bridge
+
+    sent: dict[str, list[object]] = {}
+
+    class Topic:
+        def __init__(self, name: str) -> None:
+            self.name = name
+
+        def publish(self, msg: object) -> None:
+            sent.setdefault(self.name, []).append(msg)
+
+    names = ("path", "goal", "skeletons", "plan", "goal_covariance", "ellipses")
+    core = FollowCore(stpotr.Predictor.load(with_spread(tmp_path, fitted())))
+    bridge = Bridge(
+        core,
+        {n: Topic(n) for n in names},
+        nanoseconds=lambda stamp: stamp.sec * 10**9 + stamp.nanosec,
+        time=lambda ns: Time(sec=ns // 10**9, nanosec=ns % 10**9),
+        duration=lambda ns: Duration(sec=ns // 10**9, nanosec=ns % 10**9),
+        log=lambda level, text: None,
+    )
+    for i in range(12):
+        out = core.on_skeleton(0.1 * i, walker(0.1 * i))
+    assert out is not None and out.goal_covariance is not None and out.hip_cov is not None
+    bridge._send(11 * 10**8, "map", {0: out.joints}, 0, out)
+    msg = sent["goal_covariance"][-1]
+    cov = np.array(msg.pose.covariance).reshape(6, 6)  # type: ignore[attr-defined]
+    np.testing.assert_array_equal(cov[np.ix_([0, 1, 5], [0, 1, 5])], out.goal_covariance)
+    assert msg.pose.pose.position.x == out.goal.x  # type: ignore[attr-defined]
+    ellipses = sent["ellipses"][-1].markers  # type: ignore[attr-defined]
+    assert len(ellipses) == len(MARKED_FRAMES)
+    r90 = core.tracker.predictor.spread_radius("hip", 0.9)
+    for m, k in zip(ellipses, MARKED_FRAMES, strict=True):
+        area = np.pi * m.scale.x * m.scale.y / 4
+        assert area == pytest.approx(np.pi * r90[k] ** 2 * np.sqrt(np.linalg.det(out.hip_cov[k])), rel=1e-9)

@@ -438,6 +438,8 @@ class FollowStep:
     joints: Final[npt.NDArray[np.float64]]
     goal: Final[Goal]
     solution: Final[Solution]
+    hip_cov: Final[npt.NDArray[np.float64] | None]
+    facing_spread: Final[npt.NDArray[np.float64] | None]
 
 def follow_step(
     tracker: Tracker,

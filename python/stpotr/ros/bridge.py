@@ -49,8 +49,9 @@ class Bridge:
     """Converts each message in, calls the core, publishes its answer and logs what a user should
     know (a malformed message, a restart, a dropped body), each kind at most every few seconds.
 
-    `publishers`: "path", "goal", "skeletons", "plan" and, when asked for, "cmd_vel" (None or
-    absent: not published). `nanoseconds(stamp)` reads a message's stamp, `time(ns)` and
+    `publishers`: "path", "goal", "skeletons", "plan", "goal_covariance" and "ellipses" (where the
+    model carries a spread) and, when asked for, "cmd_vel" (None or absent: not published).
+    `nanoseconds(stamp)` reads a message's stamp, `time(ns)` and
     `duration(ns)` make them; `frame_id`: the outputs' frame, empty for the input's."""
 
     def __init__(
@@ -67,6 +68,7 @@ class Bridge:
         geometry, nav = _module("geometry_msgs.msg"), _module("nav_msgs.msg")
         std, visualization = _module("std_msgs.msg"), _module("visualization_msgs.msg")
         self.Point, self.Pose, self.PoseStamped = geometry.Point, geometry.Pose, geometry.PoseStamped
+        self.PoseWithCovarianceStamped = geometry.PoseWithCovarianceStamped
         self.Quaternion, self.Twist, self.Vector3 = geometry.Quaternion, geometry.Twist, geometry.Vector3
         self.Path, self.ColorRGBA, self.Header = nav.Path, std.ColorRGBA, std.Header
         self.Marker, self.MarkerArray = visualization.Marker, visualization.MarkerArray
@@ -184,6 +186,12 @@ class Bridge:
         if out is not None:
             pub["path"].publish(self.path_msg(stamp, frame, out.path))
             pub["goal"].publish(self.goal_msg(stamp, frame, out.goal))
+            cov = out.goal_covariance
+            if cov is not None and out.hip_cov is not None:
+                if pub.get("goal_covariance") is not None:
+                    pub["goal_covariance"].publish(self.goal_covariance_msg(stamp, frame, out.goal, cov))
+                if pub.get("ellipses") is not None:
+                    pub["ellipses"].publish(self.ellipses_msg(stamp, frame, out.path, out.hip_cov))
         pub["skeletons"].publish(self.skeletons_msg(stamp, frame, joints, followed))
         if out is None:
             return
@@ -223,6 +231,40 @@ class Bridge:
         stamped at the time it is for."""
         at = self.pose(goal.x, goal.y, 0.0, goal.theta)
         return self.PoseStamped(header=self.header(stamp + goal.step * FRAME_NS, frame), pose=at)
+
+    def goal_covariance_msg(
+        self, stamp: int, frame: str, goal: follow.Goal, cov: npt.NDArray[np.float64]
+    ) -> Any:
+        """geometry_msgs/PoseWithCovarianceStamped: the goal with its covariance over x, y and yaw
+        (`Outputs.goal_covariance`); z, roll and pitch are fixed on the ground (variance 0)."""
+        msg = self.PoseWithCovarianceStamped(header=self.header(stamp + goal.step * FRAME_NS, frame))
+        msg.pose.pose = self.pose(goal.x, goal.y, 0.0, goal.theta)
+        full = np.zeros((6, 6))
+        at = [0, 1, 5]  # x, y, yaw in the message's (x, y, z, roll, pitch, yaw)
+        full[np.ix_(at, at)] = cov
+        msg.pose.covariance = [float(v) for v in full.ravel()]
+        return msg
+
+    def ellipses_msg(
+        self, stamp: int, frame: str, hips: npt.NDArray[np.float64], cov: npt.NDArray[np.float64]
+    ) -> Any:
+        """visualization_msgs/MarkerArray: the followed person's hip 0.5 ... 2.0 s ahead, each as a
+        flat cylinder on the ground spanning its calibrated 90 % ellipse."""
+        radius = self.core.tracker.predictor.spread_radius("hip", 0.9)
+        markers = self.MarkerArray()
+        for i, k in enumerate(MARKED_FRAMES):
+            values, vectors = np.linalg.eigh(cov[k])
+            m = self.Marker(header=self.header(stamp + (k + 1) * FRAME_NS, frame), ns="stpotr_spread")
+            m.id, m.type, m.action = i, self.Marker.CYLINDER, self.Marker.ADD
+            yaw = math.atan2(vectors[1, 1], vectors[0, 1])  # the major axis
+            m.pose = self.pose(float(hips[k, 0]), float(hips[k, 1]), 0.01, yaw)
+            width = 2 * float(radius[k]) * np.sqrt(np.maximum(values, 0.0))
+            m.scale.x, m.scale.y, m.scale.z = float(width[1]), float(width[0]), 0.02
+            r, g, b = FOLLOWED_RGB
+            m.color = self.ColorRGBA(r=r, g=g, b=b, a=0.4 - 0.08 * i)
+            m.lifetime = self.duration(MARKER_LIFETIME_NS)
+            markers.markers.append(m)
+        return markers
 
     def skeletons_msg(
         self, stamp: int, frame: str, joints: Mapping[int, npt.NDArray[np.float64]], followed: int | None

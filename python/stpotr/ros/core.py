@@ -30,11 +30,30 @@ class Outputs:
     # The controller's answer, None until an odometry message has been received:
     command: follow.Command | None = None  # to send now
     plan: npt.NDArray[np.float64] | None = None  # (H, 3): the robot's x, y, theta after each step
+    # How sure, where the model carries a spread (else None): (N, 2, 2) m^2 and (N,) rad.
+    hip_cov: npt.NDArray[np.float64] | None = None
+    facing_spread: npt.NDArray[np.float64] | None = None
 
     @property
     def path(self) -> npt.NDArray[np.float64]:
         """(N, 3): the predicted hip."""
         return self.joints[:, 0, :]
+
+    @property
+    def goal_covariance(self) -> npt.NDArray[np.float64] | None:
+        """(3, 3) over the goal's x, y (m) and yaw (rad), where the model carries a spread: the
+        person's hip covariance at the goal's frame, plus the facing's spread swinging the goal's
+        offset from them, and the facing's variance as the yaw's."""
+        if self.hip_cov is None or self.facing_spread is None:
+            return None
+        k, g = self.goal.frame, self.goal
+        swing = np.array([-(g.y - g.human_y), g.x - g.human_x])  # d(goal) / d(facing)
+        var = float(self.facing_spread[k]) ** 2
+        cov = np.zeros((3, 3))
+        cov[:2, :2] = self.hip_cov[k] + var * np.outer(swing, swing)
+        cov[2, 2] = var
+        cov[:2, 2] = cov[2, :2] = var * swing
+        return cov
 
 
 @dataclass(frozen=True)
@@ -261,14 +280,18 @@ class FollowCore:
         times = stamp + self.tracker.predictor.times
         odometry = self.odometry
         if odometry is None:
-            joints = self.tracker.predict().joints
-            return Outputs(stamp, times, joints, self.goal.goal(joints))
+            p = self.tracker.predict()
+            goal = self.goal.goal(p.joints)
+            return Outputs(stamp, times, p.joints, goal, hip_cov=p.hip_cov, facing_spread=p.facing_spread)
         # History, prediction, goal and command in one call into the core.
         step = follow.step(
             self.tracker, self.goal, self.controller, odometry.state, odometry.executed, warm=self.solution
         )
         self.solution = step.solution
-        return Outputs(stamp, times, step.joints, step.goal, step.solution.command, step.solution.path)
+        s = step.solution
+        return Outputs(
+            stamp, times, step.joints, step.goal, s.command, s.path, step.hip_cov, step.facing_spread
+        )
 
     def _answer(
         self,
@@ -279,18 +302,21 @@ class FollowCore:
         warm: follow.Solution | None,
         others: Sequence[npt.NDArray[np.float64]] = (),
         others_now: Sequence[npt.NDArray[np.float64]] = (),
+        spread: tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]] | None = None,
     ) -> tuple[Outputs, follow.Solution | None]:
         """The goal and (with odometry) the controller's answer for the followed person."""
         goal = self.goal.goal(joints)
+        hip_cov, facing = spread if spread is not None else (None, None)
         odometry = self.odometry
         if odometry is None:
-            return Outputs(stamp, times, joints, goal), None
+            return Outputs(stamp, times, joints, goal, hip_cov=hip_cov, facing_spread=facing), None
         # The hip as observed, not as predicted a step on, and how it moves; the others' after it.
         now = np.stack([follow.now_of(history), *others_now])
         solution = self.controller.control(
             odometry.state, joints, odometry.executed, others=list(others), now=now, warm=warm
         )
-        return Outputs(stamp, times, joints, goal, solution.command, solution.path), solution
+        out = Outputs(stamp, times, joints, goal, solution.command, solution.path, hip_cov, facing)
+        return out, solution
 
     def on_bodies(
         self,
@@ -354,7 +380,11 @@ class FollowCore:
         others += [hip[None] for hip in waiting]  # standing where seen: (1, 2)
         others_now += [np.concatenate([hip, [0.0, 0.0]]) for hip in waiting]
         person = self.people[f]
-        out, solution = self._answer(stamp, times, joints[f], latest[f], person.solution, others, others_now)
+        k = ready.index(f)
+        spread = None if p.hip_cov is None or p.facing_spread is None else (p.hip_cov[k], p.facing_spread[k])
+        out, solution = self._answer(
+            stamp, times, joints[f], latest[f], person.solution, others, others_now, spread
+        )
         person.solution = solution if solution is not None else person.solution
         return People(stamp, times, joints, f, out)
 

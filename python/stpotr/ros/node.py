@@ -20,6 +20,10 @@ Topics (private names, remap as usual: `~skeleton:=/body_tracker/poses`):
   (`geometry_msgs/PoseStamped`): the follow-ahead goal on the ground, facing the person's heading,
   stamped at the time it is for. One message each per input frame once the model's history is
   buffered (0.9 s for the bundled default).
+- publishes, where the model carries a spread (the bundled default does), `~goal_covariance`
+  (`geometry_msgs/PoseWithCovarianceStamped`: the goal with its covariance over x, y and yaw) and
+  `~ellipses` (`visualization_msgs/MarkerArray`: the predicted hip's 90 % ellipses 0.5 ... 2.0 s
+  ahead);
 - publishes, once an odometry message has come, `~plan` (`nav_msgs/Path`): the robot's path
   planned by the follow-ahead controller (`stpotr.follow.Controller`), the pose after step k
   stamped k * 0.1 s after the input's stamp, for a robot without a local planner of its own or
@@ -94,7 +98,12 @@ class RosNode:
 
     def __init__(self, core: FollowCore, publish_cmd_vel: bool = False, frame_id: str = "") -> None:
         rospy = import_ros()
-        from geometry_msgs.msg import PoseArray, PoseStamped, Twist  # type: ignore[import-not-found, import-untyped]
+        from geometry_msgs.msg import (  # type: ignore[import-not-found, import-untyped]
+            PoseArray,
+            PoseStamped,
+            PoseWithCovarianceStamped,
+            Twist,
+        )
         from nav_msgs.msg import Odometry, Path  # type: ignore[import-not-found, import-untyped]
         from visualization_msgs.msg import MarkerArray  # type: ignore[import-not-found, import-untyped]
 
@@ -104,6 +113,8 @@ class RosNode:
             "goal": rospy.Publisher("~goal", PoseStamped, queue_size=1),
             "skeletons": rospy.Publisher("~skeletons", MarkerArray, queue_size=1),
             "plan": rospy.Publisher("~plan", Path, queue_size=1),
+            "goal_covariance": rospy.Publisher("~goal_covariance", PoseWithCovarianceStamped, queue_size=1),
+            "ellipses": rospy.Publisher("~ellipses", MarkerArray, queue_size=1),
             # Not even advertised unless asked: nothing can drive the robot by mistake.
             "cmd_vel": rospy.Publisher("~cmd_vel", Twist, queue_size=1) if publish_cmd_vel else None,
         }

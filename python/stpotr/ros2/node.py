@@ -14,6 +14,9 @@ The same topics, meanings and parameters as the ROS 1 node (`stpotr.ros.node`), 
   pose k stamped 0.1 (k + 1) s after the input), `~/skeletons` (`visualization_msgs/MarkerArray`,
   everyone's predicted skeletons 0.5 ... 2.0 s ahead as line lists, id = body id * 100 + i),
   `~/goal` (`geometry_msgs/PoseStamped`, the follow-ahead goal, stamped at the time it is for);
+  where the model carries a spread, `~/goal_covariance` (`geometry_msgs/PoseWithCovarianceStamped`,
+  the goal with its covariance over x, y and yaw) and `~/ellipses` (the predicted hip's 90 %
+  ellipses 0.5 ... 2.0 s ahead);
   once odometry has come, `~/plan` (`nav_msgs/Path`, the controller's robot path) and, only with
   `publish_cmd_vel` true, `~/cmd_vel` (`geometry_msgs/Twist`).
 
@@ -94,6 +97,10 @@ class Ros2Node:
             "goal": node.create_publisher(geometry.PoseStamped, "~/goal", OUT_DEPTH),
             "skeletons": node.create_publisher(visualization.MarkerArray, "~/skeletons", OUT_DEPTH),
             "plan": node.create_publisher(nav.Path, "~/plan", OUT_DEPTH),
+            "goal_covariance": node.create_publisher(
+                geometry.PoseWithCovarianceStamped, "~/goal_covariance", OUT_DEPTH
+            ),
+            "ellipses": node.create_publisher(visualization.MarkerArray, "~/ellipses", OUT_DEPTH),
         }
         logger = node.get_logger()
 

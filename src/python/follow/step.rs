@@ -57,6 +57,12 @@ pub(super) fn now_of<'py>(
 #[pyclass(module = "stpotr._core", name = "FollowStep", frozen)]
 pub(super) struct PyFollowStep {
     joints: Py<PyArray3<f64>>,
+    /// `(n_out, 2, 2)` m^2: the hip's ground covariance, where the model carries a spread.
+    #[pyo3(get)]
+    hip_cov: Option<Py<PyArray3<f64>>>,
+    /// `(n_out,)` rad: the facing's spread, where the model carries one.
+    #[pyo3(get)]
+    facing_spread: Option<Py<PyArray1<f64>>>,
     #[pyo3(get)]
     goal: Py<PyGoal>,
     #[pyo3(get)]
@@ -149,11 +155,30 @@ pub(super) fn follow_step(
         .map(|f| std::array::from_fn(|j| Point3::new(f[3 * j], f[3 * j + 1], f[3 * j + 2])))
         .collect();
     let goal = goal.goal_of(&frames, None, 1)?;
+    let spread = match model.spread() {
+        Some(_) => {
+            let blank = crate::spread::FrameSpread {
+                hip_cov: [[0.0; 2]; 2],
+                joints: [0.0; follow::N_JOINTS],
+                facing: 0.0,
+            };
+            let mut out = vec![blank; n_out];
+            model.predict_spread_into(&history, 1, &mut out).map_err(to_py)?;
+            let cov: Vec<f64> = out.iter().flat_map(|s| s.hip_cov.into_iter().flatten()).collect();
+            let cov = PyArray1::from_vec(py, cov).reshape([n_out, 2, 2])?.unbind();
+            let facing = PyArray1::from_vec(py, out.iter().map(|s| s.facing).collect()).unbind();
+            Some((cov, facing))
+        }
+        None => None,
+    };
+    let (hip_cov, facing_spread) = spread.unzip();
     let warm = warm.map(|w| w.inner.commands.clone());
     let solution = controller.solve(py, state, previous, &frames, tracks, &nows, None, warm)?;
     let joints = PyArray1::from_vec(py, predicted).reshape([n_out, follow::N_JOINTS, 3])?;
     Ok(PyFollowStep {
         joints: joints.unbind(),
+        hip_cov,
+        facing_spread,
         goal: Py::new(py, goal)?,
         solution: Py::new(py, solution)?,
     })
