@@ -22,7 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import stpotr  # noqa: E402
 from benches.make_weights import bench_dir, ensure  # noqa: E402
 from stpotr import data as sd  # noqa: E402
-from training import dataset  # noqa: E402
+from stpotr.train import dataset  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = (

@@ -60,9 +60,9 @@ from python_overhead import PREDICTOR_F64, overheads  # noqa: E402
 from torch import Tensor, nn  # noqa: E402
 
 from stpotr.predictor import Precision  # noqa: E402
+from stpotr.train import frame  # noqa: E402
 from stpotr.train.export import load  # noqa: E402
 from stpotr.train.model import STPOTR  # noqa: E402
-from training import frame  # noqa: E402
 from training.reference import predict_world, random_history  # noqa: E402
 
 BATCHES = (1, 32)

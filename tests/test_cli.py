@@ -641,16 +641,45 @@ def test_finetune_on_a_folder_of_bvh_c3d_and_npz_writes_a_model_and_says_whether
     assert np.isfinite(mine.predict(hist).joints).all()
 
 
-@pytest.mark.parametrize("what", ["junk", "one_short"])
+@pytest.mark.parametrize("what", ["junk", "one_short", "empty", "missing"])
 def test_finetune_with_nothing_usable_is_one_line(tmp_path: Path, what: str) -> None:
     folder = tmp_path / "recordings"
-    folder.mkdir()
-    _junk(folder)
+    if what != "missing":
+        folder.mkdir()
+    if what in ("junk", "one_short"):
+        _junk(folder)
     if what == "one_short":  # usable, but its last 15 % holds no window
         np.savez(folder / "walk.npz", joints=synthetic_walk(np.random.default_rng(0), 8.0), fps=30.0)
     result = stpotr_cmd("finetune", str(folder), "--out", str(tmp_path / "m.safetensors"), timeout=120)
     assert result.returncode == 1 and result.stdout == ""
     assert result.stderr.startswith("stpotr finetune: error: ") and result.stderr.count("\n") == 1
-    expected = {"junk": "nothing usable in 3 file(s)", "one_short": "held-out part is shorter than one"}[what]
+    expected = {
+        "junk": "nothing usable in 3 file(s)",
+        "one_short": "held-out part is shorter than one",
+        "empty": "holds no .bvh, .c3d, .npz file",
+        "missing": "does not exist",
+    }[what]
     assert expected in result.stderr and "Traceback" not in result.stderr
     assert not (tmp_path / "m.safetensors").exists()
+
+
+def test_finetune_interrupted_leaves_the_file_that_was_there(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from stpotr.train import train
+
+    data = tmp_path / "recordings"
+    data.mkdir()
+    rng = np.random.default_rng(2)
+    for i in range(2):
+        np.savez(data / f"walk{i}.npz", joints=synthetic_walk(rng, 25.0), fps=30.0)
+    out = tmp_path / "mine.safetensors"
+    out.write_bytes(b"the last good file")
+
+    def interrupted(argv: list[str]) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(train, "main", interrupted)
+    assert cli.main(["finetune", str(data), "--out", str(out), "--run-dir", str(tmp_path / "run")]) == 130
+    assert out.read_bytes() == b"the last good file"
+    assert "--resume continues" in capsys.readouterr().err

@@ -344,7 +344,11 @@ def cmd_finetune(args: argparse.Namespace) -> int:
         return 130
     print(format_folder(result))
     print(f"\nHeld out: {result['held_out']}.")
-    print(f"wrote {out}")
+    mine, base = result["methods"]["this model"], result["methods"][BUNDLED]
+    if mine["hip_at_2s"] < base["hip_at_2s"] and mine["pose"] < base["pose"]:
+        print(f"wrote {out}")
+    else:
+        print(f"wrote {out} anyway: it did not beat the bundled default on these recordings")
     if args.json:
         atomic.write_file(args.json, json.dumps(result, indent=2) + "\n")
     return 0
