@@ -54,6 +54,15 @@ def scores(
             for t in range(3)
         ]
         res["terciles"][name] = {region: [p[region]["all"] for p in parts] for region in sp.REGION}
+    # The facing's own slices: windows whose true facing turns by more than 30 degrees, and the rest.
+    turning = metrics.turning(x, y)
+    res["turning"] = {}
+    for label, keep in (("turning", turning), ("not turning", ~turning)):
+        if keep.any():
+            part = metrics.spread_scores(
+                pred[keep], y[keep], {k: v[keep] for k, v in spread.items()}, radius, LEVELS
+            )
+            res["turning"][label] = {region: part[region]["all"] for region in sp.REGION}
     return res
 
 
@@ -132,6 +141,16 @@ def report(results: dict[str, Any], model: Predictor) -> str:
             m = r[method]
             cells = " | ".join(f"{m['nll'][k]:.2f} / {m['area'][k]:.3f}" for k in AT.values())
             lines.append(f"| {method} | {cells} |")
+        lines += [
+            "",
+            "90 % coverage in the turning windows (the true facing turns by over 30 degrees) and the rest:",
+            "",
+        ]
+        lines += ["| method | slice | hip | joints | facing |", "|---|---|---|---|---|"]
+        for method in ("stpotr", "constant velocity"):
+            for label, c in r[method]["turning"].items():
+                cells = " | ".join(f"{c[g][1]:.2f}" for g in ("hip", "joints", "facing"))
+                lines.append(f"| {method} | {label} | {cells} |")
         lines += [
             "",
             "Hip coverage of the 90 % ellipse by tercile (slow, middle, fast; turning least ... most):",

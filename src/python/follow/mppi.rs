@@ -129,6 +129,23 @@ impl PySolution {
     }
 }
 
+/// Other people's predicted positions, each `(K, 17, 3)`, `(K, 2)` or `(K, 3)`, checked; an
+/// error names the person (`others[i]`).
+pub(super) fn tracks_from(
+    py: Python<'_>,
+    others: &[Bound<'_, PyAny>],
+) -> PyResult<Vec<Vec<Point2<f64>>>> {
+    others
+        .iter()
+        .enumerate()
+        .map(|(i, o)| {
+            let arr = real_array(o, &format!("others[{i}]"))?;
+            humans_from(&arr)
+                .map_err(|e| PyValueError::new_err(format!("others[{i}]: {}", e.value(py))))
+        })
+        .collect()
+}
+
 /// Where each person is observed now, one row per person (followed first): `(P, 2)` positions,
 /// or `(P, 4)` positions and velocities (m/s); a single person may be a flat row.
 pub(super) fn now_from(
@@ -221,14 +238,7 @@ impl PyController {
         if let Some(p) = previous_heading {
             follow::finite("previous_heading", p).map_err(follow_err)?;
         }
-        let mut tracks = Vec::with_capacity(others.len());
-        for (i, o) in others.iter().enumerate() {
-            let arr = real_array(o, &format!("others[{i}]"))?;
-            tracks.push(
-                humans_from(&arr)
-                    .map_err(|e| PyValueError::new_err(format!("others[{i}]: {}", e.value(py))))?,
-            );
-        }
+        let tracks = tracks_from(py, &others)?;
         let nows = match now {
             Some(n) => now_from(
                 &real_array(n, "now")?,

@@ -123,14 +123,7 @@ pub(super) fn follow_step(
         Some(p) => command_arg(p, "previous")?,
         None => follow::Command::new(0.0, 0.0),
     };
-    let mut tracks = Vec::with_capacity(others.len());
-    for (i, o) in others.iter().enumerate() {
-        let arr = real_array(o, &format!("others[{i}]"))?;
-        tracks.push(
-            humans_from(&arr)
-                .map_err(|e| PyValueError::new_err(format!("others[{i}]: {}", e.value(py))))?,
-        );
-    }
+    let tracks = tracks_from(py, &others)?;
     let mut nows = vec![
         follow::observed_now(&hips_of(&history), follow::NOW_VELOCITY_FRAMES, dt)
             .map_err(follow_err)?,
@@ -163,8 +156,13 @@ pub(super) fn follow_step(
                 facing: 0.0,
             };
             let mut out = vec![blank; n_out];
-            model.predict_spread_into(&history, 1, &mut out).map_err(to_py)?;
-            let cov: Vec<f64> = out.iter().flat_map(|s| s.hip_cov.into_iter().flatten()).collect();
+            model
+                .predict_spread_into(&history, 1, &mut out)
+                .map_err(to_py)?;
+            let cov: Vec<f64> = out
+                .iter()
+                .flat_map(|s| s.hip_cov.into_iter().flatten())
+                .collect();
             let cov = PyArray1::from_vec(py, cov).reshape([n_out, 2, 2])?.unbind();
             let facing = PyArray1::from_vec(py, out.iter().map(|s| s.facing).collect()).unbind();
             Some((cov, facing))
