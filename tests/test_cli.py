@@ -460,6 +460,18 @@ def test_atomic_write_file_replaces_whole(tmp_path: Path, monkeypatch: pytest.Mo
     assert target.stat().st_mode & 0o777 == 0o666 & ~current_umask()  # as open() would make it
 
 
+def test_atomic_writes_never_replace_what_is_not_a_regular_file(tmp_path: Path) -> None:
+    """Renaming over /dev/null (an --out a user might give) would replace the device."""
+    folder = tmp_path / "a_folder"
+    folder.mkdir()
+    for target in (Path("/dev/null"), folder):
+        with pytest.raises(OSError, match="not a regular file"):
+            atomic.write_file(target, "data")
+        with pytest.raises(OSError, match="not a regular file"), atomic.FileSet() as files:
+            files.add_text(target, "data")
+    assert Path("/dev/null").is_char_device() and folder.is_dir() and list(tmp_path.iterdir()) == [folder]
+
+
 def test_ctrl_c_waits_for_the_renames() -> None:
     """A real SIGINT during a commit's renames is held until they are done, then raised."""
     import signal

@@ -105,6 +105,7 @@ def main(argv: list[str] | None = None) -> int:
         files.add_text(args.out / "spread.md", report(results, model))
         files.add_text(args.out / "spread.json", json.dumps(results, indent=1, default=_plain) + "\n")
         files.add_drawn(args.out / "spread_reliability.png", lambda p: reliability(results, p))
+        files.commit()
     print(report(results, model))
     return 0
 
@@ -131,7 +132,7 @@ def report(results: dict[str, Any], model: Predictor) -> str:
         lines += ["|---" * (3 + len(AT)) + "|"]
         for method in ("stpotr", "constant velocity"):
             for region in ("hip", "joints", "facing"):
-                c = r[method]["coverage"][region]
+                c = r[method][region]
                 overall = " / ".join(f"{v:.2f}" for v in c["all"])
                 at = " | ".join(f"{c['per_frame'][1][k]:.2f}" for k in AT.values())
                 lines.append(f"| {method} | {region} | {overall} | {at} |")
@@ -176,9 +177,9 @@ def reliability(results: dict[str, Any], path: Path) -> None:
     fig, ax = plt.subplots(figsize=(5, 5))
     ax.plot([0, 1], [0, 1], color="grey", lw=1, label="calibrated")
     for name, r in results.items():
-        c = r["stpotr"]["coverage"]["hip"]["all"]
+        c = r["stpotr"]["hip"]["all"]
         ax.plot(LEVELS, c, marker="o", label=f"stpotr, {name}")
-        c = r["constant velocity"]["coverage"]["hip"]["all"]
+        c = r["constant velocity"]["hip"]["all"]
         ax.plot(LEVELS, c, marker="x", ls="--", label=f"constant velocity, {name}")
     ax.set_xlabel("nominal coverage of the hip's ellipse")
     ax.set_ylabel("observed coverage")

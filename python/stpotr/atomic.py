@@ -55,7 +55,11 @@ def _new_file_mode() -> int:
 
 
 def temp_path(target: Path) -> Path:
-    """A new, empty temporary file beside ``target``; its name keeps the suffix (for matplotlib)."""
+    """A new, empty temporary file beside ``target``; its name keeps the suffix (for matplotlib).
+    A target that exists and is not a regular file (a device such as /dev/null, a folder, a
+    pipe) is an OSError: renaming over it would replace it."""
+    if target.exists() and not target.is_file():
+        raise OSError(f"{target} exists and is not a regular file: nothing was written")
     fd, name = tempfile.mkstemp(
         prefix=f".{target.stem}.", suffix=f"{TEMP_MARK}{target.suffix}", dir=target.parent
     )
