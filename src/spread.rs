@@ -154,8 +154,9 @@ impl Spread {
         Some(r.iter().map(|row| row[i]).collect())
     }
 
-    /// The features of one world-frame history of `frames` frames (the newest last).
-    pub fn features(history: &[f64], frames: usize) -> [f64; F] {
+    /// The features of one world-frame history of `frames` (>= MIN_FRAMES, as the model checks)
+    /// frames, the newest last.
+    pub(crate) fn features(history: &[f64], frames: usize) -> [f64; F] {
         let hip = |t: usize| {
             let f = &history[t * FRAME..];
             (f[0], f[1])
@@ -182,7 +183,7 @@ impl Spread {
     }
 
     /// The spread of each predicted frame from a history of `frames` (>= MIN_FRAMES) frames.
-    pub fn predict_into(&self, history: &[f64], frames: usize, out: &mut [FrameSpread]) {
+    pub(crate) fn predict_into(&self, history: &[f64], frames: usize, out: &mut [FrameSpread]) {
         let f = Self::features(history, frames);
         // Clamped: extreme (but accepted) input gives a huge spread, never an infinite one.
         let v = |beta: &[f64; F]| {

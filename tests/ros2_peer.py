@@ -24,7 +24,7 @@ from typing import Any
 
 import rclpy
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Twist
+from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, PoseWithCovarianceStamped, Twist
 from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path as PathMsg
 from rcl_interfaces.srv import SetParameters
@@ -33,7 +33,15 @@ from std_msgs.msg import Header
 from visualization_msgs.msg import Marker, MarkerArray
 
 NS = 10**9
-OUTPUTS = {"path": PathMsg, "goal": PoseStamped, "skeletons": MarkerArray, "plan": PathMsg, "cmd_vel": Twist}
+OUTPUTS = {
+    "path": PathMsg,
+    "goal": PoseStamped,
+    "skeletons": MarkerArray,
+    "plan": PathMsg,
+    "cmd_vel": Twist,
+    "goal_covariance": PoseWithCovarianceStamped,
+    "ellipses": MarkerArray,
+}
 
 
 def ns_of(stamp: Any) -> int:
@@ -54,6 +62,19 @@ def record(topic: str, msg: Any) -> dict[str, Any]:
         return {"stamp": ns_of(msg.header.stamp), "frame": msg.header.frame_id, "poses": poses}
     if topic == "goal":
         return {"stamp": ns_of(msg.header.stamp), "frame": msg.header.frame_id, "pose": pose_of(msg.pose)}
+    if topic == "goal_covariance":
+        pose = pose_of(msg.pose.pose)
+        return {
+            "stamp": ns_of(msg.header.stamp),
+            "frame": msg.header.frame_id,
+            "pose": pose,
+            "cov": list(msg.pose.covariance),
+        }
+    if topic == "ellipses":
+        ms = [
+            {"ns": m.ns, "stamp": ns_of(m.header.stamp), "scale": [m.scale.x, m.scale.y]} for m in msg.markers
+        ]
+        return {"markers": ms}
     if topic == "skeletons":
         markers = [
             {

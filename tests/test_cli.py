@@ -695,3 +695,14 @@ def test_finetune_interrupted_leaves_the_file_that_was_there(
     assert cli.main(["finetune", str(data), "--out", str(out), "--run-dir", str(tmp_path / "run")]) == 130
     assert out.read_bytes() == b"the last good file"
     assert "--resume continues" in capsys.readouterr().err
+
+
+def test_finetune_keeps_two_takes_of_the_same_name_apart(tmp_path: Path) -> None:
+    """`walk.bvh` and `walk.c3d` are two recordings named `user/walk`: both are trained on."""
+    from stpotr.data.motion import Recording
+    from stpotr.train import finetune
+
+    rng = np.random.default_rng(4)
+    recs = [Recording("user/walk", 30.0, synthetic_walk(rng, 5.0), "x", "y", False) for _ in range(2)]
+    finetune._write(recs, tmp_path / "train")
+    assert len(stpotr.data.read_folder(tmp_path / "train")) == 2

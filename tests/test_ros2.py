@@ -118,6 +118,7 @@ def test_the_ros2_node_on_loopback_predicts_everyone_and_follows_one(tmp_path: P
     n_single, n_crowd = 5, 13  # frames predicted: the person's from the N-th; body 2's throughout
     expect = {"path": n_single + n_crowd, "goal": n_single + n_crowd, "skeletons": n_single + n_crowd}
     expect |= {"plan": n_single + n_crowd, "cmd_vel": n_single + n_crowd}
+    expect |= {"goal_covariance": n_single + n_crowd, "ellipses": n_single + n_crowd}  # the bundled spread
     script = {"node": "/stpotr", "steps": steps, "expect": expect, "timeout_s": 120, "gap_s": 0.04}
     (tmp_path / "script.json").write_text(json.dumps(script))
     env["PYTHONUNBUFFERED"] = "1"
@@ -172,6 +173,19 @@ def test_the_ros2_node_on_loopback_predicts_everyone_and_follows_one(tmp_path: P
     expected = alone(single) | alone([(t, bodies[FOLLOWED]) for t, bodies in crowd])
     stamps = list(alone(single)) + [t for t, _ in crowd][N - 1 :]
     assert [p["stamp"] for p in got["path"]] == stamps
+    # The goal with its covariance, and the hip's ellipses: the same as the core's alone.
+    radius = stpotr.Predictor.load().spread_radius("hip", 0.9)
+    for path, covariance, ellipses in zip(got["path"], got["goal_covariance"], got["ellipses"], strict=True):
+        want = expected[path["stamp"]]
+        assert covariance["stamp"] == path["stamp"] + want.goal.step * FRAME_NS
+        assert covariance["pose"][:2] == [want.goal.x, want.goal.y]
+        cov = np.array(covariance["cov"]).reshape(6, 6)[np.ix_([0, 1, 5], [0, 1, 5])]
+        assert np.array_equal(cov, want.goal_covariance)
+        assert [m["ns"] for m in ellipses["markers"]] == ["stpotr_spread"] * len(bridge.MARKED_FRAMES)
+        for m, k in zip(ellipses["markers"], bridge.MARKED_FRAMES, strict=True):
+            area = math.pi * m["scale"][0] * m["scale"][1] / 4  # the calibrated 90 % ellipse's
+            det = float(np.linalg.det(want.hip_cov[k]))
+            assert area == pytest.approx(math.pi * radius[k] ** 2 * math.sqrt(det), rel=1e-9)
     for path, goal, plan in zip(got["path"], got["goal"], got["plan"], strict=True):
         t, want = path["stamp"], expected[path["stamp"]]
         assert path["frame"] == goal["frame"] == plan["frame"] == OUT_FRAME

@@ -81,9 +81,11 @@ def fingerprint(files: Sequence[Path]) -> dict[str, Any]:
 
 
 def _write(recs: list[Recording], folder: Path) -> str:
+    """The recordings as npz files for the training code; numbered, so that `walk.bvh` and
+    `walk.c3d` stay two recordings."""
     folder.mkdir(parents=True)
-    for rec in recs:
-        np.savez(folder / f"{rec.name.removeprefix('user/')}.npz", joints=rec.joints, fps=rec.fps)
+    for i, rec in enumerate(recs):
+        np.savez(folder / f"{i:04d}_{rec.name.removeprefix('user/')}.npz", joints=rec.joints, fps=rec.fps)
     return str(folder)
 
 
@@ -131,7 +133,7 @@ def finetune(
         gains = ["--gains", "--hip-history", str(recipe.hip_history), *(["--vertical"] * recipe.vertical)]
         calibrate.main([str(raw), *gains, "--data", f"user:{train_dir}", "--out", str(calibrated)])
         result = evaluate_folder(Predictor.load(calibrated), held_dir)
-    held_files = [f.name for f in files if f"user/{f.stem}" in {r.name for r in held}]
+    held_files = [f.name for f in files[len(files) - len(held) :]] if len(recs) > 1 else [files[0].name]
     result.update(folder=f"{data}, held out", held_out=how, refused=refused, used=held_files)
     model, stats, meta = export.load(calibrated)
     info = json.loads(meta.get("training", "{}"))
