@@ -18,7 +18,7 @@ import pytest
 
 import stpotr
 import stpotr.data
-from stpotr import atomic, cli, demo, metrics
+from stpotr import atomic, cli, demo, metrics, scoring
 from stpotr.data import Recording
 from stpotr.data import fetch as fetch_mod
 from stpotr.demo import viz
@@ -580,7 +580,7 @@ def test_eval_on_a_folder_compares_with_the_bundled_default_and_names_what_it_re
     text = capsys.readouterr().out
     assert "| bundled default |" in text and "This model is" in text and "than the bundled default" in text
     mine = stpotr.Predictor.load(other)
-    x, y, _, _ = cli.folder_windows(str(tmp_path), 10, 20)
+    x, y, _, _ = scoring.folder_windows(str(tmp_path), 10, 20)
     hip = np.linalg.norm(mine.predict(x).joints[:, -1, 0] - y[:, -1, 0], axis=-1).mean()
     row = next(line for line in text.splitlines() if line.startswith("| this model |"))
     assert row.split("|")[2].strip() == f"{hip:.3f}"

@@ -22,7 +22,6 @@ from __future__ import annotations
 import hashlib
 import json
 import shlex
-import sys
 import tempfile
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
@@ -103,10 +102,10 @@ def finetune(
     command: str | None = None,
 ) -> dict[str, Any]:
     """Fine-tune the bundled default on `data`, write `out`, and return the held-out table
-    (`stpotr.cli.evaluate_folder`'s result) with how the data was split. ValueError for a folder
+    (`stpotr.scoring.evaluate_folder`'s result) with how the data was split. ValueError for a folder
     with nothing usable (each file's reason in one line)."""
-    from stpotr.cli import evaluate_folder
     from stpotr.predictor import Predictor, default_predictor
+    from stpotr.scoring import evaluate_folder
     from stpotr.train import calibrate, export, train
 
     out = Path(out)
@@ -153,14 +152,3 @@ def finetune(
     )
     export.save(model, stats, out, info)
     return result
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """`python -m stpotr.train.finetune`: the same as `stpotr finetune`."""
-    from stpotr.cli import main as cli_main
-
-    return cli_main(["finetune", *(sys.argv[1:] if argv is None else argv)])
-
-
-if __name__ == "__main__":
-    sys.exit(main())
