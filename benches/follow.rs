@@ -83,6 +83,7 @@ fn follow(c: &mut Criterion) {
         headings: Vec::new(),
         now: Point2::new(humans[0].x, humans[0].y + dy),
         velocity: nalgebra::Vector2::zeros(),
+        margins: Vec::new(),
     };
     let crowd = [person.clone(), bystander(3.0), bystander(-3.0)];
     c.bench_function("follow/control_two_bystanders", |b| {

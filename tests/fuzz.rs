@@ -168,12 +168,14 @@ proptest! {
             headings: rows.iter().map(|p| p[2]).collect(),
             now: Point2::new(person[0], person[1]),
             velocity: nalgebra::Vector2::new(knobs[0], knobs[1]),
+            margins: vec![knobs[0].abs()],
         };
         let other = Person {
             positions: bystander.chunks_exact(2).map(|p| Point2::new(p[0], p[1])).collect(),
             headings: Vec::new(),
             now: Point2::new(bystander[0], bystander[1]),
             velocity: nalgebra::Vector2::zeros(),
+            margins: Vec::new(),
         };
         let result = controller.control(
             RobotState::new(state[0], state[1], state[2]),

@@ -460,3 +460,29 @@ def test_one_call_step_refuses_what_the_calls_refuse() -> None:
         short.push(0.1 * i, skeleton(0.1 * i, 0.0, 0.0))
     with pytest.raises(ValueError, match="keeps 3 frames, the model reads 10"):
         _core.follow_step(short, tracker.predictor._model, goal, controller, ok)
+
+
+def test_margins_from_the_spread_keep_the_robot_further_from_an_unsure_person() -> None:
+    """`margins`: extra clearance per step (the prediction's spread at a chosen risk); zeros are
+    no margins, to the bit."""
+    ctl = follow.Controller()
+    person = np.stack([skeleton(2.0 + 0.05 * k, 0.0, math.pi) for k in range(20)])  # walking at the robot
+    state = follow.RobotState(0.0, 0.0, 0.0)
+    plain = ctl.control(state, person)
+    zeros = ctl.control(state, person, margins=[np.zeros(20)])
+    assert zeros.commands.tobytes() == plain.commands.tobytes() and zeros.cost == plain.cost
+    wide = ctl.control(state, person, margins=[np.linspace(0.1, 1.5, 20)])
+
+    def closest(s: follow.Solution) -> float:
+        return float(np.min(np.linalg.norm(s.path[:, :2] - person[:, 0, :2], axis=1)))
+
+    assert closest(wide) > closest(plain) + 0.1
+    assert wide.min_clearance < plain.min_clearance  # the margin counts against the clearance
+    for bad, message in [
+        ([np.full(20, math.nan)], "margins"),
+        ([np.zeros(20), np.zeros(20)], "one array per person"),
+        ([np.zeros((20, 2))], "shape"),
+        ([-np.ones(20)], "margins"),
+    ]:
+        with pytest.raises(ValueError, match=message):
+            ctl.control(state, person, margins=bad)

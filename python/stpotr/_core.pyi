@@ -426,6 +426,7 @@ class Controller:
         now: npt.ArrayLike | None = None,
         previous_heading: float | None = None,
         warm: Solution | None = None,
+        margins: list[npt.ArrayLike] | None = None,
     ) -> Solution: ...
 
 def now_of(observed: npt.ArrayLike, frames: int = ..., dt: float = ...) -> npt.NDArray[np.float64]:

@@ -220,13 +220,16 @@ pub fn observed_now(
 /// shorter list holds its last entry), which way they face then (only the followed person's
 /// headings are used), where they are observed now and how fast they are observed to move
 /// (m/s; zero: held where they are). Over the first `now_steps` the observed person, carried on
-/// at that velocity, is kept clear of whatever the prediction says.
+/// at that velocity, is kept clear of whatever the prediction says. `margins`: extra clearance
+/// (m) per step from how unsure the prediction is (its spread at a chosen risk), added to the
+/// config's growth (a shorter list holds its last entry; empty: none).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Person {
     pub positions: Vec<Point2<f64>>,
     pub headings: Vec<f64>,
     pub now: Point2<f64>,
     pub velocity: Vector2<f64>,
+    pub margins: Vec<f64>,
 }
 
 impl Person {
@@ -255,6 +258,7 @@ impl Person {
             headings,
             now,
             velocity: Vector2::zeros(),
+            margins: Vec::new(),
         }
     }
 
@@ -297,7 +301,24 @@ impl Person {
                 bounds::SPEED
             )));
         }
+        if !self
+            .margins
+            .iter()
+            .all(|m| (0.0..=bounds::DISTANCE).contains(m))
+        {
+            return Err(FollowError::Shape(format!(
+                "{what}: margins must be finite, from 0 to {} m",
+                bounds::DISTANCE
+            )));
+        }
         Ok(())
+    }
+
+    fn margin_at(&self, k: usize) -> f64 {
+        self.margins
+            .get(k.min(self.margins.len().saturating_sub(1)))
+            .copied()
+            .unwrap_or(0.0)
     }
 
     fn at(&self, k: usize) -> Point2<f64> {
@@ -358,6 +379,8 @@ struct Scene<'a> {
     steps: Vec<Step>,
     /// `horizon x people` positions, step-major.
     positions: Vec<Point2<f64>>,
+    /// Each person's extra clearance at each step, in the same order.
+    margins: Vec<f64>,
 }
 
 struct Step {
@@ -382,11 +405,15 @@ impl<'a> Scene<'a> {
         let positions = (0..horizon)
             .flat_map(|k| people.iter().map(move |p| p.at(k)))
             .collect();
+        let margins = (0..horizon)
+            .flat_map(|k| people.iter().map(move |p| p.margin_at(k)))
+            .collect();
         Self {
             people,
             distance,
             steps,
             positions,
+            margins,
         }
     }
 }
@@ -442,6 +469,7 @@ impl Controller {
         for k in 0..h {
             let st = &scene.steps[k];
             let at = &scene.positions[k * people..][..people];
+            let margin = &scene.margins[k * people..][..people];
             let hip = at[0];
             let grown = cfg.clearance_growth * (k + 1) as f64 * dt;
             let (mut a, mut b, mut sin_p, mut cos_p) = ([0.0; L], [0.0; L], [0.0; L], [0.0; L]);
@@ -497,7 +525,7 @@ impl Controller {
                     } else {
                         ((x[l] - p.x).powi(2) + (y[l] - p.y).powi(2)).sqrt()
                     };
-                    let dk = dj - grown;
+                    let dk = dj - grown - margin[j];
                     let mut near = dk;
                     if with_now {
                         near = near.min(((x[l] - now.x).powi(2) + (y[l] - now.y).powi(2)).sqrt());
@@ -944,6 +972,7 @@ mod tests {
             headings,
             now,
             velocity: Vector2::zeros(),
+            margins: Vec::new(),
         }
     }
 
@@ -1043,6 +1072,7 @@ mod tests {
                 headings: vec![],
                 now: cross(t),
                 velocity: Vector2::zeros(),
+                margins: Vec::new(),
             };
             let people = [followed.clone(), bystander.clone()];
             let sol = c.control(s, u, &people, warm.as_deref()).unwrap();
@@ -1210,6 +1240,7 @@ mod tests {
             headings: vec![0.0],
             now: Point2::origin(),
             velocity: Vector2::zeros(),
+            margins: Vec::new(),
         };
         assert!(c.control(s, u, &[nan], None).is_err());
         let headless = Person {
@@ -1217,6 +1248,7 @@ mod tests {
             headings: vec![],
             now: Point2::origin(),
             velocity: Vector2::zeros(),
+            margins: Vec::new(),
         };
         assert!(c.control(s, u, &[headless], None).is_err());
         let ok = Person {
@@ -1224,6 +1256,7 @@ mod tests {
             headings: vec![0.0],
             now: Point2::new(3.0, 0.0),
             velocity: Vector2::zeros(),
+            margins: Vec::new(),
         };
         let warm = [Command::new(f64::INFINITY, 0.0)];
         assert!(c.control(s, u, &[ok], Some(&warm)).is_err());

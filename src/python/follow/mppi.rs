@@ -146,6 +146,30 @@ pub(super) fn tracks_from(
         .collect()
 }
 
+/// One `(K,)` array of margins per person, `people` of them, each non-empty.
+fn margins_from(arrays: &[Bound<'_, PyAny>], people: usize) -> PyResult<Vec<Vec<f64>>> {
+    if arrays.len() != people {
+        return Err(PyValueError::new_err(format!(
+            "margins must hold one array per person ({people}, the followed one first), got {}",
+            arrays.len()
+        )));
+    }
+    arrays
+        .iter()
+        .enumerate()
+        .map(|(i, a)| {
+            let arr = real_array(a, &format!("margins[{i}]"))?;
+            if arr.shape().len() != 1 || arr.shape()[0] == 0 {
+                return Err(PyValueError::new_err(format!(
+                    "margins[{i}] must have shape (K,) with K >= 1, got {:?}",
+                    arr.shape()
+                )));
+            }
+            owned(&arr)
+        })
+        .collect()
+}
+
 /// Where each person is observed now, one row per person (followed first): `(P, 2)` positions,
 /// or `(P, 4)` positions and velocities (m/s); a single person may be a flat row.
 pub(super) fn now_from(
@@ -217,10 +241,12 @@ impl PyController {
     /// `(1 + len(others), 4)` with their observed velocity too: over the first `now_steps`
     /// every person so observed, carried on at that velocity, is kept clear of.
     /// `previous_heading`: the followed person's last heading, for frames whose hips give
-    /// none. `warm`: the last period's `Solution`.
+    /// none. `warm`: the last period's `Solution`. `margins`: per person (the followed one
+    /// first) the extra clearance (m) per step, `(K,)`, from how unsure their prediction is (a
+    /// shorter list holds its last entry).
     #[pyo3(signature = (
         state, predicted, previous = None, *, others = Vec::new(), now = None,
-        previous_heading = None, warm = None
+        previous_heading = None, warm = None, margins = None
     ))]
     #[allow(clippy::too_many_arguments)]
     fn control(
@@ -233,6 +259,7 @@ impl PyController {
         now: Option<&Bound<'_, PyAny>>,
         previous_heading: Option<f64>,
         warm: Option<PyRef<'_, PySolution>>,
+        margins: Option<Vec<Bound<'_, PyAny>>>,
     ) -> PyResult<PySolution> {
         let frames = frames_from(&real_array(predicted, "predicted")?, "predicted")?;
         if let Some(p) = previous_heading {
@@ -260,6 +287,10 @@ impl PyController {
             None => follow::Command::new(0.0, 0.0),
         };
         let warm = warm.map(|w| w.inner.commands.clone());
+        let margins = match margins {
+            Some(m) => margins_from(&m, 1 + others.len())?,
+            None => Vec::new(),
+        };
         self.solve(
             py,
             state,
@@ -269,6 +300,7 @@ impl PyController {
             &nows,
             previous_heading,
             warm,
+            margins,
         )
     }
 
@@ -295,6 +327,7 @@ impl PyController {
         nows: &[(Point2<f64>, Vector2<f64>)],
         previous_heading: Option<f64>,
         warm: Option<Vec<follow::Command>>,
+        margins: Vec<Vec<f64>>,
     ) -> PyResult<PySolution> {
         let mut people = Vec::with_capacity(1 + tracks.len());
         let mut followed = follow::Person::followed(frames, nows[0].0, previous_heading, &HEADING);
@@ -306,7 +339,11 @@ impl PyController {
                 headings: Vec::new(),
                 now: *now,
                 velocity: *velocity,
+                margins: Vec::new(),
             });
+        }
+        for (person, m) in people.iter_mut().zip(margins) {
+            person.margins = m;
         }
         let controller = self.inner;
         let inner = py

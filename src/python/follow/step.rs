@@ -171,7 +171,17 @@ pub(super) fn follow_step(
     };
     let (hip_cov, facing_spread) = spread.unzip();
     let warm = warm.map(|w| w.inner.commands.clone());
-    let solution = controller.solve(py, state, previous, &frames, tracks, &nows, None, warm)?;
+    let solution = controller.solve(
+        py,
+        state,
+        previous,
+        &frames,
+        tracks,
+        &nows,
+        None,
+        warm,
+        Vec::new(),
+    )?;
     let joints = PyArray1::from_vec(py, predicted).reshape([n_out, follow::N_JOINTS, 3])?;
     Ok(PyFollowStep {
         joints: joints.unbind(),
