@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import subprocess
 import sys
@@ -706,3 +707,21 @@ def test_finetune_keeps_two_takes_of_the_same_name_apart(tmp_path: Path) -> None
     recs = [Recording("user/walk", 30.0, synthetic_walk(rng, 5.0), "x", "y", False) for _ in range(2)]
     finetune._write(recs, tmp_path / "train")
     assert len(stpotr.data.read_folder(tmp_path / "train")) == 2
+
+
+def test_eval_says_how_sure_where_the_weights_carry_a_spread(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rec = Recording(
+        "synthetic/walk", 30.0, synthetic_walk(np.random.default_rng(5), 8.0), "none", "test", True
+    )
+    monkeypatch.setattr(stpotr.data, "load_recording", lambda name: rec)
+    monkeypatch.setattr(cli, "_check_names", lambda names: None)
+    monkeypatch.setattr(cli, "_check_data", lambda names: None)
+    out = tmp_path / "eval.json"
+    assert cli.main(["eval", "--recording", "synthetic/walk", "--json", str(out)]) == 0  # the bundled default
+    printed = capsys.readouterr().out
+    assert "How sure, stpotr: the hip inside its 90% ellipse" in printed
+    spread = json.loads(out.read_text())["synthetic/walk"]["all"]["_spread"]
+    assert set(spread) == {"stpotr", "constant velocity"}
+    assert all(0.0 <= c["hip_in_90"] <= 1.0 and math.isfinite(c["hip_nll"]) for c in spread.values())

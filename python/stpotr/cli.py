@@ -18,7 +18,16 @@ from typing import Any, NoReturn, get_args
 from . import __version__, atomic, metrics
 from .data.folder import Units, Up
 from .predictor import Precision, Predictor
-from .scoring import BUNDLED, evaluate_folder, format_folder, predict_all, training_record
+from .scoring import (
+    BUNDLED,
+    SPREAD_LEVEL,
+    evaluate_folder,
+    format_folder,
+    predict_all,
+    spread_cells,
+    spreads_of,
+    training_record,
+)
 
 
 class UsageError(ValueError):
@@ -50,9 +59,7 @@ def _check_data(names: Sequence[str]) -> None:
             raise FileNotFoundError(problem)
 
 
-def evaluate_recording(
-    predictor: Predictor, name: str, batch: int = 256
-) -> dict[str, dict[str, dict[str, float]]]:
+def evaluate_recording(predictor: Predictor, name: str, batch: int = 256) -> dict[str, dict[str, Any]]:
     """Every 10 Hz phase, every window (stride 1): the model against the baselines of
     `stpotr.metrics` (the damped one and the velocity blend with the parameters stored in the
     weights, fitted on their training / validation data) and the facing-only hold-heading
@@ -69,13 +76,18 @@ def evaluate_recording(
         "stpotr": predict_all(predictor, x, batch),
         **metrics.baselines(x, n_out, training.get("damped_baseline"), blend),
     }
-    out: dict[str, dict[str, dict[str, float]]] = {}
+    spreads = spreads_of(predictor, x, x, batch)  # how sure, where the weights say
+    out: dict[str, dict[str, Any]] = {}
     for slice_name, keep in metrics.slices(x, y).items():
         if keep.any():
             scored = metrics.score(methods, y, keep)
             out[slice_name] = {m: r["summary"] for m, r in scored.items()}
             out[slice_name][metrics.HOLD] = metrics.hold_heading(x, y, keep)["summary"]
             out[slice_name]["_windows"] = {"count": float(keep.sum())}
+            if spreads:
+                out[slice_name]["_spread"] = {
+                    m: spread_cells(s, methods[m], y, keep) for m, s in spreads.items()
+                }
     return out
 
 
@@ -97,7 +109,7 @@ def _cell(m: dict[str, float], column: str) -> str:
     return f"{m[column]:.1f}" if column.startswith("facing") else f"{m[column]:.3f}"
 
 
-def format_table(name: str, results: dict[str, dict[str, dict[str, float]]]) -> str:
+def format_table(name: str, results: dict[str, dict[str, Any]]) -> str:
     cols = TABLE_COLUMNS
     lines = []
     for slice_name, res in results.items():
@@ -111,6 +123,13 @@ def format_table(name: str, results: dict[str, dict[str, dict[str, float]]]) -> 
             if not method.startswith("_"):
                 lines.append(f"| {method} | " + " | ".join(_cell(m, c) for c in cols) + " |")
         lines.append("")
+        for method, c in res.get("_spread", {}).items():
+            lines.append(
+                f"How sure, {method}: the hip inside its {SPREAD_LEVEL:.0%} ellipse in "
+                f"{c['hip_in_90']:.0%} of the windows, NLL {c['hip_nll']:.2f}."
+            )
+        if "_spread" in res:
+            lines.append("")
     lines.append(
         "facing: the angle between predicted and true hip-line heading (the goal's heading); "
         f"{metrics.HOLD}: {metrics.HOLD_SOURCE}; turning windows: the true facing leaves the last "

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -32,10 +32,41 @@ FACING_S = (0.5, 1, 2)  # s: `stpotr eval --data`'s facing columns (degrees)
 SPREAD_LEVEL = 0.9
 
 
-def _spread_cells(
-    spread: dict[str, np.ndarray], radius: dict[str, np.ndarray], p: np.ndarray, y: np.ndarray
+Spread = tuple[dict[str, np.ndarray], dict[str, np.ndarray]]  # the spread of every window, its radii
+
+
+def spreads_of(predictor: Predictor, seen: np.ndarray, x: np.ndarray, batch: int) -> dict[str, Spread]:
+    """How sure: the model's own spread (`seen`: the windows it reads) and constant velocity's
+    Gaussian as fitted beside it (`x`: the windows with every frame), where the weights carry
+    them."""
+    levels = (0.5, SPREAD_LEVEL, 0.95)
+    out: dict[str, Spread] = {}
+    if predictor.has_spread:
+        regions: tuple[Literal["hip", "joints", "facing"], ...] = ("hip", "joints", "facing")
+        radius: dict[str, np.ndarray] = {
+            w: np.stack([predictor.spread_radius(w, lv) for lv in levels], 1) for w in regions
+        }
+        out["stpotr"] = (_spread_of(predictor, seen, batch), radius)
+    baseline = training_record(predictor).get("spread", {}).get("constant_velocity")
+    if baseline:
+        from .train.spread import LEVELS
+        from .train.spread import Spread as Fitted
+
+        cv = Fitted.from_dict(baseline)
+        cols = [LEVELS.index(lv) for lv in levels]
+        out["constant velocity"] = (cv.predict(x), {w: r[:, cols] for w, r in cv.radius.items()})
+    return out
+
+
+def spread_cells(
+    spread: Spread, p: np.ndarray, y: np.ndarray, keep: np.ndarray | None = None
 ) -> dict[str, float]:
-    s = metrics.spread_scores(p, y, spread, radius, (0.5, SPREAD_LEVEL, 0.95))
+    """The hip's coverage of its SPREAD_LEVEL ellipse and its mean NLL, over the windows `keep`
+    selects (all without it)."""
+    values, radius = spread
+    if keep is not None:
+        values, p, y = {k: v[keep] for k, v in values.items()}, p[keep], y[keep]
+    s = metrics.spread_scores(p, y, values, radius, (0.5, SPREAD_LEVEL, 0.95))
     return {"hip_in_90": float(s["hip"]["all"][1]), "hip_nll": float(s["nll"].mean())}
 
 
@@ -85,23 +116,9 @@ def evaluate_folder(predictor: Predictor, folder: str, batch: int = 256) -> dict
         methods[metrics.BLEND] = metrics.velocity_blend(seen(n_in), n_out, **blend)
     scored = metrics.score(methods, y)
     # How sure: the model's own spread, and constant velocity's as fitted beside it.
-    cells: dict[str, dict[str, float]] = {}
-    if predictor.has_spread:
-        radius = {
-            w: np.stack([predictor.spread_radius(w, lv) for lv in (0.5, SPREAD_LEVEL, 0.95)], 1)
-            for w in ("hip", "joints", "facing")
-        }  # type: ignore[arg-type]
-        cells["this model"] = _spread_cells(
-            _spread_of(predictor, seen(n_in), batch), radius, methods["this model"], y
-        )
-    baseline = training_record(predictor).get("spread", {}).get("constant_velocity")
-    if baseline:
-        from .train.spread import LEVELS, Spread
-
-        cv = Spread.from_dict(baseline)
-        cols = [LEVELS.index(lv) for lv in (0.5, SPREAD_LEVEL, 0.95)]
-        cv_radius = {w: r[:, cols] for w, r in cv.radius.items()}
-        cells["constant velocity"] = _spread_cells(cv.predict(x), cv_radius, methods["constant velocity"], y)
+    spreads = spreads_of(predictor, seen(n_in), x, batch)
+    names = {"stpotr": "this model", "constant velocity": "constant velocity"}
+    cells = {names[m]: spread_cells(s, methods[names[m]], y) for m, s in spreads.items()}
     rows = {}
     for name, r in scored.items():
         hip, pose = r["per_frame"]["trajectory"], r["per_frame"]["pose"]
