@@ -61,6 +61,15 @@ pub struct FrameSpread {
     pub facing: f64,
 }
 
+impl FrameSpread {
+    /// Nothing yet: a buffer's fill before the spread is written.
+    pub const ZERO: FrameSpread = FrameSpread {
+        hip_cov: [[0.0; 2]; 2],
+        joints: [0.0; N_JOINTS],
+        facing: 0.0,
+    };
+}
+
 /// Which calibrated region a radius is asked for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Region {
@@ -246,11 +255,7 @@ mod tests {
     #[test]
     fn the_covariance_is_the_along_and_across_variances_turned_to_the_facing() {
         let s = Spread::from_json(&json(0.0), 1).unwrap();
-        let mut out = [FrameSpread {
-            hip_cov: [[0.0; 2]; 2],
-            joints: [0.0; N_JOINTS],
-            facing: 0.0,
-        }];
+        let mut out = [FrameSpread::ZERO];
         s.predict_into(&standing(0.0), MIN_FRAMES, &mut out);
         let c = out[0].hip_cov;
         assert!((c[0][0] - 0.04).abs() < 1e-12 && (c[1][1] - 0.01).abs() < 1e-12);

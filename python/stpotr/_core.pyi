@@ -84,6 +84,13 @@ class Model:
         self, history: npt.ArrayLike
     ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
         """(hip_cov (..., N, 2, 2), joint_spread (..., N, 17), facing_spread (..., N))."""
+    def predict_with_spread(
+        self, history: npt.ArrayLike
+    ) -> tuple[
+        npt.NDArray[np.float64],
+        tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]],
+    ]:
+        """`predict` and `predict_spread` in one call."""
     def spread_radius(self, what: str, level: float) -> npt.NDArray[np.float64]: ...
 
 # Follow-ahead (src/follow, bound in src/python/follow/), re-exported by stpotr.follow. Every

@@ -135,11 +135,11 @@ class Predictor:
         one, or a hip farther from the last observed one than `_core.MAX_HIP_SPEED` times the
         time ahead (a history no person made, or corrupt weights).
         """
-        # The core checks the shape and dtype (and every value).
-        joints = self._model.predict(history)
+        # The core checks the shape and dtype (and every value), once.
         if not self.has_spread:
-            return Prediction(joints, self._times)
-        return Prediction(joints, self._times, *self._model.predict_spread(history))
+            return Prediction(self._model.predict(history), self._times)
+        joints, spread = self._model.predict_with_spread(history)
+        return Prediction(joints, self._times, *spread)
 
     @property
     def has_spread(self) -> bool:

@@ -150,6 +150,116 @@ fn py_shape(shape: &[usize]) -> String {
     }
 }
 
+/// The hip's covariance, each joint's spread and the facing's, as Python arrays.
+type SpreadArrays<'py> = (
+    Bound<'py, PyArrayDyn<f64>>,
+    Bound<'py, PyArrayDyn<f64>>,
+    Bound<'py, PyArrayDyn<f64>>,
+);
+
+/// A history argument, checked: its values, how many samples, and whether it was one sample.
+struct Histories {
+    values: Vec<f64>,
+    batch: usize,
+    single: bool,
+}
+
+/// `out` (samples x frames) as arrays of shape `lead` + (2, 2), `lead` + (17,) and `lead`.
+fn spread_arrays<'py>(
+    py: Python<'py>,
+    out: &[crate::spread::FrameSpread],
+    lead: &[usize],
+) -> PyResult<SpreadArrays<'py>> {
+    let shaped = |values: Vec<f64>, tail: &[usize]| {
+        let dims: Vec<usize> = lead.iter().chain(tail).copied().collect();
+        PyArray::from_vec(py, values)
+            .reshape(dims)
+            .map_err(|e| PyValueError::new_err(format!("internal: {e}")))
+    };
+    let cov = out
+        .iter()
+        .flat_map(|s| s.hip_cov.into_iter().flatten())
+        .collect();
+    let joints = out.iter().flat_map(|s| s.joints).collect();
+    let facing = out.iter().map(|s| s.facing).collect();
+    Ok((
+        shaped(cov, &[2, 2])?,
+        shaped(joints, &[N_JOINTS])?,
+        shaped(facing, &[])?,
+    ))
+}
+
+impl PyModel {
+    /// The one place Python's history is checked for shape and dtype (its values: the core).
+    fn histories(&self, history: &Bound<'_, PyAny>) -> PyResult<Histories> {
+        let n_in = self.inner.history_frames();
+        let history = args::f64_array(history, "history", args::Dtypes::Float)?;
+        let shape = history.shape();
+        let single = shape.len() == 3;
+        let frame_ok = shape.len() >= 3 && shape[shape.len() - 3..] == [n_in, N_JOINTS, 3];
+        if !frame_ok || shape.len() > 4 || history.len() == 0 {
+            return Err(PyValueError::new_err(format!(
+                "history must have shape ({n}, 17, 3) or (B, {n}, 17, 3), got {}",
+                py_shape(shape),
+                n = n_in,
+            )));
+        }
+        let batch = if single { 1 } else { shape[0] };
+        let values = args::owned(&history)?;
+        Ok(Histories {
+            values,
+            batch,
+            single,
+        })
+    }
+
+    /// The leading dimensions of an output: `(n_out,)` or `(B, n_out)`.
+    fn lead(&self, h: &Histories) -> Vec<usize> {
+        let n_out = self.inner.n_out();
+        if h.single {
+            vec![n_out]
+        } else {
+            vec![h.batch, n_out]
+        }
+    }
+
+    fn joints_of<'py>(
+        &self,
+        py: Python<'py>,
+        h: &Histories,
+    ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        let (n_in, n_out) = (self.inner.history_frames(), self.inner.n_out());
+        let (sample_in, sample_out) = (n_in * N_JOINTS * 3, n_out * N_JOINTS * 3);
+        let mut result = args::try_vec(h.batch.saturating_mul(sample_out), "the predictions")?;
+        result.resize(h.batch * sample_out, 0.0);
+        let threads = self.threads;
+        for (k, (hs, os)) in h
+            .values
+            .chunks(INTERRUPT_SAMPLES * sample_in)
+            .zip(result.chunks_mut(INTERRUPT_SAMPLES * sample_out))
+            .enumerate()
+        {
+            let n = hs.len() / sample_in;
+            py.detach(|| self.inner.predict_into(hs, n, threads, os))
+                .map_err(|e| to_py(offset_batch(e, k * INTERRUPT_SAMPLES)))?;
+            py.check_signals()?;
+        }
+        let shape: Vec<usize> = self.lead(h).into_iter().chain([N_JOINTS, 3]).collect();
+        PyArray::from_vec(py, result)
+            .reshape(shape)
+            .map_err(|e| PyValueError::new_err(format!("internal: {e}")))
+    }
+
+    fn spread_of<'py>(&self, py: Python<'py>, h: &Histories) -> PyResult<SpreadArrays<'py>> {
+        let frames = h.batch.saturating_mul(self.inner.n_out());
+        let mut out = args::try_vec(frames, "the spreads")?;
+        out.resize(frames, crate::spread::FrameSpread::ZERO);
+        py.detach(|| self.inner.predict_spread_into(&h.values, h.batch, &mut out))
+            .map_err(to_py)?;
+        spread_arrays(py, &out, &self.lead(h))
+    }
+}
+
 #[pymethods]
 impl PyModel {
     /// Load a `.safetensors` weights file, its weight matrices stored at `precision` (`"f32"`,
@@ -215,50 +325,16 @@ impl PyModel {
     }
 
     /// World-frame history `(n_in, 17, 3)` or `(B, n_in, 17, 3)`, float32 or float64 (any
-    /// layout: it is copied) -> predicted joints `(n_out, 17, 3)` or `(B, n_out, 17, 3)`. The one
-    /// place Python's input is checked. The GIL is released while Rust computes, and taken back
-    /// every INTERRUPT_SAMPLES samples to check for Ctrl-C.
+    /// layout: it is copied) -> predicted joints `(n_out, 17, 3)` or `(B, n_out, 17, 3)`. The GIL
+    /// is released while Rust computes, and taken back every INTERRUPT_SAMPLES samples to check
+    /// for Ctrl-C.
     fn predict<'py>(
         &self,
         py: Python<'py>,
         history: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
-        let (n_in, n_out) = (self.inner.history_frames(), self.inner.n_out());
-        let history = args::f64_array(history, "history", args::Dtypes::Float)?;
-        let shape = history.shape();
-        let single = shape.len() == 3;
-        let frame_ok = shape.len() >= 3 && shape[shape.len() - 3..] == [n_in, N_JOINTS, 3];
-        if !frame_ok || shape.len() > 4 || history.len() == 0 {
-            return Err(PyValueError::new_err(format!(
-                "history must have shape ({n}, 17, 3) or (B, {n}, 17, 3), got {}",
-                py_shape(shape),
-                n = n_in,
-            )));
-        }
-        let batch = if single { 1 } else { shape[0] };
-        let (sample_in, sample_out) = (n_in * N_JOINTS * 3, n_out * N_JOINTS * 3);
-        let mut result = args::try_vec(batch.saturating_mul(sample_out), "the predictions")?;
-        result.resize(batch * sample_out, 0.0);
-        let input = args::owned(&history)?;
-        let threads = self.threads;
-        for (k, (hs, os)) in input
-            .chunks(INTERRUPT_SAMPLES * sample_in)
-            .zip(result.chunks_mut(INTERRUPT_SAMPLES * sample_out))
-            .enumerate()
-        {
-            let n = hs.len() / sample_in;
-            py.detach(|| self.inner.predict_into(hs, n, threads, os))
-                .map_err(|e| to_py(offset_batch(e, k * INTERRUPT_SAMPLES)))?;
-            py.check_signals()?;
-        }
-        let out_shape = if single {
-            vec![n_out, N_JOINTS, 3]
-        } else {
-            vec![batch, n_out, N_JOINTS, 3]
-        };
-        PyArray::from_vec(py, result)
-            .reshape(out_shape)
-            .map_err(|e| PyValueError::new_err(format!("internal: {e}")))
+        let h = self.histories(history)?;
+        self.joints_of(py, &h)
     }
 
     /// Whether the file carries a spread model (`predict_spread`).
@@ -270,59 +346,23 @@ impl PyModel {
     /// The spread of each predicted frame of `history` (as `predict` takes it): the hip's
     /// ground covariance `(..., n_out, 2, 2)` m^2, each joint's spread `(..., n_out, 17)` m and the
     /// facing's `(..., n_out)` rad. ValueError where the file carries none.
-    #[allow(clippy::type_complexity)]
     fn predict_spread<'py>(
         &self,
         py: Python<'py>,
         history: &Bound<'py, PyAny>,
-    ) -> PyResult<(
-        Bound<'py, PyArrayDyn<f64>>,
-        Bound<'py, PyArrayDyn<f64>>,
-        Bound<'py, PyArrayDyn<f64>>,
-    )> {
-        let (n_in, n_out) = (self.inner.history_frames(), self.inner.n_out());
-        let history = args::f64_array(history, "history", args::Dtypes::Float)?;
-        let shape = history.shape().to_vec();
-        let single = shape.len() == 3;
-        if shape.len() < 3 || shape.len() > 4 || shape[shape.len() - 3..] != [n_in, N_JOINTS, 3] {
-            return Err(PyValueError::new_err(format!(
-                "history must have shape ({n_in}, 17, 3) or (B, {n_in}, 17, 3), got {}",
-                py_shape(&shape)
-            )));
-        }
-        let batch = if single { 1 } else { shape[0] };
-        let input = args::owned(&history)?;
-        let blank = crate::spread::FrameSpread {
-            hip_cov: [[0.0; 2]; 2],
-            joints: [0.0; N_JOINTS],
-            facing: 0.0,
-        };
-        let mut out = args::try_vec(batch.saturating_mul(n_out), "the spreads")?;
-        out.resize(batch * n_out, blank);
-        py.detach(|| self.inner.predict_spread_into(&input, batch, &mut out))
-            .map_err(to_py)?;
-        let lead: Vec<usize> = if single {
-            vec![n_out]
-        } else {
-            vec![batch, n_out]
-        };
-        let shaped = |values: Vec<f64>, tail: &[usize]| {
-            let dims: Vec<usize> = lead.iter().chain(tail).copied().collect();
-            PyArray::from_vec(py, values)
-                .reshape(dims)
-                .map_err(|e| PyValueError::new_err(format!("internal: {e}")))
-        };
-        let cov = out
-            .iter()
-            .flat_map(|s| s.hip_cov.into_iter().flatten())
-            .collect();
-        let joints = out.iter().flat_map(|s| s.joints).collect();
-        let facing = out.iter().map(|s| s.facing).collect();
-        Ok((
-            shaped(cov, &[2, 2])?,
-            shaped(joints, &[N_JOINTS])?,
-            shaped(facing, &[])?,
-        ))
+    ) -> PyResult<SpreadArrays<'py>> {
+        let h = self.histories(history)?;
+        self.spread_of(py, &h)
+    }
+
+    /// `predict` and `predict_spread` in one call: the history read and checked once.
+    fn predict_with_spread<'py>(
+        &self,
+        py: Python<'py>,
+        history: &Bound<'py, PyAny>,
+    ) -> PyResult<(Bound<'py, PyArrayDyn<f64>>, SpreadArrays<'py>)> {
+        let h = self.histories(history)?;
+        Ok((self.joints_of(py, &h)?, self.spread_of(py, &h)?))
     }
 
     /// Per predicted frame, the radius (in units of the reported spread) of the calibrated

@@ -20,12 +20,16 @@ pub(super) fn frames_from(
     }
     let data = owned(array)?;
     let mut frames: Vec<Joints> = try_vec(data.len() / (follow::N_JOINTS * 3), "the frames")?;
-    frames.extend(
-        data.chunks_exact(follow::N_JOINTS * 3)
-            .map(|f| std::array::from_fn(|j| Point3::new(f[3 * j], f[3 * j + 1], f[3 * j + 2]))),
-    );
+    frames.extend(joints_of(&data));
     follow::goal::check_frames(&frames).map_err(follow_err)?;
     Ok(frames)
+}
+
+/// Frames of `17 * 3` values, row-major, as joints.
+pub(super) fn joints_of(values: &[f64]) -> impl Iterator<Item = Joints> + '_ {
+    values
+        .chunks_exact(follow::N_JOINTS * 3)
+        .map(|f| std::array::from_fn(|j| Point3::new(f[3 * j], f[3 * j + 1], f[3 * j + 2])))
 }
 
 /// A Python-style index (negative counts from the end) into `len` items.

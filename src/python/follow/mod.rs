@@ -134,6 +134,13 @@ fn command_arg(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<follow::Command> 
     Ok(cmd)
 }
 
+/// The command executed in the last period, checked; at rest without one.
+fn previous_arg(previous: Option<&Bound<'_, PyAny>>) -> PyResult<follow::Command> {
+    previous.map_or(Ok(follow::Command::new(0.0, 0.0)), |p| {
+        command_arg(p, "previous")
+    })
+}
+
 /// A `RobotState` or an `(x, y, theta)` triple, checked.
 fn state_arg(obj: &Bound<'_, PyAny>) -> PyResult<follow::RobotState> {
     let s = match obj.extract::<PyRobotState>() {

@@ -146,6 +146,35 @@ pub(super) fn tracks_from(
         .collect()
 }
 
+/// The controller's people: the followed one from their predicted frames (and
+/// `previous_heading`), then the others' tracks; `nows` (and `margins`, where given) one per
+/// person in the same order.
+pub(super) fn people_of(
+    frames: &[Joints],
+    tracks: Vec<Vec<Point2<f64>>>,
+    nows: &[(Point2<f64>, Vector2<f64>)],
+    previous_heading: Option<f64>,
+    margins: Vec<Vec<f64>>,
+) -> Vec<follow::Person> {
+    let mut people = Vec::with_capacity(1 + tracks.len());
+    let mut followed = follow::Person::followed(frames, nows[0].0, previous_heading, &HEADING);
+    followed.velocity = nows[0].1;
+    people.push(followed);
+    for (t, (now, velocity)) in tracks.into_iter().zip(&nows[1..]) {
+        people.push(follow::Person {
+            positions: t,
+            headings: Vec::new(),
+            now: *now,
+            velocity: *velocity,
+            margins: Vec::new(),
+        });
+    }
+    for (person, m) in people.iter_mut().zip(margins) {
+        person.margins = m;
+    }
+    people
+}
+
 /// One `(K,)` array of margins per person, `people` of them, each non-empty.
 fn margins_from(arrays: &[Bound<'_, PyAny>], people: usize) -> PyResult<Vec<Vec<f64>>> {
     if arrays.len() != people {
@@ -282,26 +311,13 @@ impl PyController {
             .collect(),
         };
         let state = state_arg(state)?;
-        let previous = match previous {
-            Some(p) => command_arg(p, "previous")?,
-            None => follow::Command::new(0.0, 0.0),
-        };
-        let warm = warm.map(|w| w.inner.commands.clone());
+        let previous = previous_arg(previous)?;
         let margins = match margins {
             Some(m) => margins_from(&m, 1 + others.len())?,
             None => Vec::new(),
         };
-        self.solve(
-            py,
-            state,
-            previous,
-            &frames,
-            tracks,
-            &nows,
-            previous_heading,
-            warm,
-            margins,
-        )
+        let people = people_of(&frames, tracks, &nows, previous_heading, margins);
+        self.solve(py, state, previous, &people, warm.as_deref())
     }
 
     fn __repr__(&self, py: Python<'_>) -> String {
@@ -315,39 +331,19 @@ impl PyController {
 }
 
 impl PyController {
-    /// `control` on checked arguments: `nows` has a row per person, the followed one first.
-    #[allow(clippy::too_many_arguments)]
+    /// `control` on checked people (`people_of`), the followed one first.
     pub(super) fn solve(
         &self,
         py: Python<'_>,
         state: follow::RobotState,
         previous: follow::Command,
-        frames: &[Joints],
-        tracks: Vec<Vec<Point2<f64>>>,
-        nows: &[(Point2<f64>, Vector2<f64>)],
-        previous_heading: Option<f64>,
-        warm: Option<Vec<follow::Command>>,
-        margins: Vec<Vec<f64>>,
+        people: &[follow::Person],
+        warm: Option<&PySolution>,
     ) -> PyResult<PySolution> {
-        let mut people = Vec::with_capacity(1 + tracks.len());
-        let mut followed = follow::Person::followed(frames, nows[0].0, previous_heading, &HEADING);
-        followed.velocity = nows[0].1;
-        people.push(followed);
-        for (t, (now, velocity)) in tracks.into_iter().zip(&nows[1..]) {
-            people.push(follow::Person {
-                positions: t,
-                headings: Vec::new(),
-                now: *now,
-                velocity: *velocity,
-                margins: Vec::new(),
-            });
-        }
-        for (person, m) in people.iter_mut().zip(margins) {
-            person.margins = m;
-        }
+        let warm = warm.map(|w| w.inner.commands.clone());
         let controller = self.inner;
         let inner = py
-            .detach(|| controller.control(state, previous, &people, warm.as_deref()))
+            .detach(|| controller.control(state, previous, people, warm.as_deref()))
             .map_err(follow_err)?;
         Ok(PySolution { inner })
     }

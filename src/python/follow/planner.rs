@@ -148,10 +148,7 @@ impl PyPlanner {
         };
         let step = goal_step.map_or(default_step, |s| s.0).max(1) as usize;
         let state = state_arg(state)?;
-        let previous = match previous {
-            Some(p) => command_arg(p, "previous")?,
-            None => follow::Command::new(0.0, 0.0),
-        };
+        let previous = previous_arg(previous)?;
         let planner = self.inner;
         let p = py
             .detach(|| planner.plan(state, previous, &humans, Point2::new(g.0, g.1), g.2, step))
@@ -181,10 +178,7 @@ impl PyPlanner {
             Some(h) => count("hold", h.0)?,
             None => self.inner.config.horizon,
         };
-        let previous = match previous {
-            Some(p) => command_arg(p, "previous")?,
-            None => follow::Command::new(0.0, 0.0),
-        };
+        let previous = previous_arg(previous)?;
         let rows: Vec<Vec<f64>> = self
             .inner
             .rollout(

@@ -1,11 +1,11 @@
 //! `now_of` and `follow_step`: a person as observed now, and one whole control step (the
 //! tracker's history, the model's prediction, the goal and the controller's answer) in one call.
 
-use numpy::{PyArray1, PyArray3, PyArrayMethods};
+use numpy::{PyArray1, PyArray3, PyArrayDyn, PyArrayMethods};
 
 use super::*;
 use crate::python::tracker::{track_err, PyTracker};
-use crate::python::{to_py, PyModel};
+use crate::python::{spread_arrays, to_py, PyModel};
 use crate::tracker::FRAME;
 
 /// The hips on the ground of observed frames `(T, 17, 3)`, T >= 1 (only the hips are read).
@@ -59,10 +59,10 @@ pub(super) struct PyFollowStep {
     joints: Py<PyArray3<f64>>,
     /// `(n_out, 2, 2)` m^2: the hip's ground covariance, where the model carries a spread.
     #[pyo3(get)]
-    hip_cov: Option<Py<PyArray3<f64>>>,
+    hip_cov: Option<Py<PyArrayDyn<f64>>>,
     /// `(n_out,)` rad: the facing's spread, where the model carries one.
     #[pyo3(get)]
-    facing_spread: Option<Py<PyArray1<f64>>>,
+    facing_spread: Option<Py<PyArrayDyn<f64>>>,
     #[pyo3(get)]
     goal: Py<PyGoal>,
     #[pyo3(get)]
@@ -119,10 +119,7 @@ pub(super) fn follow_step(
         tr.dt()
     };
     let state = state_arg(state)?;
-    let previous = match previous {
-        Some(p) => command_arg(p, "previous")?,
-        None => follow::Command::new(0.0, 0.0),
-    };
+    let previous = previous_arg(previous)?;
     let tracks = tracks_from(py, &others)?;
     let mut nows = vec![
         follow::observed_now(&hips_of(&history), follow::NOW_VELOCITY_FRAMES, dt)
@@ -143,45 +140,21 @@ pub(super) fn follow_step(
     let mut predicted = vec![0.0; n_out * FRAME];
     py.detach(|| model.predict_into(&history, 1, threads, &mut predicted))
         .map_err(to_py)?;
-    let frames: Vec<Joints> = predicted
-        .chunks_exact(FRAME)
-        .map(|f| std::array::from_fn(|j| Point3::new(f[3 * j], f[3 * j + 1], f[3 * j + 2])))
-        .collect();
+    let frames: Vec<Joints> = joints_of(&predicted).collect();
     let goal = goal.goal_of(&frames, None, 1)?;
-    let spread = match model.spread() {
+    let (hip_cov, facing_spread) = match model.spread() {
         Some(_) => {
-            let blank = crate::spread::FrameSpread {
-                hip_cov: [[0.0; 2]; 2],
-                joints: [0.0; follow::N_JOINTS],
-                facing: 0.0,
-            };
-            let mut out = vec![blank; n_out];
+            let mut out = vec![crate::spread::FrameSpread::ZERO; n_out];
             model
                 .predict_spread_into(&history, 1, &mut out)
                 .map_err(to_py)?;
-            let cov: Vec<f64> = out
-                .iter()
-                .flat_map(|s| s.hip_cov.into_iter().flatten())
-                .collect();
-            let cov = PyArray1::from_vec(py, cov).reshape([n_out, 2, 2])?.unbind();
-            let facing = PyArray1::from_vec(py, out.iter().map(|s| s.facing).collect()).unbind();
-            Some((cov, facing))
+            let (cov, _, facing) = spread_arrays(py, &out, &[n_out])?;
+            (Some(cov.unbind()), Some(facing.unbind()))
         }
-        None => None,
+        None => (None, None),
     };
-    let (hip_cov, facing_spread) = spread.unzip();
-    let warm = warm.map(|w| w.inner.commands.clone());
-    let solution = controller.solve(
-        py,
-        state,
-        previous,
-        &frames,
-        tracks,
-        &nows,
-        None,
-        warm,
-        Vec::new(),
-    )?;
+    let people = people_of(&frames, tracks, &nows, None, Vec::new());
+    let solution = controller.solve(py, state, previous, &people, warm.as_deref())?;
     let joints = PyArray1::from_vec(py, predicted).reshape([n_out, follow::N_JOINTS, 3])?;
     Ok(PyFollowStep {
         joints: joints.unbind(),
