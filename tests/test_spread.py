@@ -43,14 +43,14 @@ def test_coverage_is_recovered_on_a_set_with_known_noise() -> None:
     x, pred, y = known_noise()
     half = len(x) // 2
     s = sp.calibrate(sp.fit(x[:half], pred[:half], y[:half]), x[:half], pred[:half], y[:half])
-    cover = sp.coverage(s, x[half:], pred[half:], y[half:])
+    cover = sp.scores(s, x[half:], pred[half:], y[half:])
     for region in ("hip", "joints", "facing"):
         for i, level in enumerate((0.5, 0.9, 0.95)):
-            assert np.abs(cover[region][i] - level).max() < 0.06, (region, level)
+            assert np.abs(cover[region]["per_frame"][i] - level).max() < 0.06, (region, level)
     # The spread follows the speed it was made to follow: the conditional design is sharper
     # and more likely than a constant per frame.
     flat = sp.calibrate(sp.fit(x[:half], pred[:half], y[:half], False), x[:half], pred[:half], y[:half])
-    cond, horizon = (sp.nll_and_area(m, x[half:], pred[half:], y[half:]) for m in (s, flat))
+    cond, horizon = (sp.scores(m, x[half:], pred[half:], y[half:]) for m in (s, flat))
     assert cond["nll"].mean() < horizon["nll"].mean() - 0.03
     assert s.beta["along"][-1][1] > 0.5  # the along-track variance grows with speed
 

@@ -17,12 +17,13 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
 from stpotr import Predictor, metrics
 from stpotr.atomic import FileSet
+from stpotr.scoring import radius_of
 from stpotr.train import dataset
 from stpotr.train import spread as sp
 
@@ -75,15 +76,14 @@ def main(argv: list[str] | None = None) -> int:
     if not model.has_spread:
         raise SystemExit(f"{model.path} carries no spread (python -m stpotr.train.spread)")
     n_in, n_out = model.history_frames, model.n_out
-    regions: tuple[Literal["hip", "joints", "facing"], ...] = ("hip", "joints", "facing")
-    radius = {w: np.stack([model.spread_radius(w, lv) for lv in LEVELS], axis=1) for w in regions}
+    radius = radius_of(model, LEVELS)
     # Constant velocity's spread: the same fit on the same validation people.
     halves = sp._halves(max(n_in, sp.MIN_FRAMES))
     vx = np.concatenate([h[0] for h in halves])
     vy = np.concatenate([h[1] for h in halves])
     cv_pred = metrics.constant_velocity(vx[:, -n_in:], n_out)
     cv = sp.calibrate(sp.fit(vx, cv_pred, vy, conditional=False), vx, cv_pred, vy)
-    cv_radius = {w: cv.radius[w][:, [sp.LEVELS.index(lv) for lv in LEVELS]] for w in sp.REGION}
+    cv_radius = cv.radius_at(LEVELS)
     sets = dataset.test_sets("cross_dataset") + dataset.test_sets("permissive")
     results: dict[str, Any] = {}
     for name, recs in sets:

@@ -72,11 +72,9 @@ def evaluate_recording(predictor: Predictor, name: str, batch: int = 256) -> dic
         raise ValueError(f"{name} is shorter than one {n_in + n_out}-frame window at 10 Hz")
     training = training_record(predictor)
     blend = training.get("velocity_blend", {}).get("gains")
-    methods = {
-        "stpotr": predict_all(predictor, x, batch),
-        **metrics.baselines(x, n_out, training.get("damped_baseline"), blend),
-    }
-    spreads = spreads_of(predictor, x, x, batch)  # how sure, where the weights say
+    mine = predict_all(predictor, x, batch)
+    methods = {"stpotr": mine.joints, **metrics.baselines(x, n_out, training.get("damped_baseline"), blend)}
+    spreads = spreads_of(predictor, mine, x)  # how sure, where the weights say
     out: dict[str, dict[str, Any]] = {}
     for slice_name, keep in metrics.slices(x, y).items():
         if keep.any():

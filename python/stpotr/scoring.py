@@ -12,49 +12,49 @@ from typing import Any, Literal
 import numpy as np
 
 from . import metrics
-from .predictor import Predictor
+from .predictor import Prediction, Predictor
+
+SPREAD_FIELDS = ("hip_cov", "joint_spread", "facing_spread")
 
 
-def predict_all(predictor: Predictor, x: np.ndarray, batch: int) -> np.ndarray:
-    """Every window of `x` predicted, `batch` at a time."""
-    return np.concatenate([predictor.predict(x[i : i + batch]).joints for i in range(0, len(x), batch)])
-
-
-def _spread_of(predictor: Predictor, x: np.ndarray, batch: int) -> dict[str, np.ndarray]:
-    """The spread of every window of `x` (the weights must carry one)."""
+def predict_all(predictor: Predictor, x: np.ndarray, batch: int) -> Prediction:
+    """Every window of `x` predicted, `batch` at a time (with the spread, where the weights
+    carry one)."""
     parts = [predictor.predict(x[i : i + batch]) for i in range(0, len(x), batch)]
-    names = ("hip_cov", "joint_spread", "facing_spread")
-    return {n: np.concatenate([getattr(p, n) for p in parts]) for n in names}
+    spread = {
+        n: np.concatenate([getattr(p, n) for p in parts]) for n in SPREAD_FIELDS if predictor.has_spread
+    }
+    return Prediction(np.concatenate([p.joints for p in parts]), parts[0].times, **spread)
 
 
 FACING_S = (0.5, 1, 2)  # s: `stpotr eval --data`'s facing columns (degrees)
 # `stpotr eval --data`'s spread columns: the coverage of this level's region, and the hip's NLL.
 SPREAD_LEVEL = 0.9
+SPREAD_LEVELS = (0.5, SPREAD_LEVEL, 0.95)  # the regions scored; SPREAD_LEVEL's is shown
 
 
 Spread = tuple[dict[str, np.ndarray], dict[str, np.ndarray]]  # the spread of every window, its radii
 
 
-def spreads_of(predictor: Predictor, seen: np.ndarray, x: np.ndarray, batch: int) -> dict[str, Spread]:
-    """How sure: the model's own spread (`seen`: the windows it reads) and constant velocity's
-    Gaussian as fitted beside it (`x`: the windows with every frame), where the weights carry
-    them."""
-    levels = (0.5, SPREAD_LEVEL, 0.95)
+def radius_of(predictor: Predictor, levels: tuple[float, ...]) -> dict[str, np.ndarray]:
+    """region -> (n_out, len(levels)): the model's calibrated radii (`Predictor.spread_radius`)."""
+    regions: tuple[Literal["hip", "joints", "facing"], ...] = ("hip", "joints", "facing")
+    return {w: np.stack([predictor.spread_radius(w, lv) for lv in levels], axis=1) for w in regions}
+
+
+def spreads_of(predictor: Predictor, mine: Prediction, x: np.ndarray) -> dict[str, Spread]:
+    """How sure: the model's own spread (of its predictions `mine`) and constant velocity's
+    Gaussian as fitted beside it (for the windows `x`), where the weights carry them."""
     out: dict[str, Spread] = {}
     if predictor.has_spread:
-        regions: tuple[Literal["hip", "joints", "facing"], ...] = ("hip", "joints", "facing")
-        radius: dict[str, np.ndarray] = {
-            w: np.stack([predictor.spread_radius(w, lv) for lv in levels], 1) for w in regions
-        }
-        out["stpotr"] = (_spread_of(predictor, seen, batch), radius)
+        radius = radius_of(predictor, SPREAD_LEVELS)
+        out["stpotr"] = ({n: getattr(mine, n) for n in SPREAD_FIELDS}, radius)
     baseline = training_record(predictor).get("spread", {}).get("constant_velocity")
     if baseline:
-        from .train.spread import LEVELS
         from .train.spread import Spread as Fitted
 
         cv = Fitted.from_dict(baseline)
-        cols = [LEVELS.index(lv) for lv in levels]
-        out["constant velocity"] = (cv.predict(x), {w: r[:, cols] for w, r in cv.radius.items()})
+        out["constant velocity"] = (cv.predict(x), cv.radius_at(SPREAD_LEVELS))
     return out
 
 
@@ -66,8 +66,11 @@ def spread_cells(
     values, radius = spread
     if keep is not None:
         values, p, y = {k: v[keep] for k, v in values.items()}, p[keep], y[keep]
-    s = metrics.spread_scores(p, y, values, radius, (0.5, SPREAD_LEVEL, 0.95))
-    return {"hip_in_90": float(s["hip"]["all"][1]), "hip_nll": float(s["nll"].mean())}
+    s = metrics.spread_scores(p, y, values, radius, SPREAD_LEVELS)
+    return {
+        "hip_in_90": float(s["hip"]["all"][SPREAD_LEVELS.index(SPREAD_LEVEL)]),
+        "hip_nll": float(s["nll"].mean()),
+    }
 
 
 def training_record(predictor: Predictor) -> dict[str, Any]:
@@ -106,17 +109,18 @@ def evaluate_folder(predictor: Predictor, folder: str, batch: int = 256) -> dict
     def seen(frames_read: int) -> np.ndarray:
         return np.ascontiguousarray(x[:, frames - frames_read :])
 
-    methods = {"this model": predict_all(predictor, seen(n_in), batch)}
+    mine = predict_all(predictor, seen(n_in), batch)
+    methods = {"this model": mine.joints}
     same = predictor.path is not None and Path(predictor.path).resolve() == default_weights_path().resolve()
     if not same:
-        methods[BUNDLED] = predict_all(bundled, seen(bundled.history_frames), batch)
+        methods[BUNDLED] = predict_all(bundled, seen(bundled.history_frames), batch).joints
     methods["constant velocity"] = metrics.constant_velocity(seen(n_in), n_out)
     blend = training_record(predictor).get("velocity_blend", {}).get("gains")
     if blend:
         methods[metrics.BLEND] = metrics.velocity_blend(seen(n_in), n_out, **blend)
     scored = metrics.score(methods, y)
     # How sure: the model's own spread, and constant velocity's as fitted beside it.
-    spreads = spreads_of(predictor, seen(n_in), x, batch)
+    spreads = spreads_of(predictor, mine, x)
     names = {"stpotr": "this model", "constant velocity": "constant velocity"}
     cells = {names[m]: spread_cells(s, methods[names[m]], y) for m, s in spreads.items()}
     rows = {}

@@ -134,6 +134,11 @@ class Spread:
             "facing_spread": np.sqrt(v["facing"]) * self.scale["facing"],
         }
 
+    def radius_at(self, levels: tuple[float, ...]) -> dict[str, np.ndarray]:
+        """region -> (N, len(levels)): the calibrated radii of these levels (each one of LEVELS)."""
+        cols = [LEVELS.index(lv) for lv in levels]
+        return {region: r[:, cols] for region, r in self.radius.items()}
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "features": list(FEATURES),
@@ -201,37 +206,15 @@ def calibrate(spread: Spread, history: np.ndarray, pred: np.ndarray, true: np.nd
     return Spread(spread.beta, scale, radius)
 
 
-def coverage(
+def scores(
     spread: Spread,
     history: np.ndarray,
     pred: np.ndarray,
     true: np.ndarray,
     levels: tuple[float, ...] = (0.5, 0.9, 0.95),
-) -> dict[str, np.ndarray]:
-    """region -> (len(levels), N): the fraction of windows (and joints) inside each level's region."""
-    d = normalised(spread, history, pred, true)
-    out = {}
-    for region in REGION:
-        e = d[region].reshape(len(history), pred.shape[1], -1)
-        cols = [LEVELS.index(lv) for lv in levels]
-        lim = spread.radius[region][:, cols].T * spread.scale[region][None]  # (L, N)
-        out[region] = (e[None] <= lim[:, None, :, None]).mean(axis=(1, 3))
-    return out
-
-
-def nll_and_area(
-    spread: Spread, history: np.ndarray, pred: np.ndarray, true: np.ndarray
-) -> dict[str, np.ndarray]:
-    """Per frame (N,): the hip's mean Gaussian negative log-likelihood under the calibrated
-    covariance (nats) and the mean area of its 90 % ellipse (m^2)."""
-    v = spread.variances(history)
-    r2 = residuals(history, pred, true)
-    k2 = spread.scale["hip"] ** 2
-    va, vc = v["along"] * k2, v["across"] * k2
-    nll = math.log(2 * math.pi) + 0.5 * np.log(va * vc) + 0.5 * (r2["along"] / va + r2["across"] / vc)
-    r90 = spread.radius["hip"][:, LEVELS.index(0.9)]
-    area = math.pi * r90**2 * np.sqrt(va * vc)
-    return {"nll": nll.mean(axis=0), "area_90": area.mean(axis=0)}
+) -> dict[str, Any]:
+    """`metrics.spread_scores` of this spread on these windows: the product's own scoring."""
+    return metrics.spread_scores(pred, true, spread.predict(history), spread.radius_at(levels), levels)
 
 
 def _halves(frames: int) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
@@ -256,7 +239,7 @@ def _table(name: str, rows: dict[str, dict[str, Any]]) -> str:
         cells = []
         for k in ks.values():
             c = r["coverage"]["hip"][:, k]
-            cells.append(f"{r['nll'][k]:.2f} / {r['area_90'][k]:.3f} / {c[0]:.2f}-{c[1]:.2f}-{c[2]:.2f}")
+            cells.append(f"{r['nll'][k]:.2f} / {r['area'][k]:.3f} / {c[0]:.2f}-{c[1]:.2f}-{c[2]:.2f}")
         lines.append(f"| {design} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -272,6 +255,7 @@ def main(argv: list[str] | None = None) -> int:
     import sys
 
     from stpotr.predictor import Predictor
+    from stpotr.scoring import predict_all
     from stpotr.train import dataset, export
 
     ap = argparse.ArgumentParser(description=main.__doc__)
@@ -289,7 +273,7 @@ def main(argv: list[str] | None = None) -> int:
     def preds(kind: str, x: np.ndarray) -> np.ndarray:
         seen = np.ascontiguousarray(x[:, -n_in:])
         if kind == "stpotr":
-            return np.concatenate([model.predict(seen[i : i + 1024]).joints for i in range(0, len(x), 1024)])
+            return predict_all(model, seen, 1024).joints
         return metrics.constant_velocity(seen, n_out)
 
     rows: dict[str, dict[str, Any]] = {}
@@ -304,10 +288,12 @@ def main(argv: list[str] | None = None) -> int:
             for (fx, fp, fy), (sx, spr, sy) in ((data[0], data[1]), (data[1], data[0])):
                 m = calibrate(fit(fx, fp, fy, conditional), fx, fp, fy)
                 w = len(sx) / sum(len(d[0]) for d in data)  # each fold weighed by its windows
-                for k, v in nll_and_area(m, sx, spr, sy).items():
-                    sums[k] = sums.get(k, 0.0) + w * v
-                for g, v in coverage(m, sx, spr, sy).items():
-                    sums.setdefault("coverage", {})[g] = sums.get("coverage", {}).get(g, 0.0) + w * v
+                fold = scores(m, sx, spr, sy)
+                for k in ("nll", "area"):
+                    sums[k] = sums.get(k, 0.0) + w * fold[k]
+                for g in REGION:
+                    cover = sums.setdefault("coverage", {})
+                    cover[g] = cover.get(g, 0.0) + w * fold[g]["per_frame"]
             rows[design] = sums
             ex, ep, ey = (np.concatenate([d[i] for d in data]) for i in range(3))
             chosen[design] = calibrate(fit(ex, ep, ey, conditional), ex, ep, ey)
