@@ -7,9 +7,10 @@ For each test set (LAFAN1 `test` and `test2`, the held-out permissive takes): th
 hip's 50 / 90 / 95 % ellipses, the joints' spheres and the facing's intervals, overall, at 0.5 / 1
 / 2 s and per tercile of the observed speed and turn rate; the hip's negative log-likelihood and
 the mean area of its 90 % ellipse. The spread is the Rust core's (`Predictor.predict`); beside it,
-constant velocity with the per-frame Gaussian `stpotr.train.spread` fits for it on the same
-validation people (the new bodies of the selection protocol). Writes `spread.md`, `spread.json`
-and `spread_reliability.png` (nominal against observed coverage) into `--out`.
+constant velocity with the per-frame Gaussian `stpotr.train.spread` fitted for it on the same
+validation people (the new bodies of the selection protocol), as the weights' record holds it.
+Writes `spread.md`, `spread.json` and `spread_reliability.png` (nominal against observed
+coverage) into `--out`.
 """
 
 from __future__ import annotations
@@ -23,11 +24,11 @@ import numpy as np
 
 from stpotr import Predictor, metrics
 from stpotr.atomic import FileSet
-from stpotr.scoring import radius_of
+from stpotr.scoring import SPREAD_LEVELS, spreads_of, training_record
 from stpotr.train import dataset
 from stpotr.train import spread as sp
 
-LEVELS = (0.5, 0.9, 0.95)
+LEVELS = SPREAD_LEVELS  # the regions reported
 AT = {"0.5 s": 4, "1 s": 9, "2 s": 19}
 
 
@@ -73,33 +74,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args(argv)
     model = Predictor.load(args.weights)
-    if not model.has_spread:
-        raise SystemExit(f"{model.path} carries no spread (python -m stpotr.train.spread)")
+    if not model.has_spread or "constant_velocity" not in training_record(model).get("spread", {}):
+        raise SystemExit(f"{model.path} carries no spread and baseline (python -m stpotr.train.spread)")
     n_in, n_out = model.history_frames, model.n_out
-    radius = radius_of(model, LEVELS)
-    # Constant velocity's spread: the same fit on the same validation people.
-    halves = sp._halves(max(n_in, sp.MIN_FRAMES))
-    vx = np.concatenate([h[0] for h in halves])
-    vy = np.concatenate([h[1] for h in halves])
-    cv_pred = metrics.constant_velocity(vx[:, -n_in:], n_out)
-    cv = sp.calibrate(sp.fit(vx, cv_pred, vy, conditional=False), vx, cv_pred, vy)
-    cv_radius = cv.radius_at(LEVELS)
     sets = dataset.test_sets("cross_dataset") + dataset.test_sets("permissive")
     results: dict[str, Any] = {}
     for name, recs in sets:
         x, y = dataset.windows_of_recordings(recs, n_in)
         mine = model.predict(x)
-        out = {
-            "hip_cov": mine.hip_cov,
-            "joint_spread": mine.joint_spread,
-            "facing_spread": mine.facing_spread,
-        }
-        cvp = metrics.constant_velocity(x, n_out)
-        results[name] = {
-            "windows": len(x),
-            "stpotr": scores(out, radius, x, mine.joints, y),  # type: ignore[arg-type]
-            "constant velocity": scores(cv.predict(x), cv_radius, x, cvp, y),
-        }
+        # The model's spread, and constant velocity's as fitted beside it (its file's record).
+        spreads = spreads_of(model, mine, x)
+        preds = {"stpotr": mine.joints, "constant velocity": metrics.constant_velocity(x, n_out)}
+        results[name] = {"windows": len(x)} | {m: scores(*spreads[m], x, preds[m], y) for m in preds}
     args.out.mkdir(parents=True, exist_ok=True)
     with FileSet() as files:
         files.add_text(args.out / "spread.md", report(results, model))
