@@ -6,6 +6,7 @@
 use serde::Deserialize;
 
 use crate::error::Error;
+use crate::follow::wrap_angle;
 use crate::skeleton::{LEFT_HIP, N_JOINTS, RATE_HZ as RATE, RIGHT_HIP};
 
 /// The features, in order: a constant, the hip's ground speed (m/s) and the hip line's turn rate
@@ -76,6 +77,15 @@ pub enum Region {
     Hip,
     Joints,
     Facing,
+}
+
+/// The hip-line heading of one frame (`17 * 3` values): the right-hip -> left-hip line on the
+/// ground turned -90 degrees, as `stpotr.metrics.facing` (no fallback: coincident hips give 0,
+/// still finite).
+fn facing(frame: &[f64]) -> f64 {
+    let (lx, ly) = (frame[3 * LEFT_HIP], frame[3 * LEFT_HIP + 1]);
+    let (rx, ry) = (frame[3 * RIGHT_HIP], frame[3 * RIGHT_HIP + 1]);
+    (-(lx - rx)).atan2(ly - ry)
 }
 
 /// A file's spread model, checked: `n_out` frames of coefficients, scales and radii.
@@ -170,12 +180,7 @@ impl Spread {
             let f = &history[t * FRAME..];
             (f[0], f[1])
         };
-        let facing = |t: usize| {
-            let f = &history[t * FRAME..];
-            let (lx, ly) = (f[3 * LEFT_HIP], f[3 * LEFT_HIP + 1]);
-            let (rx, ry) = (f[3 * RIGHT_HIP], f[3 * RIGHT_HIP + 1]);
-            (-(lx - rx)).atan2(ly - ry)
-        };
+        let facing = |t: usize| facing(&history[t * FRAME..]);
         let span = OBSERVED as f64 / RATE;
         let speed = |a: usize, b: usize| {
             let ((ax, ay), (bx, by)) = (hip(a), hip(b));
@@ -183,11 +188,7 @@ impl Spread {
         };
         let (last, mid, first) = (frames - 1, frames - 1 - OBSERVED, frames - 1 - 2 * OBSERVED);
         let (now, before) = (speed(last, mid), speed(mid, first));
-        let tau = std::f64::consts::TAU;
-        let turn = ((facing(last) - facing(mid) + std::f64::consts::PI).rem_euclid(tau)
-            - std::f64::consts::PI)
-            .abs()
-            / span;
+        let turn = wrap_angle(facing(last) - facing(mid)).abs() / span;
         [1.0, now, turn, (now - before).abs()]
     }
 
@@ -199,13 +200,7 @@ impl Spread {
             let z: f64 = beta.iter().zip(&f).map(|(b, x)| b * x).sum();
             z.clamp(-LOG_VARIANCE, LOG_VARIANCE).exp()
         };
-        let last = &history[(frames - 1) * FRAME..];
-        let theta = {
-            let (lx, ly) = (last[3 * LEFT_HIP], last[3 * LEFT_HIP + 1]);
-            let (rx, ry) = (last[3 * RIGHT_HIP], last[3 * RIGHT_HIP + 1]);
-            (-(lx - rx)).atan2(ly - ry)
-        };
-        let (c, s) = (theta.cos(), theta.sin());
+        let (s, c) = facing(&history[(frames - 1) * FRAME..]).sin_cos();
         let (b, scale) = (&self.raw.beta, &self.raw.scale);
         for (k, o) in out.iter_mut().enumerate() {
             let k2 = scale.hip[k] * scale.hip[k];
