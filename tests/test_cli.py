@@ -10,7 +10,7 @@ import math
 import os
 import subprocess
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -545,6 +545,14 @@ def _bvh_of_another_skeleton(path: Path) -> None:
     )
 
 
+def _walks(folder: Path, names: Sequence[str], seconds: float, seed: int) -> None:
+    """Synthetic walks at 30 fps as npz recordings named `names` in `folder` (made if missing)."""
+    folder.mkdir(exist_ok=True)
+    rng = np.random.default_rng(seed)
+    for name in names:
+        np.savez(folder / f"{name}.npz", joints=synthetic_walk(rng, seconds), fps=30.0)
+
+
 def _junk(folder: Path) -> None:
     """One file of each kind a folder of recordings must refuse by name."""
     rng = np.random.default_rng(3)
@@ -558,9 +566,7 @@ def _junk(folder: Path) -> None:
 def test_eval_on_a_folder_compares_with_the_bundled_default_and_names_what_it_refused(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    rng = np.random.default_rng(0)
-    for i in range(2):
-        np.savez(tmp_path / f"walk{i}.npz", joints=synthetic_walk(rng, 8.0), fps=30.0)
+    _walks(tmp_path, ["walk0", "walk1"], 8.0, seed=0)
     _junk(tmp_path)
     out = tmp_path / "eval.json"
     # The bundled default against itself: no second row, no verdict.
@@ -613,10 +619,7 @@ def test_finetune_on_a_folder_of_bvh_c3d_and_npz_writes_a_model_and_says_whether
     from test_data_c3d_walks import PIG, write_c3d
 
     data = tmp_path / "recordings"
-    data.mkdir()
-    rng = np.random.default_rng(1)
-    for i in range(2):
-        np.savez(data / f"a_walk{i}.npz", joints=synthetic_walk(rng, 25.0), fps=30.0)
+    _walks(data, ["a_walk0", "a_walk1"], 25.0, seed=1)
     (data / "b_walk.bvh").write_text(lafan_like_bvh(750, 3.0))  # 25 s at 0.9 m/s
     write_c3d(data / "c_walk.c3d", PIG, frames=2500)  # 25 s at 1 m/s
     _junk(data)
@@ -650,7 +653,7 @@ def test_finetune_on_a_folder_of_bvh_c3d_and_npz_writes_a_model_and_says_whether
     assert all(f["bytes"] == (data / f["file"]).stat().st_size for f in done["data"]["files"])
     assert info["command"].startswith("stpotr finetune") and "stpotr-finetune-" not in json.dumps(info)
     assert mine.config.get("gains") is not None  # refit, not the bundled default's
-    hist = np.stack([synthetic_walk(rng, 1.0)[::3][:10]])
+    hist = np.stack([synthetic_walk(np.random.default_rng(7), 1.0)[::3][:10]])
     assert np.isfinite(mine.predict(hist).joints).all()
 
 
@@ -682,10 +685,7 @@ def test_finetune_interrupted_leaves_the_file_that_was_there(
     from stpotr.train import train
 
     data = tmp_path / "recordings"
-    data.mkdir()
-    rng = np.random.default_rng(2)
-    for i in range(2):
-        np.savez(data / f"walk{i}.npz", joints=synthetic_walk(rng, 25.0), fps=30.0)
+    _walks(data, ["walk0", "walk1"], 25.0, seed=2)
     out = tmp_path / "mine.safetensors"
     out.write_bytes(b"the last good file")
 

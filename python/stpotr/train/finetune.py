@@ -33,6 +33,7 @@ import numpy as np
 from stpotr.data import folder as user
 from stpotr.data import recording_windows
 from stpotr.data.motion import Recording
+from stpotr.train.dataset import VAL_FRACTION
 
 
 @dataclass(frozen=True)
@@ -51,7 +52,7 @@ class Recipe:
 
 
 RECIPE = Recipe()
-HELD_FRACTION = 0.15
+HELD_FRACTION = VAL_FRACTION  # of one recording, held out as validation holds its last part
 
 
 def split(recs: list[Recording]) -> tuple[list[Recording], list[Recording], str]:
