@@ -26,10 +26,10 @@ for k, frame in enumerate(walk):
 assert tracker.ready and np.array_equal(tracker.predict().joints, p.joints)
 
 goal = follow.goal_pose(p.joints)
-plan = follow.Planner().plan(follow.RobotState(0.0, 0.0, 0.0), p.joints, goal)
 solution = follow.Controller().control(follow.RobotState(0.0, -1.0, 0.0), p.joints)
-assert np.isfinite([goal.x, goal.y, plan.command.v, solution.command.v]).all()
+assert np.isfinite([goal.x, goal.y, solution.command.v, solution.command.omega]).all()
 
 out = subprocess.run([sys.executable, "-m", "stpotr", "--version"], capture_output=True, text=True)
 assert out.returncode == 0 and stpotr.__version__ in out.stdout, (out.stdout, out.stderr)
-print(f"smoke test passed: stpotr {stpotr.__version__} from {stpotr.__file__}, kernels {stpotr._core.kernels()}")
+kernels = stpotr._core.kernels()
+print(f"smoke test passed: stpotr {stpotr.__version__} from {stpotr.__file__}, kernels {kernels}")

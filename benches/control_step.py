@@ -7,8 +7,7 @@ walker of python/stpotr/train/dataset.py) one window of the model's frames at a 
 10 Hz, through a `stpotr.Tracker`, and prints p50 / p99 / max of the whole step (the history,
 predict + goal + the receding-horizon controller, warm-started; `total`) and of each part, with
 the machine it ran on. On the same steps, in the same run: the same step in one call into the
-core (`follow.step`, `one call`: the same bits) and the earlier planner (`plan`); neither is part
-of the total.
+core (`follow.step`, `one call`: the same bits), not part of the total.
 """
 
 from __future__ import annotations
@@ -54,7 +53,6 @@ def main() -> None:
     ap.add_argument("--warmup", type=int, default=50)
     args = ap.parse_args()
     predictor = Predictor.load(args.weights)
-    planner = follow.Planner()
     goal_config, controller = follow.GoalConfig(), follow.Controller()
     joints, source = walk()
     n = predictor.history_frames
@@ -62,7 +60,7 @@ def main() -> None:
     tracker = Tracker(predictor)
     start = follow.RobotState(float(joints[n - 1, 0, 0]) + 1.5, float(joints[n - 1, 0, 1]), 0.0)
     state, cmd = start, follow.Command()
-    names = ("predict", "goal", "control", "total", "plan", "one call")
+    names = ("predict", "goal", "control", "total", "one call")
     parts: dict[str, list[float]] = {k: [] for k in names}
     warm: follow.Solution | None = None
     for i in range(args.warmup + args.steps):
@@ -81,20 +79,17 @@ def main() -> None:
         t2 = time.perf_counter_ns()
         solution = controller.control(state, pred, cmd, now=follow.now_of(history)[None], warm=warm)
         t3 = time.perf_counter_ns()
-        planner.plan(state, pred, goal_config.goal(pred), previous=cmd)
-        t4 = time.perf_counter_ns()
         follow.step(tracker, goal_config, controller, state, cmd, warm=warm)  # the same, one call
-        t5 = time.perf_counter_ns()
+        t4 = time.perf_counter_ns()
         warm = solution
         state, cmd = controller.drive.step(state, cmd, solution.command)
         if i >= args.warmup:
-            for k, v in zip(names, (t1 - t0, t2 - t1, t3 - t2, t3 - t0, t4 - t3, t5 - t4), strict=True):
+            for k, v in zip(names, (t1 - t0, t2 - t1, t3 - t2, t3 - t0, t4 - t3), strict=True):
                 parts[k].append(v / 1e6)
     cfg = predictor.config
     print(f"machine: {machine()}")
     print(f"model: {predictor.path} ({cfg.get('name', '?')}), threads={predictor.threads}; input: {source}")
     print(f"controller: {controller.config}")
-    print(f"planner (timed beside it, not in the total): {planner.config}")
     print(f"{args.steps} control steps after {args.warmup} warm-up, milliseconds:")
     print(f"{'part':>8} {'p50':>8} {'p99':>8} {'max':>8}")
     for k, v in parts.items():

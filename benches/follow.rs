@@ -1,6 +1,5 @@
 //! criterion benches of the follow-ahead side of a control step, on the `small` model's
-//! prediction for a bench history: the goal computation (`goal_pose`, ahead), one planner step
-//! (`Planner::plan` with the default sampling, against the predicted hip path) and one step of
+//! prediction for a bench history: the goal computation (`goal_pose`, ahead) and one step of
 //! the receding-horizon controller (`Controller::control` with the default config, warm-started
 //! from its own previous solution, alone and with two bystanders).
 //!
@@ -16,7 +15,7 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::{Point2, Point3};
 use stpotr::follow::{
     goal::goal_pose, Command, Controller, ControllerConfig, DiffDrive, GoalConfig, HeadingConfig,
-    Joints, Person, Planner, PlannerConfig, RobotState, HIP, N_JOINTS,
+    Joints, Person, RobotState, HIP, N_JOINTS,
 };
 
 fn follow(c: &mut Criterion) {
@@ -36,24 +35,8 @@ fn follow(c: &mut Criterion) {
         .iter()
         .map(|f| Point2::new(f[HIP].x, f[HIP].y))
         .collect();
-    let planner = Planner::new(DiffDrive::default(), PlannerConfig::default()).unwrap();
     // The robot 1 m behind the human's first predicted position, facing the same way.
     let start = RobotState::new(humans[0].x - 1.0, humans[0].y, goal.theta);
-    c.bench_function("follow/plan", |b| {
-        b.iter(|| {
-            planner
-                .plan(
-                    black_box(start),
-                    Command::new(0.3, 0.0),
-                    &humans,
-                    goal.position,
-                    goal.theta,
-                    humans.len() - 1,
-                )
-                .unwrap()
-        })
-    });
-
     let controller = Controller::new(DiffDrive::default(), ControllerConfig::default()).unwrap();
     let person = Person::followed(&frames, humans[0], None, &HeadingConfig::default());
     let warm = controller

@@ -3,11 +3,12 @@ benchmark, not a test).
 
     python benches/soak.py [--calls 1000000] [--every 50000] [--out docs/results/soak.json]
 
-Each call is one control step as a robot's loop makes it: `stpotr.predict` on a fresh 5-frame
-window (a walk with pose-estimator noise, occasionally a batch of 8 through a threads=2 Predictor),
-the goal pose and one planner step. Every `--every` calls it records the process's resident memory
-(RSS, /proc/self/status), its OS thread count (/proc/self/task) and the p50 / p99 / max of the
-interval's step latencies; flat RSS and thread counts are the pass criterion.
+Each call is one control step as a robot's loop makes it: `stpotr.predict` on a fresh window of
+the model's frames (a walk with pose-estimator noise, occasionally a batch of 8 through a threads=2
+Predictor), the goal pose and one step of the receding-horizon controller, warm-started. Every
+`--every` calls it records the process's resident memory (RSS, /proc/self/status), its OS thread
+count (/proc/self/task) and the p50 / p99 / max of the interval's step latencies; flat RSS and
+thread counts are the pass criterion.
 """
 
 from __future__ import annotations
@@ -48,7 +49,8 @@ def main() -> None:
     rng = np.random.default_rng(1)
     single = Predictor.load()
     pair = Predictor.load(threads=2)
-    planner = follow.Planner()
+    controller = follow.Controller()
+    warm: follow.Solution | None = None
     n = single.history_frames
     state, cmd = (
         follow.RobotState(float(walk[n - 1, 0, 0]) + 1.5, float(walk[n - 1, 0, 1]), 0.0),
@@ -64,14 +66,14 @@ def main() -> None:
         if i % 97 == 0:  # a batch on the shared 2-thread pool now and then
             pair.predict(np.repeat(hist[None], 8, axis=0))
         pred = single.predict(hist).joints
-        goal = follow.goal_pose(pred)
-        plan = planner.plan(state, pred, goal, cmd)
-        state = planner.drive.step(state, cmd, plan.command)[0]
-        cmd = plan.command
-        if t == 4:  # a new lap: the robot starts again beside the human
-            state, cmd = (
-                follow.RobotState(float(walk[4, 0, 0]) + 1.5, float(walk[4, 0, 1]), 0.0),
+        follow.goal_pose(pred)  # the goal a robot with its own local planner would take
+        warm = controller.control(state, pred, cmd, warm=warm)
+        state, cmd = controller.drive.step(state, cmd, warm.command)
+        if t == n - 1:  # a new lap: the robot starts again beside the human
+            state, cmd, warm = (
+                follow.RobotState(float(walk[t, 0, 0]) + 1.5, float(walk[t, 0, 1]), 0.0),
                 follow.Command(),
+                None,
             )
         lat.append(time.perf_counter() - start)
         if (i + 1) % args.every == 0 or i + 1 == args.calls:
@@ -95,7 +97,7 @@ def main() -> None:
         "command": "python benches/soak.py " + " ".join(sys.argv[1:]),
         "machine": machine(),
         "calls": args.calls,
-        "step": f"stpotr.predict ({n}, 17, 3) + follow.goal_pose + Planner.plan"
+        "step": f"stpotr.predict ({n}, 17, 3) + follow.goal_pose + Controller.control"
         " (+ a threads=2 batch of 8 every 97th)",
         "rss_kb_first_last_max": [rss[0], rss[-1], max(rss)],
         "threads_first_last_max": [threads[0], threads[-1], max(threads)],

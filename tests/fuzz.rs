@@ -1,12 +1,12 @@
 //! Property-based fuzzing (proptest; `cargo fuzz` needs a nightly toolchain this project does not
-//! use) of the weights parser and the predict / goal / plan / control entry points: whatever the bytes or
+//! use) of the weights parser and the predict / goal / control entry points: whatever the bytes or
 //! numbers, the result is an `Err` or finite, never a panic, a hang or a NaN.
 
 use nalgebra::{Point2, Point3};
 use proptest::prelude::*;
 use stpotr::follow::{
     goal::goal_pose, Command, Controller, ControllerConfig, DiffDrive, GoalConfig, GoalMode,
-    HeadingConfig, Joints, Limits, Person, Planner, PlannerConfig, RobotState,
+    HeadingConfig, Joints, Limits, Person, RobotState,
 };
 use stpotr::tracker::{Tracker, TrackerConfig};
 use stpotr::Model;
@@ -101,43 +101,6 @@ proptest! {
         };
         if let Ok(g) = goal_pose(&frames, &cfg, None) {
             prop_assert!([g.position.x, g.position.y, g.theta, g.speed, g.distance].iter().all(|v| v.is_finite()));
-        }
-    }
-
-    #[test]
-    fn plan_is_finite_or_an_error(
-        limits in prop::collection::vec(number(), 6..=6),
-        dt in number(),
-        state in prop::collection::vec(number(), 3..=3),
-        previous in prop::collection::vec(number(), 2..=2),
-        humans in prop::collection::vec(number(), 2..8),
-        goal in prop::collection::vec(number(), 3..=3),
-        samples in (2usize..6, 2usize..6, 1usize..25),
-    ) {
-        let limits = Limits {
-            v_max: limits[0], v_min: limits[1], omega_max: limits[2],
-            accel_max: limits[3], alpha_max: limits[4], radius: limits[5],
-        };
-        let config = PlannerConfig {
-            v_samples: samples.0, omega_samples: samples.1, horizon: samples.2,
-            ..PlannerConfig::default()
-        };
-        let Ok(drive) = DiffDrive::new(limits, dt) else { return Ok(()) };
-        let Ok(planner) = Planner::new(drive, config) else { return Ok(()) };
-        let pts: Vec<Point2<f64>> = humans.chunks_exact(2).map(|p| Point2::new(p[0], p[1])).collect();
-        if pts.is_empty() {
-            return Ok(());
-        }
-        let result = planner.plan(
-            RobotState::new(state[0], state[1], state[2]),
-            Command::new(previous[0], previous[1]),
-            &pts,
-            Point2::new(goal[0], goal[1]),
-            goal[2],
-            3,
-        );
-        if let Ok(p) = result {
-            prop_assert!([p.command.v, p.command.omega, p.cost, p.min_clearance].iter().all(|v| v.is_finite()));
         }
     }
 

@@ -99,18 +99,9 @@ def test_goal_modes_and_speed_distance() -> None:
         lambda: follow.diff_drive_step(follow.RobotState(math.nan, 0, 0), (0.1, 0.0)),
         lambda: follow.diff_drive_step(follow.RobotState(0, 0, 0), (math.inf, 0.0)),
         lambda: follow.diff_drive_step(follow.RobotState(0, 0, 0), (0.1, 0.0), dt=-0.1),
-        lambda: follow.Planner(follow.RobotLimits(accel_max=-1.0)),
-        lambda: follow.Planner(follow.RobotLimits(v_max=math.nan)),
-        lambda: follow.Planner(follow.RobotLimits(v_min=0.5)),
-        lambda: follow.Planner(config=follow.PlannerConfig(v_samples=1)),
-        lambda: follow.Planner(config=follow.PlannerConfig(horizon=-3)),
-        lambda: follow.Planner(config=follow.PlannerConfig(min_clearance=2.0, safe_clearance=1.0)),
-        lambda: follow.Planner(dt=0.0),
-        lambda: follow.Planner().plan(follow.RobotState(0, 0, 0), np.zeros((0, 2)), (1.0, 0.0, 0.0)),
-        lambda: follow.Planner().plan(follow.RobotState(0, 0, 0), np.zeros((4, 5)), (1.0, 0.0, 0.0)),
-        lambda: follow.Planner().plan(follow.RobotState(0, 0, 0), np.full((3, 2), np.nan), (1.0, 0.0, 0.0)),
-        lambda: follow.Planner().plan(follow.RobotState(0, 0, 0), np.zeros((3, 2)), (math.nan, 0.0, 0.0)),
-        lambda: follow.Planner().plan(follow.RobotState(0, 0, 0), np.zeros((3, 2)), (1, 0, 0), (math.nan, 0)),
+        lambda: follow.Controller(follow.RobotLimits(v_max=math.nan)),
+        lambda: follow.Controller(follow.RobotLimits(v_min=0.5)),
+        lambda: follow.Controller(dt=0.0),
     ],
 )
 def test_bad_input_raises_value_error(call: object) -> None:
@@ -129,36 +120,6 @@ def test_limits_respected() -> None:
             assert abs(c.v - prev.v) <= lim.accel_max * drive.dt + 1e-12
             assert abs(c.omega - prev.omega) <= lim.alpha_max * drive.dt + 1e-12
             prev = c
-
-
-def test_planner_is_deterministic_and_keeps_clearance() -> None:
-    planner = follow.Planner()
-    state = follow.RobotState(0.2, -0.4, 0.3)
-    human = np.stack([skeleton(1.0 + 0.06 * k, 0.3, 0.0) for k in range(1, 21)])
-    goal = follow.goal_pose(human)
-    a = planner.plan(state, human, goal, previous=(0.3, -0.2))
-    b = planner.plan(state, human.copy(), goal, previous=(0.3, -0.2))
-    assert a == b  # bitwise: dataclass equality compares the floats exactly
-    assert a.feasible and a.min_clearance >= planner.config.min_clearance
-    v, omega = a
-    assert (v, omega) == (a.command.v, a.command.omega)
-    roll = planner.rollout(state, a.target, previous=(0.3, -0.2), hold=a.hold)
-    assert roll.shape == (20, 5)
-    assert roll[0, 3:] == pytest.approx([a.v, a.omega])
-    d = np.linalg.norm(roll[:, :2] - human[:, 0, :2], axis=1)
-    grown = planner.config.clearance_growth * planner.dt * np.arange(1, 21)  # less trust further out
-    assert (d - grown).min() == pytest.approx(a.min_clearance)
-    assert (d >= planner.config.min_clearance + grown - 1e-9).all()
-
-
-def test_planner_drives_to_static_goal() -> None:
-    planner = follow.Planner()
-    s, c = follow.RobotState(0, 0, 0), follow.Command()
-    far = np.array([[50.0, 50.0]])
-    for _ in range(120):
-        plan = planner.plan(s, far, (2.0, 1.0, 0.5), previous=c, goal_step=1)
-        s, c = planner.drive.step(s, c, plan.command)
-    assert math.hypot(s.x - 2.0, s.y - 1.0) < 0.3
 
 
 def test_python_defaults_are_the_rust_defaults() -> None:
@@ -182,22 +143,21 @@ def test_python_defaults_are_the_rust_defaults() -> None:
     for name in ("distance", "speed_gain", "min_distance", "max_distance"):
         assert getattr(cfg, name) == getattr(goal, name), name
     assert cfg.mode == goal.mode and goal.dt == follow.DT
-    assert cfg.limits == follow.RobotLimits() and cfg.planner == follow.PlannerConfig()
-    planner = follow.Planner()
-    assert planner.limits == follow.RobotLimits() and planner.config == follow.PlannerConfig()
-    assert planner.drive == follow.DiffDrive() and planner.dt == follow.DiffDrive().dt == follow.DT
+    assert cfg.limits == follow.RobotLimits() and cfg.control == follow.ControllerConfig()
+    controller = follow.Controller()
+    assert controller.limits == follow.RobotLimits() and controller.config == follow.ControllerConfig()
+    assert controller.drive == follow.DiffDrive() and controller.dt == follow.DiffDrive().dt == follow.DT
     assert follow.Command() == follow.Command(0.0, 0.0)
 
 
 def test_results_cross_as_named_frozen_objects() -> None:
-    planner = follow.Planner()
     human = np.stack([skeleton(1.0 + 0.06 * k, 0.3, 0.0) for k in range(1, 21)])
     goal = follow.goal_pose(human)
     assert isinstance(goal, follow.Goal) and goal.step == goal.frame + 1
-    plan = planner.plan(follow.RobotState(0.0, 0.0, 0.0), human, goal)
-    assert isinstance(plan.command, follow.Command) and isinstance(plan.feasible, bool)
-    v, omega = plan
-    assert (v, omega) == (plan.v, plan.omega) == plan.command.as_tuple()
+    solution = follow.Controller().control(follow.RobotState(0.0, 0.0, 0.0), human)
+    assert isinstance(solution.command, follow.Command) and isinstance(solution.feasible, bool)
+    v, omega = solution
+    assert (v, omega) == (solution.v, solution.omega) == solution.command.as_tuple()
     limits = follow.RobotLimits(v_max=0.5)
     with pytest.raises(AttributeError):
         limits.v_max = 1.0  # type: ignore[misc]
@@ -209,7 +169,7 @@ def test_results_cross_as_named_frozen_objects() -> None:
     assert pickle.loads(pickle.dumps(follow.RobotState(1.0, 2.0, 0.5))) == follow.RobotState(1.0, 2.0, 0.5)
     # Every config class pickles and lists its fields, the constructor's arguments in order.
     for config in (
-        follow.PlannerConfig(horizon=12, brake_candidates=False),
+        follow.ControllerConfig(horizon=12, samples=64),
         _core.TrackerConfig(max_missing=3),
     ):
         assert pickle.loads(pickle.dumps(config)) == config
@@ -222,17 +182,16 @@ def test_results_cross_as_named_frozen_objects() -> None:
 
 def test_integers_beyond_64_bits_and_bools_are_refused_by_name_or_value() -> None:
     cases = [
-        lambda: follow.PlannerConfig(horizon=2**64),
+        lambda: follow.ControllerConfig(horizon=2**64),
         lambda: follow.GoalConfig(frame=2**70),
         lambda: follow.goal_pose(np.zeros((2, 17, 3)), frame=2**70),
         lambda: follow.goal_pose(np.zeros((2, 17, 3)), step_offset=2**63 - 1),
-        lambda: follow.Planner().rollout(follow.RobotState(0.0, 0.0, 0.0), (0.0, 0.0), hold=2**64),
     ]
     for make in cases:
         with pytest.raises(ValueError, match="out of range"):
             make()
     with pytest.raises(TypeError, match="horizon"):
-        follow.PlannerConfig(horizon=True)
+        follow.ControllerConfig(horizon=True)
 
 
 def test_goal_config_places_the_goal_as_goal_pose_does_on_its_own_frame() -> None:

@@ -68,7 +68,6 @@ def test_memory_the_system_refuses_is_a_memory_error_not_an_abort() -> None:
             "predict float32": lambda: p.predict(batch(np.float32)),
             "goal_pose": lambda: follow.goal_pose(frames),
             "heading": lambda: follow.heading(frames),
-            "plan": lambda: follow.Planner().plan((0, 0, 0), frames, (1, 0, 0)),
             "control": lambda: follow.Controller().control((0, 0, 0), frames),
         }
         for name, call in cases.items():
@@ -84,7 +83,7 @@ def test_memory_the_system_refuses_is_a_memory_error_not_an_abort() -> None:
     )
     assert result.returncode == 0, result.stderr[-2000:]
     lines = result.stdout.split("\n")
-    for name in ("predict", "predict float32", "goal_pose", "heading", "plan", "control"):
+    for name in ("predict", "predict float32", "goal_pose", "heading", "control"):
         assert f"{name} MemoryError" in lines, result.stdout
     assert "alive" in lines
 

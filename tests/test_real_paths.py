@@ -51,9 +51,11 @@ def test_a_perfect_robot_on_the_true_future_earns_the_most_reward(study: demo.St
 
 def test_the_loss_split_adds_up(study: demo.Study) -> None:
     s = real_paths.loss_split(study)
-    assert s["planner_loss"] + s["prediction_loss_through_planner"] == pytest.approx(s["ideal"] - s["stpotr"])
+    assert s["controller_loss"] + s["prediction_loss_through_controller"] == pytest.approx(
+        s["ideal"] - s["stpotr"]
+    )
     assert s["prediction_loss_literally"] == pytest.approx(s["ideal"] - s["stpotr_executed_literally"])
-    # Each planner episode's reward from step 19 on, summed: the split's STPOTR total.
+    # Each controller episode's reward from step 19 on, summed: the split's STPOTR total.
     eps = [e for e in study.episodes if e.method == "stpotr"]
     assert s["stpotr"] == pytest.approx(
         sum(sum(e.rewards[19:]) + (demo.COLLISION_PENALTY if e.collided else 0.0) for e in eps)
@@ -161,6 +163,6 @@ def test_the_clairvoyant_reference_sees_the_true_future_further(study: demo.Stud
     t = demo.control_steps(len(scenario.joints), study.window).start
     assert np.array_equal(seen[0], demo.future(scenario.joints, t, study.config.clairvoyant.horizon))
     totals = study.totals()
-    # With the true future, the controller earns more than through the one-goal planner.
-    assert totals["oracle"]["reward"] > totals["oracle:planner"]["reward"]
+    # The bound starts from the controller's episodes with the true future and never falls below them.
+    assert totals[demo.CLAIRVOYANT]["reward"] >= totals["oracle"]["reward"]
     assert 0.0 <= study.wins() <= 1.0

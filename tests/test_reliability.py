@@ -61,23 +61,6 @@ def test_a_forked_child_predicts_with_threads() -> None:
     assert result.returncode == 0 and "ok" in result.stdout, result.stderr
 
 
-def test_planner_work_is_bounded_instead_of_aborting() -> None:
-    result = run_python(
-        """
-        from stpotr import follow
-        try:
-            follow.Planner(config=follow.PlannerConfig(v_samples=10000, omega_samples=10000, horizon=10))
-        except ValueError as e:
-            print("refused:", e)
-        """
-    )
-    assert result.returncode == 0 and "v_samples x omega_samples x horizon" in result.stdout, result.stderr
-    # Near the cap the planner works, with memory that does not grow with the sample count.
-    big = follow.Planner(config=follow.PlannerConfig(v_samples=100, omega_samples=100, horizon=20))
-    plan = big.plan(follow.RobotState(0.0, 0.0, 0.0), np.array([[5.0, 5.0]]), (1.0, 0.0, 0.0))
-    assert plan.feasible and np.isfinite(plan.cost)
-
-
 def test_only_regular_files_load(tmp_path: Path) -> None:
     fifo = tmp_path / "weights.fifo"
     os.mkfifo(fifo)
@@ -256,7 +239,7 @@ def test_finite_inputs_never_give_silent_non_finite_outputs() -> None:
     with pytest.raises(ValueError, match="beyond"):
         follow.goal_pose(jumping)
     with pytest.raises(ValueError, match="v_max"):
-        follow.Planner(limits=follow.RobotLimits(v_max=1e308))
+        follow.Controller(limits=follow.RobotLimits(v_max=1e308))
     with pytest.raises(ValueError, match="command v"):
         _core.diff_drive_step((0.0, 0.0, 0.0), (1e308, 0.0), 1e308)
     with pytest.raises(ValueError, match="dt"):
@@ -273,8 +256,8 @@ def test_smaller_faults() -> None:
         follow.heading(joints.astype(np.complex128))
     predicted = stpotr.predict(joints).joints.copy()
     predicted[3, 12, 0] = np.nan  # an elbow, not a hip
-    with pytest.raises(ValueError, match=r"\(3, 12, 0\)"):
-        follow.Planner().plan(follow.RobotState(0.0, 0.0, 0.0), predicted, (1.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="frame 3, joint 12"):
+        follow.Controller().control(follow.RobotState(0.0, 0.0, 0.0), predicted)
 
 
 def test_a_huge_batch_is_interruptible() -> None:

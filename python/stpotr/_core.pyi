@@ -21,9 +21,6 @@ __all__ = [
     "FrameRefused",
     "Goal",
     "GoalConfig",
-    "Plan",
-    "Planner",
-    "PlannerConfig",
     "Pushed",
     "RobotLimits",
     "RobotState",
@@ -262,80 +259,6 @@ def goal_pose(
     dt: float = ...,
 ) -> Goal:
     """The goal pose around the human of ``joints[frame]`` ((T, 17, 3), e.g. a prediction)."""
-
-@final
-class PlannerConfig:
-    """Sampling, horizon and cost weights of the planner."""
-
-    def __new__(
-        cls,
-        horizon: int = ...,
-        v_samples: int = ...,
-        omega_samples: int = ...,
-        min_clearance: float = ...,
-        safe_clearance: float = ...,
-        clearance_growth: float = ...,
-        w_position: float = ...,
-        w_heading: float = ...,
-        w_clearance: float = ...,
-        w_smooth: float = ...,
-        brake_candidates: bool = ...,
-    ) -> PlannerConfig: ...
-    horizon: Final[int]
-    v_samples: Final[int]
-    omega_samples: Final[int]
-    min_clearance: Final[float]
-    safe_clearance: Final[float]
-    clearance_growth: Final[float]
-    w_position: Final[float]
-    w_heading: Final[float]
-    w_clearance: Final[float]
-    w_smooth: Final[float]
-    brake_candidates: Final[bool]
-    def as_dict(self) -> dict[str, float | int | bool]: ...
-    def __reduce__(self) -> tuple[type[PlannerConfig], tuple[float | int | bool, ...]]: ...
-
-@final
-class Plan:
-    """The planner's choice; unpacks as `v, omega = plan`."""
-
-    command: Final[Command]
-    target: Final[Command]
-    hold: Final[int]
-    cost: Final[float]
-    min_clearance: Final[float]
-    feasible: Final[bool]
-    v: Final[float]
-    omega: Final[float]
-    def __iter__(self) -> Iterator[float]: ...
-
-@final
-class Planner:
-    """The sampling planner with its robot model: immutable, shareable between threads."""
-
-    def __new__(
-        cls, limits: RobotLimits | None = None, config: PlannerConfig | None = None, dt: float = ...
-    ) -> Planner: ...
-    limits: Final[RobotLimits]
-    config: Final[PlannerConfig]
-    dt: Final[float]
-    horizon: Final[int]
-    drive: Final[DiffDrive]
-    def plan(
-        self,
-        state: RobotState | tuple[float, float, float],
-        predicted: npt.ArrayLike,
-        goal: Goal | tuple[float, float, float],
-        previous: Command | tuple[float, float] | None = None,
-        goal_step: int | None = None,
-    ) -> Plan: ...
-    def rollout(
-        self,
-        state: RobotState | tuple[float, float, float],
-        target: Command | tuple[float, float],
-        previous: Command | tuple[float, float] | None = None,
-        hold: int | None = None,
-    ) -> npt.NDArray[np.float64]: ...
 
 @final
 class ControllerConfig:

@@ -316,9 +316,7 @@ def cmd_demo_real(args: argparse.Namespace, predictor: Predictor) -> int:
         "`constant-velocity`, `fitted-velocity` (least squares over every observed frame), `oracle` "
         "(the true 2 s future), `clairvoyant` (the bound: the robot's whole path optimised offline "
         "with everyone's whole future known, under the same limits, `demo.clairvoyant_bound`; it "
-        "starts from the controller's paths with the true future, and may not collide), and the "
-        "earlier pipeline as baseline rows, `stpotr:planner` and "
-        f"`oracle:planner` (one goal on the last predicted frame, `follow.Planner`: {first.config.planner}). "
+        "starts from the controller's paths with the true future, and may not collide). "
         "Bystanders: each episode crossed at right angles by the next episodes' people "
         f"(`real_paths.with_bystanders`), at {' and '.join(f'{t:g} s' for t in real_paths.CROSSINGS_S)} "
         f"into the control, where the followed person is {real_paths.CROSS_AHEAD_S:g} s later; each "
@@ -465,9 +463,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         f"with a hard clearance of {first.config.control.min_clearance} m from the person predicted "
         "for the same step (growing by "
         f"{first.config.control.clearance_growth} m per second of look-ahead) and from the person as "
-        f"observed now over the first {first.config.control.now_steps} steps. The rows "
-        "`stpotr:planner` and `oracle:planner` are the earlier pipeline (one goal on the last predicted "
-        f"frame through `follow.Planner`: {first.config.planner}), kept as a baseline.",
+        f"observed now over the first {first.config.control.now_steps} steps.",
         "",
     ]
     model = "bundled (small.safetensors)" if args.weights is None else str(args.weights)

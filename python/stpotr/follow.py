@@ -1,4 +1,5 @@
-"""Robot follow-ahead: the human's heading, the goal pose, a differential-drive robot and its planner.
+"""Robot follow-ahead: the human's heading, the goal pose, a differential-drive robot and the
+receding-horizon controller that keeps it in front of the person.
 
 The types and the rules are the Rust core's (``src/follow``, bound in ``src/python/follow/``):
 every default below is the Rust ``Default``, every result a frozen object with named fields.
@@ -9,9 +10,9 @@ shapes, NaN, negative limits, unknown modes) raises ``ValueError`` naming the pr
     import stpotr, stpotr.follow as follow
     p = stpotr.predict(history)                          # (20, 17, 3) predicted joints
     goal = follow.goal_pose(p.joints)                    # 1.5 m ahead of the last predicted frame
-    planner = follow.Planner()
-    plan = planner.plan(follow.RobotState(0, 0, 0), p.joints, goal)
-    v, omega = plan                                      # the command to send now
+    controller = follow.Controller()
+    solution = controller.control(follow.RobotState(0, 0, 0), p.joints)
+    v, omega = solution.command                          # the command to send now
 """
 
 from __future__ import annotations
@@ -34,9 +35,6 @@ from ._core import (
     FollowStep,
     Goal,
     GoalConfig,
-    Plan,
-    Planner,
-    PlannerConfig,
     RobotLimits,
     RobotState,
     Solution,
@@ -144,9 +142,6 @@ __all__ = [
     "Goal",
     "GoalConfig",
     "Mode",
-    "Plan",
-    "Planner",
-    "PlannerConfig",
     "RobotLimits",
     "RobotState",
     "Solution",

@@ -3,22 +3,19 @@
 //! horizon against the follow pose around the person predicted for each step, clear of every
 //! person); `reward` is LBGP's per-step reward it weighs and the studies score; `diff_drive` is
 //! the robot model and its limits; `goal` turns one predicted frame into the pose the robot
-//! should reach and `planner` rolls held commands out against that one goal (the earlier
-//! pipeline, kept as a baseline). Ground plane x-y of the z-up world frame, metres, radians,
+//! should reach (for a robot with a local planner of its own). Ground plane x-y of the z-up world frame, metres, radians,
 //! seconds. Nothing here knows PyO3.
 
 pub mod bound;
 pub mod diff_drive;
 pub mod goal;
 pub mod mppi;
-pub mod planner;
 pub mod reward;
 
 pub use bound::{BoundConfig, Rules, Truth};
 pub use diff_drive::{Command, DiffDrive, Limits, RobotState};
 pub use goal::{heading, hip_line_heading, Goal, GoalConfig, GoalMode, HeadingConfig, Joints};
 pub use mppi::{observed_now, Controller, ControllerConfig, Person, Solution, NOW_VELOCITY_FRAMES};
-pub use planner::{Plan, Planner, PlannerConfig};
 pub use reward::{in_zone, lbgp_reward};
 
 pub use crate::skeleton::{HIP, LEFT_HIP, N_JOINTS, RIGHT_HIP};

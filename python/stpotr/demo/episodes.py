@@ -1,4 +1,4 @@
-"""One closed-loop episode at 10 Hz: the goal, the controller (or the earlier planner) and the
+"""One closed-loop episode at 10 Hz: the goal, the receding-horizon controller and the
 drive, scored against the truth every step; and the clairvoyant bound of an episode."""
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import numpy.typing as npt
 
 from .. import follow
 from ..skeleton import DT, N_IN, N_OUT
-from .methods import CLAIRVOYANT, PLANNER_SUFFIX, Window, base_method, control_steps
+from .methods import CLAIRVOYANT, Window, control_steps
 from .paths import Scenario
 from .reward import (
     COLLISION_DISTANCE,
@@ -48,7 +48,7 @@ def clairvoyant_config() -> follow.ControllerConfig:
 
 @dataclass(frozen=True)
 class SimConfig:
-    """Goal placement, robot, controller (or planner) and scenario settings shared by every method."""
+    """Goal placement, robot, controller and scenario settings shared by every method."""
 
     distance: float = _GOAL.distance
     mode: follow.Mode | float = "ahead"
@@ -67,7 +67,6 @@ class SimConfig:
     noise: float = 0.0
     seed: int = 0
     limits: follow.RobotLimits = field(default_factory=follow.RobotLimits)
-    planner: follow.PlannerConfig = field(default_factory=follow.PlannerConfig)
     control: follow.ControllerConfig = field(default_factory=follow.ControllerConfig)
     clairvoyant: follow.ControllerConfig = field(default_factory=clairvoyant_config)
 
@@ -76,12 +75,10 @@ class SimConfig:
         and the mode's bearing."""
         return follow.controller_config_for(self.goal_config(-1), self.control if base is None else base)
 
-    def controller(self, method: str) -> follow.Controller | follow.Planner:
+    def controller(self, method: str) -> follow.Controller:
         """What drives a method's robot: the receding-horizon controller (the clairvoyant
-        reference its own), or for a method with the planner suffix the earlier planner."""
-        if method.endswith(PLANNER_SUFFIX):
-            return follow.Planner(self.limits, self.planner, DT)
-        base = self.clairvoyant if base_method(method) == CLAIRVOYANT else None
+        reference its own)."""
+        base = self.clairvoyant if method == CLAIRVOYANT else None
         return follow.Controller(self.limits, self.controller_config(base), DT)
 
     def goal_config(self, frame: int) -> follow.GoalConfig:
@@ -174,14 +171,13 @@ def goal_at(
     t: int,
     n_in: int,
     previous_heading: float | None,
-) -> tuple[follow.Goal, Array]:
-    """The goal of control step ``n`` (frame ``t``) and the human positions the planner avoids."""
+) -> follow.Goal:
+    """The goal of control step ``n`` (frame ``t``)."""
     if predicted is None:
         # LBGP's naive baseline: the goal ahead of the human as seen now, the human standing still.
         seen = observed[t - n_in + 1 : t + 1]
-        goal = cfg.goal_config(-1).goal(seen, previous_heading, step_offset=1 - n_in)
-        return goal, seen[-1:, 0, :2]
-    return cfg.goal_config(cfg.goal_frame).goal(predicted[n], previous_heading), predicted[n][:, 0, :2]
+        return cfg.goal_config(-1).goal(seen, previous_heading, step_offset=1 - n_in)
+    return cfg.goal_config(cfg.goal_frame).goal(predicted[n], previous_heading)
 
 
 _NONE = np.zeros(1)  # no extra clearance from a person whose method has no spread
@@ -194,7 +190,7 @@ def run_episode(
     cfg: SimConfig,
     predicted: Array | None,
     observed: Array,
-    planner: follow.Planner | follow.Controller | None = None,
+    controller: follow.Controller | None = None,
     headings: Array | None = None,
     window: Window = (N_IN, N_OUT),
     others: Sequence[tuple[Array | None, Array]] = (),
@@ -203,12 +199,9 @@ def run_episode(
     """One episode: ``predicted`` from :func:`predictions` (None for no-prediction); ``others``:
     each bystander's (predicted, observed), kept clear of by the receding-horizon controller;
     ``margins``: the followed person's and each bystander's extra clearance per control step
-    and predicted frame (:func:`spread_margins`; None or empty: none).
-
-    ``planner`` is a ``follow.Controller`` (receding horizon) or, for a method with the planner
-    suffix, a ``follow.Planner`` (one goal, the earlier pipeline)."""
+    and predicted frame (:func:`spread_margins`; None or empty: none)."""
     truth = scenario.joints
-    planner = planner or cfg.controller(method)
+    controller = controller or cfg.controller(method)
     headings = true_headings(truth) if headings is None else headings
     steps = control_steps(len(truth), window)
     n_in = window[0]
@@ -218,29 +211,30 @@ def run_episode(
     offset = cfg.bearing_offset_deg()
     warm: follow.Solution | None = None
     for n, t in enumerate(steps):
-        goal, humans = goal_at(cfg, observed, predicted, n, t, n_in, prev_heading)
-        if isinstance(planner, follow.Planner):
-            plan: follow.Plan | follow.Solution = planner.plan(state, humans, goal, previous=cmd)
-        else:
-            # No prediction: the person as seen now, standing still.
-            person = observed[t : t + 1] if predicted is None else predicted[n]
-            tracks = [
-                observed_o[t : t + 1, 0, :2] if pred_o is None else pred_o[n] for pred_o, observed_o in others
-            ]
-            seen = [observed, *(o for _, o in others)]
-            now = np.stack([follow.now_of(o[: t + 1], cfg.now_velocity_frames) for o in seen])
-            extra = (
-                [_NONE if m is None else m[n] for m in margins]
-                if any(m is not None for m in margins)
-                else None
-            )
-            plan = warm = planner.control(
-                state, person, cmd, others=tracks, now=now, previous_heading=prev_heading, warm=warm,
-                margins=extra,
-            )  # fmt: skip
+        goal = goal_at(cfg, observed, predicted, n, t, n_in, prev_heading)
+        # No prediction: the person as seen now, standing still.
+        person = observed[t : t + 1] if predicted is None else predicted[n]
+        tracks = [
+            observed_o[t : t + 1, 0, :2] if pred_o is None else pred_o[n] for pred_o, observed_o in others
+        ]
+        seen = [observed, *(o for _, o in others)]
+        now = np.stack([follow.now_of(o[: t + 1], cfg.now_velocity_frames) for o in seen])
+        extra = (
+            [_NONE if m is None else m[n] for m in margins] if any(m is not None for m in margins) else None
+        )
+        plan = warm = controller.control(
+            state,
+            person,
+            cmd,
+            others=tracks,
+            now=now,
+            previous_heading=prev_heading,
+            warm=warm,
+            margins=extra,
+        )
         prev_heading = goal.theta
         ep.infeasible_steps += not plan.feasible
-        state, cmd = planner.drive.step(state, cmd, plan.command)
+        state, cmd = controller.drive.step(state, cmd, plan.command)
         ep.goals.append(goal.as_tuple())
         if _scored(ep, scenario, headings, t, state, cmd, offset):
             break

@@ -15,14 +15,11 @@ Array = npt.NDArray[np.float64]
 
 
 METHODS = ("stpotr", "no-prediction", "constant-velocity", "oracle")
-# A method name with this suffix runs the earlier goal-and-planner pipeline (one goal 2 s ahead,
-# `follow.Planner`) instead of the receding-horizon controller: the baseline row of each study.
-PLANNER_SUFFIX = ":planner"
 # The clairvoyant bound: the robot's whole path optimised offline, everyone's whole future known
 # (`clairvoyant_bound`), from the controller's paths with the true future.
 CLAIRVOYANT = "clairvoyant"
-# `stpotr demo`'s rows: the methods, the clairvoyant bound and the planner baselines.
-DEMO_METHODS = (*METHODS, CLAIRVOYANT, "stpotr" + PLANNER_SUFFIX, "oracle" + PLANNER_SUFFIX)
+# `stpotr demo`'s rows: the methods and the clairvoyant bound.
+DEMO_METHODS = (*METHODS, CLAIRVOYANT)
 
 # Methods: what the robot believes the human will do
 
@@ -58,11 +55,6 @@ def control_steps(n_frames: int, window: Window = (N_IN, N_OUT)) -> range:
     return range(n_in - 1, n_frames - n_out)
 
 
-def base_method(method: str) -> str:
-    """The predictor of a method name (without its planner suffix)."""
-    return method.removesuffix(PLANNER_SUFFIX)
-
-
 def future(truth: Array, t: int, frames: int) -> Array:
     """The true frames t + 1 .. t + frames, the last one held past the recording's end."""
     idx = np.minimum(np.arange(t + 1, t + 1 + frames), len(truth) - 1)
@@ -78,7 +70,6 @@ def predictions(
     clairvoyant_frames: int = N_OUT,
 ) -> Array | None:
     """(steps, n_out, 17, 3) predicted joints for every control step; None for no-prediction."""
-    method = base_method(method)
     n_in, n_out = window = window_of(predictor)
     steps = control_steps(len(truth), window)
     if len(steps) == 0:
@@ -107,10 +98,7 @@ def predictions(
         return np.concatenate(
             [predictor.predict(hist[i : i + batch]).joints for i in range(0, len(hist), batch)]
         )
-    raise ValueError(
-        f"method must be one of {(*METHODS, 'fitted-velocity', CLAIRVOYANT)}, optionally with "
-        f"{PLANNER_SUFFIX!r}, got {method!r}"
-    )
+    raise ValueError(f"method must be one of {(*METHODS, 'fitted-velocity', CLAIRVOYANT)}, got {method!r}")
 
 
 def spread_margins(
@@ -122,7 +110,6 @@ def spread_margins(
     training record); None for a method without a spread."""
     from .. import follow
 
-    method = base_method(method)
     if predictor is None or method not in ("stpotr", "constant-velocity"):
         return None
     n_in, _ = window = window_of(predictor)

@@ -5,7 +5,7 @@ every recording with sustained walking is cut into 20 s episodes along its own p
 at 1x: people speed up, stop, hesitate and turn as they did. Each episode runs from the four robot
 starts with every method, with and without observation noise, on a robot that can keep up
 (`FAST_BASE`). Beside the LBGP reward: time in the follow zone, distance and bearing percentiles,
-collisions, near misses, infeasible planner steps, the share of time behind the person; and where
+collisions, near misses, infeasible controller steps, the share of time behind the person; and where
 STPOTR's reward is lost (`loss_split`).
 """
 
@@ -30,9 +30,6 @@ METHODS = (
     "fitted-velocity",
     "oracle",
     demo.CLAIRVOYANT,
-    # The earlier pipeline (one goal 2 s ahead, through `follow.Planner`), kept as a baseline row.
-    "stpotr" + demo.PLANNER_SUFFIX,
-    "oracle" + demo.PLANNER_SUFFIX,
 )
 EPISODE_S = 20.0  # s of control per episode
 # A segment walks "sustainedly" when its hip moves at >= WALKING_SPEED over at least this share
@@ -177,7 +174,7 @@ def perfect_tracking_reward(
 ) -> tuple[float, int]:
     """The reward of a robot that is, at every step, exactly where the method's goal of n_out - 1
     steps earlier put it (the goal is placed for the human n_out frames ahead): the method's
-    prediction with a perfect planner and drive. Summed over the steps from `skip` on; and
+    prediction with a perfect controller and drive. Summed over the steps from `skip` on; and
     their count."""
     cfg = study.config
     n_in, n_out = study.window
@@ -190,7 +187,7 @@ def perfect_tracking_reward(
     total, count = 0.0, 0
     offset = cfg.bearing_offset_deg()
     for n, t in enumerate(steps):
-        goal, _ = demo.goal_at(cfg, observed, predicted, n, t, n_in, prev)
+        goal = demo.goal_at(cfg, observed, predicted, n, t, n_in, prev)
         prev = goal.theta
         goals.append(goal)
         if n < skip:
@@ -207,13 +204,13 @@ def loss_split(study: demo.Study, method: str = "stpotr") -> dict[str, float]:
     the steps from n_out - 1 on of every episode (the first goal a perfect robot can reach), two
     ways:
 
-    - through the planner: ideal - oracle (what the planner and drive lose even with the true
-      future), then oracle - method (what the prediction loses through the same planner);
+    - through the controller: ideal - oracle (what the controller and drive lose even with the
+      true future), then oracle - method (what the prediction loses through the same controller);
     - executed literally: ideal - method executed perfectly (`perfect_tracking_reward`: the robot
-      always where the goal of 1.9 s before put it), then the planner's part as the rest.
+      always where the goal of 1.9 s before put it), then the controller's part as the rest.
 
     Perfect execution does not depend on the robot's start: it counts once per start, as the
-    planner's episodes do."""
+    controller's episodes do."""
     skip = study.window[1] - 1
     starts = len({e.start for e in study.episodes})
     perfect = {}
@@ -234,8 +231,8 @@ def loss_split(study: demo.Study, method: str = "stpotr") -> dict[str, float]:
         "oracle": actual["oracle"],
         method: actual[method],
         f"{method}_executed_literally": perfect[method],
-        "planner_loss": perfect["oracle"] - actual["oracle"],
-        "prediction_loss_through_planner": actual["oracle"] - actual[method],
+        "controller_loss": perfect["oracle"] - actual["oracle"],
+        "prediction_loss_through_controller": actual["oracle"] - actual[method],
         "prediction_loss_literally": perfect["oracle"] - perfect[method],
         "steps_from": float(skip),
     }
@@ -252,8 +249,7 @@ def run(
     seed: int = 0,
 ) -> list[RealStudy]:
     """Every (robot, bystanders, noise) study. The bystander variants run on the fast base only,
-    without the planner rows (the planner keeps clear of the followed person alone) and the
-    clairvoyant bound."""
+    without the clairvoyant bound."""
     window = demo.window_of(predictor)
     scenarios = [sc for r in recordings for sc in episodes_from(r, seconds, window)]
     if not scenarios:
@@ -267,7 +263,7 @@ def run(
             scenes = with_bystanders(scenarios, crowd, window) if crowd else scenarios
             ms = list(methods)
             if crowd:
-                ms = [m for m in ms if not m.endswith(demo.PLANNER_SUFFIX) and m != demo.CLAIRVOYANT]
+                ms = [m for m in ms if m != demo.CLAIRVOYANT]
             for noise in noises:
                 cfg = replace(demo.SimConfig(noise=noise, seed=seed), limits=ROBOTS[robot])
                 rs = RealStudy(noise, None, {}, robot, crowd)  # type: ignore[arg-type]
@@ -314,7 +310,7 @@ TOTAL_ROWS = (
     ("reward", "{:.1f}", "**total reward**"),
     ("collisions", "{:.0f}", "collisions"),
     ("near_misses", "{:.0f}", "near-miss steps (< 0.5 m)"),
-    ("infeasible_steps", "{:.0f}", "infeasible planner steps"),
+    ("infeasible_steps", "{:.0f}", "infeasible controller steps"),
     ("time_in_zone", "{:.2f}", "time in zone"),
     ("behind", "{:.2f}", "time behind the person"),
     ("bystander_near_misses", "{:.0f}", "near-miss steps to a bystander"),
@@ -352,7 +348,7 @@ def totals_table(studies: Sequence[RealStudy]) -> str:
 def split_table(studies: Sequence[RealStudy]) -> str:
     lines = [
         "| study | ideal | oracle | stpotr | stpotr executed literally | "
-        "planner loss (ideal - oracle) | prediction loss through the planner (oracle - stpotr) | "
+        "controller loss (ideal - oracle) | prediction loss through the controller (oracle - stpotr) | "
         "prediction loss executed literally (ideal - literal) |",
         "|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
@@ -362,8 +358,8 @@ def split_table(studies: Sequence[RealStudy]) -> str:
             continue
         lines.append(
             f"| {rs.name} | {s['ideal']:.1f} | {s['oracle']:.1f} | {s['stpotr']:.1f} | "
-            f"{s['stpotr_executed_literally']:.1f} | {s['planner_loss']:.1f} | "
-            f"{s['prediction_loss_through_planner']:.1f} | {s['prediction_loss_literally']:.1f} |"
+            f"{s['stpotr_executed_literally']:.1f} | {s['controller_loss']:.1f} | "
+            f"{s['prediction_loss_through_controller']:.1f} | {s['prediction_loss_literally']:.1f} |"
         )
     return "\n".join(lines)
 

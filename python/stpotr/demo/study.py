@@ -15,7 +15,6 @@ from .episodes import STARTS, Episode, SimConfig, clairvoyant_bound, run_episode
 from .methods import (
     CLAIRVOYANT,
     METHODS,
-    PLANNER_SUFFIX,
     Window,
     observations,
     predictions,
@@ -54,12 +53,8 @@ class Study:
 
     def wins(self, method: str = "oracle") -> float:
         """The share of (scenario, start) episodes in which `method` earns more than every
-        predictor (the methods other than it, the clairvoyant bound and the planner rows)."""
-        rivals = [
-            m
-            for m in dict.fromkeys(e.method for e in self.episodes)
-            if m not in (method, CLAIRVOYANT) and not m.endswith(PLANNER_SUFFIX)
-        ]
+        predictor (the methods other than it and the clairvoyant bound)."""
+        rivals = [m for m in dict.fromkeys(e.method for e in self.episodes) if m not in (method, CLAIRVOYANT)]
         by = {(e.scenario, e.start, e.method): e.total for e in self.episodes}
         keys = list(dict.fromkeys((e.scenario, e.start) for e in self.episodes))
         won = [all(by[(*k, method)] > by[(*k, r)] for r in rivals) for k in keys if (*k, method) in by]

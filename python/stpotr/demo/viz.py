@@ -15,7 +15,6 @@ from typing import Any
 import numpy as np
 
 from ..skeleton import DT
-from .methods import PLANNER_SUFFIX
 from .study import Study
 
 METHOD_COLOURS = {
@@ -27,11 +26,6 @@ METHOD_COLOURS = {
     "clairvoyant": "#000000",
 }
 TIME_MARK_S = 2.0  # a dot on every path every this many seconds, the same times on each
-
-
-def colour_of(method: str) -> str | None:
-    """A planner row has its method's colour (and is drawn dashed)."""
-    return METHOD_COLOURS.get(method.split(":")[0])
 
 
 HINT = "install the optional extra: pip install 'stpotr[viz]'"
@@ -98,9 +92,8 @@ def top_views(study: Study, title: str | None = None) -> Any:
             if row == 0:
                 ax.set_title(f"robot starts {e.start}")
             ax.set_ylabel(f"{e.scenario}\ny (m)" if col == 0 else "y (m)")
-        colour = colour_of(e.method)
-        style = "--" if e.method.endswith(PLANNER_SUFFIX) else "-"
-        ax.plot(robot[:, 0], robot[:, 1], style, color=colour, lw=1.3, label=f"{e.method}: {e.total:.0f}")
+        colour = METHOD_COLOURS.get(e.method)
+        ax.plot(robot[:, 0], robot[:, 1], "-", color=colour, lw=1.3, label=f"{e.method}: {e.total:.0f}")
         # The robot and the person at the same instants, joined by a thin line.
         same = np.arange(0, min(len(robot), len(human)), every)
         ax.plot(robot[same, 0], robot[same, 1], ".", color=colour, ms=4)
@@ -232,7 +225,7 @@ def write_rrd(
                 for e in eps:
                     if n >= len(e.robot):
                         continue
-                    colour = colour_of(e.method) or "#000000"
+                    colour = METHOD_COLOURS.get(e.method) or "#000000"
                     rgb = tuple(int(colour[i : i + 2], 16) for i in (1, 3, 5))
                     x, y, th = e.robot[n]
                     base = f"{root}/robot/{e.method}"

@@ -156,49 +156,10 @@ fn state_arg(obj: &Bound<'_, PyAny>) -> PyResult<follow::RobotState> {
     Ok(s)
 }
 
-// Defined before the modules: `drive_getters!` is used in `planner` and `mppi`.
-/// The getters `Planner` and `Controller` share over their drive and config (a second
-/// `#[pymethods]` block of each class).
-macro_rules! drive_getters {
-    ($py:ty, $config:ty) => {
-        #[pymethods]
-        impl $py {
-            #[getter]
-            fn limits(&self) -> PyLimits {
-                self.inner.drive.limits.into()
-            }
-
-            #[getter]
-            fn config(&self) -> $config {
-                self.inner.config.into()
-            }
-
-            #[getter]
-            fn dt(&self) -> f64 {
-                self.inner.drive.dt
-            }
-
-            #[getter]
-            fn horizon(&self) -> usize {
-                self.inner.config.horizon
-            }
-
-            /// The robot model it rolls out.
-            #[getter]
-            fn drive(&self) -> PyDiffDrive {
-                PyDiffDrive {
-                    inner: self.inner.drive,
-                }
-            }
-        }
-    };
-}
-
 mod bound;
 mod diff_drive;
 mod goal;
 mod mppi;
-mod planner;
 mod reward;
 mod step;
 
@@ -206,7 +167,6 @@ use bound::*;
 use diff_drive::*;
 use goal::*;
 use mppi::*;
-use planner::*;
 use reward::*;
 use step::*;
 
@@ -222,9 +182,6 @@ pub fn add(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyDiffDrive>()?;
     m.add_class::<PyGoalConfig>()?;
     m.add_class::<PyGoal>()?;
-    m.add_class::<PyPlannerConfig>()?;
-    m.add_class::<PyPlan>()?;
-    m.add_class::<PyPlanner>()?;
     m.add_function(wrap_pyfunction!(heading, m)?)?;
     m.add_function(wrap_pyfunction!(heading_with_source, m)?)?;
     m.add_function(wrap_pyfunction!(goal_pose, m)?)?;

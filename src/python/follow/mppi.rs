@@ -129,6 +129,41 @@ impl PySolution {
     }
 }
 
+/// A predicted person for steps 1..K: `(K, 17, 3)` joints (the hip is used; every joint must
+/// be finite), `(17, 3)`, or `(K, 2)` / `(K, 3)` positions.
+pub(super) fn humans_from(array: &PyReadonlyArrayDyn<'_, f64>) -> PyResult<Vec<Point2<f64>>> {
+    let shape = array.shape().to_vec();
+    let data = owned(array)?;
+    if let Some(i) = data.iter().position(|v| !v.is_finite()) {
+        let mut index = Vec::with_capacity(shape.len());
+        let mut rest = i;
+        for d in shape.iter().rev() {
+            index.push(rest % d);
+            rest /= d;
+        }
+        index.reverse();
+        let index: Vec<String> = index.iter().map(|i| i.to_string()).collect();
+        return Err(PyValueError::new_err(format!(
+            "predicted contains NaN or infinite values at index ({})",
+            index.join(", ")
+        )));
+    }
+    let width = match shape.as_slice() {
+        [k, j, 3] if *k >= 1 && *j == follow::N_JOINTS => follow::N_JOINTS * 3,
+        [j, 3] if *j == follow::N_JOINTS => follow::N_JOINTS * 3,
+        [k, w] if *k >= 1 && (*w == 2 || *w == 3) => *w,
+        _ => {
+            return Err(PyValueError::new_err(format!(
+                "predicted must have shape (K, 17, 3), (K, 3) or (K, 2), got {shape:?}"
+            )))
+        }
+    };
+    // The hip is joint 0: the first two values of every row.
+    let mut hips = try_vec(data.len() / width, "the predicted positions")?;
+    hips.extend(data.chunks_exact(width).map(|p| Point2::new(p[0], p[1])));
+    Ok(hips)
+}
+
 /// Other people's predicted positions, each `(K, 17, 3)`, `(K, 2)` or `(K, 3)`, checked; an
 /// error names the person (`others[i]`).
 pub(super) fn tracks_from(
@@ -249,6 +284,34 @@ pub(super) struct PyController {
 
 #[pymethods]
 impl PyController {
+    #[getter]
+    fn limits(&self) -> PyLimits {
+        self.inner.drive.limits.into()
+    }
+
+    #[getter]
+    fn config(&self) -> PyControllerConfig {
+        self.inner.config.into()
+    }
+
+    #[getter]
+    fn dt(&self) -> f64 {
+        self.inner.drive.dt
+    }
+
+    #[getter]
+    fn horizon(&self) -> usize {
+        self.inner.config.horizon
+    }
+
+    /// The robot model it rolls out.
+    #[getter]
+    fn drive(&self) -> PyDiffDrive {
+        PyDiffDrive {
+            inner: self.inner.drive,
+        }
+    }
+
     #[new]
     #[pyo3(signature = (limits = None, config = None, dt = DT))]
     fn new(
@@ -348,5 +411,3 @@ impl PyController {
         Ok(PySolution { inner })
     }
 }
-
-drive_getters!(PyController, PyControllerConfig);
