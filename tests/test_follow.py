@@ -446,22 +446,3 @@ def test_margins_from_the_spread_keep_the_robot_further_from_an_unsure_person() 
         with pytest.raises(ValueError, match=message):
             ctl.control(state, person, margins=bad)
 
-
-def test_spread_margins_are_the_region_along_the_wider_axis() -> None:
-    """A diagonal covariance's margin is the radius times the larger sigma; a rotated one the same."""
-    cov = np.zeros((3, 2, 2))
-    cov[:, 0, 0], cov[:, 1, 1] = [0.01, 0.04, 0.09], [0.04, 0.01, 0.01]
-    radius = np.array([1.0, 2.0, 3.0])
-    np.testing.assert_allclose(follow.spread_margins(cov, radius), [0.2, 0.4, 0.9], rtol=1e-12)
-    c, s = math.cos(0.7), math.sin(0.7)
-    rot = np.array([[c, -s], [s, c]])
-    turned = rot @ cov @ rot.T
-    np.testing.assert_allclose(follow.spread_margins(turned[None], radius), [[0.2, 0.4, 0.9]], rtol=1e-12)
-    for bad_cov, bad_r, message in [
-        (cov[:, 0], radius, "hip_cov must be"),
-        (cov, radius[:2], "radius"),
-        (np.full_like(cov, math.nan), radius, "finite"),
-        (cov, -radius, ">= 0"),
-    ]:
-        with pytest.raises(ValueError, match=message):
-            follow.spread_margins(bad_cov, bad_r)

@@ -61,30 +61,6 @@ def test_study_with_the_rust_model(random_small: Path) -> None:
     assert [e.rewards for e in again.episodes] == [e.rewards for e in st.episodes]  # deterministic
 
 
-def test_a_spread_level_widens_the_clearance_of_the_methods_with_a_spread() -> None:
-    """`SimConfig.spread_level`: STPOTR's margins come from the bundled model's spread and
-    change its episodes; a method without a spread (no prediction) drives as without it."""
-    predictor = Predictor.load()
-    sc = walker_scenario(2)
-    margins = demo.methods.spread_margins("stpotr", sc.joints, predictor, 0.8)
-    assert margins is not None and margins.shape == (
-        len(demo.control_steps(len(sc.joints), demo.window_of(predictor))),
-        predictor.n_out,
-    )
-    assert (np.diff(margins, axis=1) >= 0).all() and margins[0, -1] > 0.5  # it widens with look-ahead
-    assert demo.methods.spread_margins("no-prediction", sc.joints, predictor, 0.8) is None
-    cv = demo.methods.spread_margins("constant-velocity", sc.joints, predictor, 0.8)
-    assert cv is not None and cv[0, -1] > margins[0, -1]  # constant velocity is less sure
-    methods = ["stpotr", "no-prediction"]
-    plain = demo.run_study([sc], methods, ["front"], demo.SimConfig(), predictor, show_progress=False)
-    wide = demo.run_study(
-        [sc], methods, ["front"], demo.SimConfig(spread_level=0.8), predictor, show_progress=False
-    )
-    by = {e.method: e for e in plain.episodes}, {e.method: e for e in wide.episodes}
-    assert by[0]["no-prediction"].rewards == by[1]["no-prediction"].rewards
-    assert by[0]["stpotr"].rewards != by[1]["stpotr"].rewards
-
-
 def test_the_study_is_drawn_as_a_top_view_and_a_rerun_recording(random_small: Path, tmp_path: Path) -> None:
     """The demo's drawings (the `viz` extra, which the test extra installs): a PNG and an .rrd that
     grows with what it holds."""

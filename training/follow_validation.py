@@ -128,14 +128,10 @@ CANDIDATES: dict[str, dict[str, Any]] = {
     # sequences among the samples, V1-V3) and round W's (a near-term-first fallback, W1-W2)
     # lost; their options were deleted (docs/results/selection.md keeps their rows).
     "V0": {"now_velocity_frames": 5},
-    # Round Y: the clearance widened by the prediction's spread (STPOTR's own, constant
-    # velocity's fitted beside it) at a level, instead of (Y1, Y2) or beside (Y3) the growth.
-    "Y1": {"now_velocity_frames": 5, "clearance_growth": 0.0, "spread_level": 0.5},
-    "Y2": {"now_velocity_frames": 5, "clearance_growth": 0.0, "spread_level": 0.8},
-    "Y3": {"now_velocity_frames": 5, "spread_level": 0.5},
+    # Round Y's rivals (the clearance widened by the prediction's spread, Y1-Y3) lost; the
+    # option was deleted (docs/results/selection.md keeps their rows).
 }
-# Candidate fields that are the simulation's (`demo.SimConfig`), not the core's.
-SIM_FIELDS = ("now_velocity_frames", "spread_level")
+SIM_FIELDS = ("now_velocity_frames",)  # candidate fields that are the simulation's, not the core's
 CONTROLLER_METHODS = ("stpotr", "constant-velocity", "oracle")
 # `--safety`: no prediction too; `--crowd`: every predictor of `stpotr demo --real`.
 SAFETY_METHODS = (*CONTROLLER_METHODS, "no-prediction")

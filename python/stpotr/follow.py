@@ -21,7 +21,6 @@ import math
 from collections.abc import Sequence
 from typing import Any, Literal
 
-import numpy as np
 import numpy.typing as npt
 
 # Every function and class is the core's: its signature, defaults and checks live in Rust
@@ -111,22 +110,6 @@ def bearing_of(mode: str | float) -> float:
     return float(mode)
 
 
-def spread_margins(hip_cov: npt.ArrayLike, radius: npt.ArrayLike) -> npt.NDArray[np.float64]:
-    """Extra clearance (m) per predicted frame from a prediction's spread, for
-    `Controller.control(margins=...)`: the hip's region of one level (`radius`, (N,), from
-    `Predictor.spread_radius("hip", level)`) along the wider axis of `hip_cov` (..., N, 2, 2).
-    A robot that far beyond the predicted hip is outside that region whichever way the error
-    lies."""
-    cov, r = np.asarray(hip_cov, dtype=np.float64), np.asarray(radius, dtype=np.float64)
-    if cov.ndim < 3 or cov.shape[-2:] != (2, 2) or r.shape != cov.shape[-3:-2]:
-        raise ValueError(f"hip_cov must be (..., N, 2, 2) and radius (N,), got {cov.shape} and {r.shape}")
-    if not (np.isfinite(cov).all() and np.isfinite(r).all()) or (r < 0).any():
-        raise ValueError("hip_cov and radius must be finite, the radius >= 0")
-    a, b, d = cov[..., 0, 0], cov[..., 0, 1], cov[..., 1, 1]
-    wider = (a + d) / 2 + np.hypot((a - d) / 2, b)  # the larger eigenvalue
-    return np.asarray(r * np.sqrt(np.maximum(wider, 0.0)), dtype=np.float64)
-
-
 DT = GoalConfig().dt  # s: the control period and the prediction's frame spacing
 
 __all__ = [
@@ -154,7 +137,6 @@ __all__ = [
     "in_zone",
     "lbgp_reward",
     "now_of",
-    "spread_margins",
     "replaced",
     "step",
 ]

@@ -60,10 +60,6 @@ class SimConfig:
     # > 0: each person observed now moves on at their velocity over this many observed frames
     # (the controller keeps clear of that too, over its first steps); 0: held where they are.
     now_velocity_frames: int = follow.NOW_VELOCITY_FRAMES
-    # A level of the spread (one of `Predictor.spread_radius`'s): the controller widens its
-    # clearance from each person a method predicts by that region of the method's spread
-    # (`methods.spread_margins`); None: the controller's growth alone.
-    spread_level: float | None = None
     noise: float = 0.0
     seed: int = 0
     limits: follow.RobotLimits = field(default_factory=follow.RobotLimits)
@@ -180,9 +176,6 @@ def goal_at(
     return cfg.goal_config(cfg.goal_frame).goal(predicted[n], previous_heading)
 
 
-_NONE = np.zeros(1)  # no extra clearance from a person whose method has no spread
-
-
 def run_episode(
     scenario: Scenario,
     start: str,
@@ -194,12 +187,9 @@ def run_episode(
     headings: Array | None = None,
     window: Window = (N_IN, N_OUT),
     others: Sequence[tuple[Array | None, Array]] = (),
-    margins: Sequence[Array | None] = (),
 ) -> Episode:
     """One episode: ``predicted`` from :func:`predictions` (None for no-prediction); ``others``:
-    each bystander's (predicted, observed), kept clear of by the receding-horizon controller;
-    ``margins``: the followed person's and each bystander's extra clearance per control step
-    and predicted frame (:func:`spread_margins`; None or empty: none)."""
+    each bystander's (predicted, observed), kept clear of by the receding-horizon controller."""
     truth = scenario.joints
     controller = controller or cfg.controller(method)
     headings = true_headings(truth) if headings is None else headings
@@ -219,9 +209,6 @@ def run_episode(
         ]
         seen = [observed, *(o for _, o in others)]
         now = np.stack([follow.now_of(o[: t + 1], cfg.now_velocity_frames) for o in seen])
-        extra = (
-            [_NONE if m is None else m[n] for m in margins] if any(m is not None for m in margins) else None
-        )
         plan = warm = controller.control(
             state,
             person,
@@ -230,7 +217,6 @@ def run_episode(
             now=now,
             previous_heading=prev_heading,
             warm=warm,
-            margins=extra,
         )
         prev_heading = goal.theta
         ep.infeasible_steps += not plan.feasible

@@ -99,34 +99,3 @@ def predictions(
             [predictor.predict(hist[i : i + batch]).joints for i in range(0, len(hist), batch)]
         )
     raise ValueError(f"method must be one of {(*METHODS, 'fitted-velocity', CLAIRVOYANT)}, got {method!r}")
-
-
-def spread_margins(
-    method: str, observed: Array, predictor: Any | None, level: float, batch: int = 256
-) -> Array | None:
-    """(steps, n_out) extra clearance (m) for every control step: the radius of the method's
-    spread at ``level`` along its wider axis (``follow.spread_margins``). STPOTR's from the
-    weights; constant velocity's from the Gaussian fitted beside the model (the weights'
-    training record); None for a method without a spread."""
-    from .. import follow
-
-    if predictor is None or method not in ("stpotr", "constant-velocity"):
-        return None
-    n_in, _ = window = window_of(predictor)
-    hist = np.stack([observed[t - n_in + 1 : t + 1] for t in control_steps(len(observed), window)])
-    if method == "stpotr":
-        if not predictor.has_spread:
-            return None
-        cov = np.concatenate(
-            [predictor.predict(hist[i : i + batch]).hip_cov for i in range(0, len(hist), batch)]
-        )
-        return follow.spread_margins(cov, predictor.spread_radius("hip", level))
-    from ..scoring import training_record
-
-    fitted = training_record(predictor).get("spread", {}).get("constant_velocity")
-    if not fitted:
-        return None
-    from ..train.spread import LEVELS, Spread
-
-    cv = Spread.from_dict(fitted)
-    return follow.spread_margins(cv.predict(hist)["hip_cov"], cv.radius["hip"][:, LEVELS.index(level)])

@@ -18,7 +18,6 @@ from .methods import (
     Window,
     observations,
     predictions,
-    spread_margins,
     window_of,
 )
 from .paths import Scenario
@@ -110,7 +109,6 @@ def run_study(
     jobs = [(s, st, m) for s in scenarios for st in starts for m in methods]
     cache: dict[str, tuple[Array, Array, list[Array]]] = {}
     others: dict[tuple[str, str], list[tuple[Array | None, Array]]] = {}
-    margins: dict[tuple[str, str], list[Array | None]] = {}
     # scenario -> the oracle's predictions of everyone (the clairvoyant bound's second start)
     true_futures: dict[str, tuple[Array | None, list[tuple[Array | None, Array]]]] = {}
     it: Iterable[tuple[Scenario, str, str]] = progress(jobs, label) if show_progress else jobs
@@ -131,12 +129,6 @@ def run_study(
                 (predictions(method, o, oo, predictor, clairvoyant_frames=frames), oo)
                 for o, oo in zip(scenario.others, observed_others, strict=True)
             ]
-            level = cfg.spread_level
-            margins[key] = (
-                [spread_margins(method, oo, predictor, level) for oo in (observed, *observed_others)]
-                if level is not None
-                else []
-            )
         if method == CLAIRVOYANT:
             # It sees the people as they are (no observation noise), so one run serves every noise;
             # it depends on both controllers it starts from and what they are told of the people.
@@ -180,7 +172,6 @@ def run_study(
                 headings,
                 window,
                 others[key],
-                margins[key],
             )  # fmt: skip
         )
     observed_by_name = {name: obs for name, (obs, _, _) in cache.items()}
