@@ -9,8 +9,11 @@ the last observed interval, constant velocity's) by weighted least squares on th
 groups: each group's squared errors over the best of zero and constant velocity's at that frame,
 so that every group counts alike, as in the score. The score stored is cross-fitted (each half of
 every group predicted with gains fitted on the other half), the gains kept are fitted on all of it.
-`--gains-from` copies the gains of another file (a model of the same recipe fitted on validation
-data that this one trained on).
+`--noise M` fits them on what a pose tracker reports: every observed frame of the validation
+windows with Gaussian noise of M metres per coordinate (one fixed draw), the future they are scored
+against clean, for the model and the velocity blend alike (the scores' yardstick, the baselines'
+errors, stays the clean windows'). `--gains-from` copies the gains of another file (a model of
+the same recipe fitted on validation data that this one trained on).
 """
 
 from __future__ import annotations
@@ -230,6 +233,20 @@ def replaced(model: export.Network, **changes: object) -> export.Network:
     return out.eval()
 
 
+NOISE_SEED = 0
+
+
+def noisy(groups: dict[str, validation.ValGroup], noise: float) -> dict[str, validation.ValGroup]:
+    """The groups with Gaussian noise of `noise` m per coordinate on every observed frame (one
+    draw from NOISE_SEED, in the groups' order), the futures and the baselines' numbers as they were."""
+    if noise < 0 or not np.isfinite(noise):
+        raise ValueError(f"noise must be a finite number >= 0, got {noise}")
+    if noise == 0:
+        return groups
+    rng = np.random.default_rng(NOISE_SEED)
+    return {n: dataclasses.replace(g, x=g.x + rng.normal(0.0, noise, g.x.shape)) for n, g in groups.items()}
+
+
 def fit_gains(
     path: Path,
     data: str,
@@ -237,15 +254,17 @@ def fit_gains(
     vertical: bool = False,
     history: int | None = None,
     hip_history: int | None = None,
+    noise: float = 0.0,
 ) -> tuple[frame.Gains, dict, dict]:
     """The model's gains (`fit`; with `vertical`, the sixth term too; with `hip_history`, the hip's
     velocity over that many frames, which the model then reads) on the validation groups of `data`
     (windows of `history` observed frames, the frames the model reads by default) and their
-    report; and the velocity blend baseline's, fitted the same way on the same windows."""
+    report; and the velocity blend baseline's, fitted the same way on the same windows (with
+    `noise`, both on the same noisy observations: `noisy`)."""
     model, stats, _ = export.load(path)
     if hip_history:
         model = replaced(model, history=hip_history)
-    groups = validation.load_groups(data, history or frame.frames_read(model.cfg))
+    groups = noisy(validation.load_groups(data, history or frame.frames_read(model.cfg)), noise)
     # The strongest simple baseline gets the same terms as the model's gains (its velocity fit
     # spans every frame of the windows, as the model's `hip_history` does).
     parts, blend_parts = (with_vertical(p) if vertical else p for p in (MODEL_PARTS, BLEND_PARTS))
@@ -288,6 +307,13 @@ def main(argv: list[str] | None = None) -> int:
         help="--gains: also weigh the hip's velocity fitted over FRAMES observed frames (the model "
         "then reads FRAMES, its network the last n_in)",
     )
+    ap.add_argument(
+        "--noise",
+        type=float,
+        default=0.0,
+        metavar="M",
+        help="--gains: fit on observed frames with Gaussian noise of M metres per coordinate",
+    )
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
     model, stats, meta = export.load(args.weights)
@@ -312,11 +338,14 @@ def main(argv: list[str] | None = None) -> int:
             args.vertical,
             args.history,
             args.hip_history,
+            args.noise,
         )
         frames = args.hip_history
         cal = {"gains": "least squares per output frame", "validation": args.data}
         if args.history:
             cal["history"] = args.history
+        if args.noise:
+            cal["noise_m"] = args.noise
         cal.update({k: report[k] for k in ("fitted_score", "smooth", "smooth_scores", "loss")})
         cal["uncalibrated"] = {"val_score": info.get("val_score"), "val_parts": info.get("val_parts")}
         info["val_score"], info["val_parts"] = report["val_score"], report["val_parts"]
