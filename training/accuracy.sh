@@ -163,22 +163,34 @@ for s in "" _s1; do
     runs/sel14/Q1_hip_prior10$s.safetensors --gains --vertical --hip-history 10 \
     --out runs/sel14/Q1_hip_prior10${s}_gains.safetensors
 done
+# 1p. Round Z: G1's calibration (N1's) fitted on observed frames with 0, 1 and 2 cm of noise, each
+# scored by the follow-ahead studies on the validation walkers (round V's twelve settings).
+for z in "Z0 0" "Z1 0.01" "Z2 0.02"; do set -- $z
+  [ -f runs/sel14/$1.safetensors ] || python -m training.calibrate runs/sel6/G1_ema.safetensors \
+    --gains --vertical --hip-history 10 --noise $2 --out runs/sel14/$1.safetensors
+  python -m training.follow_validation runs/sel14/$1.safetensors --controllers V0 --crowd \
+    --json runs/follow_sel/round_z_$1.json
+done
 
 # --- 2. The bundled default: the chosen recipe on every permissive recording ------------------
-# The recipe chosen in 1e and the calibration chosen in 1l (docs/results/selection.md, rounds G,
-# L and N): R4a with --ema 0.999, with the gains (--vertical --hip-history 10: the model reads 10
-# frames, its network the last 5) fitted on its selection twin's validation (the default trains on
-# those people too). The same command on this machine writes the committed file bit for bit (one
-# thread; another CPU may differ in the last bits of PyTorch's float arithmetic).
+# The recipe chosen in 1e and the calibration chosen in 1l and 1p (docs/results/selection.md,
+# rounds G, L, N and Z): R4a with --ema 0.999, with the gains (--vertical --hip-history 10: the
+# model reads 10 frames, its network the last 5; fitted with 1 cm of noise on the observed frames)
+# fitted on its selection twin's validation (the default trains on those people too), and the
+# spread (round X's command) fitted on that twin's predictions of the new bodies. The same command
+# on this machine writes the committed file bit for bit (one thread; another CPU may differ in the
+# last bits of PyTorch's float arithmetic).
 R4A="--config small --steps 4000 --speeds 0.6,0.8,1.0,1.25 --bone-scale 0.15 --turn 0.5 --threads 1 \
   --score anchored --walks 30 --swap 0.5"
 RECIPE="$R4A --ema 0.999 --set $TRAJ $RAMP"
 B=runs/bundled_g # the networks (round G's recipe)
-L=runs/bundled_n # with round N's gains: the bundled default and the MLP beside it
+L=runs/bundled_n # the bundled default (round Z's gains) and the MLP beside it (round N's, from its own twin)
 mkdir -p $B $L
 train $B/small_raw.safetensors --data permissive $RECIPE
-[ -f $L/small.safetensors ] || python -m training.calibrate $B/small_raw.safetensors \
-  --gains-from runs/sel13/N1_hip_history10.safetensors --out $L/small.safetensors
+[ -f $L/small_gains.safetensors ] || python -m training.calibrate $B/small_raw.safetensors \
+  --gains-from runs/sel14/Z1.safetensors --out $L/small_gains.safetensors
+[ -f $L/small.safetensors ] || python -m stpotr.train.spread runs/sel14/Z1.safetensors \
+  --into $L/small_gains.safetensors --out $L/small.safetensors
 cmp $L/small.safetensors python/stpotr/weights/small.safetensors &&
   echo "the bundled default is this run's file, bit for bit" ||
   echo "$L/small.safetensors differs from the bundled default (another machine or code)"

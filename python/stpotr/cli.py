@@ -17,13 +17,12 @@ from typing import Any, NoReturn, get_args
 
 from . import __version__, atomic, metrics
 from .data.folder import Units, Up
-from .predictor import Precision, Predictor
+from .predictor import Precision, Predictor, predict_all
 from .scoring import (
     BUNDLED,
     SPREAD_LEVEL,
     evaluate_folder,
     format_folder,
-    predict_all,
     spread_cells,
     spreads_of,
     training_record,

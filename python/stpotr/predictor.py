@@ -158,6 +158,19 @@ class Predictor:
         return f"Predictor(path={str(self.path)!r}, threads={self.threads}, precision={self.precision!r})"
 
 
+SPREAD_FIELDS = ("hip_cov", "joint_spread", "facing_spread")  # the fields of a prediction's spread
+
+
+def predict_all(predictor: Predictor, x: np.ndarray, batch: int) -> Prediction:
+    """Every window of `x` predicted, `batch` at a time (with the spread, where the weights
+    carry one)."""
+    parts = [predictor.predict(x[i : i + batch]) for i in range(0, len(x), batch)]
+    spread = {
+        n: np.concatenate([getattr(p, n) for p in parts]) for n in SPREAD_FIELDS if predictor.has_spread
+    }
+    return Prediction(np.concatenate([p.joints for p in parts]), parts[0].times, **spread)
+
+
 _default: Predictor | None = None
 _default_lock = threading.Lock()
 

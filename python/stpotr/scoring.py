@@ -12,20 +12,7 @@ from typing import Any, Literal
 import numpy as np
 
 from . import metrics
-from .predictor import Prediction, Predictor
-
-SPREAD_FIELDS = ("hip_cov", "joint_spread", "facing_spread")
-
-
-def predict_all(predictor: Predictor, x: np.ndarray, batch: int) -> Prediction:
-    """Every window of `x` predicted, `batch` at a time (with the spread, where the weights
-    carry one)."""
-    parts = [predictor.predict(x[i : i + batch]) for i in range(0, len(x), batch)]
-    spread = {
-        n: np.concatenate([getattr(p, n) for p in parts]) for n in SPREAD_FIELDS if predictor.has_spread
-    }
-    return Prediction(np.concatenate([p.joints for p in parts]), parts[0].times, **spread)
-
+from .predictor import SPREAD_FIELDS, Prediction, Predictor, predict_all
 
 FACING_S = (0.5, 1, 2)  # s: `stpotr eval --data`'s facing columns (degrees)
 # `stpotr eval --data`'s spread columns: the coverage of this level's region, and the hip's NLL.

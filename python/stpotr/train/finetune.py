@@ -49,6 +49,7 @@ class Recipe:
     eval_every: int = 250
     hip_history: int = 10  # the gains' fitted hip velocity reads this many frames
     vertical: bool = True  # the gains weigh the hip's last vertical velocity
+    noise: float = 0.01  # m: the gains are fitted on observed frames with a tracker's noise (round Z)
 
 
 RECIPE = Recipe()
@@ -131,6 +132,7 @@ def finetune(
         if not raw.exists():
             raise RuntimeError(f"training stopped before its last step; continue with --resume ({run})")
         gains = ["--gains", "--hip-history", str(recipe.hip_history), *(["--vertical"] * recipe.vertical)]
+        gains += ["--noise", str(recipe.noise)]
         calibrate.main([str(raw), *gains, "--data", f"user:{train_dir}", "--out", str(calibrated)])
         result = evaluate_folder(Predictor.load(calibrated), held_dir)
     held_files = [f.name for f in files[len(files) - len(held) :]] if len(recs) > 1 else [files[0].name]

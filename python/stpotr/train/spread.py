@@ -254,8 +254,7 @@ def main(argv: list[str] | None = None) -> int:
     import json
     import sys
 
-    from stpotr.predictor import Predictor
-    from stpotr.scoring import predict_all
+    from stpotr.predictor import Predictor, predict_all
     from stpotr.train import dataset, export
 
     ap = argparse.ArgumentParser(description=main.__doc__)
