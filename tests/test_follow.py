@@ -445,4 +445,3 @@ def test_margins_from_the_spread_keep_the_robot_further_from_an_unsure_person() 
     ]:
         with pytest.raises(ValueError, match=message):
             ctl.control(state, person, margins=bad)
-
