@@ -15,6 +15,10 @@ Two settings, both walked by the selection protocol's held-out people (`dataset.
         runs/sel13/N1_hip_history10.safetensors         # models, steered setting only
     python -m training.follow_validation --controllers R0 R1 --json runs/follow_sel/r.json
 
+Give the selection twin's weights (`runs/sel14/Z1.safetensors`, `training/accuracy.sh` section 1p)
+to score the controllers through a model that never saw these people: the bundled default trained
+on them, and through it STPOTR never collided here (rounds R-Y), where through the twin it does.
+
 Every model acts on the same control steps: the windows are as long as the longest history of
 the models given, and each reads its own last frames of them (`Aligned`).
 """
