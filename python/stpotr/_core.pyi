@@ -229,7 +229,7 @@ class GoalConfig:
 
 @final
 class Goal:
-    """A goal pose and what it was made from (`step`: the planner step it is meant for)."""
+    """A goal pose and what it was made from (`step`: the control step it is meant for)."""
 
     x: Final[float]
     y: Final[float]
@@ -253,7 +253,7 @@ def goal_pose(
     min_distance: float = ...,
     max_distance: float = ...,
     previous_heading: float | None = None,
-    step_offset: int = ...,  # 1: joints[0] is the next planner step
+    step_offset: int = ...,  # 1: joints[0] is the next control step
     min_hip_width: float = ...,
     min_speed: float = ...,
     dt: float = ...,

@@ -26,7 +26,7 @@ class Outputs:
     stamp: float  # s: the newest observed frame's time
     times: npt.NDArray[np.float64]  # (N,): the predicted frames' times, stamp + 0.1 ... stamp + 2.0
     joints: npt.NDArray[np.float64]  # (N, 17, 3): the predicted skeletons
-    goal: follow.Goal  # the follow-ahead goal (its `step`: the planner step it is for)
+    goal: follow.Goal  # the follow-ahead goal (its `step`: the control step it is for)
     # The controller's answer, None until an odometry message has been received:
     command: follow.Command | None = None  # to send now
     plan: npt.NDArray[np.float64] | None = None  # (H, 3): the robot's x, y, theta after each step

@@ -189,7 +189,7 @@ impl PyGoalConfig {
     }
 }
 
-/// A goal pose and what it was made from. `step`: the planner step the goal is meant for
+/// A goal pose and what it was made from. `step`: the control step the goal is meant for
 /// (1 = 0.1 s from now); `frame` indexes the frames it was computed from; `heading_source` is
 /// `hip_line`, `velocity`, `previous` or `default`.
 #[pyclass(module = "stpotr._core", name = "Goal", frozen, eq, get_all)]
@@ -250,7 +250,7 @@ macro_rules! goal_config_args {
 
         /// The goal pose around the human of `joints[frame]` (`(T, 17, 3)`, e.g. a prediction):
         /// `mode` and the distance as in `GoalConfig`; the goal faces the human's heading.
-        /// `step_offset`: the planner step of `joints[0]` (1 for a prediction that starts 0.1 s
+        /// `step_offset`: the control step of `joints[0]` (1 for a prediction that starts 0.1 s
         /// ahead; `1 - T` for an observed history whose last frame is now).
         #[pyfunction]
         #[pyo3(signature = (
