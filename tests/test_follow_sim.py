@@ -99,3 +99,23 @@ def test_bad_sim_input() -> None:
         demo.wanted_heading("zigzag", np.zeros(3))
     with pytest.raises(ValueError):
         demo.start_state(np.zeros(2), 0.0, "above", 1.5)
+
+
+def test_the_study_reports_each_methods_facing_error(random_small: Path) -> None:
+    """The facing error beside the reward: none for the oracle (it is told the truth), the held
+    facing observed now for no prediction, and what each predictor's hip line says otherwise."""
+    from stpotr import metrics
+
+    sc = walker_scenario(3)
+    st = demo.run_study([sc], starts=["front"], cfg=demo.SimConfig(), predictor=Predictor.load(random_small),
+                        show_progress=False)  # fmt: skip
+    tot = st.totals()
+    keys = [f"facing_error_{h}" for h in ("0.5s", "1s", "2s")]
+    assert all(tot["oracle"][k] == 0.0 for k in keys)
+    steps = list(demo.control_steps(len(sc.joints), st.window))
+    true = np.stack([sc.joints[t + 1 : t + 1 + st.window[1]] for t in steps])
+    held = metrics.hold_facing_error(sc.joints[steps][:, None], true)
+    assert [tot["no-prediction"][k] for k in keys] == pytest.approx(held[:, [4, 9, 19]].mean(axis=0))
+    for m in ("stpotr", "constant-velocity"):
+        assert all(0.0 < tot[m][k] <= 180.0 for k in keys)
+    assert "facing error 0.5 / 1 / 2 s (deg)" in demo.markdown_table(st)

@@ -321,6 +321,9 @@ TOTAL_ROWS = (
     ("bearing_abs_mean", "{:.1f}", "mean abs bearing (deg)"),
     ("bearing_abs_p50", "{:.1f}", "abs bearing p50 / p90 (deg)"),
     ("bearing_abs_p90", "{:.1f}", ""),
+    ("facing_error_0.5s", "{:.1f}", "facing error 0.5 / 1 / 2 s (deg)"),
+    ("facing_error_1s", "{:.1f}", ""),
+    ("facing_error_2s", "{:.1f}", ""),
 )
 
 
@@ -331,7 +334,7 @@ def totals_table(studies: Sequence[RealStudy]) -> str:
         tot = rs.study.totals()
         rows: list[tuple[str, list[str]]] = []
         for key, fmt, name in TOTAL_ROWS:
-            cells = [fmt.format(tot[m][key]) if m in tot else "" for m in methods]
+            cells = [fmt.format(tot[m][key]) if key in tot.get(m, {}) else "" for m in methods]
             if name:
                 rows.append((name, cells))
             else:  # a percentile joins the row above

@@ -8,7 +8,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from .study import Study
+from .methods import CLAIRVOYANT
+from .study import FACING_AT, Study
 
 Array = npt.NDArray[np.float64]
 
@@ -56,6 +57,11 @@ def markdown_table(study: Study) -> str:
         ("bearing_abs_mean", "{:.1f}", "mean abs bearing (deg)"),
     ]:
         lines.append(f"| {name} | | " + " | ".join(fmt.format(tot[m][key]) for m in methods) + " |")
+    facing = [
+        " / ".join(f"{tot[m][f'facing_error_{h}']:.1f}" for h in FACING_AT) if m != CLAIRVOYANT else ""
+        for m in methods
+    ]
+    lines.append("| facing error 0.5 / 1 / 2 s (deg) | | " + " | ".join(facing) + " |")
     return "\n".join(lines)
 
 

@@ -10,12 +10,14 @@ from typing import Any, TypeVar
 import numpy as np
 import numpy.typing as npt
 
+from ..metrics import facing_error, hold_facing_error
 from ..skeleton import N_IN, N_OUT
 from .episodes import STARTS, Episode, SimConfig, clairvoyant_bound, run_episode, true_headings
 from .methods import (
     CLAIRVOYANT,
     METHODS,
     Window,
+    control_steps,
     observations,
     predictions,
     window_of,
@@ -25,6 +27,9 @@ from .paths import Scenario
 Array = npt.NDArray[np.float64]
 
 T = TypeVar("T")
+
+# The predicted frame of each horizon the facing error is reported at (frames 0.1 s apart).
+FACING_AT = {"0.5s": 4, "1s": 9, "2s": 19}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -59,6 +64,30 @@ class Study:
         won = [all(by[(*k, method)] > by[(*k, r)] for r in rivals) for k in keys if (*k, method) in by]
         return float(np.mean(won)) if won else math.nan
 
+    def facing_errors(self, method: str) -> dict[str, float]:
+        """The mean angle (degrees) between the followed person's facing (hip line) that
+        `method` predicted and the true one, at 0.5, 1 and 2 s, over every control step of
+        every scenario (no prediction: the facing observed now, held); empty for the
+        clairvoyant bound, which predicts nothing."""
+        if method == CLAIRVOYANT:
+            return {}
+        errors = []
+        for name, sc in self.scenarios.items():
+            if (name, method) not in self.predictions:
+                continue
+            steps = list(control_steps(len(sc.joints), self.window))
+            n_out = self.window[1]
+            true = np.stack([sc.joints[t + 1 : t + 1 + n_out] for t in steps])
+            pred = self.predictions[(name, method)]
+            if pred is None:
+                errors.append(hold_facing_error(self.observed[name][steps][:, None], true))
+            else:
+                errors.append(facing_error(pred[:, :n_out], true))
+        if not errors:
+            return {}
+        e = np.concatenate(errors)
+        return {f"facing_error_{h}": float(e[:, i].mean()) for h, i in FACING_AT.items()}
+
     def totals(self) -> dict[str, dict[str, float]]:
         out: dict[str, dict[str, float]] = {}
         for m in dict.fromkeys(e.method for e in self.episodes):
@@ -80,6 +109,7 @@ class Study:
                 # Pooled over every step of every episode.
                 **{f"distance_p{q}": float(np.percentile(d, q)) for q in (10, 50, 90)},
                 **{f"bearing_abs_p{q}": float(np.percentile(np.abs(b), q)) for q in (50, 90)},
+                **self.facing_errors(m),
             }
         return out
 
