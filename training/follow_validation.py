@@ -134,8 +134,13 @@ CANDIDATES: dict[str, dict[str, Any]] = {
     "V0": {"now_velocity_frames": 5},
     # Round Y's rivals (the clearance widened by the prediction's spread, Y1-Y3) lost; the
     # option was deleted (docs/results/selection.md keeps their rows).
+    # Round BB: every predictor's prediction steadied over control steps (`demo.smoothed`).
+    "BB1": {"now_velocity_frames": 5, "smoothing": 0.7},
+    "BB2": {"now_velocity_frames": 5, "smoothing": 0.5},
+    "BB3": {"now_velocity_frames": 5, "smoothing": 0.3},
 }
-SIM_FIELDS = ("now_velocity_frames",)  # candidate fields that are the simulation's, not the core's
+# Candidate fields that are the simulation's, not the core's.
+SIM_FIELDS = ("now_velocity_frames", "smoothing")
 CONTROLLER_METHODS = ("stpotr", "constant-velocity", "oracle")
 # `--safety`: no prediction too; `--crowd`: every predictor of `stpotr demo --real`.
 SAFETY_METHODS = (*CONTROLLER_METHODS, "no-prediction")

@@ -16,10 +16,12 @@ from .episodes import STARTS, Episode, SimConfig, clairvoyant_bound, run_episode
 from .methods import (
     CLAIRVOYANT,
     METHODS,
+    SMOOTHED,
     Window,
     control_steps,
     observations,
     predictions,
+    smoothed,
     window_of,
 )
 from .paths import Scenario
@@ -154,9 +156,12 @@ def run_study(
         key = (scenario.name, method)
         if key not in preds:
             frames = cfg.clairvoyant.horizon
-            preds[key] = predictions(method, scenario.joints, observed, predictor, clairvoyant_frames=frames)
+            weight = cfg.smoothing if method in SMOOTHED else 1.0
+            preds[key] = smoothed(
+                predictions(method, scenario.joints, observed, predictor, clairvoyant_frames=frames), weight
+            )
             others[key] = [
-                (predictions(method, o, oo, predictor, clairvoyant_frames=frames), oo)
+                (smoothed(predictions(method, o, oo, predictor, clairvoyant_frames=frames), weight), oo)
                 for o, oo in zip(scenario.others, observed_others, strict=True)
             ]
         if method == CLAIRVOYANT:
