@@ -50,6 +50,7 @@ from .methods import (
     observations,
     predictions,
     shortest_seconds,
+    smoothed,
     window_of,
 )
 from .paths import (
@@ -112,6 +113,7 @@ __all__ = [
     "run_study",
     "scenario_from_walk",
     "shortest_seconds",
+    "smoothed",
     "start_state",
     "steer",
     "steer_along",
