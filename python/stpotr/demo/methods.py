@@ -53,7 +53,7 @@ def smoothed(pred: Array | None, weight: float) -> Array | None:
     out[0] = pred[0]
     for n in range(1, len(pred)):
         prev = out[n - 1]
-        moved = np.concatenate([prev[1:], 2.0 * prev[-1:] - prev[-2:-1]])
+        moved = np.concatenate([prev[1:], prev[-1:] + (prev[-1:] - prev[-2:-1])])
         out[n] = weight * pred[n] + (1.0 - weight) * moved
     return out
 
