@@ -119,24 +119,3 @@ def test_the_study_reports_each_methods_facing_error(random_small: Path) -> None
     for m in ("stpotr", "constant-velocity"):
         assert all(0.0 < tot[m][k] <= 180.0 for k in keys)
     assert "facing error 0.5 / 1 / 2 s (deg)" in demo.markdown_table(st)
-
-
-def test_smoothing_steadies_a_jumping_prediction_and_keeps_a_steady_one() -> None:
-    """`demo.smoothed`: 1 changes nothing; a person predicted to walk straight on, step after
-    step, is predicted the same after it; a prediction that jumps with noise jumps less."""
-    t = np.arange(40)[:, None] + np.arange(1, 21)[None, :]  # control step n, frame k: time n + k
-    walk = np.zeros((40, 20, 17, 3))
-    walk[..., 0] = 0.13 * t[..., None]  # every joint at 1.3 m/s along x
-    assert demo.smoothed(walk, 1.0) is walk
-    np.testing.assert_allclose(demo.smoothed(walk, 0.5), walk, atol=1e-12)
-    rng = np.random.default_rng(0)
-    noisy = walk + rng.normal(0.0, 0.1, (40, 1, 1, 3))  # each step's prediction shifted at random
-
-    def jump(p: np.ndarray) -> float:
-        return float(np.abs(p[1:, :-1] - p[:-1, 1:]).mean())
-
-    assert jump(demo.smoothed(noisy, 0.5)) < 0.7 * jump(noisy)
-    assert demo.smoothed(None, 0.5) is None
-    for bad in (0.0, -0.1, 1.5, float("nan")):
-        with pytest.raises(ValueError, match="smoothing"):
-            demo.smoothed(walk, bad)

@@ -133,14 +133,10 @@ CANDIDATES: dict[str, dict[str, Any]] = {
     # lost; their options were deleted (docs/results/selection.md keeps their rows).
     "V0": {"now_velocity_frames": 5},
     # Round Y's rivals (the clearance widened by the prediction's spread, Y1-Y3) lost; the
-    # option was deleted (docs/results/selection.md keeps their rows).
-    # Round BB: every predictor's prediction steadied over control steps (`demo.smoothed`).
-    "BB1": {"now_velocity_frames": 5, "smoothing": 0.7},
-    "BB2": {"now_velocity_frames": 5, "smoothing": 0.5},
-    "BB3": {"now_velocity_frames": 5, "smoothing": 0.3},
+    # option was deleted (docs/results/selection.md keeps their rows). So did round BB's (the
+    # predictions steadied over control steps, BB1-BB3).
 }
-# Candidate fields that are the simulation's, not the core's.
-SIM_FIELDS = ("now_velocity_frames", "smoothing")
+SIM_FIELDS = ("now_velocity_frames",)  # candidate fields that are the simulation's, not the core's
 CONTROLLER_METHODS = ("stpotr", "constant-velocity", "oracle")
 # `--safety`: no prediction too; `--crowd`: every predictor of `stpotr demo --real`.
 SAFETY_METHODS = (*CONTROLLER_METHODS, "no-prediction")

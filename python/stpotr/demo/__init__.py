@@ -50,7 +50,6 @@ from .methods import (
     observations,
     predictions,
     shortest_seconds,
-    smoothed,
     window_of,
 )
 from .paths import (
@@ -113,7 +112,6 @@ __all__ = [
     "run_study",
     "scenario_from_walk",
     "shortest_seconds",
-    "smoothed",
     "start_state",
     "steer",
     "steer_along",

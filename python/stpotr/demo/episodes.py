@@ -61,8 +61,6 @@ class SimConfig:
     # (the controller keeps clear of that too, over its first steps); 0: held where they are.
     now_velocity_frames: int = follow.NOW_VELOCITY_FRAMES
     noise: float = 0.0
-    # < 1: each predictor's prediction blended with the last one moved on by a step (`smoothed`).
-    smoothing: float = 1.0
     seed: int = 0
     limits: follow.RobotLimits = field(default_factory=follow.RobotLimits)
     control: follow.ControllerConfig = field(default_factory=follow.ControllerConfig)

@@ -36,27 +36,6 @@ def observations(joints: Array, noise: float, seed: int) -> Array:
 
 Window = tuple[int, int]  # (n_in, n_out): the model's observed and predicted frames
 
-# The methods whose predictions `SimConfig.smoothing` blends over control steps (the predictors).
-SMOOTHED = ("stpotr", "constant-velocity", "fitted-velocity")
-
-
-def smoothed(pred: Array | None, weight: float) -> Array | None:
-    """Each control step's prediction (steps, n_out, 17, 3) blended with the previous step's
-    blend moved on by one step, its last frame carried on at its last velocity: `weight` is the
-    new prediction's share (1: the new prediction alone). A filter over time of where each
-    predicted frame lands: it steadies a prediction that jumps with the observation's noise."""
-    if not 0.0 < weight <= 1.0:
-        raise ValueError(f"smoothing must be in (0, 1], got {weight}")
-    if pred is None or weight == 1.0:
-        return pred
-    out = np.empty_like(pred)
-    out[0] = pred[0]
-    for n in range(1, len(pred)):
-        prev = out[n - 1]
-        moved = np.concatenate([prev[1:], prev[-1:] + (prev[-1:] - prev[-2:-1])])
-        out[n] = weight * pred[n] + (1.0 - weight) * moved
-    return out
-
 
 def shortest_seconds(window: Window = (N_IN, N_OUT)) -> float:
     """The shortest human path (s) with a whole episode: one control step, with the model's

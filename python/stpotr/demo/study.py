@@ -16,12 +16,10 @@ from .episodes import STARTS, Episode, SimConfig, clairvoyant_bound, run_episode
 from .methods import (
     CLAIRVOYANT,
     METHODS,
-    SMOOTHED,
     Window,
     control_steps,
     observations,
     predictions,
-    smoothed,
     window_of,
 )
 from .paths import Scenario
@@ -156,12 +154,9 @@ def run_study(
         key = (scenario.name, method)
         if key not in preds:
             frames = cfg.clairvoyant.horizon
-            weight = cfg.smoothing if method in SMOOTHED else 1.0
-            preds[key] = smoothed(
-                predictions(method, scenario.joints, observed, predictor, clairvoyant_frames=frames), weight
-            )
+            preds[key] = predictions(method, scenario.joints, observed, predictor, clairvoyant_frames=frames)
             others[key] = [
-                (smoothed(predictions(method, o, oo, predictor, clairvoyant_frames=frames), weight), oo)
+                (predictions(method, o, oo, predictor, clairvoyant_frames=frames), oo)
                 for o, oo in zip(scenario.others, observed_others, strict=True)
             ]
         if method == CLAIRVOYANT:
