@@ -1,6 +1,7 @@
 """How well a candidate starts where the person is, on validation data only: the hip and pose errors
-0.1 s and 0.5 s ahead on each scored validation group of a protocol, beside zero, constant and fitted
-velocity (the issue's "anchored" line, which the selection score does not weigh).
+0.1 s and 0.5 s ahead on each scored validation group of a protocol, and the facing (the hip
+line's heading, degrees) 0.5 s and 1 s ahead, beside zero, constant and fitted velocity (zero
+velocity's facing is holding the last observed one).
 
     python -m training.anchoring runs/sel1/R4_no_pose_prior_cal.safetensors [--data selection]
 """
@@ -14,8 +15,11 @@ import numpy as np
 import torch
 
 from stpotr import metrics
+from stpotr.skeleton import RATE
 from stpotr.train import export, frame, validation
 from training import reference
+
+FACING_S = (0.5, 1.0)  # s ahead the facing is reported at
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -28,8 +32,9 @@ def main(argv: list[str] | None = None) -> int:
     # The start the anchored score weighs (validation.ANCHOR_S).
     hips = " | ".join(f"hip {t:g} s (cm)" for t in validation.ANCHOR_S)
     poses = " | ".join(f"pose {t:g} s" for t in validation.ANCHOR_S)
-    print(f"| group | method | {hips} | {poses} |")
-    print("|---" * (2 + 2 * len(validation.ANCHOR_S)) + "|")
+    facings = " | ".join(f"facing {t:g} s (deg)" for t in FACING_S)
+    print(f"| group | method | {hips} | {poses} | {facings} |")
+    print("|---" * (2 + 2 * len(validation.ANCHOR_S) + len(FACING_S)) + "|")
     for name, g in validation.load_groups(args.data, frame.frames_read(model.cfg)).items():
         if len(g.x) < validation.MIN_SCORED_WINDOWS:
             continue
@@ -42,9 +47,12 @@ def main(argv: list[str] | None = None) -> int:
             "fitted velocity": metrics.fitted_velocity(g.x, n),
         }
         for method, r in metrics.score(preds, g.y).items():
-            t, p = r["per_frame"]["trajectory"], r["per_frame"]["pose"]
+            t, p, f = (r["per_frame"][q] for q in ("trajectory", "pose", "facing"))
             ks = validation.anchor_frames(n)
-            cells = " | ".join([f"{100 * t[k]:.1f}" for k in ks] + [f"{p[k]:.3f}" for k in ks])
+            fs = [round(s * RATE) - 1 for s in FACING_S]
+            cells = " | ".join(
+                [f"{100 * t[k]:.1f}" for k in ks] + [f"{p[k]:.3f}" for k in ks] + [f"{f[k]:.2f}" for k in fs]
+            )
             print(f"| {name} ({len(g.x)}) | {method} | {cells} |")
     return 0
 

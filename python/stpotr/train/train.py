@@ -61,12 +61,24 @@ def to_model_frame(
     return Batch(f(px), f(tx), f(py), f(ty))
 
 
-def loss_fn(model: nn.Module, b: Batch) -> torch.Tensor:
+# The pose coordinates of the hip line on the ground: the right and left hips' x and y (the pose
+# holds joints 1-16 relative to the hip, three coordinates each).
+HIP_LINE = (0, 1, 9, 10)
+
+
+def loss_fn(model: nn.Module, b: Batch, hip_line_weight: float = 1.0) -> torch.Tensor:
     """The mean squared error of the normalised coordinates, pose and trajectory, averaged over
-    the decoder layers (deep supervision)."""
+    the decoder layers (deep supervision). `hip_line_weight` weighs the hip line's coordinates
+    (`HIP_LINE`, which the facing is read from) that much more in the pose's mean (1: alike)."""
     pose_out, traj_out = model(b.pose, b.traj)
+    w = None
+    if hip_line_weight != 1.0:
+        w = torch.ones(b.pose_y.shape[-1], device=b.pose_y.device)
+        w[list(HIP_LINE)] = hip_line_weight
+        w = w / w.mean()
     layers = [
-        torch.mean((p - b.pose_y) ** 2) + torch.mean((t - b.traj_y) ** 2)
+        torch.mean((p - b.pose_y) ** 2 if w is None else w * (p - b.pose_y) ** 2)
+        + torch.mean((t - b.traj_y) ** 2)
         for p, t in zip(pose_out, traj_out, strict=True)
     ]
     return torch.stack(layers).mean()
@@ -158,6 +170,12 @@ def main(argv: list[str] | None = None) -> None:
         "--swap", type=float, default=0.0, help="fraction of windows with another window's body on their path"
     )
     ap.add_argument(
+        "--hip-line-weight",
+        type=float,
+        default=1.0,
+        help="weight of the hip line's coordinates (the facing) in the pose loss, 1: as every other",
+    )
+    ap.add_argument(
         "--walks",
         type=float,
         default=0.0,
@@ -229,6 +247,8 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(f"--walk-hold {args.walk_hold}: expected MIN,MAX seconds")
     if not 0.0 <= args.ema < 1.0:
         raise SystemExit(f"--ema {args.ema}: expected a decay in [0, 1)")
+    if not 0.0 < args.hip_line_weight < 1e6:
+        raise SystemExit(f"--hip-line-weight {args.hip_line_weight}: expected a weight > 0")
     opts = dataset.Options(
         speeds=speeds,
         walk_minutes=args.walks,
@@ -330,7 +350,7 @@ def main(argv: list[str] | None = None) -> None:
         b = to_model_frame(x[rank::world], y[rank::world], stats, fc, device)
         for g in opt.param_groups:
             g["lr"] = lr_at(step, args.lr, args.warmup, args.steps)
-        loss = loss_fn(trained, b)
+        loss = loss_fn(trained, b, args.hip_line_weight)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), args.clip)
@@ -408,6 +428,8 @@ def main(argv: list[str] | None = None) -> None:
         "val_history": history,
         "seed": args.seed,
     }
+    if args.hip_line_weight != 1.0:  # recorded only where used: the default's files stay as they were
+        info["hip_line_weight"] = args.hip_line_weight
     export.save(model, stats, args.out, info)
     # The time is printed, not stored: the same command on the same machine writes the same file.
     print(
