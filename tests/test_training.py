@@ -301,6 +301,28 @@ def test_the_loss_is_zero_at_the_targets_and_squares_each_part() -> None:
     assert loss(1, 1) == pytest.approx(loss(1, 0) + loss(0, 1), rel=1e-5)
 
 
+def test_the_hip_line_weight_moves_the_pose_loss_onto_the_hips() -> None:
+    """`--hip-line-weight W`: 1 is the plain loss to the bit; with W > 1 an error of the hip line's
+    coordinates costs more and one elsewhere less (the weights keep a mean of 1)."""
+    import torch
+
+    rng = np.random.default_rng(1)
+    t = lambda *s: torch.from_numpy(rng.normal(0, 1, s)).float()  # noqa: E731
+    b = train.Batch(t(4, 5, 48), t(4, 5, 3), t(4, 20, 48), t(4, 20, 3))
+    on_hips = torch.zeros(4, 20, 48)
+    on_hips[..., list(train.HIP_LINE)] = 1.0
+    elsewhere = 1.0 - on_hips
+
+    def loss(err: torch.Tensor, weight: float) -> float:
+        outs = ([b.pose_y + err] * 2, [b.traj_y] * 2)
+        return float(train.loss_fn(lambda *_: outs, b, weight))  # type: ignore[arg-type]
+
+    err = t(4, 20, 48)
+    assert loss(err, 1.0) == float(train.loss_fn(lambda *_: ([b.pose_y + err] * 2, [b.traj_y] * 2), b))  # type: ignore[arg-type]
+    assert loss(on_hips, 10.0) > 5 * loss(on_hips, 1.0)
+    assert loss(elsewhere, 10.0) < loss(elsewhere, 1.0)
+
+
 def test_a_longer_history_trains_on_its_own_windows_and_runs_in_the_rust_core(tmp_path: Path) -> None:
     """`--set n_in=10`: the windows hold 10 observed frames, the exported model reads 10 in the
     Rust core (and refuses 5), and its predictions are the PyTorch reference's."""
