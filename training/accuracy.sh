@@ -172,9 +172,22 @@ for z in "Z0 0" "Z1 0.01" "Z2 0.02"; do set -- $z
     --json runs/follow_sel/round_z_$1.json
 done
 
+# 1q. Round CC: the hip line weighed more in the pose loss (--hip-line-weight), each calibrated as Z1
+# and scored on the validation people (the facing 0.5 / 1 s ahead; the selection score). Adopted: 10.
+mkdir -p runs/sel15
+for w in 10 30; do
+  train runs/sel15/FA_hip_line$w.safetensors $A --ema 0.999 --hip-line-weight $w --set $TRAJ $RAMP
+  [ -f runs/sel15/FA_hip_line${w}_Z1.safetensors ] || python -m training.calibrate \
+    runs/sel15/FA_hip_line$w.safetensors --gains --vertical --hip-history 10 --noise 0.01 \
+    --out runs/sel15/FA_hip_line${w}_Z1.safetensors
+done
+for f in runs/sel14/Z1 runs/sel15/FA_hip_line10_Z1 runs/sel15/FA_hip_line30_Z1; do
+  python -m training.anchoring $f.safetensors
+done
+
 # --- 2. The bundled default: the chosen recipe on every permissive recording ------------------
-# The recipe chosen in 1e and the calibration chosen in 1l and 1p (docs/results/selection.md,
-# rounds G, L, N and Z): R4a with --ema 0.999, with the gains (--vertical --hip-history 10: the
+# The recipe chosen in 1e and 1q and the calibration chosen in 1l and 1p (docs/results/selection.md,
+# rounds G, CC, L, N and Z): R4a with --ema 0.999 and the hip line weighed 10x in the loss, with the gains (--vertical --hip-history 10: the
 # model reads 10 frames, its network the last 5; fitted with 1 cm of noise on the observed frames)
 # fitted on its selection twin's validation (the default trains on those people too), and the
 # spread (round X's command) fitted on that twin's predictions of the new bodies. The same command
@@ -183,17 +196,18 @@ done
 R4A="--config small --steps 4000 --speeds 0.6,0.8,1.0,1.25 --bone-scale 0.15 --turn 0.5 --threads 1 \
   --score anchored --walks 30 --swap 0.5"
 RECIPE="$R4A --ema 0.999 --set $TRAJ $RAMP"
-B=runs/bundled_g # the networks (round G's recipe)
-L=runs/bundled_n # the bundled default (round Z's gains) and the MLP beside it (round N's, from its own twin)
-mkdir -p $B $L
-train $B/small_raw.safetensors --data permissive $RECIPE
-[ -f $L/small_gains.safetensors ] || python -m training.calibrate $B/small_raw.safetensors \
-  --gains-from runs/sel14/Z1.safetensors --out $L/small_gains.safetensors
-[ -f $L/small.safetensors ] || python -m stpotr.train.spread runs/sel14/Z1.safetensors \
-  --into $L/small_gains.safetensors --out $L/small.safetensors
-cmp $L/small.safetensors python/stpotr/weights/small.safetensors &&
+B=runs/bundled_g # the networks (round G's recipe; the MLP's)
+L=runs/bundled_n # the MLP beside the bundled default (round N's gains, from its own twin)
+C=runs/bundled_cc # the bundled default: round CC's loss, round Z's gains, round X's spread
+mkdir -p $B $L $C
+train $C/small_raw.safetensors --data permissive $RECIPE --hip-line-weight 10
+[ -f $C/small_gains.safetensors ] || python -m training.calibrate $C/small_raw.safetensors \
+  --gains-from runs/sel15/FA_hip_line10_Z1.safetensors --out $C/small_gains.safetensors
+[ -f $C/small.safetensors ] || python -m stpotr.train.spread runs/sel15/FA_hip_line10_Z1.safetensors \
+  --into $C/small_gains.safetensors --out $C/small.safetensors
+cmp $C/small.safetensors python/stpotr/weights/small.safetensors &&
   echo "the bundled default is this run's file, bit for bit" ||
-  echo "$L/small.safetensors differs from the bundled default (another machine or code)"
+  echo "$C/small.safetensors differs from the bundled default (another machine or code)"
 # The plain MLP with the same data, recipe and calibration (its gains from its own selection twin).
 train runs/sel6/M4a_mlp_ema.safetensors $A --model mlp --ema 0.999 --set $TRAJ $RAMP
 [ -f runs/sel13/M4a_mlp_ema_history10.safetensors ] || python -m training.calibrate \

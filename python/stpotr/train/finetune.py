@@ -50,6 +50,7 @@ class Recipe:
     hip_history: int = 10  # the gains' fitted hip velocity reads this many frames
     vertical: bool = True  # the gains weigh the hip's last vertical velocity
     noise: float = 0.01  # m: the gains are fitted on observed frames with a tracker's noise (round Z)
+    hip_line_weight: float = 10.0  # the hip line's coordinates in the pose loss, as the default's (round CC)
 
 
 RECIPE = Recipe()
@@ -125,6 +126,7 @@ def finetune(
             "--data", f"user:{train_dir}", "--init", "bundled", "--out", str(raw), "--run-dir", str(run),
             "--steps", str(recipe.steps), "--warmup", str(recipe.warmup), "--lr", str(recipe.lr),
             "--swap", str(recipe.swap), "--turn", str(recipe.turn), "--walks", str(recipe.walks),
+            "--hip-line-weight", str(recipe.hip_line_weight),
             "--eval-every", str(recipe.eval_every), "--threads", str(threads), "--seed", str(seed),
             "--gains-refit-after",
         ]  # fmt: skip
