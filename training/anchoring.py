@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 from stpotr import metrics
-from stpotr.skeleton import RATE
+from stpotr.skeleton import frame_ahead
 from stpotr.train import export, frame, validation
 from training import reference
 
@@ -35,10 +35,12 @@ def main(argv: list[str] | None = None) -> int:
     facings = " | ".join(f"facing {t:g} s (deg)" for t in FACING_S)
     print(f"| group | method | {hips} | {poses} | {facings} |")
     print("|---" * (2 + 2 * len(validation.ANCHOR_S) + len(FACING_S)) + "|")
+    fs = [frame_ahead(s) for s in FACING_S]
     for name, g in validation.load_groups(args.data, frame.frames_read(model.cfg)).items():
         if len(g.x) < validation.MIN_SCORED_WINDOWS:
             continue
         n = g.y.shape[1]
+        ks = validation.anchor_frames(n)
         chunks = [reference.predict_world(model, stats, g.x[i : i + 2048]) for i in range(0, len(g.x), 2048)]
         preds = {
             "candidate": np.concatenate(chunks),
@@ -48,8 +50,6 @@ def main(argv: list[str] | None = None) -> int:
         }
         for method, r in metrics.score(preds, g.y).items():
             t, p, f = (r["per_frame"][q] for q in ("trajectory", "pose", "facing"))
-            ks = validation.anchor_frames(n)
-            fs = [round(s * RATE) - 1 for s in FACING_S]
             cells = " | ".join(
                 [f"{100 * t[k]:.1f}" for k in ks] + [f"{p[k]:.3f}" for k in ks] + [f"{f[k]:.2f}" for k in fs]
             )

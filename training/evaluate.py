@@ -35,7 +35,7 @@ from safetensors import safe_open
 import stpotr
 from stpotr import data as sd
 from stpotr import metrics
-from stpotr.skeleton import N_IN, N_OUT
+from stpotr.skeleton import N_IN, N_OUT, frame_ahead
 from stpotr.train import baselines, dataset, export, frame
 from training import reference
 
@@ -349,7 +349,7 @@ def plot_skeletons(method: Method, x: np.ndarray, y: np.ndarray, path: Path, cou
     picks = np.argsort(travel)[::-1][: count * 40 : 40]  # far-travelling but not all one stretch
     pred = method.predict(method.seen(x[picks]))
     fig, axes = plt.subplots(len(picks), 1, figsize=(11, 2.6 * len(picks)), squeeze=False)
-    frames = [round(h * metrics.FRAME_RATE) - 1 for h in metrics.HORIZONS_S]
+    frames = [frame_ahead(h) for h in metrics.HORIZONS_S]
     for ax, k, p in zip(axes[:, 0], picks, pred, strict=True):
         origin, cs = frame.transform(x[k : k + 1], True)
         shown = np.concatenate([x[k, -1:], y[k, frames], p[frames]])[None]  # (1, 9, 17, 3)

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from .skeleton import LHIP, N_IN, N_OUT, RATE, RHIP
+from .skeleton import LHIP, N_IN, N_OUT, RATE, RHIP, frame_ahead
 
 HORIZONS_S = (0.5, 1.0, 1.5, 2.0)
 FRAME_RATE = RATE  # Hz (stpotr.skeleton)
@@ -231,7 +231,7 @@ def _summary(per_frame: dict[str, np.ndarray]) -> dict[str, float]:
             out[f"{name}_ade"] = float(err.mean())
             out[f"{name}_fde"] = float(err[-1])
         for h in HORIZONS_S:
-            k = round(h * FRAME_RATE) - 1
+            k = frame_ahead(h)
             if k < err.shape[0]:
                 out[f"{name}_at_{h:g}s"] = float(err[k])
     return out

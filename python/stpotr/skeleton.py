@@ -36,3 +36,8 @@ HIP, RHIP, LHIP, HEAD = 0, 1, 4, 10
 RATE = 10.0  # Hz
 DT = 1.0 / RATE  # s
 N_IN, N_OUT = 5, 20
+
+
+def frame_ahead(seconds: float) -> int:
+    """The index of the predicted frame `seconds` ahead (frame 0 is 1 / RATE s ahead)."""
+    return round(seconds * RATE) - 1

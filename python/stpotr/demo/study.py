@@ -11,7 +11,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ..metrics import facing_error, hold_facing_error
-from ..skeleton import N_IN, N_OUT
+from ..skeleton import N_IN, N_OUT, frame_ahead
 from .episodes import STARTS, Episode, SimConfig, clairvoyant_bound, run_episode, true_headings
 from .methods import (
     CLAIRVOYANT,
@@ -29,7 +29,7 @@ Array = npt.NDArray[np.float64]
 T = TypeVar("T")
 
 # The predicted frame of each horizon the facing error is reported at (frames 0.1 s apart).
-FACING_AT = {"0.5s": 4, "1s": 9, "2s": 19}
+FACING_AT = {f"{s:g}s": frame_ahead(s) for s in (0.5, 1.0, 2.0)}
 
 
 # ---------------------------------------------------------------------------------------------

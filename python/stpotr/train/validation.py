@@ -14,7 +14,7 @@ import torch
 from torch import nn
 
 from stpotr import metrics
-from stpotr.skeleton import RATE
+from stpotr.skeleton import frame_ahead
 from stpotr.train import dataset, frame
 
 # A validation group with fewer windows is reported but not scored (too noisy to choose by).
@@ -45,7 +45,7 @@ def load_groups(data: str, frames: int) -> dict[str, ValGroup]:
 
 
 def anchor_frames(n_out: int) -> list[int]:
-    return [k for k in (round(t * RATE) - 1 for t in ANCHOR_S) if k < n_out]
+    return [k for k in map(frame_ahead, ANCHOR_S) if k < n_out]
 
 
 def val_groups(data: dataset.Data) -> dict[str, ValGroup]:
