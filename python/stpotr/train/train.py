@@ -250,8 +250,8 @@ def main(argv: list[str] | None = None) -> None:
     hold = tuple(float(v) for v in args.walk_hold.split(","))
     if len(hold) != 2 or not 0 < hold[0] <= hold[1]:
         raise SystemExit(f"--walk-hold {args.walk_hold}: expected MIN,MAX seconds")
-    lead = None if args.walk_lead is None else tuple(float(v) for v in args.walk_lead.split(","))
-    if lead is not None and (len(lead) != 2 or not 0 < lead[0] <= lead[1] <= 1.0):
+    walk_lead = None if args.walk_lead is None else tuple(float(v) for v in args.walk_lead.split(","))
+    if walk_lead is not None and (len(walk_lead) != 2 or not 0 < walk_lead[0] <= walk_lead[1] <= 1.0):
         raise SystemExit(f"--walk-lead {args.walk_lead}: expected MIN,MAX seconds, 0 < MIN <= MAX <= 1")
     if not 0.0 <= args.ema < 1.0:
         raise SystemExit(f"--ema {args.ema}: expected a decay in [0, 1)")
@@ -262,7 +262,7 @@ def main(argv: list[str] | None = None) -> None:
         walk_minutes=args.walks,
         seed=args.seed,
         walk_hold=(hold[0], hold[1]),
-        walk_lead=None if lead is None else (lead[0], lead[1]),
+        walk_lead=None if walk_lead is None else (walk_lead[0], walk_lead[1]),
         history=frame.frames_read(cfg),  # a fine-tune keeps its init's (a calibrated `history`)
     )
     data = (
