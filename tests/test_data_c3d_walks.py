@@ -126,30 +126,3 @@ def test_synthetic_walks_are_deterministic_and_varied() -> None:
     steady = walks.steady_walks(srcs, 3, seed=0)
     v = np.concatenate([np.linalg.norm(np.diff(w[:, 0, :2], axis=0), axis=-1) * 10 for w in steady])
     assert len(steady) == 3 and v.mean() > 0.5 and (v < 0.05).mean() == 0.0
-
-
-def test_upper_body_turns_first_by_the_lead() -> None:
-    srcs = walks.sources_of([sd.Recording("c3d/synthetic_walk", 30.0, source().joints, "x", "x", True)])
-    plain = walks.synthetic_walks(srcs, 2.0, seed=5)
-    led = walks.synthetic_walks(srcs, 2.0, seed=5, lead=(0.3, 0.3))
-    assert len(plain) == len(led)
-    for a, b in zip(plain, led, strict=True):
-        # Hips and legs as without the lead; every bone keeps its length.
-        assert np.array_equal(a.joints[:, :7], b.joints[:, :7])
-        for i, j in ((0, 7), (7, 8), (8, 11), (8, 14), (11, 12), (9, 10)):
-            la, lb = (np.linalg.norm(w.joints[:, i] - w.joints[:, j], axis=-1) for w in (a, b))
-            assert np.abs(la - lb).max() < 1e-9
-    # On a turn held at a steady rate the shoulders face rate x lead ahead of the hips.
-    t = np.arange(40) / 10.0
-    heading = 0.8 * t
-    body = np.zeros((40, 17, 3))
-    body[:, 1, 1], body[:, 4, 1] = -0.1, 0.1  # hips across +y: facing +x
-    body[:, 14, 1], body[:, 11, 1] = -0.2, 0.2
-    c, s = np.cos(heading)[:, None], np.sin(heading)[:, None]
-    turned = body.copy()
-    turned[..., 0], turned[..., 1] = c * body[..., 0] - s * body[..., 1], s * body[..., 0] + c * body[..., 1]
-    out = walks.upper_body_ahead(turned, heading, 0.3)
-    across = out[:, 11, :2] - out[:, 14, :2]
-    shoulders = np.arctan2(-across[:, 0], across[:, 1])
-    assert np.allclose(np.unwrap(shoulders)[:30] - heading[:30], 0.8 * 0.3, atol=1e-9)
-    assert abs(np.unwrap(shoulders)[-1] - heading[-1]) < 1e-9  # no future past the walk's end

@@ -347,9 +347,3 @@ def test_a_model_sees_the_last_n_in_frames_of_a_longer_window(random_small: Path
     assert np.array_equal(whole, last)
     with pytest.raises(ValueError, match="4 frames, the model needs 5"):
         frame.observed(x[:, :4], 5)
-
-
-def test_a_bad_walk_lead_is_refused(tmp_path: Path) -> None:
-    for bad in ("0.5,0.2", "0.3", "0,0.2", "0.5,2"):
-        with pytest.raises(SystemExit, match="--walk-lead"):
-            run(tmp_path, "bad", "--walk-lead", bad)

@@ -119,7 +119,6 @@ class Options:
     speeds: tuple[float, ...] = (1.0,)
     walk_minutes: float = 0.0  # synthetic steered walks (python/stpotr/train/walks.py) added to training
     walk_hold: tuple[float, float] = walks.HOLD  # how long each of their speeds is held, s
-    walk_lead: tuple[float, float] | None = None  # their upper body turning first by MIN-MAX s
     seed: int = 0
     mirror: bool = True
     # Observed frames per window: the model's n_in (train.py), or more to score models of
@@ -192,7 +191,7 @@ def build_from(train: list[sd.Recording], test: list[str], opts: Options = Optio
         # Walks from the training parts only: validation frames never reach training.
         srcs = walks.sources_of([r for r in train_parts if not r.name.startswith("lafan1/")])
         walk_names = [w.name for w in srcs]
-        made = walks.synthetic_walks(srcs, opts.walk_minutes, opts.seed, opts.walk_hold, opts.walk_lead)
+        made = walks.synthetic_walks(srcs, opts.walk_minutes, opts.seed, opts.walk_hold)
         names.append("walks/")
         for rec in made:
             parts["train"].append(windows_of(rec.joints, rec.fps, history))

@@ -187,11 +187,6 @@ def main(argv: list[str] | None = None) -> None:
         help="MIN,MAX seconds each speed of a synthetic walk is held (python/stpotr/train/walks.py)",
     )
     ap.add_argument(
-        "--walk-lead",
-        default=None,
-        help="MIN,MAX seconds the upper body of a synthetic walk turns before its hips (default: together)",
-    )
-    ap.add_argument(
         "--fit-decay",
         action="store_true",
         help="set the priors' decays to the damped-velocity baseline's, fitted on the training windows",
@@ -250,9 +245,6 @@ def main(argv: list[str] | None = None) -> None:
     hold = tuple(float(v) for v in args.walk_hold.split(","))
     if len(hold) != 2 or not 0 < hold[0] <= hold[1]:
         raise SystemExit(f"--walk-hold {args.walk_hold}: expected MIN,MAX seconds")
-    walk_lead = None if args.walk_lead is None else tuple(float(v) for v in args.walk_lead.split(","))
-    if walk_lead is not None and (len(walk_lead) != 2 or not 0 < walk_lead[0] <= walk_lead[1] <= 1.0):
-        raise SystemExit(f"--walk-lead {args.walk_lead}: expected MIN,MAX seconds, 0 < MIN <= MAX <= 1")
     if not 0.0 <= args.ema < 1.0:
         raise SystemExit(f"--ema {args.ema}: expected a decay in [0, 1)")
     if not 0.0 < args.hip_line_weight < 1e6:
@@ -262,7 +254,6 @@ def main(argv: list[str] | None = None) -> None:
         walk_minutes=args.walks,
         seed=args.seed,
         walk_hold=(hold[0], hold[1]),
-        walk_lead=None if walk_lead is None else (walk_lead[0], walk_lead[1]),
         history=frame.frames_read(cfg),  # a fine-tune keeps its init's (a calibrated `history`)
     )
     data = (
@@ -417,7 +408,6 @@ def main(argv: list[str] | None = None) -> None:
         "swap": args.swap,
         "walk_minutes": args.walks,
         "walk_hold": list(opts.walk_hold),
-        **({} if opts.walk_lead is None else {"walk_lead": list(opts.walk_lead)}),
         "walk_sources": data.walk_names,
         "new_body_recordings": data.new_body_names,
         "weights": weights,

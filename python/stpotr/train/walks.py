@@ -10,9 +10,7 @@ from a seed, by the same rule `stpotr demo` uses to bend its walk (`stpotr.demo.
   apart, as they do between people;
 - **steered**: the body's facing follows a random path of straight stretches, arcs (0.15-0.8
   rad/s), sharp turns (1.5-3 rad/s for up to a second) and turns on the spot (during stops);
-  the hip path is rebuilt from the take's own steps turned the same way;
-- **upper body first** (`lead`, off by default): the spine, head and arms face where the hips will
-  face some tenths of a second later, as people turn their head and shoulders before their hips.
+  the hip path is rebuilt from the take's own steps turned the same way.
 
 Every source body is drawn equally often, whatever its length; loops (DeepMimic) are tiled, other
 takes limit a walk to their own length. Output: 10 Hz `Recording`s, one per walk.
@@ -144,7 +142,6 @@ def sources_of(recs: list[sd.Recording]) -> list[WalkSource]:
 
 
 HOLD = (1.5, 4.0)  # s: how long a speed (and a stride) is held, by default
-UPPER_BODY = slice(7, 17)  # spine, thorax, neck, head and both arms: turned ahead with `lead`
 
 
 def _profile(
@@ -183,11 +180,9 @@ def synthetic_walk(
     seconds: float = WALK_SECONDS,
     steady: bool = False,
     hold: tuple[float, float] = HOLD,
-    lead: float = 0.0,
 ) -> np.ndarray | None:
     """One steered, re-timed walk (T, 17, 3) at 10 Hz from a source; None if the source is too
-    short. `steady`: played as recorded, steered along gentle curves only (up to STEADY_TURN).
-    `lead` (s): the upper body faces where the path's facing will be that much later."""
+    short. `steady`: played as recorded, steered along gentle curves only (up to STEADY_TURN)."""
     n = int(seconds * RATE)
     if steady:
         rate = np.ones(n)
@@ -223,38 +218,17 @@ def synthetic_walk(
     stride = np.ones(n)
     if not steady:
         stride = _profile(rng, n, RATE, lambda: float(rng.uniform(0.8, 1.25)), (0.5, 1.0), hold)
-    out = steer_along(walk, RATE, heading, stride, own=own)
-    return upper_body_ahead(out, heading, lead) if lead > 0 else out
-
-
-def upper_body_ahead(joints: np.ndarray, heading: np.ndarray, lead: float) -> np.ndarray:
-    """`joints` (T, 17, 3) at 10 Hz with the upper body (UPPER_BODY) turned about the vertical
-    through the hip by how much `heading` (rad, per frame) will turn over the next `lead`
-    seconds: its bones keep their lengths, the hips and legs stay."""
-    t = np.arange(len(heading)) / RATE
-    ahead = np.interp(t + lead, t, heading) - heading
-    c, s = np.cos(ahead)[:, None], np.sin(ahead)[:, None]
-    out = joints.copy()
-    rel = joints[:, UPPER_BODY, :2] - joints[:, :1, :2]
-    out[:, UPPER_BODY, 0] = joints[:, :1, 0] + c * rel[..., 0] - s * rel[..., 1]
-    out[:, UPPER_BODY, 1] = joints[:, :1, 1] + s * rel[..., 0] + c * rel[..., 1]
-    return out
+    return steer_along(walk, RATE, heading, stride, own=own)
 
 
 def synthetic_walks(
-    srcs: list[WalkSource],
-    minutes: float,
-    seed: int,
-    hold: tuple[float, float] = HOLD,
-    lead: tuple[float, float] | None = None,
+    srcs: list[WalkSource], minutes: float, seed: int, hold: tuple[float, float] = HOLD
 ) -> list[sd.Recording]:
     """About `minutes` of steered, re-timed walks at 10 Hz, every body drawn equally often; each
-    speed held for `hold` seconds; with `lead` (MIN, MAX s), each walk's upper body turns first
-    by a lead drawn from it (from its own generator, so the walks are otherwise the same)."""
+    speed held for `hold` seconds."""
     if not srcs:
         return []
     rng = np.random.default_rng([seed, 7919])
-    lead_rng = np.random.default_rng([seed, 15485863])
     bodies = sorted({s.body for s in srcs})
     out: list[sd.Recording] = []
     total, tries = 0.0, 0
@@ -263,8 +237,7 @@ def synthetic_walks(
         body = bodies[int(rng.integers(len(bodies)))]
         pool = [s for s in srcs if s.body == body]
         src = pool[int(rng.integers(len(pool)))]
-        ahead = 0.0 if lead is None else float(lead_rng.uniform(*lead))
-        walk = synthetic_walk(src, rng, hold=hold, lead=ahead)
+        walk = synthetic_walk(src, rng, hold=hold)
         if walk is None:
             continue
         total += len(walk) / RATE
