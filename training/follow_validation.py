@@ -135,6 +135,10 @@ CANDIDATES: dict[str, dict[str, Any]] = {
     # Round Y's rivals (the clearance widened by the prediction's spread, Y1-Y3) lost; the
     # option was deleted (docs/results/selection.md keeps their rows). So did round BB's (the
     # predictions steadied over control steps, BB1-BB3).
+    # Round EE: a shorter horizon, or the wanted distance nearer or farther (the goal offset).
+    "EE1": {"now_velocity_frames": 5, "horizon": 15},
+    "EE2": {"now_velocity_frames": 5, "distance": 1.3},
+    "EE3": {"now_velocity_frames": 5, "distance": 1.7},
 }
 SIM_FIELDS = ("now_velocity_frames",)  # candidate fields that are the simulation's, not the core's
 CONTROLLER_METHODS = ("stpotr", "constant-velocity", "oracle")
