@@ -196,10 +196,8 @@ done
 R4A="--config small --steps 4000 --speeds 0.6,0.8,1.0,1.25 --bone-scale 0.15 --turn 0.5 --threads 1 \
   --score anchored --walks 30 --swap 0.5"
 RECIPE="$R4A --ema 0.999 --set $TRAJ $RAMP"
-B=runs/bundled_g # the networks (round G's recipe; the MLP's)
-L=runs/bundled_n # the MLP beside the bundled default (round N's gains, from its own twin)
-C=runs/bundled_cc # the bundled default: round CC's loss, round Z's gains, round X's spread
-mkdir -p $B $L $C
+C=runs/bundled_cc # the bundled default and the MLP: round CC's loss, round Z's gains (the default: round X's spread)
+mkdir -p $C runs/sel16
 train $C/small_raw.safetensors --data permissive $RECIPE --hip-line-weight 10
 [ -f $C/small_gains.safetensors ] || python -m training.calibrate $C/small_raw.safetensors \
   --gains-from runs/sel15/FA_hip_line10_Z1.safetensors --out $C/small_gains.safetensors
@@ -208,27 +206,29 @@ train $C/small_raw.safetensors --data permissive $RECIPE --hip-line-weight 10
 cmp $C/small.safetensors python/stpotr/weights/small.safetensors &&
   echo "the bundled default is this run's file, bit for bit" ||
   echo "$C/small.safetensors differs from the bundled default (another machine or code)"
-# The plain MLP with the same data, recipe and calibration (its gains from its own selection twin).
-train runs/sel6/M4a_mlp_ema.safetensors $A --model mlp --ema 0.999 --set $TRAJ $RAMP
-[ -f runs/sel13/M4a_mlp_ema_history10.safetensors ] || python -m training.calibrate \
-  runs/sel6/M4a_mlp_ema.safetensors --gains --vertical --hip-history 10 --out runs/sel13/M4a_mlp_ema_history10.safetensors
-train $B/mlp_raw.safetensors --data permissive ${RECIPE/--config small/--model mlp}
-[ -f $L/mlp.safetensors ] || python -m training.calibrate $B/mlp_raw.safetensors \
-  --gains-from runs/sel13/M4a_mlp_ema_history10.safetensors --out $L/mlp.safetensors
+# The plain MLP with the same data, recipe and calibration (round CC's loss; its gains, fitted with
+# 1 cm of noise as round Z's, from its own selection twin).
+train runs/sel16/M_mlp_hip_line10.safetensors $A --model mlp --ema 0.999 --hip-line-weight 10 --set $TRAJ $RAMP
+[ -f runs/sel16/M_mlp_hip_line10_Z1.safetensors ] || python -m training.calibrate \
+  runs/sel16/M_mlp_hip_line10.safetensors --gains --vertical --hip-history 10 --noise 0.01 \
+  --out runs/sel16/M_mlp_hip_line10_Z1.safetensors
+train $C/mlp_raw.safetensors --data permissive ${RECIPE/--config small/--model mlp} --hip-line-weight 10
+[ -f $C/mlp.safetensors ] || python -m training.calibrate $C/mlp_raw.safetensors \
+  --gains-from runs/sel16/M_mlp_hip_line10_Z1.safetensors --out $C/mlp.safetensors
 
 # --- 3. Cross-dataset (LAFAN1, never seen) and the held-out permissive takes ------------------
 $E --protocol cross_dataset --skeletons stpotr --model stpotr=bundled \
-  --model "mlp=$L/mlp.safetensors" --noise-study --bone-study
-$E --protocol permissive --skeletons stpotr --model stpotr=bundled --model "mlp=$L/mlp.safetensors"
+  --model "mlp=$C/mlp.safetensors" --noise-study --bone-study
+$E --protocol permissive --skeletons stpotr --model stpotr=bundled --model "mlp=$C/mlp.safetensors"
 
 # --- 4. LAFAN1 in-domain: the chosen recipe with LAFAN1 `test` in training, and the user's path ----
 T=runs/lafan1 # round D's and the earlier recipe's files
-G=runs/lafan1_g # the chosen recipe's networks (round G)
+G=runs/lafan1_g # the chosen recipe's networks (round G; STPOTR's with round CC's loss)
 GL=runs/lafan1_n # with round N's calibration (--gains --vertical --hip-history 10): the tables' rows
 mkdir -p $T $G $GL
 IN="--data lafan1_in_domain ${RECIPE#--config small}"
-train $G/small_r4a.safetensors --config small $IN
-train $G/mlp_r4a.safetensors --model mlp $IN
+train $G/small_r4a.safetensors --config small $IN --hip-line-weight 10
+train $G/mlp_r4a.safetensors --model mlp $IN --hip-line-weight 10
 R4A_IN="--data lafan1_in_domain ${R4A#--config small} --set $TRAJ $RAMP"
 train $T/small_r4a.safetensors --config small $R4A_IN
 train $T/mlp_r4a.safetensors --model mlp $R4A_IN
