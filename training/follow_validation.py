@@ -140,7 +140,7 @@ CANDIDATES: dict[str, dict[str, Any]] = {
     "EE2": {"now_velocity_frames": 5, "distance": 1.3},
     "EE3": {"now_velocity_frames": 5, "distance": 1.7},
 }
-SIM_FIELDS = ("now_velocity_frames",)  # candidate fields that are the simulation's, not the core's
+SIM_FIELDS = ("now_velocity_frames", "distance")  # candidate fields that are the simulation's, not the core's (the goal's distance is handed to the controller)
 CONTROLLER_METHODS = ("stpotr", "constant-velocity", "oracle")
 # `--safety`: no prediction too; `--crowd`: every predictor of `stpotr demo --real`.
 SAFETY_METHODS = (*CONTROLLER_METHODS, "no-prediction")
