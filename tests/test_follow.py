@@ -67,10 +67,10 @@ def test_heading_falls_back_to_velocity_then_previous() -> None:
 def test_goal_modes_and_speed_distance() -> None:
     frames = np.stack([skeleton(0.1 * k, 0, 0) for k in range(3)])
     expect = {
-        "ahead": (1.7, 0.0),
-        "beside-left": (0.2, 1.5),
-        "beside-right": (0.2, -1.5),
-        math.pi: (-1.3, 0.0),
+        "ahead": (1.8, 0.0),
+        "beside-left": (0.2, 1.6),
+        "beside-right": (0.2, -1.6),
+        math.pi: (-1.4, 0.0),
     }
     for mode, (x, y) in expect.items():
         g = follow.goal_pose(frames, mode=mode)  # type: ignore[arg-type]

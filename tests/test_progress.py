@@ -20,7 +20,7 @@ from stpotr import demo, progress
 
 ANSI = re.compile(r"\x1b\[[0-9;?]*[A-Za-z]")
 # The simulation's own long description (`stpotr demo`'s first study): about 100 characters.
-LONG = "follow: follow-ahead, 1.5 m ahead of the predicted human (the paper's setting), pose-estimator noise"
+LONG = "follow: follow-ahead, 1.6 m ahead of the predicted human, pose-estimator noise"
 
 
 def run_on_terminal(code: str, columns: int) -> str:

@@ -42,8 +42,8 @@ def test_a_perfect_robot_on_the_true_future_earns_the_most_reward(study: demo.St
     scenario = next(iter(study.scenarios.values()))
     ideal, steps = real_paths.perfect_tracking_reward(scenario, "oracle", study, 19)
     assert steps == len(demo.control_steps(len(scenario.joints), study.window)) - 19
-    # Always 1.5 m ahead, on the heading: the reward's maximum (1 per step) but where the
-    # walker's heading turns between the goal's making and now.
+    # Always the goal's 1.6 m ahead, on the heading: near the reward's maximum (0.95 of 1 per
+    # step) but where the walker's heading turns between the goal's making and now.
     assert ideal > 0.9 * steps
     literal, _ = real_paths.perfect_tracking_reward(scenario, "constant-velocity", study, 19)
     assert literal < ideal

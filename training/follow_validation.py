@@ -139,10 +139,12 @@ CANDIDATES: dict[str, dict[str, Any]] = {
     "EE1": {"now_velocity_frames": 5, "horizon": 15},
     "EE2": {"now_velocity_frames": 5, "distance": 1.3},
     "EE3": {"now_velocity_frames": 5, "distance": 1.7},
-    # Round FF (registered after round EE was seen): between the default's 1.5 m and EE3's 1.7 m.
+    # Round FF (registered after round EE was seen): between the default of round EE, 1.5 m, and EE3's 1.7 m.
     "FF1": {"now_velocity_frames": 5, "distance": 1.6},
 }
-SIM_FIELDS = ("now_velocity_frames", "distance")  # candidate fields that are the simulation's, not the core's (the goal's distance is handed to the controller)
+# Candidate fields that are the simulation's, not the core's (the goal's distance is handed to the
+# controller).
+SIM_FIELDS = ("now_velocity_frames", "distance")
 CONTROLLER_METHODS = ("stpotr", "constant-velocity", "oracle")
 # `--safety`: no prediction too; `--crowd`: every predictor of `stpotr demo --real`.
 SAFETY_METHODS = (*CONTROLLER_METHODS, "no-prediction")

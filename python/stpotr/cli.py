@@ -237,7 +237,7 @@ def _demo_studies(args: argparse.Namespace, predictor: Predictor) -> list[tuple[
         (
             "follow",
             base,
-            f"follow-ahead, 1.5 m ahead of the predicted human (the paper's setting), "
+            f"follow-ahead, {base.distance:g} m ahead of the predicted human, "
             f"pose-estimator noise {args.noise} m",
         ),
         (
@@ -249,7 +249,7 @@ def _demo_studies(args: argparse.Namespace, predictor: Predictor) -> list[tuple[
         (
             "follow_beside",
             dataclasses.replace(base, mode="beside-left"),
-            "follow-beside: 1.5 m to the human's left; bearing scored from +90 degrees",
+            f"follow-beside: {base.distance:g} m to the human's left; bearing scored from +90 degrees",
         ),
         (
             "follow_speed",

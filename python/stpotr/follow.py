@@ -9,7 +9,7 @@ shapes, NaN, negative limits, unknown modes) raises ``ValueError`` naming the pr
 
     import stpotr, stpotr.follow as follow
     p = stpotr.predict(history)                          # (20, 17, 3) predicted joints
-    goal = follow.goal_pose(p.joints)                    # 1.5 m ahead of the last predicted frame
+    goal = follow.goal_pose(p.joints)                    # 1.6 m ahead of the last predicted frame
     controller = follow.Controller()
     solution = controller.control(follow.RobotState(0, 0, 0), p.joints)
     v, omega = solution.command                          # the command to send now

@@ -144,7 +144,9 @@ pub struct GoalConfig {
 impl GoalConfig {
     /// The default (a `const`, so the Python bindings' defaults are this one value).
     pub const DEFAULT: Self = Self {
-        distance: 1.5,
+        // 0.1 m beyond LBGP's reward's peak: on the held-out walkers it kept the robot clear of
+        // people a quarter more often for 1 % of the reward (round FF of the selection log).
+        distance: 1.6,
         speed_gain: 0.0,
         min_distance: 0.5,
         max_distance: 4.0,
@@ -331,12 +333,12 @@ mod tests {
             standing(0.2, 0.0, 0.0),
         ];
         let cases = [
-            (GoalMode::Ahead, Point2::new(1.7, 0.0)),
-            (GoalMode::BesideLeft, Point2::new(0.2, 1.5)),
-            (GoalMode::BesideRight, Point2::new(0.2, -1.5)),
+            (GoalMode::Ahead, Point2::new(1.8, 0.0)),
+            (GoalMode::BesideLeft, Point2::new(0.2, 1.6)),
+            (GoalMode::BesideRight, Point2::new(0.2, -1.6)),
             (
                 GoalMode::Angle(std::f64::consts::PI),
-                Point2::new(-1.3, 0.0),
+                Point2::new(-1.4, 0.0),
             ),
         ];
         for (mode, expect) in cases {
