@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import sys
 
-import numpy as np
 import torch
 
 from stpotr import metrics
@@ -41,9 +40,8 @@ def main(argv: list[str] | None = None) -> int:
             continue
         n = g.y.shape[1]
         ks = validation.anchor_frames(n)
-        chunks = [reference.predict_world(model, stats, g.x[i : i + 2048]) for i in range(0, len(g.x), 2048)]
         preds = {
-            "candidate": np.concatenate(chunks),
+            "candidate": reference.predict_world_in_chunks(model, stats, g.x),
             "zero velocity": metrics.zero_velocity(g.x, n),
             "constant velocity": metrics.constant_velocity(g.x, n),
             "fitted velocity": metrics.fitted_velocity(g.x, n),

@@ -12,7 +12,7 @@ For each scored validation group, at 0.5 / 1 / 2 s ahead:
 - **gain**: the facing error (degrees) of the candidate's predicted facing change scaled by a
   factor (0 is holding the last observed facing, 1 the prediction as it is), and with the factor
   fitted by least squares on one half of the windows and scored on the other (cross-fitted);
-- **travel**: the facing read from the predicted hip path (its direction over +-0.25 s where it
+- **travel**: the facing read from the predicted hip path (its direction over +-0.2 s where it
   moves faster than 0.3 m/s) instead of the predicted hip line.
 """
 
@@ -24,13 +24,13 @@ import numpy as np
 import torch
 
 from stpotr import metrics
-from stpotr.skeleton import frame_ahead
+from stpotr.skeleton import DT, frame_ahead
 from stpotr.train import export, frame, validation
 from training import reference
 
 AHEAD_S = (0.5, 1.0, 2.0)
 FACTORS = (0.0, 1.0, 1.5, 2.0)
-SHOULDERS = (14, 11)  # right and left shoulder: the upper body's heading, as the hips' (RHIP, LHIP)
+RSHOULDER, LSHOULDER = 14, 11  # the upper body's heading, read as the hips' is
 AVERAGE = 5  # frames the headings are averaged over (half a stride at a walk)
 TRAVEL_SPEED = 0.3  # m/s: slower, the path's direction says nothing of the facing
 
@@ -43,28 +43,29 @@ def _mean_angle(a: np.ndarray, axis: int) -> np.ndarray:
     return np.arctan2(np.sin(a).mean(axis), np.cos(a).mean(axis))
 
 
-def _heading(joints: np.ndarray, right: int, left: int) -> np.ndarray:
-    across = joints[..., left, :2] - joints[..., right, :2]
+def _shoulders(joints: np.ndarray) -> np.ndarray:
+    """The shoulder line's heading, as `metrics.facing` reads the hip line's."""
+    across = joints[..., LSHOULDER, :2] - joints[..., RSHOULDER, :2]
     return np.arctan2(-across[..., 0], across[..., 1])
 
 
 def _err(pred: np.ndarray, true: np.ndarray) -> float:
-    return float(np.degrees(np.abs(_wrap(pred - true))).mean())
+    return float(metrics.angle_error(pred, true).mean())
 
 
 def group_rows(x: np.ndarray, y: np.ndarray, pred: np.ndarray) -> list[list[str]]:
     """One row per horizon: cue correlations, the scaled facing's errors, the cross-fitted
     factor's error and the travel direction's error."""
-    hips = _heading(x, metrics.RHIP, metrics.LHIP)
-    lead = _wrap(_heading(x, *SHOULDERS) - hips)
+    hips = metrics.facing(x)
+    lead = _wrap(_shoulders(x) - hips)
     now = _mean_angle(hips[:, -AVERAGE:], 1)
     cues = [
         _wrap(now - _mean_angle(hips[:, :AVERAGE], 1)),
         _mean_angle(lead[:, -AVERAGE:], 1),
         _wrap(_mean_angle(lead[:, -AVERAGE:], 1) - _mean_angle(lead[:, :AVERAGE], 1)),
     ]
-    true_f = _heading(y, metrics.RHIP, metrics.LHIP)
-    last = metrics.facing(x[:, -1])
+    true_f = metrics.facing(y)
+    last = hips[:, -1]
     change = _wrap(metrics.facing(pred) - last[:, None])  # the predicted facing change
     truth = _wrap(true_f - last[:, None])
     path = np.concatenate([x[:, -3:, 0, :2], pred[:, :, 0, :2]], 1)  # 3 observed hips first
@@ -82,9 +83,9 @@ def group_rows(x: np.ndarray, y: np.ndarray, pred: np.ndarray) -> list[list[str]
             rest = ~part
             g = float((d[rest] * t[rest]).sum() / max((d[rest] ** 2).sum(), 1e-12))
             fitted[part] = g * d[part]
-        a, b = path[:, k + 3 - 2], path[:, min(path.shape[1] - 1, k + 3 + 2)]
-        step = b - a
-        fast = np.linalg.norm(step, axis=-1) / (4 * 0.1) > TRAVEL_SPEED
+        i, j = k + 3 - 2, min(path.shape[1] - 1, k + 3 + 2)  # +-0.2 s, cut at the horizon's end
+        step = path[:, j] - path[:, i]
+        fast = np.linalg.norm(step, axis=-1) / ((j - i) * DT) > TRAVEL_SPEED
         travel = np.where(fast, np.arctan2(step[:, 1], step[:, 0]), d + last)
         rows.append(
             [f"{s:g} s", *(f"{c:+.2f}" for c in corr), *(f"{e:.2f}" for e in scaled)]
@@ -109,9 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     for name, g in validation.load_groups(args.data, frame.frames_read(model.cfg)).items():
         if len(g.x) < validation.MIN_SCORED_WINDOWS:
             continue
-        pred = np.concatenate(
-            [reference.predict_world(model, stats, g.x[i : i + 2048]) for i in range(0, len(g.x), 2048)]
-        )
+        pred = reference.predict_world_in_chunks(model, stats, g.x)
         for row in group_rows(g.x, g.y, pred):
             print(f"| {name} ({len(g.x)}) | " + " | ".join(row) + " |")
     return 0

@@ -19,6 +19,15 @@ def predict_world(model: STPOTR, stats: frame.Stats, history: np.ndarray) -> np.
     return frame.finish(pose_out[-1].double().numpy(), traj_out[-1].double().numpy(), prep, stats)
 
 
+def predict_world_in_chunks(
+    model: STPOTR, stats: frame.Stats, history: np.ndarray, chunk: int = 2048
+) -> np.ndarray:
+    """`predict_world` over `chunk` windows at a time: a validation group's thousands of windows
+    at once would hold every layer's activations for all of them."""
+    parts = [predict_world(model, stats, history[i : i + chunk]) for i in range(0, len(history), chunk)]
+    return np.concatenate(parts)
+
+
 def random_model(cfg: Config, seed: int) -> STPOTR:
     """A model whose every tensor (LayerNorm, BatchNorm statistics too) is random: for parity tests."""
     torch.manual_seed(seed)
