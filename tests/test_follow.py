@@ -334,6 +334,26 @@ def test_controller_keeps_clear_of_the_person_moving_as_observed() -> None:
         ctl.control(state, standing, now=[[0.0, 0.0, 1.0]])
 
 
+def test_controller_keeps_its_distance_from_the_person_observed_now() -> None:
+    """The soft clearance holds for the person observed now too (`w_now`): predicted to stand
+    behind the robot at its follow pose, but seen walking across just in front of it (within the
+    soft clearance, outside the hard one), the plan gives them more room with it than without."""
+    base = follow.ControllerConfig()
+    standing = np.stack([skeleton(0.0, 0.0, 0.0)] * 20)
+    state, now = (base.distance, 0.0, 0.0), [[0.8, -0.8, 0.0, 0.8]]
+    k = np.arange(1, base.now_steps + 1)
+    walked = np.stack([0.8 + 0 * k, -0.8 + 0.8 * 0.1 * k], axis=1)
+
+    def room(w_now: float) -> float:
+        ctl = follow.Controller(config=follow.replaced(base, w_now=w_now))
+        plan = ctl.control(state, standing, now=now)
+        return float(np.linalg.norm(plan.path[: len(k), :2] - walked, axis=1).min())
+
+    assert room(20.0) > room(0.0) + 0.05
+    with pytest.raises(ValueError, match="w_now"):
+        follow.replaced(base, w_now=-1.0)
+
+
 def test_now_of_is_the_hip_and_its_velocity_over_the_last_half_second() -> None:
     seen = np.stack([skeleton(0.12 * i, -0.05 * i, 0.0) for i in range(10)])
     row = follow.now_of(seen)

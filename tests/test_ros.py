@@ -93,7 +93,7 @@ def test_the_core_commands_nothing_before_odometry() -> None:
 def test_the_core_commands_within_the_limits_once_it_has_odometry() -> None:
     core = FollowCore()
     limits, dt = core.controller.limits, core.controller.dt
-    outs = drive(core, N + 15)
+    outs = drive(core, N + 25)
     ready = outs[N - 1 :]
     assert all(o is not None for o in ready)
     previous = follow.Command(0.0, 0.0)
@@ -106,7 +106,8 @@ def test_the_core_commands_within_the_limits_once_it_has_odometry() -> None:
         assert abs(v - previous.v) <= limits.accel_max * dt + 1e-9
         assert abs(omega - previous.omega) <= limits.alpha_max * dt + 1e-9
         previous = out.command
-    # The walker passes the robot waiting ahead of it: the robot sets off along the walk.
+    # The walker passes 0.5 m beside the robot waiting ahead of it: the robot gives way (its
+    # clearance from the person observed now), then sets off along the walk.
     last = ready[-1]
     assert last is not None and last.command is not None and last.command.v > 0.0
 

@@ -141,6 +141,16 @@ CANDIDATES: dict[str, dict[str, Any]] = {
     "EE3": {"now_velocity_frames": 5, "distance": 1.7},
     # Round FF (registered after round EE was seen): between the default of round EE, 1.5 m, and EE3's 1.7 m.
     "FF1": {"now_velocity_frames": 5, "distance": 1.6},
+    # Round GG: the person as observed now, kept clear of harder (FF1 was the default then; each
+    # sets both options, so it scores as it did: they default to round HH's HH3 since).
+    "GG1": {"now_velocity_frames": 5, "now_accel": 1.0, "w_now": 0.0},  # their reach at 1 m/s^2
+    "GG2": {"now_velocity_frames": 5, "now_accel": 0.0, "w_now": 20.0},  # the soft clearance from them too
+    "GG3": {"now_velocity_frames": 5, "now_accel": 1.0, "w_now": 20.0},
+    # Round HH (registered after round GG was seen): GG2's soft clearance heavier, longer, or with
+    # a smaller reach.
+    "HH1": {"now_velocity_frames": 5, "now_accel": 0.0, "w_now": 60.0},
+    "HH2": {"now_velocity_frames": 5, "now_accel": 0.0, "w_now": 20.0, "now_steps": 15},
+    "HH3": {"now_velocity_frames": 5, "w_now": 20.0, "now_accel": 0.5},
 }
 # Candidate fields that are the simulation's, not the core's (the goal's distance is handed to the
 # controller).

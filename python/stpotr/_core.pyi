@@ -289,6 +289,8 @@ class ControllerConfig:
         safe_clearance: float = ...,
         clearance_growth: float = ...,
         now_steps: int = ...,
+        now_accel: float = ...,
+        w_now: float = ...,
         seed: int = ...,
         threads: int = ...,
     ) -> ControllerConfig: ...
@@ -315,6 +317,8 @@ class ControllerConfig:
     safe_clearance: Final[float]
     clearance_growth: Final[float]
     now_steps: Final[int]
+    now_accel: Final[float]
+    w_now: Final[float]
     seed: Final[int]
     threads: Final[int]
     def as_dict(self) -> dict[str, float | int | bool]: ...

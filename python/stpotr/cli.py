@@ -462,7 +462,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
         f"with a hard clearance of {first.config.control.min_clearance} m from the person predicted "
         "for the same step (growing by "
         f"{first.config.control.clearance_growth} m per second of look-ahead) and from the person as "
-        f"observed now over the first {first.config.control.now_steps} steps.",
+        f"observed now over the first {first.config.control.now_steps} steps (carried on at their "
+        f"observed velocity, their reach growing as if they sped up at {first.config.control.now_accel} "
+        "m/s², and kept out of the soft clearance too).",
         "",
     ]
     model = "bundled (small.safetensors)" if args.weights is None else str(args.weights)

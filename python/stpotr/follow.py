@@ -55,7 +55,8 @@ BEARINGS: dict[str, float] = {"ahead": 0.0, "beside-left": math.pi / 2, "beside-
 
 # The controller keeps clear of each person as observed now (`now_of`: the hip and its velocity
 # over the last NOW_VELOCITY_FRAMES frames), carried on at that velocity over its first steps
-# (`ControllerConfig.now_steps`).
+# (`ControllerConfig.now_steps`), with their reach should they speed up (`now_accel`) and a soft
+# clearance too (`w_now`).
 
 
 def step(

@@ -86,6 +86,13 @@ pub struct ControllerConfig {
     /// For this many first steps the sequence must also keep `min_clearance` from every person
     /// where they are observed now: a wrong prediction cannot drive the robot into them.
     pub now_steps: usize,
+    /// Over those steps the person observed now may speed up by this much (m/s^2) in any
+    /// direction: the hard clearance from them grows by half of it times the look-ahead squared
+    /// (a person who starts walking at the robot is seen before their velocity shows it).
+    pub now_accel: f64,
+    /// Cost per m^2 of intrusion below `safe_clearance` from every person as observed now
+    /// (moving on, less `now_accel`'s reach), over those steps.
+    pub w_now: f64,
     /// The seed of the perturbations (fixed, so one input gives one output).
     pub seed: usize,
     /// Threads the samples' rollouts are split over (at most the CPUs there are). Each sample
@@ -121,6 +128,10 @@ impl ControllerConfig {
         safe_clearance: 1.0,
         clearance_growth: 0.1,
         now_steps: 10,
+        // Both chosen on the validation walkers for fewer collisions (docs/results/selection.md,
+        // rounds GG and HH).
+        now_accel: 0.5,
+        w_now: 20.0,
         seed: 0,
         threads: 1,
     };
@@ -162,6 +173,7 @@ impl ControllerConfig {
             ("w_heading", self.w_heading),
             ("w_smooth", self.w_smooth),
             ("w_clearance", self.w_clearance),
+            ("w_now", self.w_now),
         ] {
             within(what, w, 0.0, bounds::WEIGHT)?;
         }
@@ -181,6 +193,7 @@ impl ControllerConfig {
             0.0,
             bounds::SPEED,
         )?;
+        within("now_accel", self.now_accel, 0.0, bounds::SPEED)?;
         Ok(())
     }
 }
@@ -516,9 +529,11 @@ impl Controller {
             // and, over the first steps, as observed now. (`hypot` is exact but several times
             // slower than the square root.) The followed person's distance is `d`.
             let with_now = k < cfg.now_steps;
+            let ahead = (k + 1) as f64 * dt;
+            let reach = 0.5 * cfg.now_accel * ahead * ahead;
             for (j, p) in at.iter().enumerate() {
                 let person = &scene.people[j];
-                let now = person.now + person.velocity * ((k + 1) as f64 * dt);
+                let now = person.now + person.velocity * ahead;
                 for l in 0..L {
                     let dj = if j == 0 {
                         d[l]
@@ -528,7 +543,9 @@ impl Controller {
                     let dk = dj - grown - margin[j];
                     let mut near = dk;
                     if with_now {
-                        near = near.min(((x[l] - now.x).powi(2) + (y[l] - now.y).powi(2)).sqrt());
+                        let dn = ((x[l] - now.x).powi(2) + (y[l] - now.y).powi(2)).sqrt() - reach;
+                        near = near.min(dn);
+                        c[l] += weight * cfg.w_now * (cfg.safe_clearance - dn).max(0.0).powi(2);
                     }
                     clearance[l] = clearance[l].min(near);
                     c[l] += weight * cfg.w_clearance * (cfg.safe_clearance - dk).max(0.0).powi(2);
@@ -1092,6 +1109,40 @@ mod tests {
     }
 
     #[test]
+    fn the_clearance_from_the_person_observed_now_grows_by_their_reach() {
+        // A person standing 0.9 m behind a TurtleBot2-class robot at rest: kept clear of as they
+        // stand, but not if they may speed up at 3 m/s^2 (1.5 m in the first second, more than
+        // the robot can open by then).
+        let slow = DiffDrive::new(Limits::default(), 0.1).unwrap();
+        let person = Person {
+            positions: vec![Point2::origin()],
+            headings: vec![0.0],
+            now: Point2::origin(),
+            velocity: Vector2::zeros(),
+            margins: Vec::new(),
+        };
+        let state = RobotState::new(0.9, 0.0, 0.0);
+        let solve = |now_accel: f64| {
+            let config = ControllerConfig {
+                now_accel,
+                ..ControllerConfig::DEFAULT
+            };
+            Controller::new(slow.clone(), config)
+                .unwrap()
+                .control(state, Command::default(), &[person.clone()], None)
+                .unwrap()
+        };
+        let (still, reaching) = (solve(0.0), solve(3.0));
+        assert!(still.feasible && !reaching.feasible);
+        assert!(reaching.min_clearance < still.min_clearance - 0.5);
+        let bad = ControllerConfig {
+            now_accel: f64::NAN,
+            ..ControllerConfig::DEFAULT
+        };
+        assert!(Controller::new(slow, bad).is_err());
+    }
+
+    #[test]
     fn same_bits_on_repeat_and_across_threads() {
         let c = controller();
         let walk = |t: f64| (Point2::new(1.1 * t, 0.2 * t), 0.18);
@@ -1191,11 +1242,11 @@ mod tests {
             .iter()
             .enumerate()
             .map(|(k, s)| (s.position - people[0].at(k)).norm() - growth * (k + 1) as f64)
-            .chain(
-                path[..10]
-                    .iter()
-                    .map(|s| (s.position - people[0].now).norm()),
-            )
+            .chain(path[..10].iter().enumerate().map(|(k, s)| {
+                let ahead = (k + 1) as f64 * c.drive.dt;
+                let reach = 0.5 * c.config.now_accel * ahead * ahead;
+                (s.position - people[0].now).norm() - reach
+            }))
             .fold(f64::INFINITY, f64::min);
         assert!(
             (score.clearance - exact).abs() < 1e-9,
@@ -1221,6 +1272,10 @@ mod tests {
             },
             ControllerConfig {
                 safe_clearance: 0.5,
+                ..ControllerConfig::DEFAULT
+            },
+            ControllerConfig {
+                w_now: -1.0,
                 ..ControllerConfig::DEFAULT
             },
             ControllerConfig {

@@ -42,6 +42,10 @@ config_class!(
         clearance_growth: f64,
         /// Steps over which every person as observed now is kept clear of too.
         now_steps: usize,
+        /// m/s^2 the person observed now may speed up by over those steps (their clearance grows).
+        now_accel: f64,
+        /// Cost of intrusion below safe_clearance from every person as observed now.
+        w_now: f64,
         seed: usize,
         /// Threads the rollouts are split over (the same bits for every count).
         threads: usize,
