@@ -1127,9 +1127,14 @@ mod tests {
                 now_accel,
                 ..ControllerConfig::DEFAULT
             };
-            Controller::new(slow.clone(), config)
+            Controller::new(slow, config)
                 .unwrap()
-                .control(state, Command::default(), &[person.clone()], None)
+                .control(
+                    state,
+                    Command::default(),
+                    std::slice::from_ref(&person),
+                    None,
+                )
                 .unwrap()
         };
         let (still, reaching) = (solve(0.0), solve(3.0));
