@@ -163,17 +163,24 @@ CROWD_METHODS = (*SAFETY_METHODS, "fitted-velocity")
 
 Setting = tuple[str, list[demo.Scenario], follow.RobotLimits, float, str]
 
+# `--slow`'s settings: the generated walks on the TurtleBot2-class robot, which these people
+# outwalk (as they do on `stpotr demo --real`'s TurtleBot2-class rows), beside the clairvoyant
+# bound. Reported apart from the score, which stays the earlier rounds' twelve settings.
+SLOW = "slow walks"
+
 
 def settings(
     recordings: list[sd.Recording],
     beside: bool = False,
     crowd: bool = False,
     window: demo.Window = (N_IN, N_OUT),
+    slow_robot: bool = False,
 ) -> list[Setting]:
     """(name, scenarios, robot, noise, mode) of every validation setting; with `beside`, the
     steered paths followed beside (left) too, as `stpotr demo`'s follow-beside table; with
     `crowd`, the generated walks crossed by one and by two of the other validation walkers, as
-    `stpotr demo --real`'s bystander studies (`real_paths.with_bystanders`)."""
+    `stpotr demo --real`'s bystander studies (`real_paths.with_bystanders`); with `slow_robot`,
+    the generated walks on the TurtleBot2-class robot (`SLOW`)."""
     steered, generated = scenarios(recordings), walk_scenarios(recordings)
     fast, slow = real_paths.FAST_BASE, follow.RobotLimits()
     out: list[Setting] = [(f"steered {n * 100:g} cm", steered, slow, n, "ahead") for n in NOISES]
@@ -184,6 +191,8 @@ def settings(
         for k in (1, 2):
             crossed = real_paths.with_bystanders(generated, k, window)
             out += [(f"walks, {k} crossing, {n * 100:g} cm", crossed, fast, n, "ahead") for n in WALK_NOISES]
+    if slow_robot:
+        out += [(f"{SLOW} {n * 100:g} cm", generated, slow, n, "ahead") for n in WALK_NOISES]
     return out
 
 
@@ -194,25 +203,31 @@ def score_controller(
     methods: tuple[str, ...] = CONTROLLER_METHODS,
     beside: bool = False,
     crowd: bool = False,
+    slow_robot: bool = False,
 ) -> dict[str, dict[str, dict]]:
-    """setting -> method -> totals with the default controller changed by `changes`."""
+    """setting -> method -> totals with the default controller changed by `changes` (`SLOW`'s
+    settings with the clairvoyant bound too)."""
     core = {k: v for k, v in changes.items() if k not in SIM_FIELDS}
     own = {k: v for k, v in changes.items() if k in SIM_FIELDS}
     control = follow.replaced(follow.ControllerConfig(), **core)
     out = {}
-    for name, scenes, limits, noise, mode in settings(recordings, beside, crowd, demo.window_of(predictor)):
+    bounds: dict[tuple[str, ...], demo.Episode] = {}  # the bound is noise-free: made once per start
+    window = demo.window_of(predictor)
+    for name, scenes, limits, noise, mode in settings(recordings, beside, crowd, window, slow_robot):
         # Candidates change round R's baseline, in which the person observed now is held still.
         own = {"now_velocity_frames": 0, **own}
         base = demo.SimConfig(noise=noise, mode=mode, **own)  # type: ignore[arg-type]
         cfg = dataclasses.replace(base, limits=limits, control=control)
-        st = demo.run_study(scenes, methods, cfg=cfg, predictor=predictor, show_progress=False)
+        ms = (*methods, demo.CLAIRVOYANT) if name.startswith(SLOW) else methods
+        st = demo.run_study(scenes, ms, cfg=cfg, predictor=predictor, show_progress=False, reuse=bounds)
         out[name] = st.totals()
     return out
 
 
 def controller_table(results: dict[str, dict[str, dict[str, dict]]]) -> str:
     """One row per candidate: STPOTR's reward per setting and in all (the score), the oracle's,
-    STPOTR's time in the zone and collisions."""
+    STPOTR's time in the zone and collisions (`SLOW`'s settings left to `slow_table`)."""
+    results = {c: {k: r for k, r in res.items() if not k.startswith(SLOW)} for c, res in results.items()}
     names = list(next(iter(results.values())))
     lines = [
         "| candidate | score (STPOTR, all) | "
@@ -233,6 +248,33 @@ def controller_table(results: dict[str, dict[str, dict[str, dict]]]) -> str:
     return "\n".join(lines)
 
 
+def slow_table(results: dict[str, dict[str, dict[str, dict]]]) -> str:
+    """`SLOW`'s settings, one row per candidate and noise: each method's reward (collisions), the
+    oracle's time in the zone, and the bound's reward and time in the zone."""
+    lines = [
+        "| candidate | setting | "
+        + " | ".join(CROWD_METHODS)
+        + " | oracle zone | clairvoyant (zone) | STPOTR near-miss steps |",
+        "|---|---|" + "---:|" * len(CROWD_METHODS) + "---:|---:|---:|",
+    ]
+    for cand, res in results.items():
+        for name, r in res.items():
+            if not name.startswith(SLOW):
+                continue
+            cells = " | ".join(
+                f"{r[m]['reward']:.1f}" + (f" ({r[m]['collisions']:.0f} C)" if r[m]["collisions"] else "")
+                if m in r
+                else ""
+                for m in CROWD_METHODS
+            )
+            b = r[demo.CLAIRVOYANT]
+            lines.append(
+                f"| {cand} | {name} | {cells} | {r['oracle']['time_in_zone']:.2f} | "
+                f"{b['reward']:.1f} ({b['time_in_zone']:.2f}) | {r['stpotr']['near_misses']:.0f} |"
+            )
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("weights", nargs="*", help="models to compare on the steered setting")
@@ -248,6 +290,11 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="round V's scoring: --safety, fitted velocity too, and the walks crossed by other walkers",
     )
+    ap.add_argument(
+        "--slow",
+        action="store_true",
+        help="the walks on the TurtleBot2-class robot too, beside the clairvoyant bound (reported apart)",
+    )
     args = ap.parse_args(argv)
     recordings = [sd.load_recording(n) for n in dataset.NEW_BODIES]
     if args.controllers:
@@ -259,13 +306,18 @@ def main(argv: list[str] | None = None) -> int:
         for c in args.controllers:
             methods = CROWD_METHODS if args.crowd else SAFETY_METHODS if args.safety else CONTROLLER_METHODS
             results[c] = score_controller(
-                predictor, CANDIDATES[c], recordings, methods, args.safety or args.crowd, args.crowd
-            )
-            print(f"{c}: {sum(r['stpotr']['reward'] for r in results[c].values()):.1f}", file=sys.stderr)
+                predictor, CANDIDATES[c], recordings, methods, args.safety or args.crowd, args.crowd,
+                args.slow,
+            )  # fmt: skip
+            score = sum(r["stpotr"]["reward"] for k, r in results[c].items() if not k.startswith(SLOW))
+            print(f"{c}: {score:.1f}", file=sys.stderr)
             if args.json:
                 args.json.parent.mkdir(parents=True, exist_ok=True)
                 args.json.write_text(json.dumps({"candidates": CANDIDATES, "results": results}, indent=1))
         print(controller_table(results))
+        if args.slow:
+            print()
+            print(slow_table(results))
         return 0
     if not args.weights:
         ap.error("give weights to compare, or --controllers")
