@@ -36,3 +36,17 @@ def test_models_of_different_history_are_scored_on_the_same_steps(random_small: 
         # Constant velocity reads the same windows for both: the same reward to the bit.
         assert by_model["five"]["constant-velocity"] == by_model["ten"]["constant-velocity"]
         assert by_model["five"]["stpotr"]["episodes"] == 4
+
+
+def test_the_slow_robots_settings_stay_out_of_the_score() -> None:
+    """`--slow`'s settings are reported apart: the candidates' score is the other settings'."""
+    row = {"reward": 10.0, "collisions": 1.0, "time_in_zone": 0.5, "near_misses": 2.0}
+    row["bystander_near_misses"] = 0.0
+    methods = {m: dict(row) for m in (*follow_validation.CROWD_METHODS, demo.CLAIRVOYANT)}
+    slow = {**methods, "stpotr": {**row, "reward": -500.0}}
+    results = {"V0": {"walks 0 cm": methods, f"{follow_validation.SLOW} 0 cm": slow}}
+    table = follow_validation.controller_table(results)
+    assert "| V0 | 10.0 |" in table and follow_validation.SLOW not in table
+    apart = follow_validation.slow_table(results)
+    assert "| V0 | slow walks 0 cm | -500.0 (1 C) |" in apart
+    assert "| V0 | walks 0 cm |" not in apart
