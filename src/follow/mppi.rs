@@ -7,7 +7,8 @@
 //! through the differential drive and its limits, scores every step against where the robot
 //! should be around the person *predicted for that step* (distance band, bearing, LBGP's reward
 //! itself), with a hard clearance from every predicted person at every step and from every
-//! person as observed now, and replaces the nominal sequence by the samples' exponentially
+//! person as observed now (over the first steps, grown by their reach should they speed up, and
+//! a soft one too), and replaces the nominal sequence by the samples' exponentially
 //! weighted mean. The perturbations are drawn at knots and interpolated between them, so every
 //! sampled sequence is smooth before the acceleration limits clip it.
 //!
