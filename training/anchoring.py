@@ -11,11 +11,9 @@ from __future__ import annotations
 import argparse
 import sys
 
-import torch
-
 from stpotr import metrics
 from stpotr.skeleton import frame_ahead
-from stpotr.train import export, frame, validation
+from stpotr.train import validation
 from training import reference
 
 FACING_S = (0.5, 1.0)  # s ahead the facing is reported at
@@ -26,8 +24,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("weights")
     ap.add_argument("--data", default="selection", help="the protocol whose validation groups are scored")
     args = ap.parse_args(argv)
-    torch.set_num_threads(1)
-    model, stats, _ = export.load(args.weights)
+    groups = reference.scored_validation_predictions(args.weights, args.data)
     # The start the anchored score weighs (validation.ANCHOR_S).
     hips = " | ".join(f"hip {t:g} s (cm)" for t in validation.ANCHOR_S)
     poses = " | ".join(f"pose {t:g} s" for t in validation.ANCHOR_S)
@@ -35,13 +32,11 @@ def main(argv: list[str] | None = None) -> int:
     print(f"| group | method | {hips} | {poses} | {facings} |")
     print("|---" * (2 + 2 * len(validation.ANCHOR_S) + len(FACING_S)) + "|")
     fs = [frame_ahead(s) for s in FACING_S]
-    for name, g in validation.load_groups(args.data, frame.frames_read(model.cfg)).items():
-        if len(g.x) < validation.MIN_SCORED_WINDOWS:
-            continue
+    for name, g, candidate in groups:
         n = g.y.shape[1]
         ks = validation.anchor_frames(n)
         preds = {
-            "candidate": reference.predict_world_in_chunks(model, stats, g.x),
+            "candidate": candidate,
             "zero velocity": metrics.zero_velocity(g.x, n),
             "constant velocity": metrics.constant_velocity(g.x, n),
             "fitted velocity": metrics.fitted_velocity(g.x, n),

@@ -21,11 +21,9 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
-import torch
 
 from stpotr import metrics
 from stpotr.skeleton import DT, frame_ahead
-from stpotr.train import export, frame, validation
 from training import reference
 
 AHEAD_S = (0.5, 1.0, 2.0)
@@ -99,18 +97,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("weights")
     ap.add_argument("--data", default="selection", help="the protocol whose validation groups are probed")
     args = ap.parse_args(argv)
-    torch.set_num_threads(1)
-    model, stats, _ = export.load(args.weights)
+    groups = reference.scored_validation_predictions(args.weights, args.data)
     scaled = " | ".join(f"facing x{f:g} (deg)" for f in FACTORS)
     print(
         "| group | ahead | corr: hip turn over the second | corr: shoulders against hips | "
         f"corr: that lead's change | {scaled} | factor fitted, cross (deg) | from the path (deg) |"
     )
     print("|---" * (8 + len(FACTORS)) + "|")
-    for name, g in validation.load_groups(args.data, frame.frames_read(model.cfg)).items():
-        if len(g.x) < validation.MIN_SCORED_WINDOWS:
-            continue
-        pred = reference.predict_world_in_chunks(model, stats, g.x)
+    for name, g, pred in groups:
         for row in group_rows(g.x, g.y, pred):
             print(f"| {name} ({len(g.x)}) | " + " | ".join(row) + " |")
     return 0

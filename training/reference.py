@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import numpy as np
 import torch
 
-from stpotr.train import frame
+from stpotr.train import export, frame, validation
 from stpotr.train.model import STPOTR, Config
 
 
@@ -26,6 +28,23 @@ def predict_world_in_chunks(
     at once would hold every layer's activations for all of them."""
     parts = [predict_world(model, stats, history[i : i + chunk]) for i in range(0, len(history), chunk)]
     return np.concatenate(parts)
+
+
+def scored_validation_predictions(
+    weights: str, data: str
+) -> Iterator[tuple[str, validation.ValGroup, np.ndarray]]:
+    """(name, group, the model's world prediction of its windows) for every validation group of
+    protocol `data` with enough windows to be scored, the model read from `weights` now (one
+    thread), the groups loaded and predicted as they are walked."""
+    torch.set_num_threads(1)
+    model, stats, _ = export.load(weights)
+
+    def walk() -> Iterator[tuple[str, validation.ValGroup, np.ndarray]]:
+        for name, g in validation.load_groups(data, frame.frames_read(model.cfg)).items():
+            if len(g.x) >= validation.MIN_SCORED_WINDOWS:
+                yield name, g, predict_world_in_chunks(model, stats, g.x)
+
+    return walk()
 
 
 def random_model(cfg: Config, seed: int) -> STPOTR:
